@@ -1,0 +1,344 @@
+//! Reading MSAS recordings: the summary, the metadata, and a topic's messages in log-time
+//! order, loading one chunk at a time so that files larger than memory can be read.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+use serde::de::DeserializeOwned;
+
+use crate::array::ArrayConfig;
+use crate::error::{Error, Result};
+use crate::metadata::{ARRAY_METADATA, ARRAY_METADATA_KEY};
+use crate::topics::{parse_sensor_topic, SensorKind};
+
+/// One channel of a recording.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicInfo {
+    /// Topic name.
+    pub topic: String,
+    /// Schema name.
+    pub schema: String,
+    /// Messages on it.
+    pub message_count: u64,
+}
+
+/// An MSAS recording opened for reading.
+pub struct Recording {
+    path: PathBuf,
+    file: File,
+    summary: mcap::Summary,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+/// One decoded message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decoded<T> {
+    /// Topic it was read from.
+    pub topic: Arc<str>,
+    /// Log time, ns.
+    pub log_time_ns: u64,
+    /// Publish time, ns.
+    pub publish_time_ns: u64,
+    /// The message.
+    pub message: T,
+}
+
+impl Recording {
+    /// Opens a recording and reads its summary section.
+    pub fn open(path: &Path) -> Result<Self> {
+        let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut magic = [0u8; 8];
+        let not_mcap = || Error::NotMsas {
+            path: path.to_owned(),
+            reason: "not an MCAP file (no MCAP magic at the start)".to_owned(),
+        };
+        match file.read_exact(&mut magic) {
+            Ok(()) if &magic == mcap::MAGIC => {}
+            Ok(()) => return Err(not_mcap()),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(not_mcap()),
+            Err(e) => return Err(Error::io(path, e)),
+        }
+        let summary = read_summary(&mut file).map_err(|e| match e {
+            Error::Mcap { source, .. } => Error::Mcap {
+                context: format!(
+                    "{}: the MCAP summary cannot be read (truncated or unfinished file?)",
+                    path.display()
+                ),
+                source,
+            },
+            Error::Io { source, .. } => Error::io(path, source),
+            other => other,
+        })?;
+        let Some(summary) = summary else {
+            return Err(Error::NotMsas {
+                path: path.to_owned(),
+                reason: "the MCAP file has no summary section (truncated or unfinished file?)"
+                    .to_owned(),
+            });
+        };
+        Ok(Recording {
+            path: path.to_owned(),
+            file,
+            summary,
+        })
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Every channel with its message count, sorted by topic.
+    pub fn topics(&self) -> Vec<TopicInfo> {
+        let counts = self
+            .summary
+            .stats
+            .as_ref()
+            .map(|s| s.channel_message_counts.clone())
+            .unwrap_or_default();
+        let mut topics: Vec<TopicInfo> = self
+            .summary
+            .channels
+            .values()
+            .map(|c| TopicInfo {
+                topic: c.topic.clone(),
+                schema: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                message_count: counts.get(&c.id).copied().unwrap_or(0),
+            })
+            .collect();
+        topics.sort_by(|a, b| a.topic.cmp(&b.topic));
+        topics
+    }
+
+    /// Messages on a topic (0 when the topic is absent).
+    pub fn message_count(&self, topic: &str) -> u64 {
+        self.topics()
+            .into_iter()
+            .filter(|t| t.topic == topic)
+            .map(|t| t.message_count)
+            .sum()
+    }
+
+    /// The elements that have at least one message of `kind`, ascending.
+    pub fn elements(&self, kind: SensorKind) -> Vec<u8> {
+        let mut elements: Vec<u8> = self
+            .topics()
+            .into_iter()
+            .filter(|t| t.message_count > 0)
+            .filter_map(|t| parse_sensor_topic(&t.topic))
+            .filter(|&(_, k)| k == kind)
+            .map(|(e, _)| e)
+            .collect();
+        elements.sort_unstable();
+        elements.dedup();
+        elements
+    }
+
+    /// Whether any MSAS sensor topic holds messages.
+    pub fn has_sensor_data(&self) -> bool {
+        SensorKind::ALL
+            .into_iter()
+            .any(|k| !self.elements(k).is_empty())
+    }
+
+    /// First and last log time of the whole file, ns.
+    pub fn time_span_ns(&self) -> Option<(u64, u64)> {
+        let stats = self.summary.stats.as_ref()?;
+        (stats.message_count > 0).then_some((stats.message_start_time, stats.message_end_time))
+    }
+
+    /// The names of the metadata records, in file order.
+    pub fn metadata_names(&self) -> Vec<String> {
+        self.summary
+            .metadata_indexes
+            .iter()
+            .map(|m| m.name.clone())
+            .collect()
+    }
+
+    /// The last metadata record called `name`, if any.
+    pub fn metadata(&mut self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
+        let Some(index) = self
+            .summary
+            .metadata_indexes
+            .iter()
+            .rev()
+            .find(|m| m.name == name)
+            .cloned()
+        else {
+            return Ok(None);
+        };
+        let path = self.path.clone();
+        let length = usize::try_from(index.length).map_err(|_| Error::NotMsas {
+            path: path.clone(),
+            reason: format!("metadata record {name} is too large"),
+        })?;
+        let mut record = vec![0u8; length];
+        self.file
+            .seek(SeekFrom::Start(index.offset))
+            .and_then(|_| self.file.read_exact(&mut record))
+            .map_err(|e| Error::io(&path, e))?;
+        // A record is an opcode, a u64 length and the body.
+        let body = record.get(9..).unwrap_or_default();
+        match mcap::parse_record(mcap::records::op::METADATA, body) {
+            Ok(mcap::records::Record::Metadata(m)) => Ok(Some(m.metadata)),
+            Ok(_) => Ok(None),
+            Err(e) => Err(Error::mcap(
+                format!("{}: metadata record {name}", path.display()),
+                e,
+            )),
+        }
+    }
+
+    /// The array configuration the recorder wrote (`msas.array`), if present.
+    pub fn array_config(&mut self) -> Result<Option<ArrayConfig>> {
+        let Some(entries) = self.metadata(ARRAY_METADATA)? else {
+            return Ok(None);
+        };
+        let Some(json) = entries.get(ARRAY_METADATA_KEY) else {
+            return Ok(None);
+        };
+        ArrayConfig::from_json(json).map(Some)
+    }
+
+    /// Iterates the messages of `topics` in log-time order, decoded as `T`.
+    ///
+    /// Only the chunks that hold those topics are read, one or a few at a time.
+    pub fn messages<T: DeserializeOwned>(&self, topics: &[&str]) -> Result<Messages<T>> {
+        let options = IndexedReaderOptions::new()
+            .include_topics(topics.iter().map(|t| t.to_string()))
+            .with_order(mcap::sans_io::indexed_reader::ReadOrder::LogTime);
+        let reader = IndexedReader::new_with_options(&self.summary, options)
+            .map_err(|e| Error::mcap(format!("{}: cannot index", self.path.display()), e))?;
+        let file = self.file.try_clone().map_err(|e| Error::io(&self.path, e))?;
+        let topics_by_channel = self
+            .summary
+            .channels
+            .iter()
+            .map(|(&id, c)| (id, Arc::<str>::from(c.topic.as_str())))
+            .collect();
+        Ok(Messages {
+            path: self.path.clone(),
+            file,
+            reader,
+            buffer: Vec::new(),
+            topics_by_channel,
+            done: false,
+            _message: PhantomData,
+        })
+    }
+}
+
+fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>> {
+    let mut reader = SummaryReader::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| Error::mcap("summary", e))? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let read = file
+                    .read(reader.insert(need))
+                    .map_err(|e| Error::io("", e))?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to).map_err(|e| Error::io("", e))?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// Iterator over decoded messages, see [`Recording::messages`].
+pub struct Messages<T> {
+    path: PathBuf,
+    file: File,
+    reader: IndexedReader,
+    buffer: Vec<u8>,
+    topics_by_channel: BTreeMap<u16, Arc<str>>,
+    done: bool,
+    _message: PhantomData<T>,
+}
+
+impl<T> std::fmt::Debug for Messages<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Messages")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<T: DeserializeOwned> Messages<T> {
+    fn next_inner(&mut self) -> Result<Option<Decoded<T>>> {
+        loop {
+            let Some(event) = self.reader.next_event() else {
+                return Ok(None);
+            };
+            let context = || format!("{}", self.path.display());
+            match event.map_err(|e| Error::mcap(context(), e))? {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    self.buffer.resize(length, 0);
+                    self.file
+                        .seek(SeekFrom::Start(offset))
+                        .and_then(|_| self.file.read_exact(&mut self.buffer))
+                        .map_err(|e| Error::io(&self.path, e))?;
+                    self.reader
+                        .insert_chunk_record_data(offset, &self.buffer)
+                        .map_err(|e| Error::mcap(context(), e))?;
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    let topic = self
+                        .topics_by_channel
+                        .get(&header.channel_id)
+                        .cloned()
+                        .unwrap_or_else(|| Arc::from(""));
+                    let message = serde_json::from_slice(data).map_err(|source| Error::Json {
+                        context: format!(
+                            "{}: message on {topic} at {} ns",
+                            self.path.display(),
+                            header.log_time
+                        ),
+                        source,
+                    })?;
+                    return Ok(Some(Decoded {
+                        topic,
+                        log_time_ns: header.log_time,
+                        publish_time_ns: header.publish_time,
+                        message,
+                    }));
+                }
+            }
+        }
+    }
+}
+
+impl<T: DeserializeOwned> Iterator for Messages<T> {
+    type Item = Result<Decoded<T>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let item = self.next_inner().transpose();
+        if !matches!(item, Some(Ok(_))) {
+            self.done = true;
+        }
+        item
+    }
+}
