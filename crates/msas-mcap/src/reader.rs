@@ -228,6 +228,12 @@ impl Recording {
         let reader = IndexedReader::new_with_options(&self.summary, options)
             .map_err(|e| Error::mcap(format!("{}: cannot index", self.path.display()), e))?;
         let file = self.file.try_clone().map_err(|e| Error::io(&self.path, e))?;
+        // The MCAP reader treats a filter that matches no channel as no filter at all.
+        let any_channel = self
+            .summary
+            .channels
+            .values()
+            .any(|c| topics.contains(&c.topic.as_str()));
         let topics_by_channel = self
             .summary
             .channels
@@ -240,7 +246,7 @@ impl Recording {
             reader,
             buffer: Vec::new(),
             topics_by_channel,
-            done: false,
+            done: !any_channel,
             _message: PhantomData,
         })
     }

@@ -38,7 +38,9 @@ pub struct ChannelId(u16);
 pub struct RecordingWriter<W: Write + Seek> {
     inner: mcap::Writer<W>,
     schema_ids: BTreeMap<&'static str, u16>,
-    sequences: Vec<u32>,
+    sequences: Vec<u64>,
+    topics: Vec<String>,
+    time_span_ns: Option<(u64, u64)>,
     buffer: Vec<u8>,
 }
 
@@ -64,6 +66,8 @@ impl<W: Write + Seek> RecordingWriter<W> {
             inner,
             schema_ids: BTreeMap::new(),
             sequences: Vec::new(),
+            topics: Vec::new(),
+            time_span_ns: None,
             buffer: Vec::with_capacity(512),
         })
     }
@@ -88,7 +92,9 @@ impl<W: Write + Seek> RecordingWriter<W> {
         let index = usize::from(id);
         if self.sequences.len() <= index {
             self.sequences.resize(index + 1, 0);
+            self.topics.resize(index + 1, String::new());
         }
+        self.topics[index] = topic.to_owned();
         Ok(ChannelId(id))
     }
 
@@ -107,11 +113,16 @@ impl<W: Write + Seek> RecordingWriter<W> {
         })?;
         let sequence = match self.sequences.get_mut(usize::from(channel.0)) {
             Some(s) => {
-                *s = s.wrapping_add(1);
-                *s
+                *s += 1;
+                // Sequence numbers are 32-bit in MCAP and may wrap; the count does not.
+                *s as u32
             }
             None => 0,
         };
+        self.time_span_ns = Some(match self.time_span_ns {
+            None => (log_time_ns, log_time_ns),
+            Some((first, last)) => (first.min(log_time_ns), last.max(log_time_ns)),
+        });
         let header = mcap::records::MessageHeader {
             channel_id: channel.0,
             sequence,
@@ -121,6 +132,22 @@ impl<W: Write + Seek> RecordingWriter<W> {
         self.inner
             .write_to_known_channel(&header, &self.buffer)
             .map_err(|e| Error::mcap("cannot write a message", e))
+    }
+
+    /// Messages written so far on each topic (the sequence numbers count them).
+    pub fn message_counts(&self) -> BTreeMap<String, u64> {
+        let mut counts = BTreeMap::new();
+        for (topic, &n) in self.topics.iter().zip(&self.sequences) {
+            if !topic.is_empty() {
+                *counts.entry(topic.clone()).or_insert(0) += n;
+            }
+        }
+        counts
+    }
+
+    /// First and last log time written, ns.
+    pub fn time_span_ns(&self) -> Option<(u64, u64)> {
+        self.time_span_ns
     }
 
     /// Writes a metadata record (string keys and values).

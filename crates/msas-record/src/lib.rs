@@ -1,6 +1,303 @@
-//! Converts the MSAS controller's serial stream into MCAP.
+//! Converts the MSAS controller's raw serial capture into one MCAP recording.
+//!
+//! The capture is the byte stream the array controller sends over USB (CONTRACT §1): SLCAN
+//! lines for every CAN frame and NMEA sentences from the GNSS receiver. [`convert_file`] reads
+//! it twice, streaming: a first pass finds the first NMEA time to anchor the epoch line to UTC,
+//! the second decodes every frame (CONTRACT §2), stamps every sample on the 5 ms grid of its
+//! epoch (CONTRACT §3) and writes the topics of CONTRACT §5 through [`msas_mcap`]. A bad line
+//! is counted by reason and skipped; it never costs a good one.
+//!
+//! ```
+//! use msas_record::{convert_file, encode, gnss, ConvertFileOptions};
+//! use msas_mcap::{messages::MagneticField, Recording};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let dir = tempfile::tempdir()?;
+//! let capture = dir.path().join("capture.txt");
+//! let mut text = String::new();
+//! // Two samples of element 1's PNI, then the 2019-08-05 12:00:00 RMC of that epoch.
+//! for counter in 0..2u16 {
+//!     let [a, b] = encode::pni_payloads(counter, [760, -57, -1900]);
+//!     text += &format!("{}\r{}\r", encode::frame_line(0x061, &a), encode::frame_line(0x081, &b));
+//! }
+//! text += &gnss::with_checksum("GPRMC,120000.00,A,4807.03800,N,01131.00000,E,0.0,,050819,,,A");
+//! text += "\r\n";
+//! std::fs::write(&capture, text)?;
+//!
+//! let output = dir.path().join("out.mcap");
+//! let report = convert_file(&capture, &output, &ConvertFileOptions::default(), &mut |_| {})?;
+//! assert_eq!(report.topic_counts["/msas/e01/pni"], 2);
+//!
+//! let recording = Recording::open(&output)?;
+//! let samples: Vec<_> = recording.messages::<MagneticField>(&["/msas/e01/pni"])?.collect::<Result<_, _>>()?;
+//! assert_eq!(samples[1].log_time_ns, 1_565_006_400_005_000_000); // 12:00:00.005 UTC
+//! assert_eq!(samples[1].message.x, 760.0 / 38.0);
+//! # Ok(()) }
+//! ```
+#![deny(missing_docs)]
+
 pub mod can;
+pub mod classify;
+pub mod convert;
+pub mod dbc;
+pub mod encode;
 pub mod gnss;
 pub mod line;
+pub mod pattern;
 pub mod reject;
+pub mod report;
 pub mod slcan;
+pub mod time;
+
+use std::fs::File;
+use std::io::{BufWriter, Read};
+use std::path::{Path, PathBuf};
+
+use msas_mcap::{ArrayConfig, RecordingWriter, WriterOptions};
+
+use crate::classify::{classify, Classified};
+use crate::convert::{ConvertOptions, Converter};
+use crate::line::LineReader;
+pub use crate::report::Report;
+use crate::time::EpochTracker;
+
+/// Everything that stops a conversion.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The capture cannot be opened.
+    #[error("cannot open capture {path}: {source}")]
+    OpenInput {
+        /// The capture.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Reading the capture failed part-way; the output holds everything read before.
+    #[error("reading {path} failed after {bytes} bytes: {source} (the recording holds everything before)")]
+    ReadInput {
+        /// The capture.
+        path: PathBuf,
+        /// Bytes read before the failure.
+        bytes: u64,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The output cannot be created or written.
+    #[error("cannot write {path}: {source}")]
+    Output {
+        /// The output.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The capture has no CAN frame and no NMEA sentence.
+    #[error("{path} holds no MSAS traffic: no SLCAN frame and no NMEA sentence in {lines} lines")]
+    NoTraffic {
+        /// The capture.
+        path: PathBuf,
+        /// Lines it had.
+        lines: u64,
+    },
+    /// Writing the MCAP file failed.
+    #[error(transparent)]
+    Mcap(#[from] msas_mcap::Error),
+}
+
+/// Options of [`convert_file`].
+#[derive(Debug, Clone, Default)]
+pub struct ConvertFileOptions {
+    /// The array configuration; the default array when `None`.
+    pub array: Option<ArrayConfig>,
+    /// MCAP writer tuning.
+    pub writer: WriterOptions,
+}
+
+/// Which pass a [`Progress`] report belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Looking for the first NMEA time.
+    Scan,
+    /// Converting.
+    Convert,
+}
+
+/// Progress of [`convert_file`], reported every few hundred kilobytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// The pass.
+    pub phase: Phase,
+    /// Bytes of the capture read in this pass.
+    pub bytes: u64,
+    /// Size of the capture.
+    pub total_bytes: u64,
+    /// Sensor frames decoded so far in this pass.
+    pub frames: u64,
+}
+
+const PROGRESS_EVERY_BYTES: u64 = 512 * 1024;
+
+fn open(path: &Path) -> Result<(File, u64), Error> {
+    let file = File::open(path).map_err(|source| Error::OpenInput {
+        path: path.to_owned(),
+        source,
+    })?;
+    let meta = file.metadata().map_err(|source| Error::OpenInput {
+        path: path.to_owned(),
+        source,
+    })?;
+    if meta.is_dir() {
+        return Err(Error::OpenInput {
+            path: path.to_owned(),
+            source: std::io::Error::other("is a directory"),
+        });
+    }
+    Ok((file, meta.len()))
+}
+
+/// First pass: the UTC second of the start of the first epoch, from the first NMEA sentence
+/// with a date and a time; `None` when the capture has none.
+pub fn find_time_offset(
+    source: impl Read,
+    sync_hz: u32,
+    progress: &mut dyn FnMut(u64, u64),
+) -> std::io::Result<Option<i64>> {
+    let mut reader = LineReader::new(source);
+    let mut tracker = EpochTracker::new(sync_hz, None);
+    let mut next_report = PROGRESS_EVERY_BYTES;
+    let mut frames = 0;
+    while let Some(line) = reader.next_line()? {
+        match classify(line) {
+            Classified::Sensor(frame, _) => {
+                frames += 1;
+                tracker.on_counter(frame.counter);
+            }
+            Classified::Nmea(_, info) => {
+                if let Some(utc) = tracker.utc_of(info.date_days, info.time_of_day_ns) {
+                    tracker.anchor(utc);
+                    return Ok(tracker.offset_s());
+                }
+            }
+            Classified::Raw(..) | Classified::Rejected(_) => {}
+        }
+        if reader.bytes_consumed() >= next_report {
+            next_report += PROGRESS_EVERY_BYTES;
+            progress(reader.bytes_consumed(), frames);
+        }
+    }
+    Ok(None)
+}
+
+/// Converts a capture file into an MCAP recording at `output`.
+///
+/// The file is written under a temporary name beside `output` and renamed when complete, so
+/// a failed conversion never leaves a half file under the output's name, and an existing
+/// output is replaced only by a finished one. When reading fails part-way, what was read is
+/// still finished and kept, and the error says so.
+pub fn convert_file(
+    input: &Path,
+    output: &Path,
+    options: &ConvertFileOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Report, Error> {
+    let array = options.array.clone().unwrap_or_default();
+    let (scan_file, total_bytes) = open(input)?;
+    let offset = find_time_offset(scan_file, array.sync_hz, &mut |bytes, frames| {
+        progress(Progress {
+            phase: Phase::Scan,
+            bytes,
+            total_bytes,
+            frames,
+        })
+    })
+    .map_err(|source| Error::ReadInput {
+        path: input.to_owned(),
+        bytes: 0,
+        source,
+    })?;
+    let (file, _) = open(input)?;
+
+    let partial = partial_path(output);
+    let out_err = |source| Error::Output {
+        path: output.to_owned(),
+        source,
+    };
+    let sink = File::create(&partial).map_err(out_err)?;
+    let result = (|| {
+        let writer = RecordingWriter::new(
+            BufWriter::with_capacity(1 << 20, sink),
+            &format!("msas-record {}", env!("CARGO_PKG_VERSION")),
+            options.writer,
+        )?;
+        let mut converter = Converter::new(
+            writer,
+            ConvertOptions {
+                array,
+                source: input.display().to_string(),
+                time_offset_s: offset,
+            },
+        )?;
+        let mut reader = LineReader::new(file);
+        let mut next_report = PROGRESS_EVERY_BYTES;
+        let mut read_error = None;
+        loop {
+            match reader.next_line() {
+                Ok(Some(line)) => converter.push(classify(line))?,
+                Ok(None) => break,
+                Err(source) => {
+                    read_error = Some(source);
+                    break;
+                }
+            }
+            if reader.bytes_consumed() >= next_report {
+                next_report += PROGRESS_EVERY_BYTES;
+                progress(Progress {
+                    phase: Phase::Convert,
+                    bytes: reader.bytes_consumed(),
+                    total_bytes,
+                    frames: converter.counters().frames_decoded,
+                });
+            }
+        }
+        let bytes = reader.bytes_consumed();
+        let (sink, report) = converter.finish()?;
+        sink.into_inner()
+            .map_err(|e| out_err(e.into_error()))?
+            .sync_all()
+            .map_err(out_err)?;
+        Ok((report, read_error.map(|e| (bytes, e))))
+    })();
+    match result {
+        Ok((report, read_error)) => {
+            if !report.has_msas_traffic() && read_error.is_none() {
+                let _ = std::fs::remove_file(&partial);
+                return Err(Error::NoTraffic {
+                    path: input.to_owned(),
+                    lines: report.counters.lines,
+                });
+            }
+            std::fs::rename(&partial, output).map_err(out_err)?;
+            match read_error {
+                Some((bytes, source)) => Err(Error::ReadInput {
+                    path: input.to_owned(),
+                    bytes,
+                    source,
+                }),
+                None => Ok(report),
+            }
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+fn partial_path(output: &Path) -> PathBuf {
+    let mut name = output.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    output.with_file_name(name)
+}

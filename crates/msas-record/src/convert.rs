@@ -1,0 +1,688 @@
+//! The streaming conversion: classified lines in, MCAP messages out, one epoch buffered at a
+//! time so that memory stays bounded whatever the capture's length.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+use std::io::{Seek, Write};
+
+use msas_mcap::messages::{
+    covariance_type, Acceleration, CanFrame, GnssVelocity, Imu, LocationFix, Log, LogLevel,
+    MagneticField, NmeaSentence, RecorderDiagnostics, Timestamp, Vector3,
+};
+use msas_mcap::metadata::{RecordingInfo, TimeBase, ARRAY_METADATA, ARRAY_METADATA_KEY};
+use msas_mcap::topics::{self, sensor_topic, SensorKind};
+use msas_mcap::{schemas, ArrayConfig, ChannelId, RecordingWriter};
+
+use crate::can::{join_xsens, Payload, SensorFrame, XsensVector};
+use crate::classify::Classified;
+use crate::gnss::{GnssInfo, SentenceKind};
+use crate::reject::Reject;
+use crate::report::Report;
+use crate::slcan::SlcanFrame;
+use crate::time::{Anchor, ClosedEpoch, EpochTracker};
+use crate::Error;
+
+/// Epochs without any NMEA time after which GNSS counts as lost.
+const GNSS_LOST_AFTER_EPOCHS: u64 = 3;
+
+/// Something that happened at an extended counter of the current epoch.
+#[derive(Debug)]
+enum Item {
+    Sensor(u64, SensorFrame),
+    Raw(u64, SlcanFrame),
+    Nmea {
+        at: u64,
+        sentence: String,
+        info: GnssInfo,
+        utc_ns: Option<i64>,
+    },
+    Log(u64, LogLevel, String),
+}
+
+/// One sample being put together from its frames.
+#[derive(Debug)]
+enum Slot {
+    Kmx(u8, u64, u16, [i16; 3]),
+    KmxAcc(u8, u64, u16, [i16; 3]),
+    Pni {
+        element: u8,
+        at: u64,
+        counter: u16,
+        xy: Option<[i32; 2]>,
+        z: Option<i32>,
+    },
+    Imu {
+        element: u8,
+        at: u64,
+        counter: u16,
+        accel: Halves,
+        gyro: Halves,
+    },
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Halves {
+    a: Option<(u32, u16)>,
+    b: Option<(u16, u32)>,
+}
+
+impl Halves {
+    fn joined(self) -> Option<[f32; 3]> {
+        let ((x, yh), (yl, z)) = (self.a?, self.b?);
+        Some(join_xsens(x, yh, yl, z))
+    }
+    fn is_empty(self) -> bool {
+        self.a.is_none() && self.b.is_none()
+    }
+}
+
+/// Options of one conversion.
+#[derive(Debug, Clone)]
+pub struct ConvertOptions {
+    /// The array configuration (scales, elements, SYNC rate).
+    pub array: ArrayConfig,
+    /// Where the bytes came from (written into `msas.recording`).
+    pub source: String,
+    /// UTC second of the start of the first epoch, from the first pass; `None` makes the
+    /// recording relative.
+    pub time_offset_s: Option<i64>,
+}
+
+/// Cumulative counters of a conversion.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Lines read (empty lines not counted).
+    pub lines: u64,
+    /// Sensor frames decoded.
+    pub frames_decoded: u64,
+    /// Frames kept raw, by reason.
+    pub frames_raw: BTreeMap<&'static str, u64>,
+    /// Lines rejected, by reason.
+    pub rejected: [u64; Reject::ALL.len()],
+    /// Valid NMEA sentences.
+    pub nmea_sentences: u64,
+    /// Samples missing a frame.
+    pub incomplete_samples: u64,
+    /// SYNC pulses for which an element sent no frame.
+    pub counter_gaps: u64,
+    /// RST pulses missed.
+    pub missed_rst: u64,
+    /// Times the GNSS time disagreed with the counted epochs.
+    pub time_corrections: u64,
+}
+
+impl Counters {
+    /// All rejected lines.
+    pub fn lines_rejected(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
+    /// All frames kept raw.
+    pub fn frames_raw_total(&self) -> u64 {
+        self.frames_raw.values().sum()
+    }
+}
+
+/// Converts classified lines into an MCAP recording.
+pub struct Converter<W: Write + Seek> {
+    writer: RecordingWriter<W>,
+    array: ArrayConfig,
+    source: String,
+    time_base: TimeBase,
+    period_ns: u64,
+    tracker: EpochTracker,
+    items: Vec<Item>,
+    counters: Counters,
+    sensor_channels: HashMap<(u8, SensorKind), ChannelId>,
+    other_channels: HashMap<&'static str, ChannelId>,
+    last_sample_index: [Option<u64>; 32],
+    time_seen_in_epoch: bool,
+    epochs_without_time: u64,
+    gnss_lost: bool,
+    foreign_elements: BTreeSet<u8>,
+    slots: Vec<Slot>,
+    slot_index: HashMap<u64, usize>,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for Converter<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Converter")
+            .field("counters", &self.counters)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<W: Write + Seek> Converter<W> {
+    /// Starts a recording on `writer` and writes the `msas.array` metadata.
+    pub fn new(mut writer: RecordingWriter<W>, options: ConvertOptions) -> Result<Self, Error> {
+        let mut entries = BTreeMap::new();
+        entries.insert(ARRAY_METADATA_KEY.to_owned(), options.array.to_json());
+        writer.metadata(ARRAY_METADATA, entries)?;
+        let time_base = if options.time_offset_s.is_some() {
+            TimeBase::Utc
+        } else {
+            TimeBase::Relative
+        };
+        Ok(Converter {
+            writer,
+            period_ns: options.array.sample_period_ns(),
+            tracker: EpochTracker::new(options.array.sync_hz, options.time_offset_s),
+            array: options.array,
+            source: options.source,
+            time_base,
+            items: Vec::with_capacity(8192),
+            counters: Counters::default(),
+            sensor_channels: HashMap::new(),
+            other_channels: HashMap::new(),
+            last_sample_index: [None; 32],
+            time_seen_in_epoch: false,
+            epochs_without_time: 0,
+            gnss_lost: false,
+            foreign_elements: BTreeSet::new(),
+            slots: Vec::with_capacity(4096),
+            slot_index: HashMap::with_capacity(8192),
+        })
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// Takes one classified line.
+    pub fn push(&mut self, line: Classified<'_>) -> Result<(), Error> {
+        self.counters.lines += 1;
+        match line {
+            Classified::Rejected(reject) => self.counters.rejected[reject.index()] += 1,
+            Classified::Sensor(frame, raw) => self.push_sensor(frame, raw)?,
+            Classified::Raw(frame, why) => {
+                *self.counters.frames_raw.entry(why.name()).or_insert(0) += 1;
+                let at = self.tracker.newest_counter();
+                self.items.push(Item::Raw(at, frame));
+            }
+            Classified::Nmea(sentence, info) => self.push_nmea(sentence, info),
+        }
+        Ok(())
+    }
+
+    fn push_sensor(&mut self, frame: SensorFrame, raw: SlcanFrame) -> Result<(), Error> {
+        let (ext, closed) = self.tracker.on_counter(frame.counter);
+        if let Some(closed) = closed {
+            self.flush_epoch(closed)?;
+        }
+        if !self.array.has_element(frame.element) {
+            if self.foreign_elements.insert(frame.element) {
+                self.items.push(Item::Log(
+                    ext,
+                    LogLevel::Warning,
+                    format!(
+                        "frames from element {}, which the array configuration ({} elements) does not have, are kept raw on {}",
+                        frame.element, self.array.elements, topics::CAN_RAW
+                    ),
+                ));
+            }
+            *self
+                .counters
+                .frames_raw
+                .entry("element_not_in_array")
+                .or_insert(0) += 1;
+            self.items.push(Item::Raw(ext, raw));
+            return Ok(());
+        }
+        self.counters.frames_decoded += 1;
+        let index = self.tracker.rel_sec() * u64::from(self.array.sync_hz) + ext;
+        let last = &mut self.last_sample_index[usize::from(frame.element)];
+        match *last {
+            Some(previous) if index > previous + 1 => {
+                let missing = index - previous - 1;
+                self.counters.counter_gaps += missing;
+                if missing >= u64::from(self.array.sync_hz / 10) {
+                    self.items.push(Item::Log(
+                        ext,
+                        LogLevel::Warning,
+                        format!(
+                            "element {}: {missing} samples missing (counter jumped)",
+                            frame.element
+                        ),
+                    ));
+                }
+                *last = Some(index);
+            }
+            Some(previous) if index <= previous => {}
+            _ => *last = Some(index),
+        }
+        self.items.push(Item::Sensor(ext, frame));
+        Ok(())
+    }
+
+    fn push_nmea(&mut self, sentence: &str, info: GnssInfo) {
+        self.counters.nmea_sentences += 1;
+        let at = self.tracker.newest_counter();
+        let utc_ns = self.tracker.utc_of(info.date_days, info.time_of_day_ns);
+        if let (Some(utc), TimeBase::Utc) = (utc_ns, self.time_base) {
+            self.time_seen_in_epoch = true;
+            match self.tracker.anchor(utc) {
+                Anchor::First | Anchor::Agrees => {}
+                Anchor::Corrected(by_s) => {
+                    self.counters.time_corrections += 1;
+                    self.items.push(Item::Log(
+                        at,
+                        LogLevel::Warning,
+                        format!(
+                            "GNSS time disagrees with the counted epochs by {by_s} s (frames or RST pulses lost?); following GNSS"
+                        ),
+                    ));
+                }
+            }
+        }
+        self.items.push(Item::Nmea {
+            at,
+            sentence: sentence.to_owned(),
+            info,
+            utc_ns,
+        });
+    }
+
+    fn channel(&mut self, topic: &'static str, schema: schemas::SchemaDef) -> Result<ChannelId, Error> {
+        if let Some(&id) = self.other_channels.get(topic) {
+            return Ok(id);
+        }
+        let id = self.writer.channel(topic, schema)?;
+        self.other_channels.insert(topic, id);
+        Ok(id)
+    }
+
+    fn write_other<T: serde::Serialize>(
+        &mut self,
+        topic: &'static str,
+        schema: schemas::SchemaDef,
+        time_ns: u64,
+        message: &T,
+    ) -> Result<(), Error> {
+        let channel = self.channel(topic, schema)?;
+        self.writer.write(channel, time_ns, time_ns, message)?;
+        Ok(())
+    }
+
+    fn write_sensor<T: serde::Serialize>(
+        &mut self,
+        element: u8,
+        kind: SensorKind,
+        time_ns: u64,
+        message: &T,
+    ) -> Result<(), Error> {
+        let channel = match self.sensor_channels.get(&(element, kind)) {
+            Some(&c) => c,
+            None => {
+                let schema = match kind {
+                    SensorKind::Pni | SensorKind::Kmx => schemas::MAGNETIC_FIELD,
+                    SensorKind::KmxAcc => schemas::ACCELERATION,
+                    SensorKind::Imu => schemas::IMU,
+                };
+                let c = self.writer.channel(&sensor_topic(element, kind), schema)?;
+                self.sensor_channels.insert((element, kind), c);
+                c
+            }
+        };
+        self.writer.write(channel, time_ns, time_ns, message)?;
+        Ok(())
+    }
+
+    /// Assembles the samples of the buffered epoch and writes everything it holds.
+    fn flush_epoch(&mut self, closed: ClosedEpoch) -> Result<(), Error> {
+        let start_ns = self.epoch_start_ns(closed.rel_sec);
+        let items = std::mem::take(&mut self.items);
+        self.assemble(&items);
+        self.write_samples(start_ns)?;
+        self.write_gnss(&items, start_ns)?;
+        for item in &items {
+            match item {
+                Item::Raw(at, frame) => {
+                    let t = start_ns + at * self.period_ns;
+                    let message = CanFrame {
+                        timestamp: Timestamp::from_ns(t),
+                        id: frame.id,
+                        extended: frame.extended,
+                        remote: frame.remote,
+                        dlc: frame.dlc,
+                        data: frame.data_hex(),
+                    };
+                    self.write_other(topics::CAN_RAW, schemas::CAN_FRAME, t, &message)?;
+                }
+                Item::Log(at, level, text) => {
+                    let t = start_ns + at * self.period_ns;
+                    self.write_other(topics::LOG, schemas::LOG, t, &Log::new(t, *level, text))?;
+                }
+                Item::Sensor(..) | Item::Nmea { .. } => {}
+            }
+        }
+        let mut logs = Vec::new();
+        if closed.seconds > 1 {
+            let missed = closed.seconds - 1;
+            self.counters.missed_rst += missed;
+            logs.push((
+                LogLevel::Warning,
+                format!(
+                    "RST missed: the epoch ran {} s (counter reached {})",
+                    closed.seconds, closed.max_counter
+                ),
+            ));
+        }
+        if self.time_base == TimeBase::Utc {
+            if self.time_seen_in_epoch {
+                if self.gnss_lost {
+                    logs.push((
+                        LogLevel::Info,
+                        format!(
+                            "GNSS time regained after {} s without it",
+                            self.epochs_without_time
+                        ),
+                    ));
+                }
+                self.gnss_lost = false;
+                self.epochs_without_time = 0;
+            } else {
+                self.epochs_without_time += closed.seconds;
+                if !self.gnss_lost && self.epochs_without_time >= GNSS_LOST_AFTER_EPOCHS {
+                    self.gnss_lost = true;
+                    logs.push((
+                        LogLevel::Warning,
+                        format!(
+                            "GNSS time lost for {} s; counting epochs",
+                            self.epochs_without_time
+                        ),
+                    ));
+                }
+            }
+        }
+        self.time_seen_in_epoch = false;
+        for (level, text) in logs {
+            self.write_other(topics::LOG, schemas::LOG, start_ns, &Log::new(start_ns, level, text))?;
+        }
+        let diagnostics = RecorderDiagnostics {
+            timestamp: Timestamp::from_ns(start_ns),
+            frames_decoded: self.counters.frames_decoded,
+            frames_raw: self.counters.frames_raw_total(),
+            lines_rejected: self.counters.lines_rejected(),
+            nmea_checksum_errors: self.counters.rejected[Reject::NmeaChecksum.index()],
+            incomplete_samples: self.counters.incomplete_samples,
+            counter_gaps: self.counters.counter_gaps,
+            missed_rst: self.counters.missed_rst,
+        };
+        self.write_other(
+            topics::DIAGNOSTICS,
+            schemas::RECORDER_DIAGNOSTICS,
+            start_ns,
+            &diagnostics,
+        )?;
+        // Hand the buffer back so its allocation is reused.
+        self.items = items;
+        self.items.clear();
+        Ok(())
+    }
+
+    fn epoch_start_ns(&self, rel_sec: u64) -> u64 {
+        let rel = rel_sec as i64;
+        let seconds = match (self.time_base, self.tracker.offset_s()) {
+            (TimeBase::Utc, Some(offset)) => offset + rel,
+            _ => rel,
+        };
+        (seconds.max(0) as u64) * 1_000_000_000
+    }
+
+    fn assemble(&mut self, items: &[Item]) {
+        self.slots.clear();
+        self.slot_index.clear();
+        for item in items {
+            let Item::Sensor(at, f) = item else { continue };
+            let (e, at, c) = (f.element, *at, f.counter);
+            match f.payload {
+                Payload::KmxMag(raw) => self.slots.push(Slot::Kmx(e, at, c, raw)),
+                Payload::KmxAcc(raw) => self.slots.push(Slot::KmxAcc(e, at, c, raw)),
+                Payload::PniXy(xy) => {
+                    if let Slot::Pni { xy: slot, .. } = self.slot(e, 0, at, c) {
+                        *slot = Some(xy);
+                    }
+                }
+                Payload::PniZ(z) => {
+                    if let Slot::Pni { z: slot, .. } = self.slot(e, 0, at, c) {
+                        *slot = Some(z);
+                    }
+                }
+                Payload::XsensA {
+                    vector,
+                    x_bits,
+                    y_high,
+                } => {
+                    if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
+                        let halves = if vector == XsensVector::Accel { accel } else { gyro };
+                        halves.a = Some((x_bits, y_high));
+                    }
+                }
+                Payload::XsensB {
+                    vector,
+                    y_low,
+                    z_bits,
+                } => {
+                    if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
+                        let halves = if vector == XsensVector::Accel { accel } else { gyro };
+                        halves.b = Some((y_low, z_bits));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The PNI (group 0) or Xsens (group 1) slot of a sample, created on first use.
+    fn slot(&mut self, element: u8, group: u64, at: u64, counter: u16) -> &mut Slot {
+        let key = (at << 6) | (u64::from(element) << 1) | group;
+        let index = *self.slot_index.entry(key).or_insert_with(|| {
+            self.slots.push(if group == 0 {
+                Slot::Pni {
+                    element,
+                    at,
+                    counter,
+                    xy: None,
+                    z: None,
+                }
+            } else {
+                Slot::Imu {
+                    element,
+                    at,
+                    counter,
+                    accel: Halves::default(),
+                    gyro: Halves::default(),
+                }
+            });
+            self.slots.len() - 1
+        });
+        &mut self.slots[index]
+    }
+
+    fn write_samples(&mut self, start_ns: u64) -> Result<(), Error> {
+        let scales = self.array.scales;
+        let g = scales.kmx_acc_g_per_count * scales.standard_gravity_mps2;
+        let slots = std::mem::take(&mut self.slots);
+        for slot in &slots {
+            match *slot {
+                Slot::Kmx(element, at, counter, raw) => {
+                    let t = start_ns + at * self.period_ns;
+                    let s = scales.kmx_mag_ut_per_count;
+                    let m = MagneticField {
+                        timestamp: Timestamp::from_ns(t),
+                        element,
+                        counter,
+                        x: f64::from(raw[0]) * s,
+                        y: f64::from(raw[1]) * s,
+                        z: f64::from(raw[2]) * s,
+                        raw: raw.map(i32::from),
+                    };
+                    self.write_sensor(element, SensorKind::Kmx, t, &m)?;
+                }
+                Slot::KmxAcc(element, at, counter, raw) => {
+                    let t = start_ns + at * self.period_ns;
+                    let m = Acceleration {
+                        timestamp: Timestamp::from_ns(t),
+                        element,
+                        counter,
+                        x: f64::from(raw[0]) * g,
+                        y: f64::from(raw[1]) * g,
+                        z: f64::from(raw[2]) * g,
+                    };
+                    self.write_sensor(element, SensorKind::KmxAcc, t, &m)?;
+                }
+                Slot::Pni {
+                    element,
+                    at,
+                    counter,
+                    xy: Some([x, y]),
+                    z: Some(z),
+                } => {
+                    let t = start_ns + at * self.period_ns;
+                    let s = scales.pni_mag_ut_per_count;
+                    let m = MagneticField {
+                        timestamp: Timestamp::from_ns(t),
+                        element,
+                        counter,
+                        x: f64::from(x) * s,
+                        y: f64::from(y) * s,
+                        z: f64::from(z) * s,
+                        raw: [x, y, z],
+                    };
+                    self.write_sensor(element, SensorKind::Pni, t, &m)?;
+                }
+                Slot::Pni { .. } => self.counters.incomplete_samples += 1,
+                Slot::Imu {
+                    element,
+                    at,
+                    counter,
+                    accel,
+                    gyro,
+                } => {
+                    let joined_gyro = gyro.joined();
+                    if joined_gyro.is_none() && !gyro.is_empty() {
+                        self.counters.incomplete_samples += 1;
+                    }
+                    let Some(a) = accel.joined() else {
+                        self.counters.incomplete_samples += 1;
+                        continue;
+                    };
+                    let t = start_ns + at * self.period_ns;
+                    let vector = |v: [f32; 3]| Vector3 {
+                        x: f64::from(v[0]),
+                        y: f64::from(v[1]),
+                        z: f64::from(v[2]),
+                    };
+                    let m = Imu {
+                        timestamp: Timestamp::from_ns(t),
+                        element,
+                        counter,
+                        accel: vector(a),
+                        gyro: joined_gyro.map(vector),
+                    };
+                    self.write_sensor(element, SensorKind::Imu, t, &m)?;
+                }
+            }
+        }
+        self.slots = slots;
+        Ok(())
+    }
+
+    fn write_gnss(&mut self, items: &[Item], start_ns: u64) -> Result<(), Error> {
+        // One fix per stated time, the best sentence winning: GGA, then GNS, then RMC.
+        let rank = |k: Option<SentenceKind>| match k {
+            Some(SentenceKind::Gga) => 3,
+            Some(SentenceKind::Gns) => 2,
+            Some(SentenceKind::Rmc) => 1,
+            _ => 0,
+        };
+        let utc_mode = self.time_base == TimeBase::Utc;
+        let mut fixes: BTreeMap<u64, (u8, LocationFix)> = BTreeMap::new();
+        let mut velocities: BTreeMap<u64, GnssVelocity> = BTreeMap::new();
+        let mut last_stated: Option<u64> = None;
+        for item in items {
+            let Item::Nmea {
+                at,
+                sentence,
+                info,
+                utc_ns,
+            } = item
+            else {
+                continue;
+            };
+            let arrival = start_ns + at * self.period_ns;
+            let stated = match (utc_mode, utc_ns) {
+                (true, Some(u)) => Some((*u).max(0) as u64),
+                _ => None,
+            };
+            if stated.is_some() {
+                last_stated = stated;
+            }
+            self.write_other(
+                topics::GNSS_NMEA,
+                schemas::NMEA_SENTENCE,
+                arrival,
+                &NmeaSentence {
+                    timestamp: Timestamp::from_ns(arrival),
+                    sentence: sentence.clone(),
+                },
+            )?;
+            if let Some(fix) = info.fix {
+                let t = stated.unwrap_or(arrival);
+                let r = rank(info.kind);
+                if fixes.get(&t).is_none_or(|(best, _)| r > *best) {
+                    let message = LocationFix {
+                        timestamp: Timestamp::from_ns(t),
+                        frame_id: "gnss".to_owned(),
+                        latitude: fix.latitude_deg,
+                        longitude: fix.longitude_deg,
+                        altitude: fix.altitude_m.unwrap_or(0.0),
+                        position_covariance: [0.0; 9],
+                        position_covariance_type: covariance_type::UNKNOWN,
+                    };
+                    fixes.insert(t, (r, message));
+                }
+            }
+            if let Some(v) = info.velocity {
+                // VTG states no time: it belongs to the fix of the last timed sentence.
+                let t = stated.or(last_stated).unwrap_or(arrival);
+                velocities.entry(t).or_insert(GnssVelocity {
+                    timestamp: Timestamp::from_ns(t),
+                    speed_mps: v.speed_mps,
+                    course_deg: v.course_deg,
+                });
+            }
+        }
+        for (t, (_, fix)) in fixes {
+            self.write_other(topics::GNSS_FIX, schemas::LOCATION_FIX, t, &fix)?;
+        }
+        for (t, v) in velocities {
+            self.write_other(topics::GNSS_VELOCITY, schemas::GNSS_VELOCITY, t, &v)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the last epoch, the `msas.recording` metadata and the summary section.
+    pub fn finish(mut self) -> Result<(W, Report), Error> {
+        if !self.items.is_empty() || self.tracker.newest_counter() > 0 {
+            let closed = self.tracker.close();
+            self.flush_epoch(closed)?;
+        }
+        let report = Report {
+            source: self.source.clone(),
+            time_base: self.time_base,
+            topic_counts: self.writer.message_counts(),
+            counters: self.counters.clone(),
+            time_span_ns: self.writer.time_span_ns(),
+        };
+        let info = RecordingInfo {
+            source: self.source.clone(),
+            time_base: self.time_base,
+            recorder_version: format!("msas-record {}", env!("CARGO_PKG_VERSION")),
+            counts: report.metadata_counts(),
+        };
+        self.writer
+            .metadata(msas_mcap::metadata::RECORDING_METADATA, info.to_entries())?;
+        let sink = self.writer.finish()?;
+        Ok((sink, report))
+    }
+}

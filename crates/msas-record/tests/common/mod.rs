@@ -1,0 +1,100 @@
+//! Shared helpers of the recorder's integration tests: convert bytes, read everything back,
+//! and check samples against the test pattern's truth.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use msas_mcap::messages::{Imu, MagneticField};
+use msas_mcap::Recording;
+use msas_record::can::msg;
+use msas_record::pattern::{self, Pattern};
+use msas_record::{convert_file, ConvertFileOptions, Report};
+
+pub struct Converted {
+    pub dir: tempfile::TempDir,
+    pub path: PathBuf,
+    pub report: Report,
+}
+
+pub fn convert_bytes(bytes: &[u8]) -> Converted {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("capture.txt");
+    std::fs::write(&input, bytes).unwrap();
+    let path = dir.path().join("out.mcap");
+    let report = convert_file(&input, &path, &ConvertFileOptions::default(), &mut |_| {}).unwrap();
+    Converted { dir, path, report }
+}
+
+pub fn read_all<T: serde::de::DeserializeOwned>(path: &std::path::Path, topic: &str) -> Vec<(u64, T)> {
+    let recording = Recording::open(path).unwrap();
+    recording
+        .messages::<T>(&[topic])
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.log_time_ns, m.message)
+        })
+        .collect()
+}
+
+/// The index of a sample from its log time: exact on the 5 ms grid, or the test fails.
+pub fn index_of(log_time_ns: u64, start_ns: u64) -> u64 {
+    let offset = log_time_ns
+        .checked_sub(start_ns)
+        .unwrap_or_else(|| panic!("{log_time_ns} before the start {start_ns}"));
+    assert_eq!(offset % 5_000_000, 0, "{log_time_ns} is off the 5 ms grid");
+    offset / 5_000_000
+}
+
+/// Checks every PNI and KMX sample of every element: on the grid at its true time, with the
+/// value the pattern sent at that time. Returns the sample indices found per topic.
+pub fn check_samples(path: &std::path::Path, p: &Pattern, start_ns: u64) -> BTreeMap<String, Vec<u64>> {
+    let mut found = BTreeMap::new();
+    for &element in &p.elements {
+        for (suffix, message, scale) in [
+            ("pni", msg::PNI_XY, 1.0 / 38.0),
+            ("kmx", msg::KMX_MAG, 1200.0 / 32768.0),
+        ] {
+            let topic = format!("/msas/e{element:02}/{suffix}");
+            let mut indices = Vec::new();
+            for (t, m) in read_all::<MagneticField>(path, &topic) {
+                let index = index_of(t, start_ns);
+                assert_eq!(m.timestamp.as_ns(), t, "timestamp field equals log time");
+                let mut want = pattern::value(element, message, index);
+                if suffix == "kmx" {
+                    want = want.map(|v| i32::from(v as i16));
+                }
+                assert_eq!(m.raw, want, "{topic} at index {index}");
+                assert_eq!(m.element, element);
+                for (got, raw) in [m.x, m.y, m.z].into_iter().zip(want) {
+                    assert_eq!(got, f64::from(raw) * scale, "{topic} at index {index}");
+                }
+                indices.push(index);
+            }
+            found.insert(topic, indices);
+        }
+    }
+    if let Some(imu) = p.imu_element {
+        let topic = format!("/msas/e{imu:02}/imu");
+        let mut indices = Vec::new();
+        for (t, m) in read_all::<Imu>(path, &topic) {
+            let index = index_of(t, start_ns);
+            let want = pattern::xsens_value(index);
+            assert_eq!(
+                [m.accel.x, m.accel.y, m.accel.z],
+                want.map(f64::from),
+                "{topic} at index {index}"
+            );
+            assert!(m.gyro.is_none());
+            indices.push(index);
+        }
+        found.insert(topic, indices);
+    }
+    found
+}
+
+pub fn all_indices(p: &Pattern) -> Vec<u64> {
+    let hz = u64::from(p.sync_hz);
+    (u64::from(p.first_counter)..p.seconds * hz).collect()
+}
