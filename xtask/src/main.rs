@@ -1,1 +1,158 @@
-fn main() {}
+//! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
+
+mod bench;
+mod interop;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+use anyhow::{bail, Context as _, Result};
+
+const HELP: &str = "\
+cargo xtask <task>
+
+  ci                 everything CI runs: fmt --check, clippy -D warnings, the tests,
+                     the generated-file checks and the interoperability tests
+  codegen [--check]  write schemas/msas.dbc from the default array (--check: fail if stale)
+  testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
+  interop            interoperability tests against the official tools (Python mcap reader,
+                     cantools, jsonschema, Foxglove's published schemas), in target/interop
+  bench record [--minutes N]
+                     time and peak memory of converting an N-minute capture (default 25)
+  demo               convert the sample capture and print where the results are
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    match args.as_slice() {
+        ["ci"] => ci(),
+        ["codegen"] => codegen(false),
+        ["codegen", "--check"] => codegen(true),
+        ["testdata"] => testdata(false),
+        ["testdata", "--check"] => testdata(true),
+        ["interop"] => interop::run(),
+        ["bench", "record", rest @ ..] => bench::record(rest),
+        ["demo"] => demo(),
+        [] | ["help"] | ["--help"] | ["-h"] => {
+            print!("{HELP}");
+            Ok(())
+        }
+        other => bail!("unknown task {other:?}\n{HELP}"),
+    }
+}
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+}
+
+/// Runs a command in the workspace root, failing unless it succeeds.
+pub fn cmd(program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("$ {program} {}", args.join(" "));
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(root())
+        .status()
+        .with_context(|| format!("cannot run {program}"))?;
+    if !status.success() {
+        bail!("{program} {} failed ({status})", args.join(" "));
+    }
+    Ok(())
+}
+
+fn ci() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(&cargo, &["fmt", "--all", "--check"])?;
+    cmd(
+        &cargo,
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    )?;
+    codegen(true)?;
+    testdata(true)?;
+    cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
+    cmd(&cargo, &["test", "--workspace", "--doc"])?;
+    interop::run()
+}
+
+fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {
+    let shown = path
+        .strip_prefix(root())
+        .unwrap_or(path)
+        .display()
+        .to_string();
+    if check {
+        let current = std::fs::read(path).with_context(|| format!("cannot read {shown}"))?;
+        if current != content {
+            bail!("{shown} is out of date: run `cargo xtask codegen` or `cargo xtask testdata`");
+        }
+        eprintln!("{shown} is up to date");
+    } else {
+        std::fs::write(path, content).with_context(|| format!("cannot write {shown}"))?;
+        eprintln!("wrote {shown}");
+    }
+    Ok(())
+}
+
+fn codegen(check: bool) -> Result<()> {
+    let dbc = msas_record::dbc::generate(&msas_mcap::ArrayConfig::default());
+    write_or_check(&root().join("schemas/msas.dbc"), dbc.as_bytes(), check)
+}
+
+/// The committed sample capture: five seconds of the test pattern from the default array.
+pub fn sample_capture() -> Vec<u8> {
+    msas_record::pattern::capture_bytes(&msas_record::pattern::Pattern::default())
+}
+
+fn testdata(check: bool) -> Result<()> {
+    write_or_check(
+        &root().join("testdata/sample-drive.txt"),
+        &sample_capture(),
+        check,
+    )
+}
+
+fn demo() -> Result<()> {
+    let out_dir = root().join("target/demo");
+    std::fs::create_dir_all(&out_dir)?;
+    let capture = root().join("testdata/sample-drive.txt");
+    let output = out_dir.join("sample-drive.mcap");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(
+        &cargo,
+        &[
+            "run",
+            "--quiet",
+            "--release",
+            "-p",
+            "msas-record",
+            "--",
+            &capture.to_string_lossy(),
+            "-o",
+            &output.to_string_lossy(),
+        ],
+    )?;
+    println!("\nThe recording is {}", output.display());
+    println!("Open it in Foxglove (File > Open local file), or inspect it with `mcap info`.");
+    Ok(())
+}

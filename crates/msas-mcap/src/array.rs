@@ -43,7 +43,10 @@ impl Default for ArrayConfig {
     fn default() -> Self {
         ArrayConfig {
             elements: 11,
-            lateral_positions_m: (0..11).map(|i| f64::from(i - 5) * 0.2).map(round6).collect(),
+            lateral_positions_m: (0..11)
+                .map(|i| f64::from(i - 5) * 0.2)
+                .map(round6)
+                .collect(),
             imu_element: Some(6),
             sync_hz: 200,
             traction_hz: 16.7,
@@ -186,11 +189,17 @@ mod tests {
             assert!(err.contains(expect), "{err:?} does not say {expect:?}");
         };
         check(|c| c.elements = 0, "elements must be 1 to 31");
-        check(|c| c.elements = 10, "11 lateral positions given for 10 elements");
+        check(
+            |c| c.elements = 10,
+            "11 lateral positions given for 10 elements",
+        );
         check(|c| c.imu_element = Some(12), "imu_element 12");
         check(|c| c.sync_hz = 300, "sync_hz 300");
         check(|c| c.traction_hz = 0.0, "traction_hz");
-        check(|c| c.scales.pni_mag_ut_per_count = -1.0, "pni_mag_ut_per_count");
+        check(
+            |c| c.scales.pni_mag_ut_per_count = -1.0,
+            "pni_mag_ut_per_count",
+        );
     }
 
     #[test]

@@ -66,7 +66,7 @@ impl Recording {
             reason: "not an MCAP file (no MCAP magic at the start)".to_owned(),
         };
         match file.read_exact(&mut magic) {
-            Ok(()) if &magic == mcap::MAGIC => {}
+            Ok(()) if magic == mcap::MAGIC => {}
             Ok(()) => return Err(not_mcap()),
             Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(not_mcap()),
             Err(e) => return Err(Error::io(path, e)),
@@ -227,7 +227,10 @@ impl Recording {
             .with_order(mcap::sans_io::indexed_reader::ReadOrder::LogTime);
         let reader = IndexedReader::new_with_options(&self.summary, options)
             .map_err(|e| Error::mcap(format!("{}: cannot index", self.path.display()), e))?;
-        let file = self.file.try_clone().map_err(|e| Error::io(&self.path, e))?;
+        let file = self
+            .file
+            .try_clone()
+            .map_err(|e| Error::io(&self.path, e))?;
         // The MCAP reader treats a filter that matches no channel as no filter at all.
         let any_channel = self
             .summary

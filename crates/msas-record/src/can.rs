@@ -331,7 +331,10 @@ mod tests {
         else {
             panic!("{a:?} {b:?}");
         };
-        assert_eq!(join_xsens(x_bits, y_high, y_low, z_bits), [1.5, -9.81, 0.25]);
+        assert_eq!(
+            join_xsens(x_bits, y_high, y_low, z_bits),
+            [1.5, -9.81, 0.25]
+        );
         let g = decode(&frame(can_id(false, 7, 6), &[0; 8])).unwrap();
         assert!(matches!(
             g.payload,
@@ -351,7 +354,10 @@ mod tests {
         check(frame(can_id(false, 9, 3), &[0; 8]), NotSensor::UnknownMsg);
         check(frame(can_id(false, 0, 3), &[0; 8]), NotSensor::UnknownMsg);
         check(frame(can_id(false, 1, 0), &[0; 8]), NotSensor::NoElement);
-        check(slcan::parse(b"T0000002180011223344556677").unwrap(), NotSensor::Extended);
+        check(
+            slcan::parse(b"T0000002180011223344556677").unwrap(),
+            NotSensor::Extended,
+        );
         check(slcan::parse(b"r0218").unwrap(), NotSensor::Remote);
     }
 }

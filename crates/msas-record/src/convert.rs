@@ -282,7 +282,11 @@ impl<W: Write + Seek> Converter<W> {
         });
     }
 
-    fn channel(&mut self, topic: &'static str, schema: schemas::SchemaDef) -> Result<ChannelId, Error> {
+    fn channel(
+        &mut self,
+        topic: &'static str,
+        schema: schemas::SchemaDef,
+    ) -> Result<ChannelId, Error> {
         if let Some(&id) = self.other_channels.get(topic) {
             return Ok(id);
         }
@@ -396,7 +400,12 @@ impl<W: Write + Seek> Converter<W> {
         }
         self.time_seen_in_epoch = false;
         for (level, text) in logs {
-            self.write_other(topics::LOG, schemas::LOG, start_ns, &Log::new(start_ns, level, text))?;
+            self.write_other(
+                topics::LOG,
+                schemas::LOG,
+                start_ns,
+                &Log::new(start_ns, level, text),
+            )?;
         }
         let diagnostics = RecorderDiagnostics {
             timestamp: Timestamp::from_ns(start_ns),
@@ -454,7 +463,11 @@ impl<W: Write + Seek> Converter<W> {
                     y_high,
                 } => {
                     if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
-                        let halves = if vector == XsensVector::Accel { accel } else { gyro };
+                        let halves = if vector == XsensVector::Accel {
+                            accel
+                        } else {
+                            gyro
+                        };
                         halves.a = Some((x_bits, y_high));
                     }
                 }
@@ -464,7 +477,11 @@ impl<W: Write + Seek> Converter<W> {
                     z_bits,
                 } => {
                     if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
-                        let halves = if vector == XsensVector::Accel { accel } else { gyro };
+                        let halves = if vector == XsensVector::Accel {
+                            accel
+                        } else {
+                            gyro
+                        };
                         halves.b = Some((y_low, z_bits));
                     }
                 }

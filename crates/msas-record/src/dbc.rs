@@ -72,7 +72,10 @@ fn range(s: &Signal) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let (lo, hi) = if s.signed {
-        (-(2f64.powi(s.size as i32 - 1)), 2f64.powi(s.size as i32 - 1) - 1.0)
+        (
+            -(2f64.powi(s.size as i32 - 1)),
+            2f64.powi(s.size as i32 - 1) - 1.0,
+        )
     } else {
         (0.0, 2f64.powi(s.size as i32) - 1.0)
     };
@@ -146,11 +149,7 @@ pub fn generate(array: &ArrayConfig) -> String {
                 messages.push((
                     can_id(false, a, element),
                     format!("{node}_XSENS_{what}_A"),
-                    vec![
-                        counter(),
-                        float_signal("X", 2, unit),
-                        raw_half("Y_High", 6),
-                    ],
+                    vec![counter(), float_signal("X", 2, unit), raw_half("Y_High", 6)],
                     8,
                     &node,
                 ));

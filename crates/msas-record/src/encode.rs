@@ -86,10 +86,16 @@ pub fn element_lines(element: u8, counter: u16, sample: &ElementSample) -> Vec<(
     let id = |m| can_id(false, m, element);
     let mut lines = Vec::with_capacity(8);
     if let Some(raw) = sample.kmx_mag {
-        lines.push((msg::KMX_MAG, frame_line(id(msg::KMX_MAG), &kmx_mag_payload(counter, raw))));
+        lines.push((
+            msg::KMX_MAG,
+            frame_line(id(msg::KMX_MAG), &kmx_mag_payload(counter, raw)),
+        ));
     }
     if let Some(raw) = sample.kmx_acc {
-        lines.push((msg::KMX_ACC, frame_line(id(msg::KMX_ACC), &kmx_acc_payload(counter, raw))));
+        lines.push((
+            msg::KMX_ACC,
+            frame_line(id(msg::KMX_ACC), &kmx_acc_payload(counter, raw)),
+        ));
     }
     if let Some(raw) = sample.pni {
         let [a, b] = pni_payloads(counter, raw);
@@ -123,7 +129,12 @@ pub fn nmea_date(date_days: i64) -> String {
         .map(|t| t.date_naive())
         .unwrap_or_default();
     use chrono::Datelike;
-    format!("{:02}{:02}{:02}", date.day(), date.month(), date.year().rem_euclid(100))
+    format!(
+        "{:02}{:02}{:02}",
+        date.day(),
+        date.month(),
+        date.year().rem_euclid(100)
+    )
 }
 
 /// NMEA `ddmm.mmmmm,N` or `dddmm.mmmmm,E` of a latitude or longitude.
@@ -154,7 +165,10 @@ mod tests {
 
     #[test]
     fn nmea_fields_are_formatted_as_receivers_do() {
-        assert_eq!(nmea_time((12 * 3600 + 35 * 60 + 19) * 1_000_000_000 + 250_000_000), "123519.25");
+        assert_eq!(
+            nmea_time((12 * 3600 + 35 * 60 + 19) * 1_000_000_000 + 250_000_000),
+            "123519.25"
+        );
         assert_eq!(nmea_date(8847), "230394");
         assert_eq!(nmea_angle(48.1173, true), "4807.03800,N");
         assert_eq!(nmea_angle(-11.516666666, false), "01131.00000,W");

@@ -203,10 +203,14 @@ mod tests {
 
     #[test]
     fn rmc_gives_time_date_fix_and_speed() {
-        let s = with_checksum("GNRMC,123519.00,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W,A");
+        let s =
+            with_checksum("GNRMC,123519.00,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W,A");
         let info = interpret(check_sentence(s.as_bytes()).unwrap());
         assert_eq!(info.kind, Some(SentenceKind::Rmc));
-        assert_eq!(info.time_of_day_ns, Some((12 * 3600 + 35 * 60 + 19) * 1_000_000_000));
+        assert_eq!(
+            info.time_of_day_ns,
+            Some((12 * 3600 + 35 * 60 + 19) * 1_000_000_000)
+        );
         // 1994-03-23 is day 8847 since 1970-01-01.
         assert_eq!(info.date_days, Some(8847));
         let fix = info.fix.unwrap();
@@ -235,7 +239,8 @@ mod tests {
         assert!((fix.altitude_m.unwrap() - 545.4).abs() < 1e-4);
         let no_fix = with_checksum("GPGGA,123519,,,,,0,00,99.9,,M,,M,,");
         assert_eq!(interpret(&no_fix).fix, None);
-        let gns = with_checksum("GNGNS,014035.00,4332.69262,S,17235.48549,E,RR,13,0.9,25.63,11.24,,");
+        let gns =
+            with_checksum("GNGNS,014035.00,4332.69262,S,17235.48549,E,RR,13,0.9,25.63,11.24,,");
         assert!(interpret(&gns).fix.is_some());
         let vtg = with_checksum("GPVTG,054.7,T,034.4,M,005.5,N,010.2,K");
         let v = interpret(&vtg).velocity.unwrap();
@@ -243,7 +248,10 @@ mod tests {
         let zda = with_checksum("GPZDA,201530.00,04,07,2002,00,00");
         let info = interpret(&zda);
         assert_eq!(info.date_days, Some(11872));
-        assert_eq!(info.time_of_day_ns, Some((20 * 3600 + 15 * 60 + 30) * 1_000_000_000));
+        assert_eq!(
+            info.time_of_day_ns,
+            Some((20 * 3600 + 15 * 60 + 30) * 1_000_000_000)
+        );
     }
 
     #[test]
@@ -259,6 +267,9 @@ mod tests {
         assert_eq!(check_sentence(b"$GPGGA,123519"), Err(Reject::NmeaMalformed));
         assert_eq!(check_sentence(b"$GPGGA,1*ZZ"), Err(Reject::NmeaMalformed));
         assert_eq!(check_sentence(b"$GPGGA,1\xB5*00"), Err(Reject::NotAscii));
-        assert_eq!(check_sentence(b"$GPGGA,1$GPRMC*00"), Err(Reject::NmeaMalformed));
+        assert_eq!(
+            check_sentence(b"$GPGGA,1$GPRMC*00"),
+            Err(Reject::NmeaMalformed)
+        );
     }
 }

@@ -98,7 +98,9 @@ impl<R: Read> LineReader<R> {
                     self.discarding = false;
                     return Ok(Some(Line::TooLong));
                 }
-                return Ok(Some(Line::Text(&self.buffer[line_start..line_start + pending])));
+                return Ok(Some(Line::Text(
+                    &self.buffer[line_start..line_start + pending],
+                )));
             }
             self.fill()?;
         }
@@ -165,7 +167,7 @@ mod tests {
             lines(&input),
             vec![Err(()), Ok("t12380011223344556677".into())]
         );
-        let exactly = vec![b'y'; MAX_LINE_BYTES];
+        let exactly = [b'y'; MAX_LINE_BYTES];
         assert_eq!(
             lines(&[&exactly[..], b"\n"].concat()),
             vec![Ok("y".repeat(128))]
@@ -176,9 +178,16 @@ mod tests {
     #[test]
     fn lines_straddling_buffer_refills_are_whole() {
         let line = b"t0618001122334455667788\r";
-        let input: Vec<u8> = line.iter().copied().cycle().take(line.len() * 50_000).collect();
+        let input: Vec<u8> = line
+            .iter()
+            .copied()
+            .cycle()
+            .take(line.len() * 50_000)
+            .collect();
         let out = lines(&input);
         assert_eq!(out.len(), 50_000);
-        assert!(out.iter().all(|l| l.as_deref() == Ok("t0618001122334455667788")));
+        assert!(out
+            .iter()
+            .all(|l| l.as_deref() == Ok("t0618001122334455667788")));
     }
 }

@@ -83,21 +83,37 @@ pub fn value(element: u8, message: u8, index: u64) -> [i32; 3] {
         (t * 2 * amplitude / half - amplitude) as i32
     };
     match message {
-        msg::KMX_MAG => [wave(400, 30_000, e * 7), wave(300, 20_000, e * 11), wave(500, 32_000, e)],
-        msg::KMX_ACC => [wave(200, 16_000, e), wave(240, 1_000, 0), wave(100, 16_384, e)],
+        msg::KMX_MAG => [
+            wave(400, 30_000, e * 7),
+            wave(300, 20_000, e * 11),
+            wave(500, 32_000, e),
+        ],
+        msg::KMX_ACC => [
+            wave(200, 16_000, e),
+            wave(240, 1_000, 0),
+            wave(100, 16_384, e),
+        ],
         msg::PNI_XY | msg::PNI_Z => [
             wave(800, 8_000_000, e * 13),
             wave(600, 1_900, e * 3),
             wave(1_000, 2_000_000, e * 5),
         ],
-        _ => [wave(200, 9_000, e), wave(260, 12_000, 5), wave(320, 3_000, e * 2)],
+        _ => [
+            wave(200, 9_000, e),
+            wave(260, 12_000, 5),
+            wave(320, 3_000, e * 2),
+        ],
     }
 }
 
 /// The Xsens acceleration of a sample, m/s².
 pub fn xsens_value(index: u64) -> [f32; 3] {
     let [x, y, z] = value(6, msg::XSENS_ACC_A, index);
-    [x as f32 / 1000.0, y as f32 / 1000.0 - 9.81, z as f32 / 1000.0]
+    [
+        x as f32 / 1000.0,
+        y as f32 / 1000.0 - 9.81,
+        z as f32 / 1000.0,
+    ]
 }
 
 fn sample_of(p: &Pattern, element: u8, index: u64) -> ElementSample {
@@ -125,9 +141,13 @@ pub fn nmea_for(p: &Pattern, second: u64) -> Vec<String> {
     let lat = encode::nmea_angle(52.3 + second as f64 * 1e-4, true);
     let lon = encode::nmea_angle(10.5 + second as f64 * 1e-4, false);
     vec![
-        with_checksum(&format!("GPRMC,{time},A,{lat},{lon},19.438,45.0,{date},,,A")),
+        with_checksum(&format!(
+            "GPRMC,{time},A,{lat},{lon},19.438,45.0,{date},,,A"
+        )),
         with_checksum("GPVTG,45.0,T,,M,19.438,N,36.000,K,A"),
-        with_checksum(&format!("GPGGA,{time},{lat},{lon},1,09,0.9,75.0,M,46.0,M,,")),
+        with_checksum(&format!(
+            "GPGGA,{time},{lat},{lon},1,09,0.9,75.0,M,46.0,M,,"
+        )),
     ]
 }
 
@@ -139,13 +159,24 @@ pub fn generate(p: &Pattern, mut emit: impl FnMut(&str, Tag)) {
         if second > 0 && !p.missed_rst.contains(&second) {
             counter = 0;
         }
-        let first = if second == 0 { u64::from(p.first_counter) } else { 0 };
+        let first = if second == 0 {
+            u64::from(p.first_counter)
+        } else {
+            0
+        };
         for sub in first..hz {
             let index = second * hz + sub;
             for &element in &p.elements {
                 let sample = sample_of(p, element, index);
                 for (m, line) in encode::element_lines(element, counter as u16, &sample) {
-                    emit(&line, Tag::Frame { element, msg: m, index });
+                    emit(
+                        &line,
+                        Tag::Frame {
+                            element,
+                            msg: m,
+                            index,
+                        },
+                    );
                 }
             }
             let nmea_due = p.gnss

@@ -36,7 +36,9 @@ impl Report {
 
     /// Whether the capture held any MSAS traffic (a CAN frame or an NMEA sentence).
     pub fn has_msas_traffic(&self) -> bool {
-        self.counters.frames_decoded + self.counters.frames_raw_total() + self.counters.nmea_sentences
+        self.counters.frames_decoded
+            + self.counters.frames_raw_total()
+            + self.counters.nmea_sentences
             > 0
     }
 

@@ -128,10 +128,20 @@ pub fn parse(line: &[u8]) -> Result<SlcanFrame, Reject> {
 mod tests {
     use super::*;
 
+    /// (id, extended, remote, payload, SLCAN timestamp).
+    type Expect<'a> = Result<(u32, bool, bool, &'a [u8], Option<u16>), Reject>;
+
     #[track_caller]
-    fn check(line: &str, expect: Result<(u32, bool, bool, &[u8], Option<u16>), Reject>) {
-        let got = parse(line.as_bytes())
-            .map(|f| (f.id, f.extended, f.remote, f.payload().to_vec(), f.slcan_time_ms));
+    fn check(line: &str, expect: Expect<'_>) {
+        let got = parse(line.as_bytes()).map(|f| {
+            (
+                f.id,
+                f.extended,
+                f.remote,
+                f.payload().to_vec(),
+                f.slcan_time_ms,
+            )
+        });
         let expect = expect.map(|(id, e, r, d, t)| (id, e, r, d.to_vec(), t));
         assert_eq!(got, expect, "{line}");
     }
@@ -140,8 +150,14 @@ mod tests {
     fn standard_extended_and_remote_frames() {
         check("t0210", Ok((0x021, false, false, &[], None)));
         check("t7FF2ABcd", Ok((0x7FF, false, false, &[0xab, 0xcd], None)));
-        check("t0612abcdEA60", Ok((0x061, false, false, &[0xab, 0xcd], Some(0xEA60))));
-        check("T1FFFFFFF1ff", Ok((0x1FFF_FFFF, true, false, &[0xff], None)));
+        check(
+            "t0612abcdEA60",
+            Ok((0x061, false, false, &[0xab, 0xcd], Some(0xEA60))),
+        );
+        check(
+            "T1FFFFFFF1ff",
+            Ok((0x1FFF_FFFF, true, false, &[0xff], None)),
+        );
         check("r0213", Ok((0x021, false, true, &[], None)));
         check("R000000018", Ok((1, true, true, &[], None)));
         check("R0000000181234", Ok((1, true, true, &[], Some(0x1234))));

@@ -246,7 +246,10 @@ mod tests {
             t.utc_of(Some(day), Some(late)),
             Some(crate::gnss::utc_ns(day, late))
         );
-        assert_eq!(t.utc_of(None, Some(0)), Some(crate::gnss::utc_ns(day + 1, 0)));
+        assert_eq!(
+            t.utc_of(None, Some(0)),
+            Some(crate::gnss::utc_ns(day + 1, 0))
+        );
         assert_eq!(
             t.utc_of(None, Some(NANOS_PER_SEC)),
             Some(crate::gnss::utc_ns(day + 1, NANOS_PER_SEC))

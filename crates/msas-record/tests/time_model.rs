@@ -1,5 +1,6 @@
 //! The time model (CONTRACT §3): every sample lands exactly on its 5 ms grid point, whatever
 //! happened to the GNSS, the RST pulses or the counters.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
@@ -51,9 +52,13 @@ fn a_gnss_outage_of_10_s_is_bridged_by_counting_epochs() {
     let out = check_every_sample_exact(&p, START_NS);
     assert_eq!(out.report.counters.time_corrections, 0);
     let logs = logs(&out.path);
-    assert!(logs.iter().any(|l| l.starts_with("GNSS time lost")), "{logs:?}");
     assert!(
-        logs.iter().any(|l| l == "GNSS time regained after 10 s without it"),
+        logs.iter().any(|l| l.starts_with("GNSS time lost")),
+        "{logs:?}"
+    );
+    assert!(
+        logs.iter()
+            .any(|l| l == "GNSS time regained after 10 s without it"),
         "{logs:?}"
     );
     // Fixes only where the receiver sent them.
@@ -72,7 +77,8 @@ fn a_missed_rst_lets_the_counter_run_past_199() {
     assert_eq!(out.report.counters.counter_gaps, 0);
     let logs = logs(&out.path);
     assert!(
-        logs.iter().any(|l| l == "RST missed: the epoch ran 2 s (counter reached 399)"),
+        logs.iter()
+            .any(|l| l == "RST missed: the epoch ran 2 s (counter reached 399)"),
         "{logs:?}"
     );
     let diagnostics = read_all::<RecorderDiagnostics>(&out.path, "/msas/diagnostics");

@@ -1,6 +1,6 @@
 //! Shared helpers of the recorder's integration tests: convert bytes, read everything back,
 //! and check samples against the test pattern's truth.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -26,7 +26,10 @@ pub fn convert_bytes(bytes: &[u8]) -> Converted {
     Converted { dir, path, report }
 }
 
-pub fn read_all<T: serde::de::DeserializeOwned>(path: &std::path::Path, topic: &str) -> Vec<(u64, T)> {
+pub fn read_all<T: serde::de::DeserializeOwned>(
+    path: &std::path::Path,
+    topic: &str,
+) -> Vec<(u64, T)> {
     let recording = Recording::open(path).unwrap();
     recording
         .messages::<T>(&[topic])
@@ -49,7 +52,11 @@ pub fn index_of(log_time_ns: u64, start_ns: u64) -> u64 {
 
 /// Checks every PNI and KMX sample of every element: on the grid at its true time, with the
 /// value the pattern sent at that time. Returns the sample indices found per topic.
-pub fn check_samples(path: &std::path::Path, p: &Pattern, start_ns: u64) -> BTreeMap<String, Vec<u64>> {
+pub fn check_samples(
+    path: &std::path::Path,
+    p: &Pattern,
+    start_ns: u64,
+) -> BTreeMap<String, Vec<u64>> {
     let mut found = BTreeMap::new();
     for &element in &p.elements {
         for (suffix, message, scale) in [

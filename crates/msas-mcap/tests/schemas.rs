@@ -1,0 +1,178 @@
+//! Every message type serialises to JSON that its schema file accepts, and the schema files
+//! reject what they should.
+#![allow(clippy::unwrap_used)]
+
+use msas_mcap::messages::*;
+use msas_mcap::schemas::{self, SchemaDef};
+use serde_json::{json, Value};
+
+fn validator(schema: SchemaDef) -> jsonschema::Validator {
+    let value: Value = serde_json::from_str(schema.json).unwrap();
+    assert_eq!(value["title"], schema.name, "schema title is its name");
+    jsonschema::validator_for(&value).unwrap()
+}
+
+#[track_caller]
+fn accepts(schema: SchemaDef, message: &impl serde::Serialize) -> Value {
+    let value = serde_json::to_value(message).unwrap();
+    let v = validator(schema);
+    let errors: Vec<String> = v.iter_errors(&value).map(|e| e.to_string()).collect();
+    assert!(
+        errors.is_empty(),
+        "{} rejects {value}: {errors:?}",
+        schema.name
+    );
+    value
+}
+
+#[track_caller]
+fn rejects(schema: SchemaDef, value: Value) {
+    assert!(
+        !validator(schema).is_valid(&value),
+        "{} accepts {value}",
+        schema.name
+    );
+}
+
+fn t() -> Timestamp {
+    Timestamp::from_ns(1_565_006_400_005_000_000)
+}
+
+#[test]
+fn magnetic_field() {
+    let m = MagneticField {
+        timestamp: t(),
+        element: 11,
+        counter: 199,
+        x: 20.5,
+        y: -3.25,
+        z: -44.0,
+        raw: [779, -124, -1672],
+    };
+    let v = accepts(schemas::MAGNETIC_FIELD, &m);
+    assert_eq!(
+        v["timestamp"],
+        json!({"sec": 1_565_006_400u64, "nsec": 5_000_000})
+    );
+    let mut bad = v.clone();
+    bad["raw"] = json!([1, 2]);
+    rejects(schemas::MAGNETIC_FIELD, bad);
+    let mut bad = v;
+    bad.as_object_mut().unwrap().remove("x");
+    rejects(schemas::MAGNETIC_FIELD, bad);
+}
+
+#[test]
+fn acceleration_and_imu() {
+    accepts(
+        schemas::ACCELERATION,
+        &Acceleration {
+            timestamp: t(),
+            element: 2,
+            counter: 0,
+            x: 0.1,
+            y: -9.8,
+            z: 0.0,
+        },
+    );
+    let v3 = Vector3 {
+        x: 1.0,
+        y: 2.0,
+        z: 3.0,
+    };
+    let mut imu = Imu {
+        timestamp: t(),
+        element: 6,
+        counter: 3,
+        accel: v3,
+        gyro: None,
+    };
+    let v = accepts(schemas::IMU, &imu);
+    assert_eq!(v["gyro"], Value::Null);
+    imu.gyro = Some(v3);
+    accepts(schemas::IMU, &imu);
+    let mut bad = v;
+    bad["gyro"] = json!({"x": 1});
+    rejects(schemas::IMU, bad);
+}
+
+#[test]
+fn gnss_messages() {
+    let fix = LocationFix {
+        timestamp: t(),
+        frame_id: "gnss".into(),
+        latitude: 52.3,
+        longitude: 10.5,
+        altitude: 75.0,
+        position_covariance: [0.0; 9],
+        position_covariance_type: covariance_type::UNKNOWN,
+    };
+    accepts(schemas::LOCATION_FIX, &fix);
+    let v = accepts(
+        schemas::GNSS_VELOCITY,
+        &GnssVelocity {
+            timestamp: t(),
+            speed_mps: 10.0,
+            course_deg: None,
+        },
+    );
+    assert_eq!(v["course_deg"], Value::Null);
+    accepts(
+        schemas::NMEA_SENTENCE,
+        &NmeaSentence {
+            timestamp: t(),
+            sentence: "$GPTXT,01,01,02,hi*00".into(),
+        },
+    );
+    let mut bad = serde_json::to_value(&fix).unwrap();
+    bad["position_covariance_type"] = json!(7);
+    rejects(schemas::LOCATION_FIX, bad);
+}
+
+#[test]
+fn recorder_messages() {
+    let v = accepts(
+        schemas::CAN_FRAME,
+        &CanFrame {
+            timestamp: t(),
+            id: 0x42B,
+            extended: false,
+            remote: false,
+            dlc: 1,
+            data: "01".into(),
+        },
+    );
+    let mut bad = v;
+    bad["data"] = json!("0G");
+    rejects(schemas::CAN_FRAME, bad);
+    accepts(
+        schemas::RECORDER_DIAGNOSTICS,
+        &RecorderDiagnostics {
+            timestamp: t(),
+            frames_decoded: 7000,
+            ..Default::default()
+        },
+    );
+    let log = accepts(schemas::LOG, &Log::new(5, LogLevel::Warning, "RST missed"));
+    assert_eq!(log["level"], 3);
+}
+
+#[test]
+fn the_default_array_matches_its_schema() {
+    let config: Value = serde_json::from_str(schemas::ARRAY_DEFAULT_JSON).unwrap();
+    let v = validator(schemas::ARRAY_CONFIG);
+    assert!(v.is_valid(&config));
+    let written = serde_json::to_value(msas_mcap::ArrayConfig::default()).unwrap();
+    assert!(v.is_valid(&written));
+}
+
+#[test]
+fn every_schema_is_listed_once() {
+    let mut names: Vec<&str> = schemas::ALL.iter().map(|s| s.name).collect();
+    names.sort_unstable();
+    names.dedup();
+    assert_eq!(names.len(), schemas::ALL.len());
+    for s in schemas::ALL {
+        validator(s);
+    }
+}

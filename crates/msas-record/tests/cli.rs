@@ -1,0 +1,127 @@
+//! The `msas-record` binary: a summary on success, one clear line and a non-zero exit on bad
+//! input, and no output file left behind by a failed conversion.
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+use msas_record::pattern::{capture_bytes, Pattern};
+
+fn record(args: &[&std::ffi::OsStr]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_msas-record"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn converting_prints_the_summary_table_and_writes_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    let (ok, stderr) = record(&[input.as_os_str()]);
+    assert!(ok, "{stderr}");
+    assert!(dir.path().join("drive.mcap").exists());
+    assert!(!dir.path().join("drive.mcap.partial").exists());
+    for expect in [
+        "/msas/e01/pni                         1000",
+        "/msas/e06/imu                         1000",
+        "CAN frames decoded                   35000",
+        "lines rejected                           0",
+        "time base: UTC (GNSS)",
+        "time span: 2019-08-05T12:00:00.000Z to 2019-08-05T12:00:04.995Z (4.995 s)",
+    ] {
+        assert!(stderr.contains(expect), "{expect:?} not in\n{stderr}");
+    }
+}
+
+#[test]
+fn a_missing_capture_is_one_line_naming_it() {
+    let (ok, stderr) = record(&["/nonexistent/capture.txt".as_ref()]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("msas-record: error: cannot open capture /nonexistent/capture.txt:"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn an_unwritable_output_is_one_line_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    let (ok, stderr) = record(&[
+        input.as_os_str(),
+        "-o".as_ref(),
+        "/nonexistent-dir/out.mcap".as_ref(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("msas-record: error: cannot write /nonexistent-dir/out.mcap:"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_capture_without_msas_traffic_is_refused_and_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("notes.txt");
+    std::fs::write(&input, "hello\nthis is not a capture\n\u{1}\u{2}\n").unwrap();
+    let out = dir.path().join("notes.mcap");
+    let (ok, stderr) = record(&[input.as_os_str(), "-o".as_ref(), out.as_os_str()]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("holds no MSAS traffic"), "{stderr}");
+    assert!(stderr.contains("in 3 lines"), "{stderr}");
+    assert!(!out.exists());
+    assert!(!dir.path().join("notes.mcap.partial").exists());
+}
+
+#[test]
+fn a_bad_array_configuration_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    let array = dir.path().join("array.json");
+    std::fs::write(&array, r#"{"elements": 3}"#).unwrap();
+    let (ok, stderr) = record(&[input.as_os_str(), "--array".as_ref(), array.as_os_str()]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("array.json"), "{stderr}");
+    assert!(stderr.contains("missing field"), "{stderr}");
+}
+
+#[test]
+fn frames_of_elements_outside_a_smaller_array_are_kept_raw() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    let p = Pattern {
+        elements: vec![1, 2, 3],
+        imu_element: None,
+        ..Pattern::default()
+    };
+    std::fs::write(&input, capture_bytes(&p)).unwrap();
+    let mut config = msas_mcap::ArrayConfig {
+        elements: 2,
+        lateral_positions_m: vec![-0.5, 0.5],
+        imu_element: None,
+        ..Default::default()
+    };
+    config.traction_hz = 16.7;
+    let array = dir.path().join("array.json");
+    std::fs::write(&array, config.to_json()).unwrap();
+    let (ok, stderr) = record(&[input.as_os_str(), "--array".as_ref(), array.as_os_str()]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stderr.contains("  raw: element_not_in_array           3000"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("/msas/e03/"), "{stderr}");
+    let mut recording = msas_mcap::Recording::open(&dir.path().join("drive.mcap")).unwrap();
+    assert_eq!(recording.array_config().unwrap(), Some(config));
+}

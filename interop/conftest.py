@@ -1,0 +1,57 @@
+"""Shared fixtures: the recorder binary, the workspace, and recordings made from captures."""
+
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(os.environ.get("MSAS_ROOT", pathlib.Path(__file__).resolve().parent.parent))
+RECORD = os.environ.get("MSAS_RECORD", str(ROOT / "target" / "debug" / "msas-record"))
+NODE_DIR = pathlib.Path(os.environ.get("MSAS_NODE_DIR", ROOT / "target" / "interop" / "node"))
+SAMPLE = ROOT / "testdata" / "sample-drive.txt"
+
+
+def record(capture: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
+    subprocess.run([RECORD, str(capture), "-o", str(out), "--quiet"], check=True)
+    return out
+
+
+def corrupted(capture: bytes) -> bytes:
+    """The capture with every 37th line damaged in turn: cut, garbled, doubled, binary."""
+    lines = capture.split(b"\r")
+    out = []
+    for i, line in enumerate(lines):
+        if i % 37 == 5:
+            kind = (i // 37) % 4
+            if kind == 0:
+                line = line[: len(line) // 2]
+            elif kind == 1:
+                line = line.replace(b"0", b"Z", 1)
+            elif kind == 2:
+                line = line * 7
+            else:
+                line = bytes([0xB5, 0x62, 0x01, 0x07]) + line
+        out.append(line)
+    # A controller frame and an extended frame, kept raw.
+    out.insert(100, b"t42B101")
+    out.insert(200, b"T1234567820011")
+    return b"\r".join(out)
+
+
+@pytest.fixture(scope="session")
+def sample_recording(tmp_path_factory) -> pathlib.Path:
+    return record(SAMPLE, tmp_path_factory.mktemp("sample") / "sample.mcap")
+
+
+@pytest.fixture(scope="session")
+def faulty_recording(tmp_path_factory) -> pathlib.Path:
+    d = tmp_path_factory.mktemp("faulty")
+    capture = d / "faulty.txt"
+    capture.write_bytes(corrupted(SAMPLE.read_bytes()))
+    return record(capture, d / "faulty.mcap")
+
+
+@pytest.fixture(params=["sample", "faulty"])
+def recording(request, sample_recording, faulty_recording) -> pathlib.Path:
+    return {"sample": sample_recording, "faulty": faulty_recording}[request.param]

@@ -1,0 +1,110 @@
+//! `cargo xtask bench record`: converts a long test-pattern capture with the release binary
+//! and reports wall time, throughput and peak memory of the recorder process.
+
+use std::io::{BufWriter, Write};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{bail, Context as _, Result};
+use msas_record::pattern::{generate, Pattern, Tag};
+
+use crate::{cmd, root};
+
+/// Peak resident memory of the largest waited-for child process, bytes.
+#[allow(unsafe_code)]
+fn children_peak_rss_bytes() -> u64 {
+    // SAFETY: getrusage writes a plain struct we own; RUSAGE_CHILDREN is always valid.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    if rc != 0 {
+        return 0;
+    }
+    // ru_maxrss is in kilobytes on Linux.
+    (usage.ru_maxrss as u64) * 1024
+}
+
+pub fn record(args: &[&str]) -> Result<()> {
+    let minutes: u64 = match args {
+        [] => 25,
+        ["--minutes", n] => n.parse().context("--minutes takes a whole number")?,
+        other => bail!("bench record: unknown arguments {other:?}"),
+    };
+    let dir = root().join("target/bench");
+    std::fs::create_dir_all(&dir)?;
+    let capture = dir.join(format!("pattern-{minutes}min.txt"));
+    let output = dir.join(format!("pattern-{minutes}min.mcap"));
+    let pattern = Pattern {
+        seconds: minutes * 60,
+        ..Pattern::default()
+    };
+    let mut frames = 0u64;
+    if !capture.exists() {
+        eprintln!("generating {} ...", capture.display());
+        let mut out = BufWriter::new(std::fs::File::create(&capture)?);
+        let mut result = Ok(());
+        generate(&pattern, |line, tag| {
+            if result.is_err() {
+                return;
+            }
+            if matches!(tag, Tag::Frame { .. }) {
+                frames += 1;
+            }
+            result = out
+                .write_all(line.as_bytes())
+                .and_then(|_| out.write_all(b"\r"));
+        });
+        result?;
+        out.flush()?;
+    } else {
+        generate(&pattern, |_, tag| {
+            if matches!(tag, Tag::Frame { .. }) {
+                frames += 1;
+            }
+        });
+    }
+    let bytes = std::fs::metadata(&capture)?.len();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(
+        &cargo,
+        &["build", "--quiet", "--release", "-p", "msas-record"],
+    )?;
+    let binary = root().join("target/release/msas-record");
+    let mut best = f64::INFINITY;
+    for run in 1..=3 {
+        let started = Instant::now();
+        let status = Command::new(&binary)
+            .arg(&capture)
+            .arg("-o")
+            .arg(&output)
+            .arg("--quiet")
+            .status()?;
+        if !status.success() {
+            bail!("msas-record failed ({status})");
+        }
+        let secs = started.elapsed().as_secs_f64();
+        eprintln!("run {run}: {secs:.2} s");
+        best = best.min(secs);
+    }
+    let peak = children_peak_rss_bytes();
+    let out_bytes = std::fs::metadata(&output)?.len();
+    let simulated_s = (minutes * 60) as f64;
+    println!(
+        "capture:        {minutes} min, {frames} CAN frames, {:.1} MB",
+        bytes as f64 / 1e6
+    );
+    println!(
+        "conversion:     {best:.2} s (best of 3), {:.0}x real time",
+        simulated_s / best
+    );
+    println!(
+        "throughput:     {:.1} M frames/s, {:.0} MB/s",
+        frames as f64 / best / 1e6,
+        bytes as f64 / best / 1e6
+    );
+    println!(
+        "peak memory:    {:.0} MB (largest recorder run)",
+        peak as f64 / 1e6
+    );
+    println!("output:         {:.1} MB MCAP", out_bytes as f64 / 1e6);
+    Ok(())
+}
