@@ -10,17 +10,21 @@ use msas_record::pattern::{generate, Pattern, Tag};
 
 use crate::{cmd, root};
 
-/// Peak resident memory of the largest waited-for child process, bytes.
+/// Waits for a child and returns whether it succeeded and its peak resident memory, bytes.
 #[allow(unsafe_code)]
-fn children_peak_rss_bytes() -> u64 {
-    // SAFETY: getrusage writes a plain struct we own; RUSAGE_CHILDREN is always valid.
+fn wait_with_peak_rss(child: std::process::Child) -> Result<(bool, u64)> {
+    let pid = child.id() as libc::pid_t;
+    let mut status: libc::c_int = 0;
+    // SAFETY: wait4 fills a plain status word and struct that we own, for a child of ours
+    // that nothing else waits for (the `Child` is dropped without `wait`).
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
-    if rc != 0 {
-        return 0;
+    let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    if rc != pid {
+        bail!("wait4 failed: {}", std::io::Error::last_os_error());
     }
+    let ok = libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0;
     // ru_maxrss is in kilobytes on Linux.
-    (usage.ru_maxrss as u64) * 1024
+    Ok((ok, (usage.ru_maxrss.max(0) as u64) * 1024))
 }
 
 pub fn record(args: &[&str]) -> Result<()> {
@@ -70,22 +74,27 @@ pub fn record(args: &[&str]) -> Result<()> {
     )?;
     let binary = root().join("target/release/msas-record");
     let mut best = f64::INFINITY;
-    for run in 1..=3 {
+    let mut peak = 0;
+    for run in 1..=5 {
         let started = Instant::now();
-        let status = Command::new(&binary)
+        let child = Command::new(&binary)
             .arg(&capture)
             .arg("-o")
             .arg(&output)
             .arg("--quiet")
-            .status()?;
-        if !status.success() {
-            bail!("msas-record failed ({status})");
+            .spawn()?;
+        let (ok, rss) = wait_with_peak_rss(child)?;
+        if !ok {
+            bail!("msas-record failed");
         }
         let secs = started.elapsed().as_secs_f64();
-        eprintln!("run {run}: {secs:.2} s");
+        eprintln!(
+            "run {run}: {secs:.2} s, peak memory {:.0} MB",
+            rss as f64 / 1e6
+        );
         best = best.min(secs);
+        peak = peak.max(rss);
     }
-    let peak = children_peak_rss_bytes();
     let out_bytes = std::fs::metadata(&output)?.len();
     let simulated_s = (minutes * 60) as f64;
     println!(
@@ -93,7 +102,7 @@ pub fn record(args: &[&str]) -> Result<()> {
         bytes as f64 / 1e6
     );
     println!(
-        "conversion:     {best:.2} s (best of 3), {:.0}x real time",
+        "conversion:     {best:.2} s (best of 5), {:.0}x real time",
         simulated_s / best
     );
     println!(
@@ -102,7 +111,7 @@ pub fn record(args: &[&str]) -> Result<()> {
         bytes as f64 / best / 1e6
     );
     println!(
-        "peak memory:    {:.0} MB (largest recorder run)",
+        "peak memory:    {:.0} MB (largest of the runs)",
         peak as f64 / 1e6
     );
     println!("output:         {:.1} MB MCAP", out_bytes as f64 / 1e6);

@@ -1,8 +1,15 @@
 //! The one place that opens an MCAP writer for MSAS recordings, with the options of CONTRACT §5:
 //! chunked, zstd-compressed, with statistics, summary, chunk and message indexes and CRCs.
+//!
+//! Serialising messages and compressing chunks each take about half of a conversion's time, so
+//! the MCAP writer runs on its own thread: [`RecordingWriter`] serialises messages into batches
+//! on the caller's thread and hands them over a bounded queue (a few hundred kilobytes), which
+//! keeps memory bounded and both cores busy.
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
 
 use serde::Serialize;
 
@@ -14,7 +21,7 @@ use crate::schemas::{SchemaDef, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub struct WriterOptions {
     /// Target uncompressed chunk size, bytes.
     pub chunk_size_bytes: u64,
-    /// zstd level (1 is fast and still compresses JSON samples about 8:1).
+    /// zstd level (1 is fast and still compresses JSON samples several times).
     pub zstd_level: u32,
 }
 
@@ -31,70 +38,191 @@ impl Default for WriterOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ChannelId(u16);
 
+/// Messages serialised on the caller's thread, written on the writer's.
+#[derive(Debug, Default)]
+struct Batch {
+    data: Vec<u8>,
+    /// Channel, sequence, log time, publish time, end offset in `data`.
+    messages: Vec<(u16, u32, u64, u64, usize)>,
+}
+
+const BATCH_BYTES: usize = 128 * 1024;
+const QUEUE_BATCHES: usize = 64;
+
+enum Command {
+    Schema(u16, SchemaDef),
+    Channel(u16, u16, String),
+    Messages(Batch),
+    Metadata(String, BTreeMap<String, String>),
+}
+
 /// Writes JSON messages on named topics into an MCAP file.
 ///
 /// Channels are created on first use, so a recording holds a channel for every stream that
 /// actually had data and no empty ones.
-pub struct RecordingWriter<W: Write + Seek> {
-    inner: mcap::Writer<W>,
+pub struct RecordingWriter<W: Write + Seek + Send + 'static> {
+    queue: Option<SyncSender<Command>>,
+    thread: Option<JoinHandle<Result<W>>>,
+    batch: Batch,
     schema_ids: BTreeMap<&'static str, u16>,
+    channel_ids: BTreeMap<String, u16>,
     sequences: Vec<u64>,
     topics: Vec<String>,
     time_span_ns: Option<(u64, u64)>,
-    buffer: Vec<u8>,
 }
 
-impl<W: Write + Seek> std::fmt::Debug for RecordingWriter<W> {
+impl<W: Write + Seek + Send + 'static> std::fmt::Debug for RecordingWriter<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RecordingWriter")
-            .field("channels", &self.sequences.len())
+            .field("channels", &self.topics)
             .finish_non_exhaustive()
     }
 }
 
-impl<W: Write + Seek> RecordingWriter<W> {
+fn write_loop<W: Write + Seek>(mut inner: mcap::Writer<W>, queue: Receiver<Command>) -> Result<W> {
+    let empty = BTreeMap::new();
+    for command in queue {
+        match command {
+            Command::Schema(id, schema) => {
+                inner
+                    .add_schema_with_id(id, schema.name, SCHEMA_ENCODING, schema.json.as_bytes())
+                    .map_err(|e| Error::mcap(format!("cannot add schema {}", schema.name), e))?;
+            }
+            Command::Channel(id, schema_id, topic) => {
+                inner
+                    .add_channel_with_id(id, schema_id, &topic, MESSAGE_ENCODING, &empty)
+                    .map_err(|e| Error::mcap(format!("cannot add channel {topic}"), e))?;
+            }
+            Command::Messages(batch) => {
+                let mut start = 0;
+                for &(channel_id, sequence, log_time, publish_time, end) in &batch.messages {
+                    let header = mcap::records::MessageHeader {
+                        channel_id,
+                        sequence,
+                        log_time,
+                        publish_time,
+                    };
+                    inner
+                        .write_to_known_channel(&header, &batch.data[start..end])
+                        .map_err(|e| Error::mcap("cannot write a message", e))?;
+                    start = end;
+                }
+            }
+            Command::Metadata(name, metadata) => {
+                inner
+                    .write_metadata(&mcap::records::Metadata {
+                        name: name.clone(),
+                        metadata,
+                    })
+                    .map_err(|e| Error::mcap(format!("cannot write metadata {name}"), e))?;
+            }
+        }
+    }
+    inner
+        .finish()
+        .map_err(|e| Error::mcap("cannot finish the MCAP file", e))?;
+    Ok(inner.into_inner())
+}
+
+impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     /// Starts an MCAP file on `sink`; `library` names the writing program and version.
     pub fn new(sink: W, library: &str, options: WriterOptions) -> Result<Self> {
         let inner = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(options.zstd_level)
+            // Compression already has a thread of its own; zstd's workers would only add
+            // locking for the small writes of a message stream.
+            .compression_threads(0)
             .chunk_size(Some(options.chunk_size_bytes))
             .library(library)
             .create(sink)
             .map_err(|e| Error::mcap("cannot start the MCAP file", e))?;
+        let (queue, receiver) = sync_channel(QUEUE_BATCHES);
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".to_owned())
+            .spawn(move || write_loop(inner, receiver))
+            .map_err(|e| Error::io("mcap writer thread", e))?;
         Ok(RecordingWriter {
-            inner,
+            queue: Some(queue),
+            thread: Some(thread),
+            batch: Batch::default(),
             schema_ids: BTreeMap::new(),
+            channel_ids: BTreeMap::new(),
             sequences: Vec::new(),
             topics: Vec::new(),
             time_span_ns: None,
-            buffer: Vec::with_capacity(512),
         })
+    }
+
+    /// Hands a command to the writer thread; if that thread has stopped, its error.
+    fn send(&mut self, command: Command) -> Result<()> {
+        let sent = match &self.queue {
+            Some(queue) => queue.send(command).is_ok(),
+            None => false,
+        };
+        if sent {
+            return Ok(());
+        }
+        self.queue = None;
+        match self.join() {
+            Err(e) => Err(e),
+            Ok(_) => Err(Error::mcap(
+                "the MCAP writer stopped",
+                mcap::McapError::UnexpectedEof,
+            )),
+        }
+    }
+
+    fn join(&mut self) -> Result<W> {
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) | None => Err(Error::mcap(
+                "the MCAP writer thread failed",
+                mcap::McapError::UnexpectedEof,
+            )),
+        }
+    }
+
+    fn flush_batch(&mut self) -> Result<()> {
+        if self.batch.messages.is_empty() {
+            return Ok(());
+        }
+        let batch = std::mem::replace(
+            &mut self.batch,
+            Batch {
+                data: Vec::with_capacity(BATCH_BYTES + 4096),
+                messages: Vec::with_capacity(1024),
+            },
+        );
+        self.send(Command::Messages(batch))
     }
 
     /// The channel of `topic` with messages of `schema`, created on first call.
     pub fn channel(&mut self, topic: &str, schema: SchemaDef) -> Result<ChannelId> {
+        if let Some(&id) = self.channel_ids.get(topic) {
+            return Ok(ChannelId(id));
+        }
         let schema_id = match self.schema_ids.get(schema.name) {
             Some(&id) => id,
             None => {
-                let id = self
-                    .inner
-                    .add_schema(schema.name, SCHEMA_ENCODING, schema.json.as_bytes())
-                    .map_err(|e| Error::mcap(format!("cannot add schema {}", schema.name), e))?;
+                // Schema ids start at 1: 0 means "no schema" in MCAP.
+                let id = self.schema_ids.len() as u16 + 1;
                 self.schema_ids.insert(schema.name, id);
+                self.send(Command::Schema(id, schema))?;
                 id
             }
         };
-        let id = self
-            .inner
-            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
-            .map_err(|e| Error::mcap(format!("cannot add channel {topic}"), e))?;
-        let index = usize::from(id);
-        if self.sequences.len() <= index {
-            self.sequences.resize(index + 1, 0);
-            self.topics.resize(index + 1, String::new());
-        }
-        self.topics[index] = topic.to_owned();
+        let id = u16::try_from(self.topics.len()).map_err(|_| {
+            Error::mcap(
+                format!("cannot add channel {topic}"),
+                mcap::McapError::TooManyChannels,
+            )
+        })?;
+        self.flush_batch()?;
+        self.send(Command::Channel(id, schema_id, topic.to_owned()))?;
+        self.channel_ids.insert(topic.to_owned(), id);
+        self.topics.push(topic.to_owned());
+        self.sequences.push(0);
         Ok(ChannelId(id))
     }
 
@@ -106,43 +234,43 @@ impl<W: Write + Seek> RecordingWriter<W> {
         publish_time_ns: u64,
         message: &T,
     ) -> Result<()> {
-        self.buffer.clear();
-        serde_json::to_writer(&mut self.buffer, message).map_err(|source| Error::Json {
+        let Some(count) = self.sequences.get_mut(usize::from(channel.0)) else {
+            return Err(Error::mcap(
+                "cannot write a message",
+                mcap::McapError::UnknownChannel(0, channel.0),
+            ));
+        };
+        *count += 1;
+        // Sequence numbers are 32-bit in MCAP and may wrap; the count does not.
+        let sequence = *count as u32;
+        serde_json::to_writer(&mut self.batch.data, message).map_err(|source| Error::Json {
             context: "cannot serialise a message".to_owned(),
             source,
         })?;
-        let sequence = match self.sequences.get_mut(usize::from(channel.0)) {
-            Some(s) => {
-                *s += 1;
-                // Sequence numbers are 32-bit in MCAP and may wrap; the count does not.
-                *s as u32
-            }
-            None => 0,
-        };
+        self.batch.messages.push((
+            channel.0,
+            sequence,
+            log_time_ns,
+            publish_time_ns,
+            self.batch.data.len(),
+        ));
         self.time_span_ns = Some(match self.time_span_ns {
             None => (log_time_ns, log_time_ns),
             Some((first, last)) => (first.min(log_time_ns), last.max(log_time_ns)),
         });
-        let header = mcap::records::MessageHeader {
-            channel_id: channel.0,
-            sequence,
-            log_time: log_time_ns,
-            publish_time: publish_time_ns,
-        };
-        self.inner
-            .write_to_known_channel(&header, &self.buffer)
-            .map_err(|e| Error::mcap("cannot write a message", e))
+        if self.batch.data.len() >= BATCH_BYTES {
+            self.flush_batch()?;
+        }
+        Ok(())
     }
 
-    /// Messages written so far on each topic (the sequence numbers count them).
+    /// Messages written so far on each topic.
     pub fn message_counts(&self) -> BTreeMap<String, u64> {
-        let mut counts = BTreeMap::new();
-        for (topic, &n) in self.topics.iter().zip(&self.sequences) {
-            if !topic.is_empty() {
-                *counts.entry(topic.clone()).or_insert(0) += n;
-            }
-        }
-        counts
+        self.topics
+            .iter()
+            .cloned()
+            .zip(self.sequences.iter().copied())
+            .collect()
     }
 
     /// First and last log time written, ns.
@@ -152,19 +280,114 @@ impl<W: Write + Seek> RecordingWriter<W> {
 
     /// Writes a metadata record (string keys and values).
     pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()> {
-        self.inner
-            .write_metadata(&mcap::records::Metadata {
-                name: name.to_owned(),
-                metadata: entries,
-            })
-            .map_err(|e| Error::mcap(format!("cannot write metadata {name}"), e))
+        self.flush_batch()?;
+        self.send(Command::Metadata(name.to_owned(), entries))
     }
 
     /// Finishes the file: last chunk, summary section with statistics and indexes, footer.
     pub fn finish(mut self) -> Result<W> {
-        self.inner
-            .finish()
-            .map_err(|e| Error::mcap("cannot finish the MCAP file", e))?;
-        Ok(self.inner.into_inner())
+        self.flush_batch()?;
+        self.queue = None;
+        self.join()
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> Drop for RecordingWriter<W> {
+    fn drop(&mut self) {
+        // Dropped without finish (an error elsewhere): let the thread end; the file is left
+        // unfinished, as a caller that did not finish it expects.
+        self.queue = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::{NmeaSentence, Timestamp};
+    use std::io::{self, Cursor, SeekFrom};
+
+    /// A sink that accepts `room` bytes, then fails like a full disk.
+    #[derive(Debug)]
+    struct FullDisk {
+        inner: Cursor<Vec<u8>>,
+        room: usize,
+    }
+
+    impl Write for FullDisk {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            if self.inner.get_ref().len() + buf.len() > self.room {
+                return Err(io::Error::new(io::ErrorKind::StorageFull, "disk full"));
+            }
+            self.inner.write(buf)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for FullDisk {
+        fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    #[test]
+    fn a_failing_sink_is_an_error_not_a_panic_or_a_hang() {
+        let sink = FullDisk {
+            inner: Cursor::new(Vec::new()),
+            room: 64 * 1024,
+        };
+        let mut writer = RecordingWriter::new(sink, "test", WriterOptions::default()).unwrap();
+        let channel = writer
+            .channel("/gnss/nmea", crate::schemas::NMEA_SENTENCE)
+            .unwrap();
+        let mut failed = None;
+        for i in 0..200_000u64 {
+            let message = NmeaSentence {
+                timestamp: Timestamp::from_ns(i),
+                sentence: format!("$GPTXT,{i:016x},{:x}*00", i.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            };
+            if let Err(e) = writer.write(channel, i, i, &message) {
+                failed = Some(e);
+                break;
+            }
+        }
+        let error = match failed {
+            Some(e) => e,
+            None => writer.finish().unwrap_err(),
+        };
+        let mut chain = error.to_string();
+        let mut source = std::error::Error::source(&error);
+        while let Some(s) = source {
+            chain += &format!(": {s}");
+            source = s.source();
+        }
+        assert!(chain.contains("disk full"), "{chain}");
+    }
+
+    #[test]
+    fn counts_and_time_span_follow_what_was_written() {
+        let mut writer =
+            RecordingWriter::new(Cursor::new(Vec::new()), "test", WriterOptions::default())
+                .unwrap();
+        let a = writer.channel("/a", crate::schemas::NMEA_SENTENCE).unwrap();
+        let b = writer.channel("/b", crate::schemas::NMEA_SENTENCE).unwrap();
+        assert_eq!(writer.channel("/a", crate::schemas::NMEA_SENTENCE).unwrap(), a);
+        let m = NmeaSentence {
+            timestamp: Timestamp::default(),
+            sentence: String::new(),
+        };
+        for t in [30, 10, 20] {
+            writer.write(a, t, t, &m).unwrap();
+        }
+        writer.write(b, 5, 5, &m).unwrap();
+        assert_eq!(writer.time_span_ns(), Some((5, 30)));
+        let counts = writer.message_counts();
+        assert_eq!((counts["/a"], counts["/b"]), (3, 1));
+        let bytes = writer.finish().unwrap().into_inner();
+        assert!(bytes.starts_with(mcap::MAGIC) && bytes.ends_with(mcap::MAGIC));
     }
 }

@@ -123,7 +123,7 @@ impl Counters {
 }
 
 /// Converts classified lines into an MCAP recording.
-pub struct Converter<W: Write + Seek> {
+pub struct Converter<W: Write + Seek + Send + 'static> {
     writer: RecordingWriter<W>,
     array: ArrayConfig,
     source: String,
@@ -143,7 +143,7 @@ pub struct Converter<W: Write + Seek> {
     slot_index: HashMap<u64, usize>,
 }
 
-impl<W: Write + Seek> std::fmt::Debug for Converter<W> {
+impl<W: Write + Seek + Send + 'static> std::fmt::Debug for Converter<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Converter")
             .field("counters", &self.counters)
@@ -151,7 +151,7 @@ impl<W: Write + Seek> std::fmt::Debug for Converter<W> {
     }
 }
 
-impl<W: Write + Seek> Converter<W> {
+impl<W: Write + Seek + Send + 'static> Converter<W> {
     /// Starts a recording on `writer` and writes the `msas.array` metadata.
     pub fn new(mut writer: RecordingWriter<W>, options: ConvertOptions) -> Result<Self, Error> {
         let mut entries = BTreeMap::new();

@@ -42,21 +42,42 @@ impl SlcanFrame {
 
 const HEX_DIGITS: &[u8; 16] = b"0123456789abcdef";
 
-#[inline]
-fn hex_value(b: u8) -> Option<u8> {
-    match b {
-        b'0'..=b'9' => Some(b - b'0'),
-        b'a'..=b'f' => Some(b - b'a' + 10),
-        b'A'..=b'F' => Some(b - b'A' + 10),
-        _ => None,
+/// Hex digit values by byte; `INVALID` for anything else.
+const HEX_VALUE: [u8; 256] = {
+    let mut table = [INVALID; 256];
+    let mut i = 0;
+    while i < 10 {
+        table[b'0' as usize + i] = i as u8;
+        i += 1;
     }
+    let mut i = 0;
+    while i < 6 {
+        table[b'a' as usize + i] = 10 + i as u8;
+        table[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    table
+};
+const INVALID: u8 = 0xFF;
+
+/// The value of hex digits, or `INVALID` in the high bits when one is not a digit.
+#[inline]
+fn hex_number(digits: &[u8]) -> u32 {
+    digits.iter().fold(0u32, |acc, &b| {
+        let v = HEX_VALUE[usize::from(b)];
+        // An invalid digit sets bit 31 and above, which no valid 29-bit identifier reaches.
+        (acc << 4) | u32::from(v & 0x0F) | (u32::from(v >> 4) << 31)
+    })
 }
 
-fn hex_number(digits: &[u8]) -> Result<u32, Reject> {
-    digits.iter().try_fold(0u32, |acc, &b| {
-        hex_value(b)
-            .map(|v| (acc << 4) | u32::from(v))
-            .ok_or(Reject::BadHex)
+fn bad_char(body: &[u8]) -> Option<Reject> {
+    let bad = *body
+        .iter()
+        .find(|b| HEX_VALUE[usize::from(**b)] == INVALID)?;
+    Some(if bad.is_ascii_graphic() || bad == b' ' {
+        Reject::BadHex
+    } else {
+        Reject::NotAscii
     })
 }
 
@@ -83,21 +104,24 @@ pub fn parse(line: &[u8]) -> Result<SlcanFrame, Reject> {
         _ => return Err(Reject::UnknownStart),
     };
     let body = &line[1..];
-    if let Some(&bad) = body.iter().find(|b| hex_value(**b).is_none()) {
-        return Err(if bad.is_ascii_graphic() || bad == b' ' {
-            Reject::BadHex
-        } else {
-            Reject::NotAscii
-        });
-    }
+    // A line with a character that is no hex digit is reported as such, whatever else is
+    // wrong with it.
+    parse_body(body, extended, remote).map_err(|structural| bad_char(body).unwrap_or(structural))
+}
+
+fn parse_body(body: &[u8], extended: bool, remote: bool) -> Result<SlcanFrame, Reject> {
     let id_digits = if extended { 8 } else { 3 };
     if body.len() < id_digits + 1 {
         return Err(Reject::DlcMismatch);
     }
-    let id = hex_number(&body[..id_digits])?;
+    let id = hex_number(&body[..id_digits]);
     let id_limit = if extended { 0x1FFF_FFFF } else { 0x7FF };
     if id > id_limit {
-        return Err(Reject::BadId);
+        return Err(if id >> 31 != 0 {
+            Reject::BadHex
+        } else {
+            Reject::BadId
+        });
     }
     let dlc = match body[id_digits] {
         d @ b'0'..=b'8' => d - b'0',
@@ -107,12 +131,27 @@ pub fn parse(line: &[u8]) -> Result<SlcanFrame, Reject> {
     let data_digits = if remote { 0 } else { 2 * usize::from(dlc) };
     let slcan_time_ms = match rest.len().checked_sub(data_digits) {
         Some(0) => None,
-        Some(4) => Some(hex_number(&rest[data_digits..])? as u16),
+        Some(4) => {
+            let t = hex_number(&rest[data_digits..]);
+            if t >> 31 != 0 {
+                return Err(Reject::BadHex);
+            }
+            Some(t as u16)
+        }
         _ => return Err(Reject::DlcMismatch),
     };
     let mut data = [0u8; 8];
-    for (i, byte) in data.iter_mut().take(data_digits / 2).enumerate() {
-        *byte = hex_number(&rest[2 * i..2 * i + 2])? as u8;
+    let mut invalid = 0u8;
+    for (byte, pair) in data.iter_mut().zip(rest[..data_digits].chunks_exact(2)) {
+        let (h, l) = (
+            HEX_VALUE[usize::from(pair[0])],
+            HEX_VALUE[usize::from(pair[1])],
+        );
+        invalid |= h | l;
+        *byte = (h << 4) | (l & 0x0F);
+    }
+    if invalid & 0xF0 != 0 {
+        return Err(Reject::BadHex);
     }
     Ok(SlcanFrame {
         id,
