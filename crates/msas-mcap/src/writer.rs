@@ -348,7 +348,10 @@ mod tests {
         for i in 0..200_000u64 {
             let message = NmeaSentence {
                 timestamp: Timestamp::from_ns(i),
-                sentence: format!("$GPTXT,{i:016x},{:x}*00", i.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+                sentence: format!(
+                    "$GPTXT,{i:016x},{:x}*00",
+                    i.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ),
             };
             if let Err(e) = writer.write(channel, i, i, &message) {
                 failed = Some(e);
@@ -375,7 +378,10 @@ mod tests {
                 .unwrap();
         let a = writer.channel("/a", crate::schemas::NMEA_SENTENCE).unwrap();
         let b = writer.channel("/b", crate::schemas::NMEA_SENTENCE).unwrap();
-        assert_eq!(writer.channel("/a", crate::schemas::NMEA_SENTENCE).unwrap(), a);
+        assert_eq!(
+            writer.channel("/a", crate::schemas::NMEA_SENTENCE).unwrap(),
+            a
+        );
         let m = NmeaSentence {
             timestamp: Timestamp::default(),
             sentence: String::new(),
