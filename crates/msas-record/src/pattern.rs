@@ -51,6 +51,10 @@ pub struct Pattern {
     pub gnss_outage: Range<u64>,
     /// NMEA of a second arrives after the frames of this counter.
     pub nmea_after_counter: u16,
+    /// Whether elements also send KMX62 accelerometer frames (msg 2).
+    pub kmx_acc: bool,
+    /// Whether the IMU element also sends angular rates (msgs 7, 8).
+    pub gyro: bool,
 }
 
 impl Default for Pattern {
@@ -66,6 +70,8 @@ impl Default for Pattern {
             gnss: true,
             gnss_outage: 0..0,
             nmea_after_counter: 40,
+            kmx_acc: false,
+            gyro: false,
         }
     }
 }
@@ -116,17 +122,24 @@ pub fn xsens_value(index: u64) -> [f32; 3] {
     ]
 }
 
+/// The Xsens angular rate of a sample, rad/s.
+pub fn gyro_value(index: u64) -> [f32; 3] {
+    let [x, y, z] = value(6, msg::XSENS_GYRO_A, index);
+    [x as f32 / 1e5, y as f32 / 1e5, z as f32 / 1e5]
+}
+
 fn sample_of(p: &Pattern, element: u8, index: u64) -> ElementSample {
     let v3 = |m| {
         let [x, y, z] = value(element, m, index);
         [x as i16, y as i16, z as i16]
     };
+    let imu = p.imu_element == Some(element);
     ElementSample {
         kmx_mag: Some(v3(msg::KMX_MAG)),
-        kmx_acc: None,
+        kmx_acc: p.kmx_acc.then(|| v3(msg::KMX_ACC)),
         pni: Some(value(element, msg::PNI_XY, index)),
-        xsens_accel: (p.imu_element == Some(element)).then(|| xsens_value(index)),
-        xsens_gyro: None,
+        xsens_accel: imu.then(|| xsens_value(index)),
+        xsens_gyro: (imu && p.gyro).then(|| gyro_value(index)),
     }
 }
 

@@ -125,3 +125,12 @@ fn frames_of_elements_outside_a_smaller_array_are_kept_raw() {
     let mut recording = msas_mcap::Recording::open(&dir.path().join("drive.mcap")).unwrap();
     assert_eq!(recording.array_config().unwrap(), Some(config));
 }
+
+#[test]
+fn a_directory_as_capture_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ok, stderr) = record(&[dir.path().as_os_str()]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("is a directory"), "{stderr}");
+}

@@ -151,3 +151,37 @@ fn a_capture_without_gnss_is_relative_from_zero_and_says_so() {
     assert_eq!(info.counts["frames_decoded"], 35 * 980);
     assert!(!out.report.topic_counts.contains_key("/gnss/fix"));
 }
+
+#[test]
+fn kmx_accelerations_and_xsens_angular_rates_are_decoded_when_sent() {
+    use msas_mcap::messages::{Acceleration, Imu};
+    use msas_record::can::msg;
+    use msas_record::pattern::{gyro_value, value, xsens_value};
+    let p = Pattern {
+        seconds: 2,
+        elements: vec![2, 6],
+        kmx_acc: true,
+        gyro: true,
+        ..Pattern::default()
+    };
+    let out = convert_bytes(&capture_bytes(&p));
+    let acc = read_all::<Acceleration>(&out.path, "/msas/e02/kmx_acc");
+    assert_eq!(acc.len(), 400);
+    let g_per_count = 9.80665 / 16384.0;
+    for (t, a) in acc {
+        let index = common::index_of(t, START_NS);
+        let raw = value(2, msg::KMX_ACC, index).map(|v| f64::from(v as i16));
+        assert_eq!([a.x, a.y, a.z], raw.map(|r| r * g_per_count));
+    }
+    let imu = read_all::<Imu>(&out.path, "/msas/e06/imu");
+    assert_eq!(imu.len(), 400);
+    for (t, m) in imu {
+        let index = common::index_of(t, START_NS);
+        let gyro = m.gyro.expect("angular rate present");
+        assert_eq!([gyro.x, gyro.y, gyro.z], gyro_value(index).map(f64::from));
+        assert_eq!(
+            [m.accel.x, m.accel.y, m.accel.z],
+            xsens_value(index).map(f64::from)
+        );
+    }
+}
