@@ -129,30 +129,71 @@ fn testdata(check: bool) -> Result<()> {
         &root().join("testdata/sample-drive.txt"),
         &sample_capture(),
         check,
-    )
+    )?;
+    for (name, scenario, options) in msas_sim::fixtures::committed() {
+        let target = root().join("testdata/sim").join(name);
+        let scratch = root().join("target/testdata-sim").join(name);
+        let (written, _) = msas_sim::simulate_to_dir(&scenario, &options, &scratch)?;
+        std::fs::create_dir_all(&target)?;
+        for file in [Some(written.capture), Some(written.truth), written.poses]
+            .into_iter()
+            .flatten()
+        {
+            let name = file.file_name().unwrap_or_default().to_owned();
+            write_or_check(&target.join(name), &std::fs::read(&file)?, check)?;
+        }
+    }
+    Ok(())
 }
 
 fn demo() -> Result<()> {
     let out_dir = root().join("target/demo");
     std::fs::create_dir_all(&out_dir)?;
-    let capture = root().join("testdata/sample-drive.txt");
-    let output = out_dir.join("sample-drive.mcap");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
     cmd(
         &cargo,
         &[
-            "run",
+            "build",
             "--quiet",
             "--release",
             "-p",
+            "msas-sim",
+            "-p",
             "msas-record",
-            "--",
-            &capture.to_string_lossy(),
-            "-o",
-            &output.to_string_lossy(),
         ],
     )?;
-    println!("\nThe recording is {}", output.display());
-    println!("Open it in Foxglove (File > Open local file), or inspect it with `mcap info`.");
+    let bin = |name: &str| root().join("target/release").join(name);
+    let record = |capture: &Path, output: &Path| {
+        cmd(
+            &bin("msas-record").to_string_lossy(),
+            &[&capture.to_string_lossy(), "-o", &output.to_string_lossy()],
+        )
+    };
+    // The committed sample first: the recorder on its own.
+    let sample = out_dir.join("sample-drive.mcap");
+    record(&root().join("testdata/sample-drive.txt"), &sample)?;
+    let mut results = vec![("sample capture", sample)];
+    for (scenario, label) in [
+        ("drive", "drive: 10 runs of a 360 m route"),
+        ("station", "station: 25 min on a platform, 4 trains"),
+        ("calibration", "calibration: 42 still poses"),
+    ] {
+        let dir = out_dir.join(scenario);
+        cmd(
+            &bin("msas-sim").to_string_lossy(),
+            &[scenario, "--seed", "1", "-o", &dir.to_string_lossy()],
+        )?;
+        let mcap = dir.join(format!("{scenario}.mcap"));
+        record(&dir.join("capture.txt"), &mcap)?;
+        results.push((label, mcap));
+    }
+    println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");
+    for (label, path) in &results {
+        println!("  {label:<42} {}", path.display());
+    }
+    println!(
+        "Ground truth beside each: truth.json; the calibration's reference readings: {}",
+        out_dir.join("calibration/poses.csv").display()
+    );
     Ok(())
 }

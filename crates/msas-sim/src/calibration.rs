@@ -1,0 +1,181 @@
+//! The calibration scenario (thesis chapter 3): in an undisturbed field the array is held still
+//! in a series of orientations, a few seconds each, with a reference fluxgate fixed on it near
+//! its centre; between poses it is turned smoothly to the next one.
+
+use rand::RngExt as _;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::array::SimArray;
+use crate::capture::ElementReading;
+use crate::drive::{EARTH_FIELD_UT, ORIGIN, STANDARD_GRAVITY_MPS2};
+use crate::field::earth_field_ut;
+use crate::geometry::{Rotation, Vec3};
+use crate::gnss::GnssFix;
+use crate::truth::{CalibrationTruth, PoseTruth};
+use crate::Model;
+
+/// Parameters of a calibration session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationOptions {
+    /// Static poses (the thesis used 42).
+    pub poses: usize,
+    /// Still time per pose, s.
+    pub still_s: f64,
+    /// Turning time between poses, s.
+    pub turn_s: f64,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        CalibrationOptions {
+            poses: 42,
+            still_s: 3.0,
+            turn_s: 2.0,
+        }
+    }
+}
+
+/// Noise of the reference fluxgate (Wuntronic WFG-D-130, thesis Table 2.1), µT.
+pub const REFERENCE_NOISE_UT: f64 = 0.003;
+
+/// The session's model.
+#[derive(Debug)]
+pub struct Calibration {
+    array: SimArray,
+    earth_ut: Vec3,
+    /// Quaternion of each pose.
+    poses: Vec<[f64; 4]>,
+    still_samples: u64,
+    turn_samples: u64,
+    sync_hz: f64,
+    start_utc_s: i64,
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+fn slerp(a: [f64; 4], b: [f64; 4], t: f64) -> [f64; 4] {
+    let mut d: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let b = if d < 0.0 {
+        d = -d;
+        b.map(|v| -v)
+    } else {
+        b
+    };
+    if d > 0.9995 {
+        return std::array::from_fn(|i| a[i] + t * (b[i] - a[i]));
+    }
+    let theta = d.acos();
+    let (wa, wb) = (((1.0 - t) * theta).sin(), (t * theta).sin());
+    std::array::from_fn(|i| (wa * a[i] + wb * b[i]) / theta.sin())
+}
+
+impl Calibration {
+    /// Random orientations, the first one level and facing north.
+    pub fn new(
+        options: &CalibrationOptions,
+        array: SimArray,
+        sync_hz: u32,
+        start_utc_s: i64,
+        rng: &mut ChaCha8Rng,
+    ) -> Self {
+        let mut poses = vec![[1.0, 0.0, 0.0, 0.0]];
+        while poses.len() < options.poses.max(1) {
+            let q = [normal(rng), normal(rng), normal(rng), normal(rng)];
+            let n = q.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-9);
+            poses.push(q.map(|v| v / n));
+        }
+        let hz = f64::from(sync_hz);
+        Calibration {
+            array,
+            earth_ut: earth_field_ut(EARTH_FIELD_UT, 64.0, 3.0),
+            poses,
+            still_samples: (options.still_s * hz) as u64,
+            turn_samples: (options.turn_s * hz) as u64,
+            sync_hz: hz,
+            start_utc_s,
+        }
+    }
+
+    fn period(&self) -> u64 {
+        self.still_samples + self.turn_samples
+    }
+
+    fn attitude(&self, index: u64) -> Rotation {
+        let pose = (index / self.period()) as usize;
+        let within = index % self.period();
+        let q = if within < self.still_samples || pose + 1 >= self.poses.len() {
+            self.poses[pose.min(self.poses.len() - 1)]
+        } else {
+            let t = (within - self.still_samples) as f64 / self.turn_samples.max(1) as f64;
+            // Smooth start and stop of the turn.
+            let t = t * t * (3.0 - 2.0 * t);
+            slerp(self.poses[pose], self.poses[pose + 1], t)
+        };
+        Rotation::from_quaternion(q)
+    }
+
+    /// The truth of the session.
+    pub fn truth(&self) -> CalibrationTruth {
+        let start = self.start_utc_s as f64;
+        let poses = (0..self.poses.len())
+            .map(|i| {
+                let first = i as u64 * self.period();
+                PoseTruth {
+                    start_unix_s: start + first as f64 / self.sync_hz,
+                    end_unix_s: start + (first + self.still_samples - 1) as f64 / self.sync_hz,
+                    field_ut: self.attitude(first).to_body(self.earth_ut),
+                }
+            })
+            .collect();
+        CalibrationTruth {
+            poses,
+            reference_noise_ut: REFERENCE_NOISE_UT,
+        }
+    }
+
+    /// `poses.csv` (CONTRACT §6): one reference reading per pose, taken in the middle of its
+    /// still period.
+    pub fn poses_csv(&self, rng: &mut ChaCha8Rng) -> String {
+        let mut out = String::from("unix_time_s,x_ut,y_ut,z_ut\n");
+        for i in 0..self.poses.len() {
+            let middle = i as u64 * self.period() + self.still_samples / 2;
+            let b = self.attitude(middle).to_body(self.earth_ut);
+            let t = self.start_utc_s as f64 + middle as f64 / self.sync_hz;
+            let [x, y, z] = b.map(|v| v + REFERENCE_NOISE_UT * normal(rng));
+            out += &format!("{t:.3},{x:.4},{y:.4},{z:.4}\n");
+        }
+        out
+    }
+}
+
+impl Model for Calibration {
+    fn samples(&self) -> u64 {
+        let n = self.poses.len() as u64 * self.period();
+        n.div_ceil(self.sync_hz as u64) * self.sync_hz as u64
+    }
+
+    fn reading(&mut self, index: u64, rng: &mut ChaCha8Rng) -> Vec<ElementReading> {
+        let attitude = self.attitude(index.min(self.poses.len() as u64 * self.period() - 1));
+        let body = attitude.to_body(self.earth_ut);
+        let fields = vec![body; self.array.elements.len()];
+        // Specific force: the reaction to gravity, up in the world.
+        let force = attitude.to_body([0.0, 0.0, STANDARD_GRAVITY_MPS2]);
+        self.array.read(&fields, force, rng)
+    }
+
+    fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {
+        let (lat, lon) =
+            ORIGIN.to_geodetic([-300.0 + 0.3 * normal(rng), 450.0 + 0.3 * normal(rng), 0.0]);
+        Some(GnssFix {
+            utc_s: self.start_utc_s + second as i64,
+            latitude_deg: lat,
+            longitude_deg: lon,
+            altitude_m: ORIGIN.altitude_m,
+            speed_mps: (0.02 * normal(rng)).abs(),
+            course_deg: None,
+        })
+    }
+}

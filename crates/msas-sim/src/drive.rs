@@ -1,0 +1,486 @@
+//! The drive scenario (thesis chapter 4): a car (or train) with the array behind it drives the
+//! same route again and again, back to the start between runs, over a field shaped by buried
+//! ferromagnetic objects.
+
+use rand::RngExt as _;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::array::SimArray;
+use crate::capture::ElementReading;
+use crate::field::{dipoles_field_ut, Dipole};
+use crate::geometry::{add, norm, scale, Origin, Rotation, Vec3};
+use crate::gnss::GnssFix;
+use crate::route::{default_paths, Path};
+use crate::truth::{DriveTruth, LatLon, PathTruth, RunTruth, SampleTruth};
+use crate::Model;
+
+/// Kind of vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Vehicle {
+    /// A road vehicle: varying lateral offset, 7–11 m/s.
+    Car,
+    /// A train: keeps to its rails, 12–20 m/s.
+    Train,
+}
+
+/// Parameters of a drive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveOptions {
+    /// Runs from start to end.
+    pub runs: u32,
+    /// Length of the route, m.
+    pub route_length_m: f64,
+    /// The vehicle.
+    pub vehicle: Vehicle,
+    /// Whether the route forks; every third run then takes the branch.
+    pub fork: bool,
+}
+
+impl Default for DriveOptions {
+    fn default() -> Self {
+        DriveOptions {
+            runs: 10,
+            route_length_m: 360.0,
+            vehicle: Vehicle::Car,
+            fork: false,
+        }
+    }
+}
+
+/// Height of the sensors above the road, m.
+const SENSOR_HEIGHT_M: f64 = 0.35;
+/// Dipoles further along the path than this are left out of a sample's field, m.
+const WINDOW_M: f64 = 30.0;
+/// Lateral offset of the lane driven back in, m (left of the outbound lane).
+const RETURN_LANE_M: f64 = -3.5;
+
+#[derive(Debug, Clone, Copy)]
+struct State {
+    path: u8,
+    s_m: f64,
+    lateral_m: f64,
+    reversed: bool,
+    speed_mps: f64,
+    accel_mps2: f64,
+    run: u32,
+}
+
+/// The drive's model.
+#[derive(Debug)]
+pub struct Drive {
+    array: SimArray,
+    paths: Vec<Path>,
+    /// Per path: dipoles near it with their arc-length projection, sorted.
+    dipoles: Vec<Vec<(f64, Dipole)>>,
+    states: Vec<State>,
+    runs: Vec<RunTruth>,
+    earth_ut: Vec3,
+    vehicle_dipole: Dipole,
+    vehicle: Vehicle,
+    origin: Origin,
+    start_utc_s: i64,
+    sync_hz: f64,
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+/// Kinds of buried object.
+struct ObjectClass {
+    lateral_max_m: f64,
+    depth_m: (f64, f64),
+    median_moment_am2: f64,
+    per_m: f64,
+}
+
+/// Many small shallow objects (rebar, manhole covers, pipes) and a few large deep ones, so
+/// that each sensor sees a few µT with spatial periods from a few metres to tens of metres.
+const OBJECTS: [ObjectClass; 2] = [
+    ObjectClass {
+        lateral_max_m: 6.0,
+        depth_m: (0.4, 1.5),
+        median_moment_am2: 40.0,
+        per_m: 0.8,
+    },
+    ObjectClass {
+        lateral_max_m: 10.0,
+        depth_m: (1.5, 5.0),
+        median_moment_am2: 800.0,
+        per_m: 0.06,
+    },
+];
+
+fn unit(v: Vec3) -> Vec3 {
+    scale(v, 1.0 / norm(v).max(1e-12))
+}
+
+fn one_object(
+    path: &Path,
+    from_m: f64,
+    class: &ObjectClass,
+    earth: Vec3,
+    rng: &mut ChaCha8Rng,
+) -> Dipole {
+    let length = path.length_m();
+    let s = rng.random_range(from_m - 20.0..length + 20.0);
+    let lateral = rng.random_range(-class.lateral_max_m..class.lateral_max_m);
+    let depth = rng.random_range(class.depth_m.0..class.depth_m.1);
+    let clamped = s.clamp(0.0, length);
+    let mut position = path.offset_point(clamped, lateral, -depth);
+    // Beyond the ends of the path the road goes on straight.
+    let (_, heading) = path.pose(clamped);
+    position[0] += (s - clamped) * heading.sin();
+    position[1] += (s - clamped) * heading.cos();
+    let magnitude = class.median_moment_am2 * (0.6 * normal(rng)).exp();
+    // Induced magnetisation along the Earth's field plus a random remanent part.
+    let remanent = unit([normal(rng), normal(rng), normal(rng)]);
+    let direction = unit(add(scale(unit(earth), 0.6), scale(remanent, 0.8)));
+    Dipole {
+        position_m: position,
+        moment_am2: scale(direction, magnitude),
+    }
+}
+
+/// Objects scattered along a path from arc length `from_m` on.
+fn scatter(path: &Path, from_m: f64, earth: Vec3, rng: &mut ChaCha8Rng) -> Vec<Dipole> {
+    let span = path.length_m() - from_m + 40.0;
+    let mut out = Vec::new();
+    for class in &OBJECTS {
+        for _ in 0..(span * class.per_m).round() as usize {
+            out.push(one_object(path, from_m, class, earth, rng));
+        }
+    }
+    out
+}
+
+/// Arc length of the point of `path` nearest to `p`, and the distance to it.
+fn project(path: &Path, p: Vec3) -> (f64, f64) {
+    let mut best = (0.0, f64::INFINITY);
+    for (i, q) in path.points().iter().enumerate() {
+        let d = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt();
+        if d < best.1 {
+            best = (i as f64 * crate::route::STEP_M, d);
+        }
+    }
+    best
+}
+
+/// Speed along a passage of length `l` at arc length `u`: accelerate, cruise with slow
+/// variation, brake to a stop.
+fn speed_at(u: f64, l: f64, cruise: f64, accel: f64, wave: (f64, f64)) -> f64 {
+    let v0 = 0.3;
+    let up = (v0 * v0 + 2.0 * accel * u.max(0.0)).sqrt();
+    let down = (v0 * v0 + 2.0 * accel * (l - u).max(0.0)).sqrt();
+    let cruise = cruise * (1.0 + 0.12 * (2.0 * std::f64::consts::PI * u / wave.0 + wave.1).sin());
+    up.min(down).min(cruise)
+}
+
+impl Drive {
+    /// Builds the route, the objects, the timeline and the array.
+    pub fn new(
+        options: &DriveOptions,
+        array: SimArray,
+        sync_hz: u32,
+        start_utc_s: i64,
+        rng: &mut ChaCha8Rng,
+    ) -> Self {
+        let earth = crate::field::earth_field_ut(EARTH_FIELD_UT, 64.0, 3.0);
+        let paths = default_paths(options.route_length_m, options.fork);
+        let mut all = scatter(&paths[0], 0.0, earth, rng);
+        if let Some(branch) = paths.get(1) {
+            all.extend(scatter(branch, 120.0, earth, rng));
+        }
+        let dipoles = paths
+            .iter()
+            .map(|path| {
+                let mut near: Vec<(f64, Dipole)> = all
+                    .iter()
+                    .filter_map(|d| {
+                        let (s, dist) = project(path, d.position_m);
+                        (dist < 15.0).then_some((s, *d))
+                    })
+                    .collect();
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                near
+            })
+            .collect();
+
+        let hz = f64::from(sync_hz);
+        let dt = 1.0 / hz;
+        let (accel, cruise_range) = match options.vehicle {
+            Vehicle::Car => (1.2, 7.0..11.0),
+            Vehicle::Train => (0.6, 12.0..20.0),
+        };
+        let mut states = Vec::new();
+        let mut runs = Vec::new();
+        let pause = |states: &mut Vec<State>, seconds: f64, at: State| {
+            for _ in 0..(seconds * hz) as usize {
+                states.push(State {
+                    speed_mps: 0.0,
+                    accel_mps2: 0.0,
+                    run: 0,
+                    ..at
+                });
+            }
+        };
+        let mut last = State {
+            path: 0,
+            s_m: 0.0,
+            lateral_m: 0.0,
+            reversed: false,
+            speed_mps: 0.0,
+            accel_mps2: 0.0,
+            run: 0,
+        };
+        pause(&mut states, 3.0, last);
+        for run in 1..=options.runs {
+            let path_index = if options.fork && run % 3 == 0 { 1 } else { 0 };
+            let l = paths[path_index].length_m();
+            for back in [false, true] {
+                let cruise = rng.random_range(cruise_range.clone());
+                let wave = (rng.random_range(40.0..90.0), rng.random_range(0.0..6.3));
+                let (base, jitter) = match options.vehicle {
+                    Vehicle::Car => ((0.15 * normal(rng)).clamp(-0.4, 0.4), 0.05),
+                    Vehicle::Train => (0.0, 0.0),
+                };
+                let jitter_phase = rng.random_range(0.0..6.3);
+                let lane = if back { RETURN_LANE_M } else { 0.0 };
+                let start_index = states.len() as u64;
+                let mut u = 0.0;
+                let mut v_prev = 0.0;
+                let mut speed_sum = 0.0;
+                while u < l {
+                    let v = speed_at(u, l, cruise, accel, wave);
+                    let lateral = lane
+                        + base
+                        + jitter * (2.0 * std::f64::consts::PI * u / 37.0 + jitter_phase).sin();
+                    last = State {
+                        path: path_index as u8,
+                        s_m: if back { l - u } else { u },
+                        lateral_m: lateral,
+                        reversed: back,
+                        speed_mps: v,
+                        accel_mps2: (v - v_prev) * hz,
+                        run: if back { 0 } else { run },
+                    };
+                    states.push(last);
+                    speed_sum += v;
+                    v_prev = v;
+                    u += v * dt;
+                }
+                if !back {
+                    let end_index = states.len() as u64 - 1;
+                    runs.push(RunTruth {
+                        run,
+                        path: path_index,
+                        start_index,
+                        end_index,
+                        lateral_offset_m: base,
+                        mean_speed_mps: speed_sum / (end_index - start_index + 1) as f64,
+                    });
+                }
+                pause(&mut states, 3.0, last);
+            }
+        }
+        // Whole seconds, so that the capture ends at an RST.
+        let whole = states.len().div_ceil(sync_hz as usize) * sync_hz as usize;
+        while states.len() < whole {
+            states.push(State {
+                speed_mps: 0.0,
+                accel_mps2: 0.0,
+                run: 0,
+                ..last
+            });
+        }
+        let vehicle_dipole = match options.vehicle {
+            // The car's body ahead of the array (FRD): a few µT at the sensors.
+            Vehicle::Car => Dipole {
+                position_m: [1.8, 0.0, -0.3],
+                moment_am2: [30.0, 5.0, 20.0],
+            },
+            Vehicle::Train => Dipole {
+                position_m: [2.5, 0.0, -0.6],
+                moment_am2: [150.0, 0.0, 100.0],
+            },
+        };
+        Drive {
+            array,
+            paths,
+            dipoles,
+            states,
+            runs,
+            earth_ut: earth,
+            vehicle_dipole,
+            vehicle: options.vehicle,
+            origin: ORIGIN,
+            start_utc_s,
+            sync_hz: hz,
+        }
+    }
+
+    /// Pose of the array at a sample: where element `lateral_m` is and how the body is turned.
+    fn element_point(&self, st: &State, lateral_m: f64) -> (Vec3, f64) {
+        let path = &self.paths[usize::from(st.path)];
+        let side = if st.reversed { -1.0 } else { 1.0 };
+        let p = path.offset_point(st.s_m, st.lateral_m + side * lateral_m, SENSOR_HEIGHT_M);
+        let (_, heading) = path.pose(st.s_m);
+        let heading = if st.reversed {
+            heading + std::f64::consts::PI
+        } else {
+            heading
+        };
+        (p, heading)
+    }
+
+    /// The anomaly (objects only, no Earth, no vehicle) at a world point near arc length `s`
+    /// of a path, µT in the world frame.
+    pub fn anomaly_ut(&self, path: usize, s_m: f64, point: Vec3) -> Vec3 {
+        let near = &self.dipoles[path];
+        let lo = near.partition_point(|(s, _)| *s < s_m - WINDOW_M);
+        let hi = near.partition_point(|(s, _)| *s <= s_m + WINDOW_M);
+        dipoles_field_ut(near[lo..hi].iter().map(|(_, d)| d), point)
+    }
+
+    /// The noise-free field norm (Earth and objects) that element `lateral_m` sees on a run
+    /// along `path` at lateral offset 0, sampled every `step_m`: the true signature.
+    pub fn true_signature(&self, path: usize, lateral_m: f64, step_m: f64) -> Vec<f64> {
+        let p = &self.paths[path];
+        let n = (p.length_m() / step_m) as usize;
+        (0..n)
+            .map(|i| {
+                let s = i as f64 * step_m;
+                let point = p.offset_point(s, lateral_m, SENSOR_HEIGHT_M);
+                norm(add(self.earth_ut, self.anomaly_ut(path, s, point)))
+            })
+            .collect()
+    }
+
+    /// The paths of the route.
+    pub fn paths(&self) -> &[Path] {
+        &self.paths
+    }
+
+    /// The truth of the drive.
+    pub fn truth(&self) -> DriveTruth {
+        let geo = |p: [f64; 2]| {
+            let (lat, lon) = self.origin.to_geodetic([p[0], p[1], 0.0]);
+            LatLon { lat, lon }
+        };
+        DriveTruth {
+            vehicle: match self.vehicle {
+                Vehicle::Car => "car",
+                Vehicle::Train => "train",
+            }
+            .to_owned(),
+            paths: self
+                .paths
+                .iter()
+                .map(|p| PathTruth {
+                    start: geo(p.pose(0.0).0),
+                    end: geo(p.pose(p.length_m()).0),
+                    length_m: p.length_m(),
+                })
+                .collect(),
+            runs: self.runs.clone(),
+            samples: SampleTruth {
+                run: self.states.iter().map(|s| s.run).collect(),
+                path: self.states.iter().map(|s| s.path).collect(),
+                s_m: self
+                    .states
+                    .iter()
+                    .map(|s| ((s.s_m * 1000.0).round() / 1000.0) as f32)
+                    .collect(),
+                speed_mps: self
+                    .states
+                    .iter()
+                    .map(|s| ((s.speed_mps * 1000.0).round() / 1000.0) as f32)
+                    .collect(),
+            },
+        }
+    }
+}
+
+/// Intensity of the Earth's field at the test site, µT (thesis §2.2.1).
+pub const EARTH_FIELD_UT: f64 = 48.0;
+
+/// The test site: the DLR campus in Oberpfaffenhofen.
+pub const ORIGIN: Origin = Origin {
+    latitude_deg: 48.0867,
+    longitude_deg: 11.2800,
+    altitude_m: 590.0,
+};
+
+/// Position noise of the receiver, m (1 σ per horizontal axis; errors stay below 1 m).
+const GNSS_POSITION_NOISE_M: f64 = 0.3;
+/// Speed noise of the receiver, m/s.
+const GNSS_SPEED_NOISE_MPS: f64 = 0.03;
+
+impl Model for Drive {
+    fn samples(&self) -> u64 {
+        self.states.len() as u64
+    }
+
+    fn reading(&mut self, index: u64, rng: &mut ChaCha8Rng) -> Vec<ElementReading> {
+        let st = self.states[index as usize];
+        let (_, heading) = self.element_point(&st, 0.0);
+        let body = Rotation::from_heading(heading);
+        let path = usize::from(st.path);
+        let vehicle = self.vehicle_dipole;
+        let earth = self.earth_ut;
+        let fields: Vec<Vec3> = self
+            .array
+            .elements
+            .iter()
+            .map(|e| {
+                let (p, _) = self.element_point(&st, e.lateral_m);
+                let world = add(earth, self.anomaly_ut(path, st.s_m, p));
+                add(
+                    body.to_body(world),
+                    vehicle.field_ut([0.0, e.lateral_m, 0.0]),
+                )
+            })
+            .collect();
+        // Centripetal acceleration v²κ toward the inside of the bend (right positive).
+        let p = &self.paths[path];
+        let (_, h0) = p.pose(st.s_m - 0.5);
+        let (_, h1) = p.pose(st.s_m + 0.5);
+        let dh = (h1 - h0 + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+            - std::f64::consts::PI;
+        let direction = if st.reversed { -1.0 } else { 1.0 };
+        let curvature_accel = st.speed_mps * st.speed_mps * dh * direction;
+        let vibration = match self.vehicle {
+            Vehicle::Car => 0.05,
+            Vehicle::Train => 0.02,
+        };
+        let force = [
+            st.accel_mps2 + vibration * normal(rng),
+            curvature_accel + vibration * normal(rng),
+            -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
+        ];
+        self.array.read(&fields, force, rng)
+    }
+
+    fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {
+        let index = (second as f64 * self.sync_hz) as usize;
+        let st = self.states.get(index)?;
+        let (p, heading) = self.element_point(st, 0.0);
+        let east = p[0] + GNSS_POSITION_NOISE_M * normal(rng);
+        let north = p[1] + GNSS_POSITION_NOISE_M * normal(rng);
+        let (lat, lon) = self.origin.to_geodetic([east, north, 0.0]);
+        let speed = (st.speed_mps + GNSS_SPEED_NOISE_MPS * normal(rng)).max(0.0);
+        Some(GnssFix {
+            utc_s: self.start_utc_s + second as i64,
+            latitude_deg: lat,
+            longitude_deg: lon,
+            altitude_m: self.origin.altitude_m + 0.5 * normal(rng),
+            speed_mps: speed,
+            course_deg: (st.speed_mps > 0.5)
+                .then(|| (heading.to_degrees() + 0.3 * normal(rng)).rem_euclid(360.0)),
+        })
+    }
+}
+
+/// Value of 1 g, m/s².
+pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;

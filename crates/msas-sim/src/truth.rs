@@ -1,0 +1,159 @@
+//! `truth.json`: what a test needs to know about a simulated capture.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::array::SensorTruth;
+use crate::capture::FaultTruth;
+
+/// The ground truth of one simulated capture.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    /// `drive`, `station` or `calibration`.
+    pub scenario: String,
+    /// The seed.
+    pub seed: u64,
+    /// `msas-sim <version>`.
+    pub generator: String,
+    /// UTC of the first sample (a PPS), ns.
+    pub start_unix_ns: u64,
+    /// Time between samples, ns.
+    pub sample_period_ns: u64,
+    /// Samples (SYNC pulses) in the capture.
+    pub samples: u64,
+    /// Every magnetometer's calibration and noise.
+    pub sensors: BTreeMap<String, SensorTruth>,
+    /// The local Earth field's intensity, µT.
+    pub earth_field_ut: f64,
+    /// What the faults did.
+    pub faults: FaultTruth,
+    /// Drive scenario.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drive: Option<DriveTruth>,
+    /// Station scenario.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub station: Option<StationTruth>,
+    /// Calibration scenario.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationTruth>,
+}
+
+/// A point on the Earth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LatLon {
+    /// Degrees north.
+    pub lat: f64,
+    /// Degrees east.
+    pub lon: f64,
+}
+
+/// One path of the route.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PathTruth {
+    /// Where the path starts.
+    pub start: LatLon,
+    /// Where it ends.
+    pub end: LatLon,
+    /// Its length, m.
+    pub length_m: f64,
+}
+
+/// One passage from the start to the end of a path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunTruth {
+    /// Run number, from 1.
+    pub run: u32,
+    /// Index of the path in `paths`.
+    pub path: usize,
+    /// First sample of the passage.
+    pub start_index: u64,
+    /// Last sample of the passage.
+    pub end_index: u64,
+    /// Lateral offset of the vehicle from the path centre, m (right positive).
+    pub lateral_offset_m: f64,
+    /// Mean speed, m/s.
+    pub mean_speed_mps: f64,
+}
+
+/// Per-sample truth, column-wise (one value per SYNC pulse).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SampleTruth {
+    /// Run number, 0 when the sample is not part of a run (standing, driving back).
+    pub run: Vec<u32>,
+    /// Path index.
+    pub path: Vec<u8>,
+    /// Position along the path, m (mm resolution).
+    pub s_m: Vec<f32>,
+    /// Speed, m/s.
+    pub speed_mps: Vec<f32>,
+}
+
+/// Truth of a drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriveTruth {
+    /// `car` or `train`.
+    pub vehicle: String,
+    /// The paths of the route (two when it forks).
+    pub paths: Vec<PathTruth>,
+    /// The runs, start to end, in order; passages back are not runs.
+    pub runs: Vec<RunTruth>,
+    /// Where the array was at every sample.
+    pub samples: SampleTruth,
+}
+
+/// One neighbouring train passing the platform.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitTruth {
+    /// When its nearest wheelset comes within 10 m (along the track) of the array, Unix s.
+    pub start_unix_s: f64,
+    /// When its last wheelset is 10 m past, Unix s.
+    pub end_unix_s: f64,
+    /// `left` (track on element 1's side) or `right`.
+    pub side: String,
+    /// The element nearest the train.
+    pub nearest_element: u8,
+    /// Whether it stopped in front of the array.
+    pub stopped: bool,
+    /// Speed while passing, m/s.
+    pub speed_mps: f64,
+    /// Peak |ΔB_x| of the train's field at each element, µT (noise-free, unfiltered).
+    pub peak_ut: Vec<f64>,
+    /// `peak_ut` over its value at the nearest element.
+    pub normalized: Vec<f64>,
+}
+
+/// Truth of a station stay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StationTruth {
+    /// Traction-current fundamental, Hz.
+    pub traction_hz: f64,
+    /// Harmonics present (1 = fundamental).
+    pub harmonics: Vec<u32>,
+    /// Distance of each track centre from the array centre, m.
+    pub track_offset_m: f64,
+    /// The transits, in time order.
+    pub transits: Vec<TransitTruth>,
+    /// White noise of one sample, µT, per family.
+    pub noise_ut: BTreeMap<String, f64>,
+}
+
+/// One static pose of the calibration session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseTruth {
+    /// Start of the still period, Unix s.
+    pub start_unix_s: f64,
+    /// End of the still period, Unix s.
+    pub end_unix_s: f64,
+    /// The true field in the array frame, µT (what a perfect sensor reads).
+    pub field_ut: [f64; 3],
+}
+
+/// Truth of a calibration session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationTruth {
+    /// The poses, in order.
+    pub poses: Vec<PoseTruth>,
+    /// Reference fluxgate noise, µT.
+    pub reference_noise_ut: f64,
+}

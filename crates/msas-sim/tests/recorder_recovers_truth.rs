@@ -1,0 +1,167 @@
+//! msas-record converts every scenario and recovers the truth: every sample that was sent and
+//! not lost is in the recording with its exact counts at its exact time, and the recorder's
+//! counts of faults are the simulator's.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use msas_mcap::messages::{Imu, MagneticField};
+use msas_mcap::Recording;
+use msas_record::can::msg;
+use msas_record::{convert_file, ConvertFileOptions};
+use msas_sim::calibration::CalibrationOptions;
+use msas_sim::capture::{ElementReading, Faults};
+use msas_sim::drive::DriveOptions;
+use msas_sim::station::StationOptions;
+use msas_sim::truth::Truth;
+use msas_sim::{simulate, Scenario, SimOptions};
+
+/// (topic, sample index) → raw counts.
+type Expected = BTreeMap<(String, u64), [i32; 3]>;
+
+fn run(scenario: Scenario, faults: Faults) -> (Truth, Expected, Expected, msas_record::Report) {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("capture.txt");
+    let options = SimOptions {
+        seed: 7,
+        faults,
+        ..SimOptions::default()
+    };
+    let mut sent: Vec<(u64, Vec<ElementReading>)> = Vec::new();
+    let out = simulate(
+        &scenario,
+        &options,
+        std::fs::File::create(&capture).unwrap(),
+        &mut |i, r| sent.push((i, r.to_vec())),
+    )
+    .unwrap();
+    let truth = out.truth;
+    let lost: BTreeSet<(u64, u8, u8)> = truth
+        .faults
+        .dropped_frames
+        .iter()
+        .chain(&truth.faults.corrupted_frames)
+        .map(|f| (f.index, f.element, f.msg))
+        .collect();
+    let ok = |i: u64, e: u8, msgs: &[u8]| msgs.iter().all(|m| !lost.contains(&(i, e, *m)));
+    let mut expected = Expected::new();
+    let mut imu = Expected::new();
+    for (i, readings) in &sent {
+        for r in readings {
+            if let (Some(p), true) = (r.pni, ok(*i, r.element, &[msg::PNI_XY, msg::PNI_Z])) {
+                expected.insert((format!("/msas/e{:02}/pni", r.element), *i), p);
+            }
+            if let (Some(k), true) = (r.kmx, ok(*i, r.element, &[msg::KMX_MAG])) {
+                expected.insert(
+                    (format!("/msas/e{:02}/kmx", r.element), *i),
+                    k.map(i32::from),
+                );
+            }
+            let halves = [msg::XSENS_ACC_A, msg::XSENS_ACC_B];
+            if let (Some(a), true) = (r.xsens_accel, ok(*i, r.element, &halves)) {
+                imu.insert(
+                    (format!("/msas/e{:02}/imu", r.element), *i),
+                    a.map(|v| v.to_bits() as i32),
+                );
+            }
+        }
+    }
+    let output = dir.path().join("out.mcap");
+    let report = convert_file(
+        &capture,
+        &output,
+        &ConvertFileOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let recording = Recording::open(&output).unwrap();
+    let start = truth.start_unix_ns;
+    let index = |t: u64| {
+        assert_eq!((t - start) % 5_000_000, 0, "off the 5 ms grid");
+        (t - start) / 5_000_000
+    };
+    let mut got = Expected::new();
+    let topics: Vec<String> = recording
+        .topics()
+        .into_iter()
+        .map(|t| t.topic)
+        .filter(|t| t.ends_with("/pni") || t.ends_with("/kmx"))
+        .collect();
+    for topic in &topics {
+        for m in recording.messages::<MagneticField>(&[topic]).unwrap() {
+            let m = m.unwrap();
+            got.insert((topic.clone(), index(m.log_time_ns)), m.message.raw);
+        }
+    }
+    assert_eq!(got.len(), expected.len(), "number of magnetometer samples");
+    assert!(got == expected, "every magnetometer sample, value and time");
+    let mut got_imu = Expected::new();
+    for m in recording.messages::<Imu>(&["/msas/e06/imu"]).unwrap() {
+        let m = m.unwrap();
+        let a = [m.message.accel.x, m.message.accel.y, m.message.accel.z];
+        got_imu.insert(
+            ("/msas/e06/imu".to_owned(), index(m.log_time_ns)),
+            a.map(|v| (v as f32).to_bits() as i32),
+        );
+    }
+    assert!(got_imu == imu, "every Xsens sample");
+    (truth, expected, got, report)
+}
+
+fn small_drive() -> Scenario {
+    Scenario::Drive(DriveOptions {
+        runs: 1,
+        route_length_m: 40.0,
+        ..DriveOptions::default()
+    })
+}
+
+#[test]
+fn a_clean_drive_is_recovered_sample_for_sample() {
+    let (truth, expected, _, report) = run(small_drive(), Faults::default());
+    assert_eq!(expected.len() as u64, truth.samples * 22);
+    assert_eq!(report.counters.lines_rejected(), 0);
+    assert_eq!(report.topic_counts["/gnss/fix"], truth.samples / 200);
+}
+
+#[test]
+fn a_station_stay_and_a_calibration_session_are_recovered() {
+    run(
+        Scenario::Station(StationOptions {
+            duration_s: 6,
+            trains: 1,
+        }),
+        Faults::default(),
+    );
+    run(
+        Scenario::Calibration(CalibrationOptions {
+            poses: 3,
+            still_s: 1.0,
+            turn_s: 1.0,
+        }),
+        Faults::default(),
+    );
+}
+
+#[test]
+fn with_every_fault_the_recorder_counts_what_the_simulator_did() {
+    let faults = Faults::parse("drop=0.002,missed-rst=2,corrupt=0.003,gnss-outage=4+5").unwrap();
+    let (truth, _, _, report) = run(small_drive(), faults);
+    let f = &truth.faults;
+    assert!(!f.dropped_frames.is_empty() && !f.damaged_lines.is_empty());
+    assert_eq!(f.missed_rst_s.len(), 2);
+    assert_eq!(report.counters.missed_rst, 2);
+    for reason in msas_record::reject::Reject::ALL {
+        assert_eq!(
+            report.rejected(reason),
+            f.expected_rejects.get(reason.name()).copied().unwrap_or(0),
+            "{}",
+            reason.name()
+        );
+    }
+    assert_eq!(
+        report.topic_counts["/gnss/fix"],
+        truth.samples / 200 - 5,
+        "no fix during the outage"
+    );
+}
