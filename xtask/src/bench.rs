@@ -117,3 +117,37 @@ pub fn record(args: &[&str]) -> Result<()> {
     println!("output:         {:.1} MB MCAP", out_bytes as f64 / 1e6);
     Ok(())
 }
+
+/// `cargo xtask bench sim`: time of simulating the default drive (10 runs of 360 m) and the
+/// default station stay (25 minutes) with the release binary.
+pub fn sim() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(&cargo, &["build", "--quiet", "--release", "-p", "msas-sim"])?;
+    let binary = root().join("target/release/msas-sim");
+    let dir = root().join("target/bench/sim");
+    for scenario in ["drive", "station", "calibration"] {
+        let mut best = f64::INFINITY;
+        let mut peak = 0;
+        for _ in 0..3 {
+            let started = Instant::now();
+            let child = Command::new(&binary)
+                .args([scenario, "-o"])
+                .arg(dir.join(scenario))
+                .stderr(std::process::Stdio::null())
+                .spawn()?;
+            let (ok, rss) = wait_with_peak_rss(child)?;
+            if !ok {
+                bail!("msas-sim {scenario} failed");
+            }
+            best = best.min(started.elapsed().as_secs_f64());
+            peak = peak.max(rss);
+        }
+        let bytes = std::fs::metadata(dir.join(scenario).join("capture.txt"))?.len();
+        println!(
+            "msas-sim {scenario:<12} {best:.2} s (best of 3), {:.0} MB capture, peak memory {:.0} MB",
+            bytes as f64 / 1e6,
+            peak as f64 / 1e6
+        );
+    }
+    Ok(())
+}

@@ -19,7 +19,9 @@ cargo xtask <task>
                      cantools, jsonschema, Foxglove's published schemas), in target/interop
   bench record [--minutes N]
                      time and peak memory of converting an N-minute capture (default 25)
-  demo               convert the sample capture and print where the results are
+  bench sim          time of simulating the default drive, station stay and calibration
+  demo               simulate the three scenarios, record them (and the sample capture) and
+                     print where the recordings are
 ";
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn run(args: &[String]) -> Result<()> {
         ["testdata", "--check"] => testdata(true),
         ["interop"] => interop::run(),
         ["bench", "record", rest @ ..] => bench::record(rest),
+        ["bench", "sim"] => bench::sim(),
         ["demo"] => demo(),
         [] | ["help"] | ["--help"] | ["-h"] => {
             print!("{HELP}");

@@ -12,7 +12,7 @@ use crate::field::{dipoles_field_ut, Dipole};
 use crate::geometry::{add, norm, scale, Origin, Rotation, Vec3};
 use crate::gnss::GnssFix;
 use crate::route::{default_paths, Path};
-use crate::truth::{DriveTruth, LatLon, PathTruth, RunTruth, SampleTruth};
+use crate::truth::{DriveTruth, LatLon, PathTruth, PpsTruth, RunTruth, SampleTruth};
 use crate::Model;
 
 /// Kind of vehicle.
@@ -384,6 +384,22 @@ impl Drive {
                 })
                 .collect(),
             runs: self.runs.clone(),
+            pps: self
+                .states
+                .iter()
+                .step_by(self.sync_hz as usize)
+                .enumerate()
+                .map(|(second, st)| {
+                    let (p, _) = self.element_point(st, 0.0);
+                    let (lat, lon) = self.origin.to_geodetic(p);
+                    PpsTruth {
+                        utc_s: self.start_utc_s + second as i64,
+                        lat,
+                        lon,
+                        speed_mps: st.speed_mps,
+                    }
+                })
+                .collect(),
             samples: SampleTruth {
                 run: self.states.iter().map(|s| s.run).collect(),
                 path: self.states.iter().map(|s| s.path).collect(),
@@ -412,8 +428,10 @@ pub const ORIGIN: Origin = Origin {
     altitude_m: 590.0,
 };
 
-/// Position noise of the receiver, m (1 σ per horizontal axis; errors stay below 1 m).
-const GNSS_POSITION_NOISE_M: f64 = 0.3;
+/// Position noise of the receiver, m (1 σ per horizontal axis).
+const GNSS_POSITION_NOISE_M: f64 = 0.25;
+/// Largest position error per horizontal axis, m: the errors stay below 1 m (thesis §4.2.3).
+const GNSS_POSITION_MAX_M: f64 = 0.6;
 /// Speed noise of the receiver, m/s.
 const GNSS_SPEED_NOISE_MPS: f64 = 0.03;
 
@@ -466,8 +484,10 @@ impl Model for Drive {
         let index = (second as f64 * self.sync_hz) as usize;
         let st = self.states.get(index)?;
         let (p, heading) = self.element_point(st, 0.0);
-        let east = p[0] + GNSS_POSITION_NOISE_M * normal(rng);
-        let north = p[1] + GNSS_POSITION_NOISE_M * normal(rng);
+        let mut error = || {
+            (GNSS_POSITION_NOISE_M * normal(rng)).clamp(-GNSS_POSITION_MAX_M, GNSS_POSITION_MAX_M)
+        };
+        let (east, north) = (p[0] + error(), p[1] + error());
         let (lat, lon) = self.origin.to_geodetic([east, north, 0.0]);
         let speed = (st.speed_mps + GNSS_SPEED_NOISE_MPS * normal(rng)).max(0.0);
         Some(GnssFix {

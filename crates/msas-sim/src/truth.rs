@@ -100,6 +100,21 @@ pub struct DriveTruth {
     pub runs: Vec<RunTruth>,
     /// Where the array was at every sample.
     pub samples: SampleTruth,
+    /// The true (noise-free) position and speed of the array at every PPS.
+    pub pps: Vec<PpsTruth>,
+}
+
+/// Where the array truly was at one PPS (what a perfect receiver would report).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PpsTruth {
+    /// UTC second.
+    pub utc_s: i64,
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+    /// Speed over ground, m/s.
+    pub speed_mps: f64,
 }
 
 /// One neighbouring train passing the platform.

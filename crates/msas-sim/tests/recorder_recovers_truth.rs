@@ -165,3 +165,56 @@ fn with_every_fault_the_recorder_counts_what_the_simulator_did() {
         "no fix during the outage"
     );
 }
+
+#[test]
+fn gnss_fixes_are_within_a_metre_of_the_truth_at_the_pps() {
+    use msas_mcap::messages::{GnssVelocity, LocationFix};
+    let dir = tempfile::tempdir().unwrap();
+    let (written, truth) = msas_sim::simulate_to_dir(
+        &Scenario::Drive(DriveOptions {
+            runs: 1,
+            route_length_m: 60.0,
+            ..DriveOptions::default()
+        }),
+        &SimOptions::default(),
+        dir.path(),
+    )
+    .unwrap();
+    let output = dir.path().join("out.mcap");
+    convert_file(
+        &written.capture,
+        &output,
+        &ConvertFileOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let recording = Recording::open(&output).unwrap();
+    let pps = truth.drive.unwrap().pps;
+    let fixes: Vec<_> = recording
+        .messages::<LocationFix>(&["/gnss/fix"])
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(fixes.len(), pps.len());
+    for (fix, truth) in fixes.iter().zip(&pps) {
+        assert_eq!(fix.log_time_ns, truth.utc_s as u64 * 1_000_000_000);
+        let north_m = (fix.message.latitude - truth.lat).to_radians() * 6_378_137.0;
+        let east_m = (fix.message.longitude - truth.lon).to_radians()
+            * 6_378_137.0
+            * truth.lat.to_radians().cos();
+        let error_m = north_m.hypot(east_m);
+        assert!(error_m < 1.0, "fix error {error_m} m at {}", truth.utc_s);
+    }
+    let speeds: Vec<_> = recording
+        .messages::<GnssVelocity>(&["/gnss/velocity"])
+        .unwrap()
+        .map(|m| m.unwrap().message.speed_mps)
+        .collect();
+    for (v, truth) in speeds.iter().zip(&pps) {
+        assert!(
+            (v - truth.speed_mps).abs() < 0.15,
+            "speed {v} vs {}",
+            truth.speed_mps
+        );
+    }
+}

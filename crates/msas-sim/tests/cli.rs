@@ -1,0 +1,61 @@
+//! The `msas-sim` binary: files where it says, one clear line on bad arguments.
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+fn sim(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_msas-sim"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_calibration_session_writes_capture_truth_and_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cal");
+    let (ok, stderr) = sim(&[
+        "calibration",
+        "--poses",
+        "4",
+        "--still-s",
+        "1",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    for f in ["capture.txt", "truth.json", "poses.csv"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let poses = std::fs::read_to_string(out.join("poses.csv")).unwrap();
+    assert!(poses.starts_with("unix_time_s,x_ut,y_ut,z_ut\n"));
+    assert_eq!(poses.lines().count(), 5);
+}
+
+#[test]
+fn bad_faults_are_one_line() {
+    let (ok, stderr) = sim(&["drive", "--faults", "drop=2", "-o", "/tmp/never"]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("drop takes a rate from 0 to 1"), "{stderr}");
+    let (ok, stderr) = sim(&["drive", "--faults", "kinds=fire", "-o", "/tmp/never"]);
+    assert!(
+        !ok && stderr.contains("unknown corruption kind \"fire\""),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn an_unwritable_output_is_one_line() {
+    let (ok, stderr) = sim(&["calibration", "--poses", "2", "-o", "/proc/msas-sim-cannot"]);
+    assert!(!ok);
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("msas-sim: error: cannot write into /proc/msas-sim-cannot"),
+        "{stderr}"
+    );
+}
