@@ -151,3 +151,70 @@ pub fn sim() -> Result<()> {
     }
     Ok(())
 }
+
+/// `cargo xtask bench calibrate`: calibrating all 22 sensors from a 5-minute calibration
+/// recording (60 poses of 3 s still and 2 s turning) with the release binary.
+pub fn calibrate() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(
+        &cargo,
+        &[
+            "build",
+            "--quiet",
+            "--release",
+            "-p",
+            "msas-sim",
+            "-p",
+            "msas-record",
+            "-p",
+            "msas-analyze",
+        ],
+    )?;
+    let bin = |name: &str| root().join("target/release").join(name);
+    let dir = root().join("target/bench/calibrate");
+    let status = Command::new(bin("msas-sim"))
+        .args(["calibration", "--poses", "60", "-o"])
+        .arg(&dir)
+        .stderr(std::process::Stdio::null())
+        .status()?;
+    if !status.success() {
+        bail!("msas-sim failed");
+    }
+    let mcap = dir.join("calibration.mcap");
+    let status = Command::new(bin("msas-record"))
+        .arg(dir.join("capture.txt"))
+        .arg("-o")
+        .arg(&mcap)
+        .arg("--quiet")
+        .status()?;
+    if !status.success() {
+        bail!("msas-record failed");
+    }
+    let mut best = f64::INFINITY;
+    let mut peak = 0;
+    for _ in 0..3 {
+        let started = Instant::now();
+        let child = Command::new(bin("msas-analyze"))
+            .arg("calibrate")
+            .arg(&mcap)
+            .arg("--reference")
+            .arg(dir.join("poses.csv"))
+            .arg("-o")
+            .arg(dir.join("calibration.json"))
+            .arg("--quiet")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()?;
+        let (ok, rss) = wait_with_peak_rss(child)?;
+        if !ok {
+            bail!("msas-analyze calibrate failed");
+        }
+        best = best.min(started.elapsed().as_secs_f64());
+        peak = peak.max(rss);
+    }
+    println!(
+        "msas-analyze calibrate, 22 sensors, 5-minute session (60 poses): {best:.2} s (best of 3), peak memory {:.0} MB",
+        peak as f64 / 1e6
+    );
+    Ok(())
+}

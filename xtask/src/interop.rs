@@ -58,13 +58,27 @@ pub fn run() -> Result<()> {
     }
 
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(&cargo, &["build", "--quiet", "-p", "msas-record"])?;
+    cmd(
+        &cargo,
+        &[
+            "build",
+            "--quiet",
+            "-p",
+            "msas-record",
+            "-p",
+            "msas-sim",
+            "-p",
+            "msas-analyze",
+        ],
+    )?;
     eprintln!("$ pytest interop");
     let status = Command::new(&python)
         .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "interop"])
         .current_dir(&root)
         .env("MSAS_ROOT", &root)
         .env("MSAS_RECORD", root.join("target/debug/msas-record"))
+        .env("MSAS_SIM", root.join("target/debug/msas-sim"))
+        .env("MSAS_ANALYZE", root.join("target/debug/msas-analyze"))
         .env("MSAS_NODE_DIR", &node)
         .status()
         .context("cannot run pytest")?;

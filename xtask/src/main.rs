@@ -20,6 +20,7 @@ cargo xtask <task>
   bench record [--minutes N]
                      time and peak memory of converting an N-minute capture (default 25)
   bench sim          time of simulating the default drive, station stay and calibration
+  bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
   demo               simulate the three scenarios, record them (and the sample capture) and
                      print where the recordings are
 ";
@@ -46,6 +47,7 @@ fn run(args: &[String]) -> Result<()> {
         ["interop"] => interop::run(),
         ["bench", "record", rest @ ..] => bench::record(rest),
         ["bench", "sim"] => bench::sim(),
+        ["bench", "calibrate"] => bench::calibrate(),
         ["demo"] => demo(),
         [] | ["help"] | ["--help"] | ["-h"] => {
             print!("{HELP}");
@@ -163,6 +165,8 @@ fn demo() -> Result<()> {
             "msas-sim",
             "-p",
             "msas-record",
+            "-p",
+            "msas-analyze",
         ],
     )?;
     let bin = |name: &str| root().join("target/release").join(name);
@@ -190,6 +194,20 @@ fn demo() -> Result<()> {
         record(&dir.join("capture.txt"), &mcap)?;
         results.push((label, mcap));
     }
+    // Calibrate the array from the simulated session.
+    let cal_dir = out_dir.join("calibration");
+    let calibration = cal_dir.join("results/calibration.json");
+    cmd(
+        &bin("msas-analyze").to_string_lossy(),
+        &[
+            "calibrate",
+            &cal_dir.join("calibration.mcap").to_string_lossy(),
+            "--reference",
+            &cal_dir.join("poses.csv").to_string_lossy(),
+            "-o",
+            &calibration.to_string_lossy(),
+        ],
+    )?;
     println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");
     for (label, path) in &results {
         println!("  {label:<42} {}", path.display());
@@ -197,6 +215,10 @@ fn demo() -> Result<()> {
     println!(
         "Ground truth beside each: truth.json; the calibration's reference readings: {}",
         out_dir.join("calibration/poses.csv").display()
+    );
+    println!(
+        "Calibration of the 22 magnetometers: {} (with .csv and .svg plots beside it)",
+        calibration.display()
     );
     Ok(())
 }

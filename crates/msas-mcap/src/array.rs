@@ -123,7 +123,7 @@ impl ArrayConfig {
                 ));
             }
         }
-        if self.sync_hz == 0 || NANOS_PER_SEC % u64::from(self.sync_hz) != 0 {
+        if self.sync_hz == 0 || !NANOS_PER_SEC.is_multiple_of(u64::from(self.sync_hz)) {
             return fail(format!(
                 "sync_hz {} must divide 1e9 so that sample times fall on whole nanoseconds",
                 self.sync_hz

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum Error {
     /// The file could not be opened, read, created or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file concerned.
         path: PathBuf,
@@ -14,7 +14,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The MCAP layer refused the file or the write.
-    #[error("{context}: {source}")]
+    #[error("{context}")]
     Mcap {
         /// What was being done.
         context: String,
@@ -23,7 +23,7 @@ pub enum Error {
         source: mcap::McapError,
     },
     /// A message or metadata record does not hold the JSON its schema describes.
-    #[error("{context}: {source}")]
+    #[error("{context}")]
     Json {
         /// Which message or record.
         context: String,

@@ -66,7 +66,7 @@ use crate::time::EpochTracker;
 #[non_exhaustive]
 pub enum Error {
     /// The capture cannot be opened.
-    #[error("cannot open capture {path}: {source}")]
+    #[error("cannot open capture {path}")]
     OpenInput {
         /// The capture.
         path: PathBuf,
@@ -75,7 +75,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// Reading the capture failed part-way; the output holds everything read before.
-    #[error("reading {path} failed after {bytes} bytes: {source} (the recording holds everything before)")]
+    #[error("reading {path} failed after {bytes} bytes (the recording holds everything before)")]
     ReadInput {
         /// The capture.
         path: PathBuf,
@@ -86,7 +86,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The output cannot be created or written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Output {
         /// The output.
         path: PathBuf,

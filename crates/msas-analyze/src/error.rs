@@ -1,0 +1,37 @@
+use std::path::PathBuf;
+
+/// Everything that stops an analysis.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The recording cannot be read.
+    #[error(transparent)]
+    Recording(#[from] msas_mcap::Error),
+    /// An input file cannot be read or an output written.
+    #[error("{path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An input is malformed or does not fit the recording.
+    #[error("{0}")]
+    Input(String),
+    /// The data cannot support the analysis asked for.
+    #[error("{0}")]
+    Data(String),
+}
+
+impl Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// Result with this crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,311 @@
+//! Small SVG line and scatter charts, in the style of the thesis's figures: axes with ticks,
+//! a title, a legend, one colour per series. Deterministic text output, no fonts needed.
+
+use std::fmt::Write as _;
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Connected line.
+    Line,
+    /// Dashed line.
+    Dashed,
+    /// Points only.
+    Points,
+}
+
+/// One series of (x, y) points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend label (empty: not in the legend).
+    pub label: String,
+    /// The points; non-finite ones are skipped.
+    pub points: Vec<(f64, f64)>,
+    /// Drawing style.
+    pub style: Style,
+}
+
+/// A chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chart {
+    /// Title on top.
+    pub title: String,
+    /// X axis label.
+    pub x_label: String,
+    /// Y axis label.
+    pub y_label: String,
+    /// The series.
+    pub series: Vec<Series>,
+    /// Fixed Y range, else from the data.
+    pub y_range: Option<(f64, f64)>,
+    /// Logarithmic Y axis.
+    pub log_y: bool,
+}
+
+const PALETTE: [&str; 12] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf", "#393b79", "#637939",
+];
+
+const WIDTH: f64 = 900.0;
+const HEIGHT: f64 = 520.0;
+const LEFT: f64 = 80.0;
+const RIGHT: f64 = 200.0;
+const TOP: f64 = 50.0;
+const BOTTOM: f64 = 60.0;
+
+fn nice_step(span: f64) -> f64 {
+    let raw = span / 6.0;
+    let magnitude = 10f64.powf(raw.abs().max(1e-12).log10().floor());
+    let f = raw / magnitude;
+    let nice = if f < 1.5 {
+        1.0
+    } else if f < 3.0 {
+        2.0
+    } else if f < 7.0 {
+        5.0
+    } else {
+        10.0
+    };
+    nice * magnitude
+}
+
+fn ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let step = nice_step(hi - lo);
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + step * 1e-9 && out.len() < 20 {
+        out.push(if t.abs() < step * 1e-9 { 0.0 } else { t });
+        t += step;
+    }
+    out
+}
+
+fn label(v: f64) -> String {
+    if v == 0.0 {
+        return "0".to_owned();
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+impl Chart {
+    /// A chart with a title and axis labels, no series yet.
+    pub fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+    ) -> Self {
+        Chart {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series: Vec::new(),
+            y_range: None,
+            log_y: false,
+        }
+    }
+
+    /// Adds a series.
+    pub fn with(mut self, label: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Self {
+        self.series.push(Series {
+            label: label.into(),
+            points,
+            style,
+        });
+        self
+    }
+
+    /// The chart as an SVG document.
+    pub fn to_svg(&self) -> String {
+        let transform_y = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
+        let finite: Vec<(f64, f64)> = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_y || *y > 0.0))
+            .map(|(x, y)| (x, transform_y(y)))
+            .collect();
+        let (mut x0, mut x1) = finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.0), b.max(p.0))
+            });
+        let (mut y0, mut y1) = match self.y_range {
+            Some((a, b)) => (transform_y(a), transform_y(b)),
+            None => finite
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.1), b.max(p.1))
+                }),
+        };
+        if !x0.is_finite() {
+            (x0, x1) = (0.0, 1.0);
+        }
+        if !y0.is_finite() {
+            (y0, y1) = (0.0, 1.0);
+        }
+        if x1 - x0 < 1e-12 {
+            x0 -= 0.5;
+            x1 += 0.5;
+        }
+        if y1 - y0 < 1e-12 {
+            y0 -= 0.5;
+            y1 += 0.5;
+        } else if self.y_range.is_none() {
+            let pad = 0.05 * (y1 - y0);
+            y0 -= pad;
+            y1 += pad;
+        }
+        let plot_w = WIDTH - LEFT - RIGHT;
+        let plot_h = HEIGHT - TOP - BOTTOM;
+        let px = |x: f64| LEFT + (x - x0) / (x1 - x0) * plot_w;
+        let py = |y: f64| TOP + plot_h - (y - y0) / (y1 - y0) * plot_h;
+        let mut svg = String::new();
+        let _ = writeln!(
+            svg,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        let _ = writeln!(
+            svg,
+            r#"<text x="{}" y="28" font-size="16" text-anchor="middle">{}</text>"#,
+            LEFT + plot_w / 2.0,
+            escape(&self.title)
+        );
+        let _ = writeln!(
+            svg,
+            r##"<rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}" fill="none" stroke="#333"/>"##
+        );
+        for t in ticks(x0, x1) {
+            let x = px(t);
+            let _ = writeln!(
+                svg,
+                r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+                TOP + plot_h,
+                TOP + plot_h + 18.0,
+                label(t)
+            );
+        }
+        for t in ticks(y0, y1) {
+            let y = py(t);
+            let shown = if self.log_y { 10f64.powf(t) } else { t };
+            let _ = writeln!(
+                svg,
+                r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
+                LEFT + plot_w,
+                LEFT - 6.0,
+                y + 4.0,
+                label(shown)
+            );
+        }
+        let _ = writeln!(
+            svg,
+            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+            LEFT + plot_w / 2.0,
+            HEIGHT - 15.0,
+            escape(&self.x_label)
+        );
+        let _ = writeln!(
+            svg,
+            r#"<text x="20" y="{}" text-anchor="middle" transform="rotate(-90 20 {})">{}</text>"#,
+            TOP + plot_h / 2.0,
+            TOP + plot_h / 2.0,
+            escape(&self.y_label)
+        );
+        let _ = writeln!(
+            svg,
+            r#"<clipPath id="plot"><rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}"/></clipPath>"#
+        );
+        let mut legend_y = TOP + 10.0;
+        for (i, s) in self.series.iter().enumerate() {
+            let colour = PALETTE[i % PALETTE.len()];
+            let points: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .copied()
+                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_y || *y > 0.0))
+                .map(|(x, y)| (px(x), py(transform_y(y))))
+                .collect();
+            match s.style {
+                Style::Line | Style::Dashed => {
+                    let path: Vec<String> = points
+                        .iter()
+                        .map(|(x, y)| format!("{x:.1},{y:.1}"))
+                        .collect();
+                    let dash = if s.style == Style::Dashed {
+                        r#" stroke-dasharray="6,4""#
+                    } else {
+                        ""
+                    };
+                    let _ = writeln!(
+                        svg,
+                        r#"<polyline clip-path="url(#plot)" fill="none" stroke="{colour}" stroke-width="1.5"{dash} points="{}"/>"#,
+                        path.join(" ")
+                    );
+                }
+                Style::Points => {
+                    for (x, y) in &points {
+                        let _ = writeln!(
+                            svg,
+                            r#"<circle clip-path="url(#plot)" cx="{x:.1}" cy="{y:.1}" r="2.5" fill="{colour}"/>"#
+                        );
+                    }
+                }
+            }
+            if !s.label.is_empty() {
+                let lx = LEFT + plot_w + 15.0;
+                let _ = writeln!(
+                    svg,
+                    r#"<line x1="{lx}" y1="{legend_y}" x2="{}" y2="{legend_y}" stroke="{colour}" stroke-width="3"/><text x="{}" y="{}">{}</text>"#,
+                    lx + 20.0,
+                    lx + 26.0,
+                    legend_y + 4.0,
+                    escape(&s.label)
+                );
+                legend_y += 18.0;
+            }
+        }
+        svg.push_str("</svg>\n");
+        svg
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chart_is_well_formed_svg_with_its_series_and_labels() {
+        let svg = Chart::new("Norm <before>", "pose", "µT")
+            .with(
+                "e01/pni",
+                vec![(1.0, 48.0), (2.0, 47.5), (3.0, f64::NAN)],
+                Style::Line,
+            )
+            .with("reference", vec![(1.0, 48.0)], Style::Points)
+            .to_svg();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert!(svg.contains("Norm &lt;before&gt;"));
+        assert!(svg.contains(">e01/pni</text>") && svg.contains("<circle"));
+        assert_eq!(svg.matches("<polyline").count(), 1);
+    }
+
+    #[test]
+    fn ticks_are_round_numbers_inside_the_range() {
+        assert_eq!(ticks(0.0, 10.0), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
+        let t = ticks(47.3, 48.9);
+        assert!(t.iter().all(|v| (47.3..=48.9).contains(v)) && t.len() >= 3);
+    }
+}
