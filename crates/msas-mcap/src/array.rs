@@ -205,6 +205,7 @@ mod tests {
     #[test]
     fn unknown_keys_are_refused() {
         let err = ArrayConfig::from_json(r#"{"elements": 1, "colour": 3}"#).unwrap_err();
-        assert!(err.to_string().contains("colour"), "{err}");
+        let source = std::error::Error::source(&err).map(|s| s.to_string());
+        assert!(source.unwrap_or_default().contains("colour"), "{err:?}");
     }
 }
