@@ -477,7 +477,11 @@ fn write_outputs(
                 .zip(&r.pose_means_ut)
                 .map(|(&k, m)| ((k + 1) as f64, norm3(fit.apply(*m))))
                 .collect();
-            chart = chart.with(r.id.key(), points, Style::Line);
+            let style = match r.id.family {
+                Family::Pni => Style::Line,
+                Family::Kmx => Style::Dashed,
+            };
+            chart = chart.with(r.id.key(), points, style);
         }
         let reference: Vec<(f64, f64)> = poses
             .iter()
@@ -485,7 +489,7 @@ fn write_outputs(
             .filter_map(|(k, p)| p.reference_ut.map(|v| ((k + 1) as f64, norm3(v))))
             .collect();
         if !reference.is_empty() {
-            chart = chart.with("reference", reference, Style::Dashed);
+            chart = chart.with("reference", reference, Style::Points);
         }
         write(
             &sibling(&options.output, suffix),
