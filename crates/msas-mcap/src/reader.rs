@@ -222,9 +222,24 @@ impl Recording {
     ///
     /// Only the chunks that hold those topics are read, one or a few at a time.
     pub fn messages<T: DeserializeOwned>(&self, topics: &[&str]) -> Result<Messages<T>> {
-        let options = IndexedReaderOptions::new()
+        self.messages_between(topics, 0, u64::MAX)
+    }
+
+    /// Like [`Recording::messages`], only the messages with `start_ns <= log time < end_ns`;
+    /// chunks outside that span are not read.
+    pub fn messages_between<T: DeserializeOwned>(
+        &self,
+        topics: &[&str],
+        start_ns: u64,
+        end_ns: u64,
+    ) -> Result<Messages<T>> {
+        let mut options = IndexedReaderOptions::new()
             .include_topics(topics.iter().map(|t| t.to_string()))
-            .with_order(mcap::sans_io::indexed_reader::ReadOrder::LogTime);
+            .with_order(mcap::sans_io::indexed_reader::ReadOrder::LogTime)
+            .starting_at(start_ns);
+        if end_ns != u64::MAX {
+            options = options.ending_before(end_ns);
+        }
         let reader = IndexedReader::new_with_options(&self.summary, options)
             .map_err(|e| Error::mcap(format!("{}: cannot index", self.path.display()), e))?;
         let file = self
