@@ -15,8 +15,12 @@
 pub mod calfile;
 pub mod calibrate;
 pub mod cmd_calibrate;
+pub mod cmd_localize;
 mod error;
+pub mod matching;
 pub mod plot;
+pub mod runs;
 pub mod sensors;
+pub mod signature;
 
 pub use error::{Error, Result};

@@ -7,6 +7,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_analyze::calibrate::Method;
 use msas_analyze::cmd_calibrate::{self, CalibrateOptions};
+use msas_analyze::cmd_localize::{self, Component, LocalizeOptions};
+use msas_analyze::runs::LatLon;
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
 /// signature extraction and localization, neighbouring-train disturbances.
@@ -61,6 +63,61 @@ enum Command {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Localization benchmark (thesis chapter 4): split the recording into runs from the
+    /// start to the end point, build every sensor's signature, and estimate the position of
+    /// every run against the reference run with L1 and cross-correlation methods.
+    ///
+    /// Writes DIR/localization.json and .csv (accuracy by family, method, length and
+    /// threshold), DIR/estimates.csv (every estimate with its error and confidence),
+    /// DIR/runs.csv, and the plots of thesis Figures 4.4–4.8 as SVG.
+    Localize {
+        /// The recording of the runs.
+        recording: PathBuf,
+        /// Calibration to apply on load.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// Start point of the route.
+        #[arg(long, value_name = "LAT,LON", value_parser = parse_point)]
+        start: LatLon,
+        /// End point of the route.
+        #[arg(long, value_name = "LAT,LON", value_parser = parse_point)]
+        end: LatLon,
+        /// Radius around the start and end points a run must enter, m.
+        #[arg(long, default_value_t = 10.0)]
+        radius: f64,
+        /// The reference run (from 1).
+        #[arg(long, default_value_t = 1)]
+        reference_run: usize,
+        /// Signature lengths, m.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "5,10,15,20,25,30,35,40,45,50"
+        )]
+        lengths: Vec<f64>,
+        /// Error thresholds, m.
+        #[arg(long, value_delimiter = ',', default_value = "2.5,4")]
+        thresholds: Vec<f64>,
+        /// Spatial periods kept by the band-pass, m.
+        #[arg(long, value_delimiter = ',', default_value = "5,25", num_args = 1)]
+        band: Vec<f64>,
+        /// Estimates per non-reference run.
+        #[arg(long, default_value_t = 100)]
+        positions: usize,
+        /// Signature component: norm, x, y or z.
+        #[arg(long, default_value = "norm")]
+        component: String,
+        /// Output folder.
+        #[arg(short, long, default_value = "localization")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+}
+
+fn parse_point(text: &str) -> Result<LatLon, String> {
+    LatLon::parse(text).ok_or_else(|| format!("{text:?} is not LAT,LON in degrees"))
 }
 
 fn main() -> ExitCode {
@@ -81,7 +138,7 @@ fn bar(quiet: bool) -> ProgressBar {
         ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr())
     };
     bar.set_style(
-        ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} messages ({eta})")
+        ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
@@ -132,6 +189,74 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             for path in &report.written {
                 eprintln!("wrote {}", path.display());
             }
+            Ok(())
+        }
+        Command::Localize {
+            recording,
+            calibration,
+            start,
+            end,
+            radius,
+            reference_run,
+            lengths,
+            thresholds,
+            band,
+            positions,
+            component,
+            output,
+            quiet,
+        } => {
+            let band_m = match band.as_slice() {
+                [a, b] if *a > 0.0 && b > a => (*a, *b),
+                _ => {
+                    anyhow::bail!("--band takes SHORT,LONG spatial periods in metres, SHORT < LONG")
+                }
+            };
+            if lengths
+                .iter()
+                .chain(&thresholds)
+                .any(|v| !(v.is_finite() && *v > 0.0))
+            {
+                anyhow::bail!("--lengths and --thresholds take positive numbers of metres");
+            }
+            if !(radius.is_finite() && radius > 0.0) || positions == 0 {
+                anyhow::bail!("--radius must be positive and --positions at least 1");
+            }
+            let component = match component.as_str() {
+                "norm" => Component::Norm,
+                "x" => Component::Axis(0),
+                "y" => Component::Axis(1),
+                "z" => Component::Axis(2),
+                other => anyhow::bail!("--component must be norm, x, y or z, not {other:?}"),
+            };
+            let options = LocalizeOptions {
+                recording,
+                calibration,
+                start,
+                end,
+                radius_m: radius,
+                reference_run,
+                lengths_m: lengths,
+                thresholds_m: thresholds.clone(),
+                band_m,
+                positions,
+                component,
+                output,
+            };
+            let progress = bar(quiet);
+            let report = cmd_localize::run(&options, &mut |phase, n, total| {
+                progress.set_prefix(phase.to_owned());
+                progress.set_length(total);
+                progress.set_position(n);
+            });
+            progress.finish_and_clear();
+            let report = report?;
+            print!("{}", cmd_localize::table(&report, &thresholds));
+            eprintln!(
+                "wrote {} files into {}",
+                report.written.len(),
+                options.output.display()
+            );
             Ok(())
         }
     }

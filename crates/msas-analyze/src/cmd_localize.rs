@@ -1,0 +1,1018 @@
+//! `msas-analyze localize`: the localization benchmark of thesis chapter 4 on a recording of
+//! repeated runs over one route.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use msas_mcap::Recording;
+use rustfft::FftPlanner;
+use serde::Serialize;
+
+use crate::calfile::CalibrationFile;
+use crate::error::{Error, Result};
+use crate::matching::{argmax, argmin, confidence, median, mode, Correlator, L1Table};
+use crate::plot::{Chart, Style};
+use crate::runs::{find_runs, LatLon, Run, Track};
+use crate::sensors::{magnetometers, Family, SensorId};
+use crate::signature::{band_pass, Binner};
+
+/// Which part of the field makes the signature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Component {
+    /// The norm |B| (the thesis's choice: independent of the sensor's attitude).
+    Norm,
+    /// One axis.
+    Axis(usize),
+}
+
+/// Options of the benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalizeOptions {
+    /// The recording.
+    pub recording: PathBuf,
+    /// A calibration to apply on load.
+    pub calibration: Option<PathBuf>,
+    /// Start point of the route.
+    pub start: LatLon,
+    /// End point of the route.
+    pub end: LatLon,
+    /// Radius around start and end that a run must enter, m.
+    pub radius_m: f64,
+    /// The reference run, from 1.
+    pub reference_run: usize,
+    /// Signature lengths, m.
+    pub lengths_m: Vec<f64>,
+    /// Error thresholds, m.
+    pub thresholds_m: Vec<f64>,
+    /// Spatial periods kept, m.
+    pub band_m: (f64, f64),
+    /// Estimates per non-reference run.
+    pub positions: usize,
+    /// Signature component.
+    pub component: Component,
+    /// Output folder.
+    pub output: PathBuf,
+}
+
+/// The part of a `msas.MagneticField` message the signatures need; the other fields are
+/// skipped while parsing, not built.
+#[derive(Debug, serde::Deserialize)]
+struct FieldOnly {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// Resampling step of the signatures, m (thesis §2.3.3).
+pub const RESAMPLE_STEP_M: f64 = 0.1;
+/// Step of the matching grid, m: the band-passed signatures hold no period under 5 m, so
+/// every fifth 0.1 m sample carries all of them.
+pub const MATCH_STEP_M: f64 = 0.5;
+/// Estimates within this distance agree (mode fusion), m.
+const MODE_TOLERANCE_M: f64 = 1.0;
+
+/// The methods, in report order.
+pub const METHODS: [&str; 10] = [
+    "l1-single",
+    "l1-median",
+    "l1-mode",
+    "l1-joint",
+    "xcorr-sum",
+    "xcorr-max",
+    "xcorr-median",
+    "xcorr-mode",
+    "zncc-sum",
+    "zncc-mode",
+];
+
+/// One accuracy figure.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResultRow {
+    /// `pni` or `kmx`.
+    pub family: &'static str,
+    /// Method name.
+    pub method: &'static str,
+    /// Signature length, m.
+    pub length_m: f64,
+    /// Error threshold, m.
+    pub threshold_m: f64,
+    /// Share of estimates with |error| ≤ threshold.
+    pub accuracy: f64,
+    /// Estimates behind it.
+    pub estimates: usize,
+}
+
+/// One estimate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Estimate {
+    /// Family.
+    pub family: &'static str,
+    /// Method.
+    pub method: &'static str,
+    /// Sensor, for single-sensor estimates.
+    pub sensor: String,
+    /// Signature length, m.
+    pub length_m: f64,
+    /// Run number.
+    pub run: usize,
+    /// True position along the route (GNSS), m.
+    pub true_m: f64,
+    /// Estimated position, m.
+    pub estimate_m: f64,
+    /// estimate − true, m.
+    pub error_m: f64,
+    /// How clearly the best match stands out, 0 to 1.
+    pub confidence: f64,
+}
+
+/// A run in the report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// The run.
+    #[serde(flatten)]
+    pub run: Run,
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Mean speed, m/s.
+    pub mean_speed_mps: f64,
+}
+
+/// What the benchmark found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalizeReport {
+    /// The runs.
+    pub runs: Vec<RunReport>,
+    /// The reference run.
+    pub reference_run: usize,
+    /// Accuracy figures.
+    pub results: Vec<ResultRow>,
+    /// Every estimate.
+    pub estimates: Vec<Estimate>,
+    /// Warnings (skipped lengths, families).
+    pub warnings: Vec<String>,
+    /// The lengths evaluated.
+    pub lengths_m: Vec<f64>,
+    /// Files written.
+    pub written: Vec<PathBuf>,
+}
+
+/// The band-passed signatures of every run and sensor on the matching grid.
+#[derive(Debug, Clone)]
+pub struct Signatures {
+    /// Per run, per sensor (same order as `sensors`).
+    pub per_run: Vec<Vec<Vec<f64>>>,
+    /// The sensors.
+    pub sensors: Vec<SensorId>,
+}
+
+/// Reads the samples of every run and turns them into signatures: time to distance by the
+/// GNSS speed, 0.1 m bins, band-pass, matching grid.
+pub fn signatures(
+    recording: &Recording,
+    track: &Track,
+    runs: &[Run],
+    sensors: &[SensorId],
+    calibration: Option<&CalibrationFile>,
+    options: &LocalizeOptions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Signatures> {
+    let topics: Vec<String> = sensors.iter().map(|s| s.topic()).collect();
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let index: BTreeMap<&str, usize> = refs.iter().enumerate().map(|(i, t)| (*t, i)).collect();
+    let cal: Vec<_> = sensors
+        .iter()
+        .map(|s| calibration.map(|c| c.sensor(*s)))
+        .collect();
+    let mut per_run = Vec::new();
+    let mut read = 0u64;
+    for run in runs {
+        let d0 = track.distance_at(run.start_ns);
+        let mut bins: Vec<Binner> = sensors
+            .iter()
+            .map(|_| Binner::new(run.length_m, RESAMPLE_STEP_M))
+            .collect();
+        for m in recording.messages_between::<FieldOnly>(&refs, run.start_ns, run.end_ns + 1)? {
+            let m = m?;
+            let Some(&i) = index.get(&*m.topic) else {
+                continue;
+            };
+            let mut b = [m.message.x, m.message.y, m.message.z];
+            if let Some(c) = &cal[i] {
+                b = c.apply(b);
+            }
+            let value = match options.component {
+                Component::Norm => (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt(),
+                Component::Axis(k) => b[k],
+            };
+            bins[i].add(track.distance_at(m.log_time_ns) - d0, value);
+            read += 1;
+            if read.is_multiple_of(65_536) {
+                progress(read);
+            }
+        }
+        let decimate = (MATCH_STEP_M / RESAMPLE_STEP_M).round() as usize;
+        let signatures = bins
+            .into_iter()
+            .map(|b| {
+                let resampled = b.finish().unwrap_or_default();
+                let filtered = band_pass(
+                    &resampled,
+                    RESAMPLE_STEP_M,
+                    options.band_m.0,
+                    options.band_m.1,
+                );
+                filtered.iter().step_by(decimate).copied().collect()
+            })
+            .collect();
+        per_run.push(signatures);
+    }
+    progress(read);
+    Ok(Signatures {
+        per_run,
+        sensors: sensors.to_vec(),
+    })
+}
+
+/// [`signatures`] with the runs shared between two threads, each with its own file handle.
+fn parallel_signatures(
+    track: &Track,
+    runs: &[Run],
+    sensors: &[SensorId],
+    calibration: Option<&CalibrationFile>,
+    options: &LocalizeOptions,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Signatures> {
+    let split = runs.len().div_ceil(2);
+    let (first, second) = runs.split_at(split);
+    let read = std::sync::atomic::AtomicU64::new(0);
+    let (a, b) = std::thread::scope(|scope| {
+        let read = &read;
+        let worker = move |part: &[Run]| -> Result<Signatures> {
+            let recording = Recording::open(&options.recording)?;
+            let mut last = 0;
+            signatures(
+                &recording,
+                track,
+                part,
+                sensors,
+                calibration,
+                options,
+                &mut |n| {
+                    read.fetch_add(n - last, std::sync::atomic::Ordering::Relaxed);
+                    last = n;
+                },
+            )
+        };
+        let handle = scope.spawn(move || worker(second));
+        let a = worker(first);
+        progress(read.load(std::sync::atomic::Ordering::Relaxed));
+        let b = handle
+            .join()
+            .unwrap_or_else(|_| Err(Error::Data("a reading thread failed".to_owned())));
+        (a, b)
+    });
+    let (mut a, b) = (a?, b?);
+    a.per_run.extend(b.per_run);
+    progress(read.load(std::sync::atomic::Ordering::Relaxed));
+    Ok(a)
+}
+
+/// Runs the benchmark and writes its files.
+pub fn run(
+    options: &LocalizeOptions,
+    progress: &mut dyn FnMut(&str, u64, u64),
+) -> Result<LocalizeReport> {
+    let recording = Recording::open(&options.recording)?;
+    let track = Track::read(&options.recording)?;
+    let runs = find_runs(&track, options.start, options.end, options.radius_m)?;
+    if runs.len() < 2 {
+        return Err(Error::Data(format!(
+            "{} run(s) from the start to the end point: the benchmark needs at least two",
+            runs.len()
+        )));
+    }
+    if options.reference_run == 0 || options.reference_run > runs.len() {
+        return Err(Error::Input(format!(
+            "--reference-run {} does not exist: the recording has runs 1 to {}",
+            options.reference_run,
+            runs.len()
+        )));
+    }
+    let mut sensors = magnetometers(&recording);
+    if sensors.is_empty() {
+        return Err(Error::Data(
+            "no magnetometer data in the recording".to_owned(),
+        ));
+    }
+    let calibration = match &options.calibration {
+        Some(path) => {
+            let c = CalibrationFile::load(path)?;
+            c.check_against(&sensors, path)?;
+            Some(c)
+        }
+        None => None,
+    };
+    sensors.sort_by_key(|s| (s.family, s.element));
+    let total: u64 = sensors
+        .iter()
+        .map(|s| recording.message_count(&s.topic()))
+        .sum();
+    let sig = parallel_signatures(
+        &track,
+        &runs,
+        &sensors,
+        calibration.as_ref(),
+        options,
+        &mut |n| progress("reading", n, total),
+    )?;
+    let reference = options.reference_run - 1;
+    let shortest = runs
+        .iter()
+        .map(|r| r.length_m)
+        .fold(f64::INFINITY, f64::min);
+    let mut warnings = Vec::new();
+    let lengths: Vec<f64> = options
+        .lengths_m
+        .iter()
+        .copied()
+        .filter(|&l| {
+            let ok = l + MATCH_STEP_M <= shortest;
+            if !ok {
+                warnings.push(format!(
+                    "signature length {l} m skipped: longer than the shortest run ({shortest:.1} m)"
+                ));
+            }
+            ok
+        })
+        .collect();
+    if lengths.is_empty() {
+        return Err(Error::Input(format!(
+            "every signature length is longer than the shortest run ({shortest:.1} m)"
+        )));
+    }
+    let mut estimates = Vec::new();
+    let families: Vec<Family> = {
+        let mut f: Vec<Family> = sensors.iter().map(|s| s.family).collect();
+        f.dedup();
+        f
+    };
+    for family in [Family::Pni, Family::Kmx] {
+        if !families.contains(&family) {
+            warnings.push(format!(
+                "no {} sensors in the recording: family left out",
+                family.name()
+            ));
+        }
+    }
+    // One worker per family (two cores, two even parts); each holds the L1 tables of one
+    // run at a time.
+    let others: Vec<usize> = (0..runs.len()).filter(|&r| r != reference).collect();
+    let halves: Vec<&[usize]> = if families.len() == 1 {
+        others.chunks(others.len().div_ceil(2).max(1)).collect()
+    } else {
+        vec![&others[..]]
+    };
+    let parts: Vec<(Family, &[usize])> = families
+        .iter()
+        .flat_map(|&f| halves.iter().map(move |h| (f, *h)))
+        .collect();
+    progress("matching", 0, parts.len() as u64);
+    let results: Vec<Vec<Estimate>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = parts
+            .iter()
+            .map(|&(family, part)| {
+                let (sig, sensors, runs, lengths) = (&sig, &sensors, &runs, &lengths);
+                scope.spawn(move || {
+                    let members: Vec<usize> = (0..sensors.len())
+                        .filter(|&i| sensors[i].family == family)
+                        .collect();
+                    let mut planner = FftPlanner::new();
+                    let mut correlators: Vec<Correlator> = members
+                        .iter()
+                        .map(|&i| Correlator::new(&sig.per_run[reference][i], &mut planner))
+                        .collect();
+                    let mut out = Vec::new();
+                    for &r in part {
+                        let tables: Vec<L1Table> = members
+                            .iter()
+                            .map(|&i| L1Table::new(&sig.per_run[r][i], &sig.per_run[reference][i]))
+                            .collect();
+                        for &length in lengths {
+                            estimate_run(
+                                family,
+                                &members,
+                                sensors,
+                                sig,
+                                r,
+                                &runs[r],
+                                length,
+                                options.positions,
+                                &tables,
+                                &mut correlators,
+                                &mut out,
+                            );
+                        }
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    for mut part in results {
+        estimates.append(&mut part);
+    }
+    estimates.sort_by(|a, b| {
+        (a.family, a.run, a.length_m.to_bits(), a.true_m.to_bits()).cmp(&(
+            b.family,
+            b.run,
+            b.length_m.to_bits(),
+            b.true_m.to_bits(),
+        ))
+    });
+    progress("matching", parts.len() as u64, parts.len() as u64);
+    let results = accuracy_rows(&estimates, &lengths, &options.thresholds_m);
+    let run_reports: Vec<RunReport> = runs
+        .iter()
+        .map(|r| RunReport {
+            run: *r,
+            duration_s: r.duration_s(),
+            mean_speed_mps: r.mean_speed_mps(),
+        })
+        .collect();
+    let mut report = LocalizeReport {
+        runs: run_reports,
+        reference_run: options.reference_run,
+        results,
+        estimates,
+        warnings,
+        lengths_m: lengths,
+        written: Vec::new(),
+    };
+    report.written = write_outputs(options, &report)?;
+    Ok(report)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn estimate_run(
+    family: Family,
+    members: &[usize],
+    sensors: &[SensorId],
+    sig: &Signatures,
+    r: usize,
+    run: &Run,
+    length_m: f64,
+    positions: usize,
+    tables: &[L1Table],
+    correlators: &mut [Correlator],
+    out: &mut Vec<Estimate>,
+) {
+    let len = (length_m / MATCH_STEP_M).round() as usize;
+    let n_run = sig.per_run[r][members[0]].len();
+    if len == 0 || n_run < len {
+        return;
+    }
+    let (first, last) = (len - 1, n_run - 1);
+    let count = positions.max(1);
+    let ends: Vec<usize> = (0..count)
+        .map(|p| {
+            if count == 1 {
+                last
+            } else {
+                first + ((last - first) as f64 * p as f64 / (count - 1) as f64).round() as usize
+            }
+        })
+        .collect();
+    let exclusion = (2.5 / MATCH_STEP_M) as usize;
+    let mut l1_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut xc_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut zn_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut l1_each: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut xc_each: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut zn_each: Vec<Vec<f64>> = vec![Vec::new(); count];
+    let mut xc_best: Vec<Option<(f64, usize)>> = vec![None; count];
+    let add = |sum: &mut Vec<f64>, v: &[f64]| {
+        if sum.is_empty() {
+            sum.extend_from_slice(v);
+        } else {
+            for (s, x) in sum.iter_mut().zip(v) {
+                *s += x;
+            }
+        }
+    };
+    let mut push =
+        |method: &'static str, sensor: String, end: usize, estimate: usize, conf: f64| {
+            let true_m = end as f64 * MATCH_STEP_M;
+            let estimate_m = estimate as f64 * MATCH_STEP_M;
+            out.push(Estimate {
+                family: family.name(),
+                method,
+                sensor,
+                length_m,
+                run: run.number,
+                true_m,
+                estimate_m,
+                error_m: estimate_m - true_m,
+                confidence: conf,
+            });
+        };
+    let mut l1 = Vec::new();
+    let mut xc = [Vec::new(), Vec::new()];
+    let mut zn = [Vec::new(), Vec::new()];
+    for (k, &i) in members.iter().enumerate() {
+        let signal = &sig.per_run[r][i];
+        for (p, &end) in ends.iter().enumerate() {
+            tables[k].scores(end, len, &mut l1);
+            add(&mut l1_sum[p], &l1);
+            if let Some(j) = argmin(&l1) {
+                l1_each[p].push(j as f64 * MATCH_STEP_M);
+                push(
+                    "l1-single",
+                    sensors[i].key(),
+                    end,
+                    j,
+                    confidence(&l1, j, exclusion, true),
+                );
+            }
+        }
+        // Correlations two positions at a time.
+        for pair in (0..count).collect::<Vec<_>>().chunks(2) {
+            let q1 = &signal[ends[pair[0]] + 1 - len..=ends[pair[0]]];
+            let q2: &[f64] = match pair.get(1) {
+                Some(&p2) => &signal[ends[p2] + 1 - len..=ends[p2]],
+                None => &[],
+            };
+            let ([x1, x2], [z1, z2]) = (&mut xc, &mut zn);
+            correlators[k].scores_pair(q1, q2, x1, z1, x2, z2);
+            for (slot, &p) in pair.iter().enumerate() {
+                let (x, z) = (&xc[slot], &zn[slot]);
+                add(&mut xc_sum[p], x);
+                add(&mut zn_sum[p], z);
+                if let Some(j) = argmax(x) {
+                    xc_each[p].push(j as f64 * MATCH_STEP_M);
+                    if xc_best[p].is_none_or(|(v, _)| x[j] > v) {
+                        xc_best[p] = Some((x[j], j));
+                    }
+                }
+                if let Some(j) = argmax(z) {
+                    zn_each[p].push(j as f64 * MATCH_STEP_M);
+                }
+            }
+        }
+    }
+    let grid = |m: f64| (m / MATCH_STEP_M).round() as usize;
+    let agreement = |each: &[f64], m: f64| {
+        each.iter()
+            .filter(|e| (*e - m).abs() <= MODE_TOLERANCE_M)
+            .count() as f64
+            / each.len().max(1) as f64
+    };
+    for (p, &end) in ends.iter().enumerate() {
+        if let Some(m) = median(&l1_each[p]) {
+            push(
+                "l1-median",
+                String::new(),
+                end,
+                grid(m),
+                agreement(&l1_each[p], m),
+            );
+        }
+        if let Some((m, share)) = mode(&l1_each[p], MODE_TOLERANCE_M) {
+            push("l1-mode", String::new(), end, grid(m), share);
+        }
+        if let Some(j) = argmin(&l1_sum[p]) {
+            push(
+                "l1-joint",
+                String::new(),
+                end,
+                j,
+                confidence(&l1_sum[p], j, exclusion, true),
+            );
+        }
+        if let Some(j) = argmax(&xc_sum[p]) {
+            push(
+                "xcorr-sum",
+                String::new(),
+                end,
+                j,
+                confidence(&xc_sum[p], j, exclusion, false),
+            );
+        }
+        if let Some((_, j)) = xc_best[p] {
+            push(
+                "xcorr-max",
+                String::new(),
+                end,
+                j,
+                agreement(&xc_each[p], j as f64 * MATCH_STEP_M),
+            );
+        }
+        if let Some(m) = median(&xc_each[p]) {
+            push(
+                "xcorr-median",
+                String::new(),
+                end,
+                grid(m),
+                agreement(&xc_each[p], m),
+            );
+        }
+        if let Some((m, share)) = mode(&xc_each[p], MODE_TOLERANCE_M) {
+            push("xcorr-mode", String::new(), end, grid(m), share);
+        }
+        if let Some(j) = argmax(&zn_sum[p]) {
+            push(
+                "zncc-sum",
+                String::new(),
+                end,
+                j,
+                confidence(&zn_sum[p], j, exclusion, false),
+            );
+        }
+        if let Some((m, share)) = mode(&zn_each[p], MODE_TOLERANCE_M) {
+            push("zncc-mode", String::new(), end, grid(m), share);
+        }
+    }
+}
+
+/// Accuracy by family, method, length and threshold.
+pub fn accuracy_rows(
+    estimates: &[Estimate],
+    lengths: &[f64],
+    thresholds: &[f64],
+) -> Vec<ResultRow> {
+    let mut groups: BTreeMap<(&str, usize, u64), Vec<f64>> = BTreeMap::new();
+    for e in estimates {
+        let m = METHODS
+            .iter()
+            .position(|m| *m == e.method)
+            .unwrap_or(METHODS.len());
+        groups
+            .entry((e.family, m, e.length_m.to_bits()))
+            .or_default()
+            .push(e.error_m.abs());
+    }
+    let mut rows = Vec::new();
+    for family in ["pni", "kmx"] {
+        for (m, method) in METHODS.iter().enumerate() {
+            for &length in lengths {
+                let Some(errors) = groups.get(&(family, m, length.to_bits())) else {
+                    continue;
+                };
+                for &threshold in thresholds {
+                    let within = errors.iter().filter(|e| **e <= threshold + 1e-9).count();
+                    rows.push(ResultRow {
+                        family,
+                        method,
+                        length_m: length,
+                        threshold_m: threshold,
+                        accuracy: within as f64 / errors.len() as f64,
+                        estimates: errors.len(),
+                    });
+                }
+            }
+        }
+    }
+    rows
+}
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    reference_run: usize,
+    runs: usize,
+    run_details: &'a [RunReport],
+    parameters: Parameters,
+    results: &'a [ResultRow],
+    warnings: &'a [String],
+}
+
+#[derive(Serialize)]
+struct Parameters {
+    start: LatLon,
+    end: LatLon,
+    radius_m: f64,
+    lengths_m: Vec<f64>,
+    thresholds_m: Vec<f64>,
+    band_m: [f64; 2],
+    positions: usize,
+    resample_step_m: f64,
+    match_step_m: f64,
+    component: String,
+    calibration: Option<String>,
+}
+
+fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<Vec<PathBuf>> {
+    let dir = &options.output;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut written = Vec::new();
+    let mut write = |name: &str, text: &str| -> Result<()> {
+        let path = dir.join(name);
+        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+        written.push(path);
+        Ok(())
+    };
+    let file = FileOut {
+        reference_run: report.reference_run,
+        runs: report.runs.len(),
+        run_details: &report.runs,
+        parameters: Parameters {
+            start: options.start,
+            end: options.end,
+            radius_m: options.radius_m,
+            lengths_m: report.lengths_m.clone(),
+            thresholds_m: options.thresholds_m.clone(),
+            band_m: [options.band_m.0, options.band_m.1],
+            positions: options.positions,
+            resample_step_m: RESAMPLE_STEP_M,
+            match_step_m: MATCH_STEP_M,
+            component: match options.component {
+                Component::Norm => "norm".to_owned(),
+                Component::Axis(k) => ["x", "y", "z"][k].to_owned(),
+            },
+            calibration: options
+                .calibration
+                .as_ref()
+                .map(|p| p.display().to_string()),
+        },
+        results: &report.results,
+        warnings: &report.warnings,
+    };
+    let json = serde_json::to_string_pretty(&file)
+        .map_err(|e| Error::Data(format!("cannot serialise the results: {e}")))?;
+    write("localization.json", &(json + "\n"))?;
+    let mut csv = String::from("family,method,length_m,threshold_m,accuracy,estimates\n");
+    for r in &report.results {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{:.6},{}",
+            r.family, r.method, r.length_m, r.threshold_m, r.accuracy, r.estimates
+        );
+    }
+    write("localization.csv", &csv)?;
+    let mut est = String::with_capacity(report.estimates.len() * 56);
+    est.push_str("family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence\n");
+    // Rounded, then printed shortest: the exact fixed-precision formatter is several times
+    // slower, and these files have hundreds of thousands of rows.
+    let r1 = |v: f64| (v * 10.0).round() / 10.0;
+    for e in &report.estimates {
+        let _ = writeln!(
+            est,
+            "{},{},{},{},{},{},{},{},{}",
+            e.family,
+            e.method,
+            e.sensor,
+            e.length_m,
+            e.run,
+            r1(e.true_m),
+            r1(e.estimate_m),
+            r1(e.error_m),
+            (e.confidence * 1e4).round() / 1e4
+        );
+    }
+    write("estimates.csv", &est)?;
+    let mut runs_csv =
+        String::from("run,start_unix_s,end_unix_s,length_m,duration_s,mean_speed_mps\n");
+    for r in &report.runs {
+        let _ = writeln!(
+            runs_csv,
+            "{},{:.3},{:.3},{:.2},{:.2},{:.3}",
+            r.run.number,
+            r.run.start_ns as f64 / 1e9,
+            r.run.end_ns as f64 / 1e9,
+            r.run.length_m,
+            r.duration_s,
+            r.mean_speed_mps
+        );
+    }
+    write("runs.csv", &runs_csv)?;
+    for (name, svg) in plots(report, options) {
+        write(&name, &svg)?;
+    }
+    Ok(written)
+}
+
+fn accuracy(
+    report: &LocalizeReport,
+    family: &str,
+    method: &str,
+    length: f64,
+    threshold: f64,
+) -> Option<f64> {
+    report
+        .results
+        .iter()
+        .find(|r| {
+            r.family == family
+                && r.method == method
+                && r.length_m == length
+                && r.threshold_m == threshold
+        })
+        .map(|r| r.accuracy)
+}
+
+/// The length closest to 25 m (the thesis's figures use 25 m).
+fn headline_length(lengths: &[f64]) -> f64 {
+    lengths.iter().copied().fold(f64::NAN, |best, l| {
+        if best.is_nan() || (l - 25.0).abs() < (best - 25.0).abs() {
+            l
+        } else {
+            best
+        }
+    })
+}
+
+fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let families: Vec<&str> = ["pni", "kmx"]
+        .into_iter()
+        .filter(|f| report.results.iter().any(|r| r.family == *f))
+        .collect();
+    let l25 = headline_length(&report.lengths_m);
+    for &family in &families {
+        // Figure 4.4: error along the route.
+        let mut chart = Chart::new(
+            format!(
+                "{} localization error along the route, {l25} m signatures",
+                family.to_uppercase()
+            ),
+            "position along the route (m)",
+            "error (m)",
+        );
+        for method in METHODS.iter().filter(|m| **m != "l1-single") {
+            let points = report
+                .estimates
+                .iter()
+                .filter(|e| e.family == family && e.method == *method && e.length_m == l25)
+                .map(|e| (e.true_m, e.error_m))
+                .collect();
+            chart = chart.with(*method, points, Style::Points);
+        }
+        out.push((format!("error-along-route-{family}.svg"), chart.to_svg()));
+        // Figures 4.5 (2.5 m) and accuracy at every threshold asked for.
+        for &threshold in &options.thresholds_m {
+            let mut chart = Chart::new(
+                format!(
+                    "{} accuracy within {threshold} m against signature length",
+                    family.to_uppercase()
+                ),
+                "signature length (m)",
+                "correct estimates",
+            );
+            chart.y_range = Some((0.0, 1.0));
+            for method in METHODS {
+                let points = report
+                    .lengths_m
+                    .iter()
+                    .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, a)))
+                    .collect();
+                let style = if method.starts_with("l1") {
+                    Style::Line
+                } else {
+                    Style::Dashed
+                };
+                chart = chart.with(method, points, style);
+            }
+            out.push((
+                format!("accuracy-vs-length-{family}-{threshold}m.svg"),
+                chart.to_svg(),
+            ));
+        }
+        // Figure 4.6: accuracy against the error threshold.
+        let mut chart = Chart::new(
+            format!(
+                "{} accuracy against error threshold, {l25} m signatures",
+                family.to_uppercase()
+            ),
+            "error threshold (m)",
+            "correct estimates",
+        );
+        chart.y_range = Some((0.0, 1.0));
+        for method in METHODS {
+            let mut errors: Vec<f64> = report
+                .estimates
+                .iter()
+                .filter(|e| e.family == family && e.method == method && e.length_m == l25)
+                .map(|e| e.error_m.abs())
+                .collect();
+            if errors.is_empty() {
+                continue;
+            }
+            errors.sort_by(f64::total_cmp);
+            let points = (0..=100)
+                .map(|i| {
+                    let t = i as f64 * 0.5;
+                    (
+                        t,
+                        errors.partition_point(|e| *e <= t + 1e-9) as f64 / errors.len() as f64,
+                    )
+                })
+                .collect();
+            let style = if method.starts_with("l1") {
+                Style::Line
+            } else {
+                Style::Dashed
+            };
+            chart = chart.with(method, points, style);
+        }
+        out.push((
+            format!("accuracy-vs-threshold-{family}.svg"),
+            chart.to_svg(),
+        ));
+    }
+    // Figures 4.7 and 4.8: PNI against KMX, L1 methods.
+    if families.len() == 2 {
+        for &threshold in &options.thresholds_m {
+            let mut chart = Chart::new(
+                format!("PNI against KMX within {threshold} m (L1 methods)"),
+                "signature length (m)",
+                "correct estimates",
+            );
+            chart.y_range = Some((0.0, 1.0));
+            for family in ["pni", "kmx"] {
+                for method in ["l1-single", "l1-median", "l1-mode", "l1-joint"] {
+                    let points = report
+                        .lengths_m
+                        .iter()
+                        .filter_map(|&l| {
+                            accuracy(report, family, method, l, threshold).map(|a| (l, a))
+                        })
+                        .collect();
+                    let style = if family == "pni" {
+                        Style::Line
+                    } else {
+                        Style::Dashed
+                    };
+                    chart = chart.with(format!("{family} {method}"), points, style);
+                }
+            }
+            out.push((format!("pni-vs-kmx-{threshold}m.svg"), chart.to_svg()));
+        }
+    }
+    out
+}
+
+/// The summary tables printed at the end: accuracy (%) by method and length, per family and
+/// threshold.
+pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:>4} {:>9} {:>9} {:>10}",
+        "run", "length m", "time s", "speed m/s"
+    );
+    for r in &report.runs {
+        let marker = if r.run.number == report.reference_run {
+            " (reference)"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            out,
+            "{:>4} {:>9.1} {:>9.1} {:>10.2}{marker}",
+            r.run.number, r.run.length_m, r.duration_s, r.mean_speed_mps
+        );
+    }
+    for family in ["pni", "kmx"] {
+        for &threshold in thresholds {
+            if !report.results.iter().any(|r| r.family == family) {
+                continue;
+            }
+            let _ = writeln!(
+                out,
+                "\n{} accuracy within {threshold} m (% of estimates):",
+                family.to_uppercase()
+            );
+            let _ = write!(out, "{:<13}", "length (m)");
+            for l in &report.lengths_m {
+                let _ = write!(out, "{l:>6}");
+            }
+            out.push('\n');
+            for method in METHODS {
+                let _ = write!(out, "{method:<13}");
+                for &l in &report.lengths_m {
+                    match accuracy(report, family, method, l, threshold) {
+                        Some(a) => {
+                            let _ = write!(out, "{:>6.1}", 100.0 * a);
+                        }
+                        None => {
+                            let _ = write!(out, "{:>6}", "-");
+                        }
+                    }
+                }
+                out.push('\n');
+            }
+        }
+    }
+    for w in &report.warnings {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    out
+}
+
+/// Where the results went.
+pub fn output_dir(options: &LocalizeOptions) -> &Path {
+    &options.output
+}

@@ -1,0 +1,307 @@
+//! Runs from the GNSS track (thesis §4.2.1): passages from the start point to the end point,
+//! and the conversion of time to distance travelled by integrating the speed over ground.
+
+use msas_mcap::messages::{GnssVelocity, LocationFix};
+use msas_mcap::topics::{GNSS_FIX, GNSS_VELOCITY};
+use msas_mcap::Recording;
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+/// A point on the Earth, degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LatLon {
+    /// Latitude.
+    pub lat: f64,
+    /// Longitude.
+    pub lon: f64,
+}
+
+impl LatLon {
+    /// Parses `LAT,LON`.
+    pub fn parse(text: &str) -> Option<Self> {
+        let (a, b) = text.split_once(',')?;
+        let (lat, lon) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+        ((-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon))
+            .then_some(LatLon { lat, lon })
+    }
+
+    /// East and north of `self` seen from `origin`, m (local tangent plane).
+    pub fn enu_from(self, origin: LatLon) -> [f64; 2] {
+        const R: f64 = 6_378_137.0;
+        [
+            (self.lon - origin.lon).to_radians() * R * origin.lat.to_radians().cos(),
+            (self.lat - origin.lat).to_radians() * R,
+        ]
+    }
+}
+
+/// Values with their log times, ns.
+type Timed<T> = Vec<(u64, T)>;
+
+/// The GNSS track of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    /// Fix times, ns, ascending.
+    pub fix_ns: Vec<u64>,
+    /// Fix positions.
+    pub fix: Vec<LatLon>,
+    /// Velocity times, ns, ascending.
+    pub speed_ns: Vec<u64>,
+    /// Speed over ground, m/s.
+    pub speed_mps: Vec<f64>,
+    /// Distance travelled at each velocity time since the first, m.
+    distance_m: Vec<f64>,
+}
+
+impl Track {
+    /// Reads `/gnss/fix` and `/gnss/velocity`. The GNSS messages sit in every chunk, so the
+    /// whole file is decompressed: two threads share the work, half of the time span each.
+    pub fn read(path: &std::path::Path) -> Result<Self> {
+        let recording = Recording::open(path)?;
+        let (first, last) = recording.time_span_ns().unwrap_or((0, 0));
+        let middle = first + (last - first) / 2;
+        let read_span = |from: u64, to: u64| -> Result<(Timed<LatLon>, Timed<f64>)> {
+            let recording = Recording::open(path)?;
+            let mut fixes = Vec::new();
+            for m in recording.messages_between::<LocationFix>(&[GNSS_FIX], from, to)? {
+                let m = m?;
+                let p = LatLon {
+                    lat: m.message.latitude,
+                    lon: m.message.longitude,
+                };
+                fixes.push((m.log_time_ns, p));
+            }
+            let mut speeds = Vec::new();
+            for m in recording.messages_between::<GnssVelocity>(&[GNSS_VELOCITY], from, to)? {
+                let m = m?;
+                speeds.push((m.log_time_ns, m.message.speed_mps));
+            }
+            Ok((fixes, speeds))
+        };
+        let (a, b) = std::thread::scope(|scope| {
+            let later = scope.spawn(|| read_span(middle, u64::MAX));
+            let a = read_span(0, middle);
+            let b = later
+                .join()
+                .unwrap_or_else(|_| Err(Error::Data("a reading thread failed".to_owned())));
+            (a, b)
+        });
+        let ((mut fixes, mut speeds), (more_fixes, more_speeds)) = (a?, b?);
+        fixes.extend(more_fixes);
+        speeds.extend(more_speeds);
+        let (fix_ns, fix) = fixes.into_iter().unzip();
+        let (speed_ns, speed_mps) = speeds.into_iter().unzip();
+        Track::new(fix_ns, fix, speed_ns, speed_mps)
+    }
+
+    /// A track from its series.
+    pub fn new(
+        fix_ns: Vec<u64>,
+        fix: Vec<LatLon>,
+        speed_ns: Vec<u64>,
+        speed_mps: Vec<f64>,
+    ) -> Result<Self> {
+        if fix.is_empty() {
+            return Err(Error::Data(
+                "the recording has no GNSS fixes (/gnss/fix)".to_owned(),
+            ));
+        }
+        if speed_mps.len() < 2 {
+            return Err(Error::Data(
+                "GNSS speed missing: the recording has no speed over ground (/gnss/velocity) to convert time to distance".to_owned(),
+            ));
+        }
+        let mut distance_m = vec![0.0];
+        for i in 1..speed_ns.len() {
+            let dt = (speed_ns[i] - speed_ns[i - 1]) as f64 / 1e9;
+            distance_m.push(distance_m[i - 1] + 0.5 * (speed_mps[i] + speed_mps[i - 1]) * dt);
+        }
+        Ok(Track {
+            fix_ns,
+            fix,
+            speed_ns,
+            speed_mps,
+            distance_m,
+        })
+    }
+
+    /// Distance travelled at time `t_ns` since the first velocity, m: the integral of the
+    /// speed, linear between fixes (thesis §2.3.3). Constant outside the velocities' span.
+    pub fn distance_at(&self, t_ns: u64) -> f64 {
+        let i = self.speed_ns.partition_point(|&t| t <= t_ns);
+        if i == 0 {
+            return 0.0;
+        }
+        if i == self.speed_ns.len() {
+            return self.distance_m[i - 1];
+        }
+        let (t0, t1) = (self.speed_ns[i - 1], self.speed_ns[i]);
+        let span = (t1 - t0) as f64 / 1e9;
+        let tau = (t_ns - t0) as f64 / 1e9;
+        let (v0, v1) = (self.speed_mps[i - 1], self.speed_mps[i]);
+        self.distance_m[i - 1] + v0 * tau + (v1 - v0) / (2.0 * span) * tau * tau
+    }
+}
+
+/// One passage from the start to the end point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Run {
+    /// Number, from 1, in time order.
+    pub number: usize,
+    /// When the track passes closest to the start point, ns.
+    pub start_ns: u64,
+    /// When it passes closest to the end point, ns.
+    pub end_ns: u64,
+    /// Distance travelled from start to end, m.
+    pub length_m: f64,
+    /// Closest approach to the start and end points, m.
+    pub start_miss_m: f64,
+    /// Closest approach to the end point, m.
+    pub end_miss_m: f64,
+}
+
+impl Run {
+    /// Duration, s.
+    pub fn duration_s(&self) -> f64 {
+        (self.end_ns - self.start_ns) as f64 / 1e9
+    }
+
+    /// Mean speed, m/s.
+    pub fn mean_speed_mps(&self) -> f64 {
+        self.length_m / self.duration_s().max(1e-9)
+    }
+}
+
+/// The time of closest approach to `point` among fixes `lo..=hi`, interpolating between
+/// consecutive fixes, and the distance then.
+fn closest_approach(track: &Track, lo: usize, hi: usize, point: LatLon) -> (u64, f64) {
+    let p = |i: usize| track.fix[i].enu_from(point);
+    let mut best = (track.fix_ns[lo], f64::INFINITY);
+    for i in lo..=hi {
+        let a = p(i);
+        let d = a[0].hypot(a[1]);
+        if d < best.1 {
+            best = (track.fix_ns[i], d);
+        }
+        if i < hi {
+            let b = p(i + 1);
+            let ab = [b[0] - a[0], b[1] - a[1]];
+            let len2 = ab[0] * ab[0] + ab[1] * ab[1];
+            if len2 > 1e-6 {
+                let f = (-(a[0] * ab[0] + a[1] * ab[1]) / len2).clamp(0.0, 1.0);
+                let q = [a[0] + f * ab[0], a[1] + f * ab[1]];
+                let d = q[0].hypot(q[1]);
+                if d < best.1 {
+                    let (t0, t1) = (track.fix_ns[i], track.fix_ns[i + 1]);
+                    best = (t0 + ((t1 - t0) as f64 * f) as u64, d);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Finds the runs: a visit within `radius_m` of the start point followed directly by a visit
+/// to the end point. Passages the other way, or that leave the start and come back to it
+/// without reaching the end, are not runs.
+pub fn find_runs(track: &Track, start: LatLon, end: LatLon, radius_m: f64) -> Result<Vec<Run>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Near {
+        Start,
+        End,
+        Neither,
+    }
+    let near: Vec<Near> = track
+        .fix
+        .iter()
+        .map(|f| {
+            let (s, e) = (f.enu_from(start), f.enu_from(end));
+            if s[0].hypot(s[1]) <= radius_m {
+                Near::Start
+            } else if e[0].hypot(e[1]) <= radius_m {
+                Near::End
+            } else {
+                Near::Neither
+            }
+        })
+        .collect();
+    let mut visits: Vec<(Near, usize, usize)> = Vec::new();
+    for (i, &n) in near.iter().enumerate() {
+        if n == Near::Neither {
+            continue;
+        }
+        match visits.last_mut() {
+            Some((kind, _, last)) if *kind == n && *last + 1 == i => *last = i,
+            _ => visits.push((n, i, i)),
+        }
+    }
+    if !visits.iter().any(|v| v.0 == Near::Start) {
+        return Err(Error::Data(format!(
+            "the track never comes within {radius_m} m of the start point {:.6},{:.6}",
+            start.lat, start.lon
+        )));
+    }
+    if !visits.iter().any(|v| v.0 == Near::End) {
+        return Err(Error::Data(format!(
+            "the track never comes within {radius_m} m of the end point {:.6},{:.6}",
+            end.lat, end.lon
+        )));
+    }
+    let mut runs = Vec::new();
+    for w in visits.windows(2) {
+        let ((a, a0, a1), (b, b0, b1)) = (w[0], w[1]);
+        if a == Near::Start && b == Near::End {
+            let (start_ns, start_miss_m) = closest_approach(track, a0, (a1 + 1).min(b0), start);
+            let (end_ns, end_miss_m) =
+                closest_approach(track, b0.saturating_sub(1).max(a1), b1, end);
+            let length_m = track.distance_at(end_ns) - track.distance_at(start_ns);
+            runs.push(Run {
+                number: runs.len() + 1,
+                start_ns,
+                end_ns,
+                length_m,
+                start_miss_m,
+                end_miss_m,
+            });
+        }
+    }
+    Ok(runs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance_integrates_a_linear_speed_exactly() {
+        let s = 1_000_000_000;
+        let track = Track::new(
+            vec![0],
+            vec![LatLon {
+                lat: 48.0,
+                lon: 11.0,
+            }],
+            vec![0, s, 2 * s],
+            vec![0.0, 2.0, 2.0],
+        )
+        .unwrap();
+        assert!((track.distance_at(s / 2) - 0.25).abs() < 1e-12);
+        assert!((track.distance_at(s) - 1.0).abs() < 1e-12);
+        assert!((track.distance_at(2 * s) - 3.0).abs() < 1e-12);
+        assert_eq!(track.distance_at(5 * s), 3.0);
+    }
+
+    #[test]
+    fn parses_lat_lon() {
+        assert_eq!(
+            LatLon::parse("48.1, 11.2"),
+            Some(LatLon {
+                lat: 48.1,
+                lon: 11.2
+            })
+        );
+        assert_eq!(LatLon::parse("91,0"), None);
+        assert_eq!(LatLon::parse("48.1"), None);
+    }
+}
