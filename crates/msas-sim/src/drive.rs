@@ -234,32 +234,60 @@ impl Drive {
             accel_mps2: 0.0,
             run: 0,
         };
+        // Each run's lateral offset in the outbound lane, drawn ahead: the passage back ends
+        // where the next run starts.
+        let bases: Vec<f64> = (0..=options.runs)
+            .map(|_| match options.vehicle {
+                Vehicle::Car => (0.15 * normal(rng)).clamp(-0.4, 0.4),
+                Vehicle::Train => 0.0,
+            })
+            .collect();
+        let jitter = match options.vehicle {
+            Vehicle::Car => 0.05,
+            Vehicle::Train => 0.0,
+        };
+        last.lateral_m = bases[0];
         pause(&mut states, 3.0, last);
+        let smooth = |x: f64| {
+            let x = x.clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        };
         for run in 1..=options.runs {
             let path_index = if options.fork && run % 3 == 0 { 1 } else { 0 };
             let l = paths[path_index].length_m();
+            let base = bases[run as usize - 1];
+            let next_base = bases[run as usize];
+            let jitter_phase = rng.random_range(0.0..6.3);
+            let wobble = |u: f64| {
+                jitter
+                    * ((std::f64::consts::TAU * u / 37.0 + jitter_phase).sin() - jitter_phase.sin())
+            };
+            let end_lateral = base + wobble(l);
+            let back_lane = RETURN_LANE_M + 0.2 * normal(rng);
+            let turn = (l / 3.0).min(15.0);
             for back in [false, true] {
                 let cruise = rng.random_range(cruise_range.clone());
                 let wave = (rng.random_range(40.0..90.0), rng.random_range(0.0..6.3));
-                let (base, jitter) = match options.vehicle {
-                    Vehicle::Car => ((0.15 * normal(rng)).clamp(-0.4, 0.4), 0.05),
-                    Vehicle::Train => (0.0, 0.0),
+                let lateral_at = |u: f64| {
+                    if !back {
+                        base + wobble(u)
+                    } else if u < l / 2.0 {
+                        // Turning into the other lane, then back to the start of the next run.
+                        end_lateral + (back_lane - end_lateral) * smooth(u / turn)
+                    } else {
+                        back_lane + (next_base - back_lane) * smooth((u - (l - turn)) / turn)
+                    }
                 };
-                let jitter_phase = rng.random_range(0.0..6.3);
-                let lane = if back { RETURN_LANE_M } else { 0.0 };
                 let start_index = states.len() as u64;
                 let mut u = 0.0;
                 let mut v_prev = 0.0;
                 let mut speed_sum = 0.0;
                 while u < l {
                     let v = speed_at(u, l, cruise, accel, wave);
-                    let lateral = lane
-                        + base
-                        + jitter * (2.0 * std::f64::consts::PI * u / 37.0 + jitter_phase).sin();
                     last = State {
                         path: path_index as u8,
                         s_m: if back { l - u } else { u },
-                        lateral_m: lateral,
+                        lateral_m: lateral_at(u),
                         reversed: back,
                         speed_mps: v,
                         accel_mps2: (v - v_prev) * hz,
