@@ -218,3 +218,68 @@ pub fn calibrate() -> Result<()> {
     );
     Ok(())
 }
+
+/// `cargo xtask bench localize`: the whole benchmark (10 methods × 10 lengths × 2 families)
+/// on the default 10-run drive, with the release binary.
+pub fn localize() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(
+        &cargo,
+        &[
+            "build",
+            "--quiet",
+            "--release",
+            "-p",
+            "msas-sim",
+            "-p",
+            "msas-record",
+            "-p",
+            "msas-analyze",
+        ],
+    )?;
+    let bin = |name: &str| root().join("target/release").join(name);
+    let dir = root().join("target/bench/localize");
+    let status = Command::new(bin("msas-sim"))
+        .args(["drive", "-o"])
+        .arg(&dir)
+        .stderr(std::process::Stdio::null())
+        .status()?;
+    if !status.success() {
+        bail!("msas-sim failed");
+    }
+    let mcap = dir.join("drive.mcap");
+    let status = Command::new(bin("msas-record"))
+        .arg(dir.join("capture.txt"))
+        .arg("-o")
+        .arg(&mcap)
+        .arg("--quiet")
+        .status()?;
+    if !status.success() {
+        bail!("msas-record failed");
+    }
+    let (start, end) = crate::route_endpoints(&dir.join("truth.json"))?;
+    let mut best = f64::INFINITY;
+    let mut peak = 0;
+    for _ in 0..3 {
+        let started = Instant::now();
+        let child = Command::new(bin("msas-analyze"))
+            .arg("localize")
+            .arg(&mcap)
+            .args(["--start", &start, "--end", &end, "--quiet", "-o"])
+            .arg(dir.join("results"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()?;
+        let (ok, rss) = wait_with_peak_rss(child)?;
+        if !ok {
+            bail!("msas-analyze localize failed");
+        }
+        best = best.min(started.elapsed().as_secs_f64());
+        peak = peak.max(rss);
+    }
+    println!(
+        "msas-analyze localize, default drive (10 runs × 360 m, 10 methods × 10 lengths × 2 families): {best:.2} s (best of 3), peak memory {:.0} MB",
+        peak as f64 / 1e6
+    );
+    Ok(())
+}

@@ -21,6 +21,7 @@ cargo xtask <task>
                      time and peak memory of converting an N-minute capture (default 25)
   bench sim          time of simulating the default drive, station stay and calibration
   bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
+  bench localize     time of the localization benchmark on the default 10-run drive
   demo               simulate the three scenarios, record them (and the sample capture) and
                      print where the recordings are
 ";
@@ -48,6 +49,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "record", rest @ ..] => bench::record(rest),
         ["bench", "sim"] => bench::sim(),
         ["bench", "calibrate"] => bench::calibrate(),
+        ["bench", "localize"] => bench::localize(),
         ["demo"] => demo(),
         [] | ["help"] | ["--help"] | ["-h"] => {
             print!("{HELP}");
@@ -208,6 +210,24 @@ fn demo() -> Result<()> {
             &calibration.to_string_lossy(),
         ],
     )?;
+    // The localization benchmark on the simulated drive, start and end from its truth.
+    let (start, end) = route_endpoints(&out_dir.join("drive/truth.json"))?;
+    let localization = out_dir.join("drive/localization");
+    cmd(
+        &bin("msas-analyze").to_string_lossy(),
+        &[
+            "localize",
+            &out_dir.join("drive/drive.mcap").to_string_lossy(),
+            "--calibration",
+            &calibration.to_string_lossy(),
+            "--start",
+            &start,
+            "--end",
+            &end,
+            "-o",
+            &localization.to_string_lossy(),
+        ],
+    )?;
     println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");
     for (label, path) in &results {
         println!("  {label:<42} {}", path.display());
@@ -220,5 +240,23 @@ fn demo() -> Result<()> {
         "Calibration of the 22 magnetometers: {} (with .csv and .svg plots beside it)",
         calibration.display()
     );
+    println!(
+        "Localization benchmark of the drive: {} (localization.json, CSV, SVG plots)",
+        localization.display()
+    );
     Ok(())
+}
+
+/// `LAT,LON` of the start and end of a simulated drive's first path.
+pub fn route_endpoints(truth: &Path) -> Result<(String, String)> {
+    let text = std::fs::read_to_string(truth)
+        .with_context(|| format!("cannot read {}", truth.display()))?;
+    let truth: msas_sim::truth::Truth = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a truth file", truth.display()))?;
+    let drive = truth.drive.context("the truth file is not a drive's")?;
+    let path = drive.paths.first().context("the drive has no path")?;
+    Ok((
+        format!("{},{}", path.start.lat, path.start.lon),
+        format!("{},{}", path.end.lat, path.end.lon),
+    ))
 }
