@@ -2,6 +2,7 @@
 //! and reports wall time, throughput and peak memory of the recorder process.
 
 use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
@@ -155,41 +156,10 @@ pub fn sim() -> Result<()> {
 /// `cargo xtask bench calibrate`: calibrating all 22 sensors from a 5-minute calibration
 /// recording (60 poses of 3 s still and 2 s turning) with the release binary.
 pub fn calibrate() -> Result<()> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(
-        &cargo,
-        &[
-            "build",
-            "--quiet",
-            "--release",
-            "-p",
-            "msas-sim",
-            "-p",
-            "msas-record",
-            "-p",
-            "msas-analyze",
-        ],
-    )?;
-    let bin = |name: &str| root().join("target/release").join(name);
+    crate::build_release()?;
+    let bin = crate::release_bin;
     let dir = root().join("target/bench/calibrate");
-    let status = Command::new(bin("msas-sim"))
-        .args(["calibration", "--poses", "60", "-o"])
-        .arg(&dir)
-        .stderr(std::process::Stdio::null())
-        .status()?;
-    if !status.success() {
-        bail!("msas-sim failed");
-    }
-    let mcap = dir.join("calibration.mcap");
-    let status = Command::new(bin("msas-record"))
-        .arg(dir.join("capture.txt"))
-        .arg("-o")
-        .arg(&mcap)
-        .arg("--quiet")
-        .status()?;
-    if !status.success() {
-        bail!("msas-record failed");
-    }
+    let mcap = simulate_and_record(&["calibration", "--poses", "60"], &dir, "calibration.mcap")?;
     let mut best = f64::INFINITY;
     let mut peak = 0;
     for _ in 0..3 {
@@ -222,41 +192,10 @@ pub fn calibrate() -> Result<()> {
 /// `cargo xtask bench localize`: the whole benchmark (10 methods × 10 lengths × 2 families)
 /// on the default 10-run drive, with the release binary.
 pub fn localize() -> Result<()> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(
-        &cargo,
-        &[
-            "build",
-            "--quiet",
-            "--release",
-            "-p",
-            "msas-sim",
-            "-p",
-            "msas-record",
-            "-p",
-            "msas-analyze",
-        ],
-    )?;
-    let bin = |name: &str| root().join("target/release").join(name);
+    crate::build_release()?;
+    let bin = crate::release_bin;
     let dir = root().join("target/bench/localize");
-    let status = Command::new(bin("msas-sim"))
-        .args(["drive", "-o"])
-        .arg(&dir)
-        .stderr(std::process::Stdio::null())
-        .status()?;
-    if !status.success() {
-        bail!("msas-sim failed");
-    }
-    let mcap = dir.join("drive.mcap");
-    let status = Command::new(bin("msas-record"))
-        .arg(dir.join("capture.txt"))
-        .arg("-o")
-        .arg(&mcap)
-        .arg("--quiet")
-        .status()?;
-    if !status.success() {
-        bail!("msas-record failed");
-    }
+    let mcap = simulate_and_record(&["drive"], &dir, "drive.mcap")?;
     let (start, end) = crate::route_endpoints(&dir.join("truth.json"))?;
     let mut best = f64::INFINITY;
     let mut peak = 0;
@@ -282,4 +221,28 @@ pub fn localize() -> Result<()> {
         peak as f64 / 1e6
     );
     Ok(())
+}
+
+/// Simulates a scenario (`msas-sim ARGS -o DIR`) and records its capture into `DIR/NAME`.
+fn simulate_and_record(args: &[&str], dir: &Path, name: &str) -> Result<PathBuf> {
+    let status = Command::new(crate::release_bin("msas-sim"))
+        .args(args)
+        .arg("-o")
+        .arg(dir)
+        .stderr(std::process::Stdio::null())
+        .status()?;
+    if !status.success() {
+        bail!("msas-sim {} failed", args.join(" "));
+    }
+    let mcap = dir.join(name);
+    let status = Command::new(crate::release_bin("msas-record"))
+        .arg(dir.join("capture.txt"))
+        .arg("-o")
+        .arg(&mcap)
+        .arg("--quiet")
+        .status()?;
+    if !status.success() {
+        bail!("msas-record failed");
+    }
+    Ok(mcap)
 }

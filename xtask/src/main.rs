@@ -67,6 +67,30 @@ pub fn root() -> PathBuf {
         .unwrap_or_default()
 }
 
+/// Builds the release binaries of the simulator, the recorder and the analysis.
+pub fn build_release() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    cmd(
+        &cargo,
+        &[
+            "build",
+            "--quiet",
+            "--release",
+            "-p",
+            "msas-sim",
+            "-p",
+            "msas-record",
+            "-p",
+            "msas-analyze",
+        ],
+    )
+}
+
+/// A release binary of the workspace.
+pub fn release_bin(name: &str) -> PathBuf {
+    root().join("target/release").join(name)
+}
+
 /// Runs a command in the workspace root, failing unless it succeeds.
 pub fn cmd(program: &str, args: &[&str]) -> Result<()> {
     eprintln!("$ {program} {}", args.join(" "));
@@ -156,22 +180,8 @@ fn testdata(check: bool) -> Result<()> {
 fn demo() -> Result<()> {
     let out_dir = root().join("target/demo");
     std::fs::create_dir_all(&out_dir)?;
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(
-        &cargo,
-        &[
-            "build",
-            "--quiet",
-            "--release",
-            "-p",
-            "msas-sim",
-            "-p",
-            "msas-record",
-            "-p",
-            "msas-analyze",
-        ],
-    )?;
-    let bin = |name: &str| root().join("target/release").join(name);
+    build_release()?;
+    let bin = release_bin;
     let record = |capture: &Path, output: &Path| {
         cmd(
             &bin("msas-record").to_string_lossy(),
