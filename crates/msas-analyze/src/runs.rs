@@ -293,6 +293,22 @@ mod tests {
     }
 
     #[test]
+    fn a_track_without_speed_is_refused() {
+        let fix = vec![LatLon {
+            lat: 48.0,
+            lon: 11.0,
+        }];
+        let err = Track::new(vec![0], fix.clone(), vec![], vec![])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("GNSS speed missing"), "{err}");
+        let err = Track::new(vec![], vec![], vec![0, 1], vec![1.0, 1.0])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no GNSS fixes"), "{err}");
+    }
+
+    #[test]
     fn parses_lat_lon() {
         assert_eq!(
             LatLon::parse("48.1, 11.2"),

@@ -234,6 +234,27 @@ fn bad_inputs_give_the_documented_errors() {
         "{:?}",
         report.warnings
     );
+    let bad = d.out.with_file_name("calibration.json");
+    std::fs::write(
+        &bad,
+        r#"{"sensors": {"e12/pni": {"A": [[1,0,0],[0,1,0],[0,0,1]], "b": [0,0,0]}}}"#,
+    )
+    .unwrap();
+    fails(
+        LocalizeOptions {
+            calibration: Some(bad.clone()),
+            ..options(&d, vec![10.0])
+        },
+        "calibrates e12/pni which the recording does not have",
+    );
+    std::fs::write(&bad, "{}").unwrap();
+    fails(
+        LocalizeOptions {
+            calibration: Some(bad),
+            ..options(&d, vec![10.0])
+        },
+        "not a calibration file",
+    );
     let one = drive(1, 60.0);
     fails(
         options(&one, vec![10.0]),
