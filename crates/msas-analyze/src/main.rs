@@ -77,10 +77,10 @@ enum Command {
         #[arg(long, value_name = "calibration.json")]
         calibration: Option<PathBuf>,
         /// Start point of the route.
-        #[arg(long, value_name = "LAT,LON", value_parser = parse_point)]
+        #[arg(long, value_name = "LAT,LON", value_parser = parse_point, allow_hyphen_values = true)]
         start: LatLon,
         /// End point of the route.
-        #[arg(long, value_name = "LAT,LON", value_parser = parse_point)]
+        #[arg(long, value_name = "LAT,LON", value_parser = parse_point, allow_hyphen_values = true)]
         end: LatLon,
         /// Radius around the start and end points a run must enter, m.
         #[arg(long, default_value_t = 10.0)]

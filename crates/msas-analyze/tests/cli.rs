@@ -73,3 +73,20 @@ fn bad_recordings_are_one_line_and_write_nothing() {
         assert!(!out.exists());
     }
 }
+
+#[test]
+fn southern_and_western_coordinates_are_accepted() {
+    let (ok, _, stderr) = analyze(&[
+        "localize".as_ref(),
+        "/nonexistent.mcap".as_ref(),
+        "--start".as_ref(),
+        "-33.9,-18.4".as_ref(),
+        "--end".as_ref(),
+        "-33.8,-18.5".as_ref(),
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("/nonexistent.mcap: No such file"),
+        "{stderr}"
+    );
+}
