@@ -17,6 +17,7 @@ pub mod calibrate;
 pub mod cmd_calibrate;
 pub mod cmd_localize;
 mod error;
+pub mod filter;
 pub mod matching;
 pub mod plot;
 pub mod runs;

@@ -1,0 +1,565 @@
+//! IIR filter design and filtering: Butterworth and Chebyshev type II (low-pass, high-pass,
+//! band-pass, band-stop) as second-order sections, notch filters, and forward or zero-phase
+//! filtering, equal to `scipy.signal` (`butter`, `cheby2`, `iirnotch` with `output='sos'`,
+//! `sosfilt`, `sosfiltfilt` with odd padding) to rounding.
+//!
+//! The design follows the textbook route scipy takes, step for step, so that the sections
+//! come out paired and ordered the same way: analog prototype (zeros, poles, gain), frequency
+//! transformation with pre-warped edges, bilinear transform, and scipy's "nearest" pairing
+//! of poles and zeros into sections, the poles nearest the unit circle last.
+
+use rustfft::num_complex::Complex;
+
+type C = Complex<f64>;
+
+/// One second-order section: b0, b1, b2, a0 (= 1), a1, a2.
+pub type Section = [f64; 6];
+
+/// Filter band.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Band {
+    /// Pass below the edge.
+    LowPass(f64),
+    /// Pass above the edge.
+    HighPass(f64),
+    /// Pass between the edges.
+    BandPass(f64, f64),
+    /// Stop between the edges.
+    BandStop(f64, f64),
+}
+
+/// Why a filter cannot be designed or applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// An edge is not strictly between 0 and the Nyquist frequency, or the edges are not in order.
+    #[error("filter edge frequencies must lie strictly between 0 and the Nyquist frequency ({nyquist_hz} Hz), in increasing order")]
+    BadEdges {
+        /// Half the sampling rate.
+        nyquist_hz: f64,
+    },
+    /// The order is zero.
+    #[error("the filter order must be at least 1")]
+    BadOrder,
+    /// The stop-band attenuation is not positive.
+    #[error("the stop-band attenuation must be positive (dB)")]
+    BadAttenuation,
+    /// The signal is too short for the padding of zero-phase filtering.
+    #[error("the signal has {len} samples; zero-phase filtering with these sections needs more than {padlen}")]
+    TooShort {
+        /// Samples given.
+        len: usize,
+        /// Padding needed.
+        padlen: usize,
+    },
+}
+
+/// Analog prototype or digital filter as zeros, poles and gain.
+#[derive(Debug, Clone, PartialEq)]
+struct Zpk {
+    z: Vec<C>,
+    p: Vec<C>,
+    k: f64,
+}
+
+fn buttap(n: usize) -> Zpk {
+    let p = (0..n)
+        .map(|i| {
+            let m = -(n as f64) + 1.0 + 2.0 * i as f64;
+            -C::new(0.0, std::f64::consts::PI * m / (2.0 * n as f64)).exp()
+        })
+        .collect();
+    Zpk {
+        z: Vec::new(),
+        p,
+        k: 1.0,
+    }
+}
+
+fn cheb2ap(n: usize, rs_db: f64) -> Zpk {
+    let nf = n as f64;
+    let de = 1.0 / (10f64.powf(0.1 * rs_db) - 1.0).sqrt();
+    let mu = (1.0 / de).asinh() / nf;
+    // Zeros: m runs over −N+1, …, N−1 in steps of 2, without 0 when N is odd.
+    let ms: Vec<f64> = if n % 2 == 1 {
+        (0..n)
+            .map(|i| -nf + 1.0 + 2.0 * i as f64)
+            .filter(|m| *m != 0.0)
+            .collect()
+    } else {
+        (0..n).map(|i| -nf + 1.0 + 2.0 * i as f64).collect()
+    };
+    let z: Vec<C> = ms
+        .iter()
+        .map(|m| {
+            let s = (m * std::f64::consts::PI / (2.0 * nf)).sin();
+            // −conj(j / s) = j / s
+            -(C::new(0.0, 1.0) / s).conj()
+        })
+        .collect();
+    let p: Vec<C> = (0..n)
+        .map(|i| {
+            let m = -nf + 1.0 + 2.0 * i as f64;
+            let q = -C::new(0.0, std::f64::consts::PI * m / (2.0 * nf)).exp();
+            let q = C::new(mu.sinh() * q.re, mu.cosh() * q.im);
+            C::new(1.0, 0.0) / q
+        })
+        .collect();
+    let num = p.iter().fold(C::new(1.0, 0.0), |acc, v| acc * -v);
+    let den = z.iter().fold(C::new(1.0, 0.0), |acc, v| acc * -v);
+    Zpk {
+        z,
+        p,
+        k: (num / den).re,
+    }
+}
+
+/// Principal complex square root with C99 `csqrt` branch rules (the sign of a zero imaginary
+/// part picks the side of the cut), as numpy computes it.
+fn csqrt(v: C) -> C {
+    if v.re == 0.0 && v.im == 0.0 {
+        return C::new(0.0, v.im);
+    }
+    let t = ((v.re.abs() + v.norm()) / 2.0).sqrt();
+    if v.re >= 0.0 {
+        C::new(t, v.im / (2.0 * t))
+    } else {
+        C::new(v.im.abs() / (2.0 * t), t.copysign(v.im))
+    }
+}
+
+fn prod(v: &[C]) -> C {
+    v.iter().fold(C::new(1.0, 0.0), |acc, x| acc * x)
+}
+
+fn lp2lp(f: Zpk, wo: f64) -> Zpk {
+    let degree = f.p.len() as i32 - f.z.len() as i32;
+    Zpk {
+        z: f.z.iter().map(|z| z * wo).collect(),
+        p: f.p.iter().map(|p| p * wo).collect(),
+        k: f.k * wo.powi(degree),
+    }
+}
+
+fn lp2hp(f: Zpk, wo: f64) -> Zpk {
+    let degree = f.p.len() - f.z.len();
+    let neg = |v: &[C]| v.iter().map(|x| -x).collect::<Vec<_>>();
+    let k = f.k * (prod(&neg(&f.z)) / prod(&neg(&f.p))).re;
+    let mut z: Vec<C> = f.z.iter().map(|z| C::new(wo, 0.0) / z).collect();
+    z.extend(std::iter::repeat_n(C::new(0.0, 0.0), degree));
+    Zpk {
+        z,
+        p: f.p.iter().map(|p| C::new(wo, 0.0) / p).collect(),
+        k,
+    }
+}
+
+fn lp2bp(f: Zpk, wo: f64, bw: f64) -> Zpk {
+    let degree = f.p.len() - f.z.len();
+    let split = |v: &[C]| {
+        let lp: Vec<C> = v.iter().map(|x| x * bw / 2.0).collect();
+        let plus = lp.iter().map(|x| x + csqrt(x * x - wo * wo));
+        let minus = lp.iter().map(|x| x - csqrt(x * x - wo * wo));
+        plus.chain(minus).collect::<Vec<C>>()
+    };
+    let mut z = split(&f.z);
+    z.extend(std::iter::repeat_n(C::new(0.0, 0.0), degree));
+    Zpk {
+        z,
+        p: split(&f.p),
+        k: f.k * bw.powi(degree as i32),
+    }
+}
+
+fn lp2bs(f: Zpk, wo: f64, bw: f64) -> Zpk {
+    let degree = f.p.len() - f.z.len();
+    let neg = |v: &[C]| v.iter().map(|x| -x).collect::<Vec<_>>();
+    let k = f.k * (prod(&neg(&f.z)) / prod(&neg(&f.p))).re;
+    let split = |v: &[C]| {
+        let hp: Vec<C> = v.iter().map(|x| C::new(bw / 2.0, 0.0) / x).collect();
+        let plus = hp.iter().map(|x| x + csqrt(x * x - wo * wo));
+        let minus = hp.iter().map(|x| x - csqrt(x * x - wo * wo));
+        plus.chain(minus).collect::<Vec<C>>()
+    };
+    let mut z = split(&f.z);
+    z.extend(std::iter::repeat_n(C::new(0.0, wo), degree));
+    z.extend(std::iter::repeat_n(C::new(0.0, -wo), degree));
+    Zpk {
+        z,
+        p: split(&f.p),
+        k,
+    }
+}
+
+fn bilinear(f: Zpk, fs: f64) -> Zpk {
+    let degree = f.p.len() - f.z.len();
+    let fs2 = C::new(2.0 * fs, 0.0);
+    let mut z: Vec<C> = f.z.iter().map(|z| (fs2 + z) / (fs2 - z)).collect();
+    z.extend(std::iter::repeat_n(C::new(-1.0, 0.0), degree));
+    let p = f.p.iter().map(|p| (fs2 + p) / (fs2 - p)).collect();
+    let num: Vec<C> = f.z.iter().map(|z| fs2 - z).collect();
+    let den: Vec<C> = f.p.iter().map(|p| fs2 - p).collect();
+    Zpk {
+        z,
+        p,
+        k: f.k * (prod(&num) / prod(&den)).re,
+    }
+}
+
+/// Splits roots into one of each complex-conjugate pair (positive imaginary part) and the
+/// real ones, sorted as scipy's `_cplxreal` sorts them.
+fn cplxreal(v: &[C]) -> (Vec<C>, Vec<f64>) {
+    let tol = 100.0 * f64::EPSILON;
+    let mut v = v.to_vec();
+    v.sort_by(|a, b| {
+        a.re.total_cmp(&b.re)
+            .then(a.im.abs().total_cmp(&b.im.abs()))
+    });
+    let real: Vec<f64> = v
+        .iter()
+        .filter(|x| x.im.abs() <= tol * x.norm())
+        .map(|x| x.re)
+        .collect();
+    let complex: Vec<C> = v
+        .into_iter()
+        .filter(|x| x.im.abs() > tol * x.norm())
+        .collect();
+    let mut pos: Vec<C> = complex.iter().copied().filter(|x| x.im > 0.0).collect();
+    let mut neg: Vec<C> = complex.iter().copied().filter(|x| x.im < 0.0).collect();
+    // Within runs of equal real part, order by |imag|.
+    let mut start = 0;
+    while start < pos.len() {
+        let mut stop = start + 1;
+        while stop < pos.len() && pos[stop].re - pos[stop - 1].re <= tol * pos[stop - 1].norm() {
+            stop += 1;
+        }
+        pos[start..stop].sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()));
+        if stop <= neg.len() {
+            neg[start..stop].sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()));
+        }
+        start = stop;
+    }
+    let paired = pos
+        .iter()
+        .zip(&neg)
+        .map(|(p, n)| (p + n.conj()) / 2.0)
+        .collect();
+    (paired, real)
+}
+
+fn is_real(v: C) -> bool {
+    v.im == 0.0
+}
+
+fn nearest(from: &[C], to: C, which: Which) -> Option<usize> {
+    let mut order: Vec<usize> = (0..from.len()).collect();
+    order.sort_by(|&a, &b| (from[a] - to).norm().total_cmp(&(from[b] - to).norm()));
+    order.into_iter().find(|&i| match which {
+        Which::Any => true,
+        Which::Real => is_real(from[i]),
+        Which::Complex => !is_real(from[i]),
+    })
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    Any,
+    Real,
+    Complex,
+}
+
+/// The monic polynomial with these roots, highest power first (numpy's `poly`, real part).
+fn poly(roots: &[C]) -> Vec<f64> {
+    let mut c = vec![C::new(1.0, 0.0)];
+    for r in roots {
+        let mut next = vec![C::new(0.0, 0.0); c.len() + 1];
+        for (i, v) in c.iter().enumerate() {
+            next[i] += v;
+            next[i + 1] += v * -r;
+        }
+        c = next;
+    }
+    c.iter().map(|v| v.re).collect()
+}
+
+fn section(z: &[C], p: &[C]) -> Section {
+    let (b, a) = (poly(z), poly(p));
+    let mut s = [0.0; 6];
+    s[3 - b.len()..3].copy_from_slice(&b);
+    s[6 - a.len()..6].copy_from_slice(&a);
+    s
+}
+
+/// scipy's `zpk2sos` with `pairing='nearest'` for a digital filter.
+fn zpk2sos(f: Zpk) -> Vec<Section> {
+    let Zpk { mut z, mut p, k } = f;
+    if z.is_empty() && p.is_empty() {
+        return vec![[k, 0.0, 0.0, 1.0, 0.0, 0.0]];
+    }
+    let zero = C::new(0.0, 0.0);
+    while p.len() < z.len() {
+        p.push(zero);
+    }
+    while z.len() < p.len() {
+        z.push(zero);
+    }
+    let n_sections = p.len().div_ceil(2);
+    if p.len() % 2 == 1 {
+        p.push(zero);
+        z.push(zero);
+    }
+    let join = |(c, r): (Vec<C>, Vec<f64>)| {
+        c.into_iter()
+            .chain(r.into_iter().map(|v| C::new(v, 0.0)))
+            .collect::<Vec<C>>()
+    };
+    let mut z = join(cplxreal(&z));
+    let mut p = join(cplxreal(&p));
+    let worst = |v: &[C]| {
+        (0..v.len())
+            .min_by(|&a, &b| {
+                (1.0 - v[a].norm())
+                    .abs()
+                    .total_cmp(&(1.0 - v[b].norm()).abs())
+            })
+            .unwrap_or(0)
+    };
+    let mut sos = vec![[0.0; 6]; n_sections];
+    for si in (0..n_sections).rev() {
+        if p.is_empty() {
+            break;
+        }
+        let p1 = p.remove(worst(&p));
+        let reals_left = p.iter().filter(|v| is_real(**v)).count();
+        if is_real(p1) && reals_left == 0 {
+            // The last real pole: pair it with the nearest real zero and a pole/zero at 0.
+            let z1 = nearest(&z, p1, Which::Real)
+                .map(|i| z.remove(i))
+                .unwrap_or(zero);
+            sos[si] = section(&[z1, zero], &[p1, zero]);
+        } else if p.len() + 1 == z.len()
+            && !is_real(p1)
+            && reals_left == 1
+            && z.iter().filter(|v| is_real(**v)).count() == 1
+        {
+            // One real pole and one real zero left: this complex pole takes a complex zero.
+            let z1 = nearest(&z, p1, Which::Complex)
+                .map(|i| z.remove(i))
+                .unwrap_or(zero);
+            sos[si] = section(&[z1, z1.conj()], &[p1, p1.conj()]);
+        } else {
+            let p2 = if is_real(p1) {
+                let real_idx: Vec<usize> = (0..p.len()).filter(|&i| is_real(p[i])).collect();
+                let reals: Vec<C> = real_idx.iter().map(|&i| p[i]).collect();
+                p.remove(real_idx[worst(&reals)])
+            } else {
+                p1.conj()
+            };
+            if z.is_empty() {
+                sos[si] = section(&[], &[p1, p2]);
+            } else {
+                let z1 = nearest(&z, p1, Which::Any)
+                    .map(|i| z.remove(i))
+                    .unwrap_or(zero);
+                if !is_real(z1) {
+                    sos[si] = section(&[z1, z1.conj()], &[p1, p2]);
+                } else if let Some(i) = nearest(&z, p1, Which::Real) {
+                    let z2 = z.remove(i);
+                    sos[si] = section(&[z1, z2], &[p1, p2]);
+                } else {
+                    sos[si] = section(&[z1], &[p1, p2]);
+                }
+            }
+        }
+    }
+    for v in sos[0].iter_mut().take(3) {
+        *v *= k;
+    }
+    sos
+}
+
+fn design(prototype: Zpk, band: Band, fs_hz: f64) -> Result<Vec<Section>, FilterError> {
+    let nyquist = fs_hz / 2.0;
+    let ok = |f: f64| f > 0.0 && f < nyquist;
+    let edges_ok = match band {
+        Band::LowPass(f) | Band::HighPass(f) => ok(f),
+        Band::BandPass(a, b) | Band::BandStop(a, b) => ok(a) && ok(b) && a < b,
+    };
+    if !edges_ok || !fs_hz.is_finite() {
+        return Err(FilterError::BadEdges {
+            nyquist_hz: nyquist,
+        });
+    }
+    // Normalised to Nyquist = 1, pre-warped for the bilinear transform at fs = 2.
+    let warp = |f: f64| 4.0 * (std::f64::consts::PI * (f / nyquist) / 2.0).tan();
+    let analog = match band {
+        Band::LowPass(f) => lp2lp(prototype, warp(f)),
+        Band::HighPass(f) => lp2hp(prototype, warp(f)),
+        Band::BandPass(a, b) => {
+            let (w1, w2) = (warp(a), warp(b));
+            lp2bp(prototype, (w1 * w2).sqrt(), w2 - w1)
+        }
+        Band::BandStop(a, b) => {
+            let (w1, w2) = (warp(a), warp(b));
+            lp2bs(prototype, (w1 * w2).sqrt(), w2 - w1)
+        }
+    };
+    Ok(zpk2sos(bilinear(analog, 2.0)))
+}
+
+/// A Butterworth filter of `order` (per band edge), like `scipy.signal.butter(order, Wn,
+/// btype, fs=fs_hz, output='sos')`.
+pub fn butter(order: usize, band: Band, fs_hz: f64) -> Result<Vec<Section>, FilterError> {
+    if order == 0 {
+        return Err(FilterError::BadOrder);
+    }
+    design(buttap(order), band, fs_hz)
+}
+
+/// A Chebyshev type II filter with `stop_db` of stop-band attenuation, like
+/// `scipy.signal.cheby2(order, rs, Wn, btype, fs=fs_hz, output='sos')`; the edges are where
+/// the attenuation first reaches `stop_db`.
+pub fn cheby2(
+    order: usize,
+    stop_db: f64,
+    band: Band,
+    fs_hz: f64,
+) -> Result<Vec<Section>, FilterError> {
+    if order == 0 {
+        return Err(FilterError::BadOrder);
+    }
+    if !(stop_db.is_finite() && stop_db > 0.0) {
+        return Err(FilterError::BadAttenuation);
+    }
+    design(cheb2ap(order, stop_db), band, fs_hz)
+}
+
+/// A second-order notch at `f0_hz` with quality factor `q` (−3 dB width f0 / Q), like
+/// `scipy.signal.iirnotch(f0, Q, fs)`, as one section.
+pub fn notch(f0_hz: f64, q: f64, fs_hz: f64) -> Result<Section, FilterError> {
+    let nyquist = fs_hz / 2.0;
+    if !(f0_hz > 0.0 && f0_hz < nyquist && q > 0.0) {
+        return Err(FilterError::BadEdges {
+            nyquist_hz: nyquist,
+        });
+    }
+    let w0 = 2.0 * f0_hz / fs_hz;
+    let bw = w0 / q * std::f64::consts::PI;
+    let w0 = w0 * std::f64::consts::PI;
+    let gb = 1.0 / 2f64.sqrt();
+    let beta = ((1.0 - gb * gb).sqrt() / gb) * (bw / 2.0).tan();
+    let gain = 1.0 / (1.0 + beta);
+    Ok([
+        gain,
+        gain * -2.0 * w0.cos(),
+        gain,
+        1.0,
+        -2.0 * gain * w0.cos(),
+        2.0 * gain - 1.0,
+    ])
+}
+
+/// Filters `x` through the sections (direct form II transposed), from the state `zi`
+/// (per section, two values), returning the output; `zi` ends as the final state.
+pub fn sosfilt(sos: &[Section], x: &[f64], zi: &mut [[f64; 2]]) -> Vec<f64> {
+    let mut y = Vec::with_capacity(x.len());
+    for &sample in x {
+        let mut v = sample;
+        for (s, z) in sos.iter().zip(zi.iter_mut()) {
+            let out = s[0] * v + z[0];
+            z[0] = s[1] * v - s[4] * out + z[1];
+            z[1] = s[2] * v - s[5] * out;
+            v = out;
+        }
+        y.push(v);
+    }
+    y
+}
+
+/// The initial state for a step response at steady state (scipy's `sosfilt_zi`).
+pub fn sosfilt_zi(sos: &[Section]) -> Vec<[f64; 2]> {
+    let mut scale = 1.0;
+    sos.iter()
+        .map(|s| {
+            let (b0, b1, b2, a1, a2) = (s[0], s[1], s[2], s[4], s[5]);
+            // Solve (I − companion(a)ᵀ)·zi = b[1:] − a[1:]·b0 for one section.
+            let (r0, r1) = (b1 - a1 * b0, b2 - a2 * b0);
+            let zi0 = (r0 + r1) / (1.0 + a1 + a2);
+            let zi1 = r1 - a2 * zi0;
+            let z = [scale * zi0, scale * zi1];
+            scale *= (b0 + b1 + b2) / (1.0 + a1 + a2);
+            z
+        })
+        .collect()
+}
+
+/// Zero-phase filtering: forward, then backward, with odd extension of `3 × (2·sections + 1)`
+/// samples (less one for every section that is first order) at both ends, like
+/// `scipy.signal.sosfiltfilt(sos, x)`.
+pub fn sosfiltfilt(sos: &[Section], x: &[f64]) -> Result<Vec<f64>, FilterError> {
+    let first_order = sos
+        .iter()
+        .filter(|s| s[2] == 0.0)
+        .count()
+        .min(sos.iter().filter(|s| s[5] == 0.0).count());
+    let ntaps = 2 * sos.len() + 1 - first_order;
+    let padlen = 3 * ntaps;
+    let n = x.len();
+    if n <= padlen {
+        return Err(FilterError::TooShort { len: n, padlen });
+    }
+    let mut ext = Vec::with_capacity(n + 2 * padlen);
+    ext.extend((1..=padlen).rev().map(|i| 2.0 * x[0] - x[i]));
+    ext.extend_from_slice(x);
+    ext.extend((1..=padlen).map(|i| 2.0 * x[n - 1] - x[n - 1 - i]));
+    let zi = sosfilt_zi(sos);
+    let mut state: Vec<[f64; 2]> = zi.iter().map(|z| [z[0] * ext[0], z[1] * ext[0]]).collect();
+    let mut y = sosfilt(sos, &ext, &mut state);
+    y.reverse();
+    let y0 = y[0];
+    let mut state: Vec<[f64; 2]> = zi.iter().map(|z| [z[0] * y0, z[1] * y0]).collect();
+    let mut y = sosfilt(sos, &y, &mut state);
+    y.reverse();
+    Ok(y[padlen..padlen + n].to_vec())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_butterworth_low_pass_has_unit_dc_gain_and_minus_3_db_at_the_edge() {
+        let sos = butter(4, Band::LowPass(10.0), 200.0).unwrap();
+        assert_eq!(sos.len(), 2);
+        let gain = |f: f64| {
+            let w = 2.0 * std::f64::consts::PI * f / 200.0;
+            let e1 = C::new(0.0, -w).exp();
+            let e2 = e1 * e1;
+            sos.iter().fold(1.0, |g, s| {
+                let num = C::new(s[0], 0.0) + e1 * s[1] + e2 * s[2];
+                let den = C::new(s[3], 0.0) + e1 * s[4] + e2 * s[5];
+                g * (num / den).norm()
+            })
+        };
+        assert!((gain(0.0) - 1.0).abs() < 1e-12);
+        assert!((gain(10.0) - 0.5f64.sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn zero_phase_filtering_keeps_a_passband_sine_in_place() {
+        let sos = cheby2(4, 40.0, Band::BandPass(1.0, 5.0), 200.0).unwrap();
+        let x: Vec<f64> = (0..4000)
+            .map(|i| (2.0 * std::f64::consts::PI * 2.5 * i as f64 / 200.0).sin())
+            .collect();
+        let y = sosfiltfilt(&sos, &x).unwrap();
+        let err = x[1000..3000]
+            .iter()
+            .zip(&y[1000..3000])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 0.05, "{err}");
+        assert!(matches!(
+            sosfiltfilt(&sos, &x[..10]),
+            Err(FilterError::TooShort { .. })
+        ));
+    }
+}

@@ -1,0 +1,84 @@
+//! The filter module equals scipy.signal on the committed table of cases
+//! (`testdata/filters/golden.json`, written by `interop/make_filter_golden.py`).
+#![allow(clippy::unwrap_used)]
+
+use msas_analyze::filter::{butter, cheby2, notch, sosfiltfilt, Band, Section};
+use serde_json::Value;
+
+fn golden() -> Value {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/filters/golden.json");
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[track_caller]
+fn close(ours: f64, theirs: f64, scale: f64, what: &str) {
+    assert!(
+        (ours - theirs).abs() <= 1e-9 * scale.max(1e-300),
+        "{what}: {ours} vs scipy {theirs}"
+    );
+}
+
+#[test]
+fn every_case_equals_scipy_to_1e_9() {
+    let g = golden();
+    let fs = g["fs"].as_f64().unwrap();
+    let x = floats(&g["x"]);
+    for case in g["cases"].as_array().unwrap() {
+        let kind = case["kind"].as_str().unwrap();
+        let name = format!(
+            "{kind} {} order {} edges {}",
+            case["band"], case["order"], case["edges"]
+        );
+        let sos: Vec<Section> = match kind {
+            "notch" => vec![notch(
+                case["f0"].as_f64().unwrap(),
+                case["q"].as_f64().unwrap(),
+                fs,
+            )
+            .unwrap()],
+            _ => {
+                let order = case["order"].as_u64().unwrap() as usize;
+                let e = floats(&case["edges"]);
+                let band = match case["band"].as_str().unwrap() {
+                    "lowpass" => Band::LowPass(e[0]),
+                    "highpass" => Band::HighPass(e[0]),
+                    "bandpass" => Band::BandPass(e[0], e[1]),
+                    _ => Band::BandStop(e[0], e[1]),
+                };
+                if kind == "butter" {
+                    butter(order, band, fs).unwrap()
+                } else {
+                    cheby2(order, case["rs"].as_f64().unwrap(), band, fs).unwrap()
+                }
+            }
+        };
+        let theirs: Vec<Vec<f64>> = case["sos"].as_array().unwrap().iter().map(floats).collect();
+        assert_eq!(sos.len(), theirs.len(), "{name}: sections");
+        for (i, (a, b)) in sos.iter().zip(&theirs).enumerate() {
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for k in 0..6 {
+                close(
+                    a[k],
+                    b[k],
+                    scale,
+                    &format!("{name} section {i} coefficient {k}"),
+                );
+            }
+        }
+        let y = sosfiltfilt(&sos, &x).unwrap();
+        let theirs = floats(&case["filtfilt"]);
+        let scale = theirs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (i, (a, b)) in y.iter().zip(&theirs).enumerate() {
+            close(*a, *b, scale, &format!("{name} filtfilt sample {i}"));
+        }
+    }
+}
