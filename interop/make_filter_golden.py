@@ -50,8 +50,12 @@ def main(out):
     for case in CASES:
         sos = design(case)
         cases.append({**case, "sos": sos.tolist(), "filtfilt": signal.sosfiltfilt(sos, x).tolist()})
+    welch = []
+    for nperseg in (256, 400):
+        freqs, psd = signal.welch(x, fs=FS, nperseg=nperseg)
+        welch.append({"nperseg": nperseg, "freqs": freqs.tolist(), "psd": psd.tolist()})
     with open(out, "w") as f:
-        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases}, f)
+        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases, "welch": welch}, f)
         f.write("\n")
 
 

@@ -23,3 +23,6 @@ def test_golden_file_is_current_scipy_output(tmp_path):
         }
         assert np.allclose(a["sos"], b["sos"], rtol=1e-12, atol=1e-15), a["kind"]
         assert np.allclose(a["filtfilt"], b["filtfilt"], rtol=1e-12, atol=1e-12), a["kind"]
+    for a, b in zip(ours["welch"], theirs["welch"]):
+        assert a["nperseg"] == b["nperseg"]
+        assert np.allclose(a["psd"], b["psd"], rtol=1e-12, atol=0)

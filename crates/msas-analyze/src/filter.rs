@@ -522,6 +522,52 @@ pub fn sosfiltfilt(sos: &[Section], x: &[f64]) -> Result<Vec<f64>, FilterError> 
     Ok(y[padlen..padlen + n].to_vec())
 }
 
+/// Welch's power spectral density, like `scipy.signal.welch(x, fs, nperseg=nperseg)`:
+/// periodic Hann window, half-overlapping segments, each with its mean removed, one-sided
+/// density (units² per Hz). Returns the frequencies (Hz) and the densities.
+pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
+    let nperseg = nperseg.min(x.len()).max(1);
+    let step = (nperseg - nperseg / 2).max(1);
+    let window: Vec<f64> = (0..nperseg)
+        .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / nperseg as f64).cos())
+        .collect();
+    let scale = 1.0 / (fs_hz * window.iter().map(|w| w * w).sum::<f64>());
+    let bins = nperseg / 2 + 1;
+    let mut planner = rustfft::FftPlanner::new();
+    let fft = planner.plan_fft_forward(nperseg);
+    let mut sum = vec![0.0; bins];
+    let mut segments = 0usize;
+    let mut buffer = vec![C::new(0.0, 0.0); nperseg];
+    let mut start = 0;
+    while start + nperseg <= x.len() {
+        let seg = &x[start..start + nperseg];
+        let mean = seg.iter().sum::<f64>() / nperseg as f64;
+        for ((b, v), w) in buffer.iter_mut().zip(seg).zip(&window) {
+            *b = C::new((v - mean) * w, 0.0);
+        }
+        fft.process(&mut buffer);
+        for (s, b) in sum.iter_mut().zip(&buffer) {
+            *s += b.norm_sqr() * scale;
+        }
+        segments += 1;
+        start += step;
+    }
+    let n = segments.max(1) as f64;
+    let psd = sum
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            // One-sided: double everything but DC and (for even lengths) Nyquist.
+            let double = k != 0 && !(nperseg % 2 == 0 && k == bins - 1);
+            v / n * if double { 2.0 } else { 1.0 }
+        })
+        .collect();
+    let freqs = (0..bins)
+        .map(|k| k as f64 * fs_hz / nperseg as f64)
+        .collect();
+    (freqs, psd)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

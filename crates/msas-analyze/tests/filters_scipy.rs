@@ -2,7 +2,7 @@
 //! (`testdata/filters/golden.json`, written by `interop/make_filter_golden.py`).
 #![allow(clippy::unwrap_used)]
 
-use msas_analyze::filter::{butter, cheby2, notch, sosfiltfilt, Band, Section};
+use msas_analyze::filter::{butter, cheby2, notch, sosfiltfilt, welch, Band, Section};
 use serde_json::Value;
 
 fn golden() -> Value {
@@ -79,6 +79,24 @@ fn every_case_equals_scipy_to_1e_9() {
         let scale = theirs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (i, (a, b)) in y.iter().zip(&theirs).enumerate() {
             close(*a, *b, scale, &format!("{name} filtfilt sample {i}"));
+        }
+    }
+}
+
+#[test]
+fn welch_equals_scipy_to_1e_9() {
+    let g = golden();
+    let fs = g["fs"].as_f64().unwrap();
+    let x = floats(&g["x"]);
+    for case in g["welch"].as_array().unwrap() {
+        let nperseg = case["nperseg"].as_u64().unwrap() as usize;
+        let (freqs, psd) = welch(&x, fs, nperseg);
+        let (want_f, want) = (floats(&case["freqs"]), floats(&case["psd"]));
+        assert_eq!(psd.len(), want.len());
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(*v));
+        for (k, (a, b)) in psd.iter().zip(&want).enumerate() {
+            close(*a, *b, scale, &format!("welch {nperseg} bin {k}"));
+            close(freqs[k], want_f[k], fs, "frequency");
         }
     }
 }
