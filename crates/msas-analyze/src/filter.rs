@@ -558,7 +558,7 @@ pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
         .enumerate()
         .map(|(k, v)| {
             // One-sided: double everything but DC and (for even lengths) Nyquist.
-            let double = k != 0 && !(nperseg % 2 == 0 && k == bins - 1);
+            let double = k != 0 && !(nperseg.is_multiple_of(2) && k == bins - 1);
             v / n * if double { 2.0 } else { 1.0 }
         })
         .collect();
