@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use msas_mcap::Recording;
 use rustfft::FftPlanner;
@@ -1010,9 +1010,4 @@ pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
         let _ = writeln!(out, "warning: {w}");
     }
     out
-}
-
-/// Where the results went.
-pub fn output_dir(options: &LocalizeOptions) -> &Path {
-    &options.output
 }
