@@ -246,3 +246,36 @@ fn simulate_and_record(args: &[&str], dir: &Path, name: &str) -> Result<PathBuf>
     }
     Ok(mcap)
 }
+
+/// `cargo xtask bench filter`: zero-phase filtering of 22 sensors × 3 axes × 25 minutes at
+/// 200 Hz through the neighbouring-train filter chain, ours (release, two threads) and
+/// scipy.signal.sosfiltfilt on the same data (needs `cargo xtask interop` run once).
+pub fn filter() -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    let dir = root().join("target/bench/filter");
+    cmd(
+        &cargo,
+        &[
+            "run",
+            "--quiet",
+            "--release",
+            "-p",
+            "msas-analyze",
+            "--example",
+            "filter_bench",
+            "--",
+            &dir.to_string_lossy(),
+        ],
+    )?;
+    let python = root().join("target/interop/venv/bin/python");
+    if !python.exists() {
+        bail!("run `cargo xtask interop` once to install scipy under target/interop");
+    }
+    cmd(
+        &python.to_string_lossy(),
+        &[
+            &root().join("interop/filter_bench.py").to_string_lossy(),
+            &dir.to_string_lossy(),
+        ],
+    )
+}

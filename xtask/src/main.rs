@@ -22,6 +22,7 @@ cargo xtask <task>
   bench sim          time of simulating the default drive, station stay and calibration
   bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
   bench localize     time of the localization benchmark on the default 10-run drive
+  bench filter       zero-phase filtering of 66 × 25 min at 200 Hz, ours and scipy's
   demo               simulate the three scenarios, record them (and the sample capture) and
                      print where the recordings are
 ";
@@ -50,6 +51,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "sim"] => bench::sim(),
         ["bench", "calibrate"] => bench::calibrate(),
         ["bench", "localize"] => bench::localize(),
+        ["bench", "filter"] => bench::filter(),
         ["demo"] => demo(),
         [] | ["help"] | ["--help"] | ["-h"] => {
             print!("{HELP}");
