@@ -240,6 +240,19 @@ fn demo() -> Result<()> {
             &localization.to_string_lossy(),
         ],
     )?;
+    // The neighbouring-train analysis of the station stay.
+    let neighbor = out_dir.join("station/neighbor-train");
+    cmd(
+        &bin("msas-analyze").to_string_lossy(),
+        &[
+            "neighbor-train",
+            &out_dir.join("station/station.mcap").to_string_lossy(),
+            "--calibration",
+            &calibration.to_string_lossy(),
+            "-o",
+            &neighbor.to_string_lossy(),
+        ],
+    )?;
     println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");
     for (label, path) in &results {
         println!("  {label:<42} {}", path.display());
@@ -255,6 +268,10 @@ fn demo() -> Result<()> {
     println!(
         "Localization benchmark of the drive: {} (localization.json, CSV, SVG plots)",
         localization.display()
+    );
+    println!(
+        "Neighbouring trains at the station: {} (neighbor-train.json, CSV, SVG plots)",
+        neighbor.display()
     );
     Ok(())
 }

@@ -7,20 +7,7 @@
 use std::io::Write;
 use std::time::Instant;
 
-use msas_analyze::filter::{cheby2, sosfiltfilt, Band, Section};
-
-fn chain(fs: f64, traction_hz: f64) -> Vec<Section> {
-    let mut sos = Vec::new();
-    let mut h = 1.0;
-    while h * traction_hz + 1.0 < fs / 2.0 {
-        let f = h * traction_hz;
-        sos.extend(cheby2(4, 40.0, Band::BandStop(f - 1.0, f + 1.0), fs).unwrap_or_default());
-        h += 1.0;
-    }
-    sos.extend(cheby2(4, 40.0, Band::HighPass(1.0), fs).unwrap_or_default());
-    sos.extend(cheby2(4, 40.0, Band::LowPass(5.0), fs).unwrap_or_default());
-    sos
-}
+use msas_analyze::filter::{neighbor_train_chain, sosfiltfilt};
 
 fn main() -> std::io::Result<()> {
     let dir = std::path::PathBuf::from(
@@ -30,7 +17,7 @@ fn main() -> std::io::Result<()> {
     );
     std::fs::create_dir_all(&dir)?;
     let (fs, n, channels) = (200.0, 25 * 60 * 200, 66);
-    let sos = chain(fs, 16.7);
+    let sos = neighbor_train_chain(fs, 16.7).unwrap_or_default();
     let signals: Vec<Vec<f64>> = (0..channels)
         .map(|c| {
             (0..n)

@@ -16,8 +16,8 @@ pub mod calfile;
 pub mod calibrate;
 pub mod cmd_calibrate;
 pub mod cmd_localize;
+pub mod cmd_neighbor;
 mod error;
-pub mod filter;
 pub mod matching;
 pub mod plot;
 pub mod runs;
@@ -25,3 +25,5 @@ pub mod sensors;
 pub mod signature;
 
 pub use error::{Error, Result};
+/// The filters, from `msas-dsp`.
+pub use msas_dsp as filter;

@@ -8,6 +8,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_analyze::calibrate::Method;
 use msas_analyze::cmd_calibrate::{self, CalibrateOptions};
 use msas_analyze::cmd_localize::{self, Component, LocalizeOptions};
+use msas_analyze::cmd_neighbor::{self, NeighborOptions};
 use msas_analyze::runs::LatLon;
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
@@ -109,6 +110,31 @@ enum Command {
         component: String,
         /// Output folder.
         #[arg(short, long, default_value = "localization")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Neighbouring-train disturbances (thesis chapter 5) in a recording of the array still
+    /// on a platform: the thesis's filter chain on one axis, transits found as
+    /// array-coherent disturbances, their peak and decay across the array, noise floors.
+    ///
+    /// Writes DIR/neighbor-train.json, DIR/transits.csv and the plots of thesis Figures
+    /// 5.2–5.8 as SVG (norm-unfiltered, spectrum-before/after, transit-N, peaks, decay).
+    NeighborTrain {
+        /// The recording.
+        recording: PathBuf,
+        /// Calibration to apply on load.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// Axis analysed: x (along the track), y or z.
+        #[arg(long, default_value = "x")]
+        axis: String,
+        /// Traction-current frequency, Hz [default: from the recording's array configuration].
+        #[arg(long)]
+        traction_hz: Option<f64>,
+        /// Output folder.
+        #[arg(short, long, default_value = "neighbor-train")]
         output: PathBuf,
         /// No progress bar.
         #[arg(short, long)]
@@ -252,6 +278,46 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             progress.finish_and_clear();
             let report = report?;
             print!("{}", cmd_localize::table(&report, &thresholds));
+            eprintln!(
+                "wrote {} files into {}",
+                report.written.len(),
+                options.output.display()
+            );
+            Ok(())
+        }
+        Command::NeighborTrain {
+            recording,
+            calibration,
+            axis,
+            traction_hz,
+            output,
+            quiet,
+        } => {
+            let axis = match axis.as_str() {
+                "x" => 0,
+                "y" => 1,
+                "z" => 2,
+                other => anyhow::bail!("--axis must be x, y or z, not {other:?}"),
+            };
+            if traction_hz.is_some_and(|f| !(f.is_finite() && f > 1.0)) {
+                anyhow::bail!("--traction-hz must be a frequency above 1 Hz");
+            }
+            let options = NeighborOptions {
+                recording,
+                calibration,
+                axis,
+                traction_hz,
+                output,
+            };
+            let progress = bar(quiet);
+            progress.set_prefix("reading");
+            let report = cmd_neighbor::run(&options, &mut |n, total| {
+                progress.set_length(total);
+                progress.set_position(n);
+            });
+            progress.finish_and_clear();
+            let report = report?;
+            print!("{}", cmd_neighbor::table(&report));
             eprintln!(
                 "wrote {} files into {}",
                 report.written.len(),

@@ -3,6 +3,8 @@
 //! harmonics, in catenaries and rails) dominates Y and Z; now and then a neighbouring train
 //! passes at low speed on either side, some stopping in front of the array.
 
+use std::collections::BTreeMap;
+
 use rand::RngExt as _;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -95,7 +97,22 @@ struct Train {
     /// Where it stops (front position) and for how long, if it stops.
     stop: Option<(f64, f64)>,
     direction: f64,
+    /// Its on-board equipment (traction converters, auxiliaries): a dipole at `offset`
+    /// behind the front whose moment varies at a few hertz, the pattern the thesis sees
+    /// synchronised across the array after filtering.
+    onboard: Onboard,
 }
+
+#[derive(Debug, Clone)]
+struct Onboard {
+    offset_m: f64,
+    moment_am2: Vec3,
+    /// (frequency Hz, relative amplitude, phase); amplitudes sum to 1.
+    tones: Vec<(f64, f64, f64)>,
+}
+
+/// Height of the on-board equipment above the rail, m.
+const EQUIPMENT_HEIGHT_M: f64 = 1.0;
 
 impl Train {
     /// Front position along the track at time t (the array is at 0).
@@ -120,7 +137,36 @@ impl Train {
         self.direction * (travelled - approach)
     }
 
+    /// The on-board source's field at unit modulation (its envelope), µT.
+    fn onboard_envelope_ut(&self, t: f64, point: Vec3) -> Vec3 {
+        let x = self.front_m(t) - self.direction * self.onboard.offset_m;
+        Dipole {
+            position_m: [
+                x,
+                self.side * TRACK_OFFSET_M,
+                RAIL_LEVEL_M + EQUIPMENT_HEIGHT_M,
+            ],
+            moment_am2: self.onboard.moment_am2,
+        }
+        .field_ut(point)
+    }
+
+    fn modulation(&self, t: f64) -> f64 {
+        self.onboard
+            .tones
+            .iter()
+            .map(|&(f, a, phase)| a * (std::f64::consts::TAU * f * t + phase).sin())
+            .sum()
+    }
+
     fn field_ut(&self, t: f64, point: Vec3) -> Vec3 {
+        let onboard = self
+            .onboard_envelope_ut(t, point)
+            .map(|v| v * self.modulation(t));
+        add(self.wheelsets_ut(t, point), onboard)
+    }
+
+    fn wheelsets_ut(&self, t: f64, point: Vec3) -> Vec3 {
         let front = self.front_m(t);
         let y = self.side * TRACK_OFFSET_M;
         let dipoles: Vec<Dipole> = self
@@ -265,6 +311,29 @@ impl Station {
                     speed_mps: rng.random_range(3.0..7.0),
                     stop: stops.then(|| (rng.random_range(5.0..20.0), rng.random_range(5.0..15.0))),
                     direction: if rng.random_bool(0.5) { 1.0 } else { -1.0 },
+                    onboard: {
+                        let amps: Vec<f64> = (0..3).map(|_| rng.random_range(0.3..1.0)).collect();
+                        let total: f64 = amps.iter().sum();
+                        let m = rng.random_range(150.0..300.0);
+                        Onboard {
+                            offset_m: rng.random_range(8.0..20.0),
+                            moment_am2: [
+                                m,
+                                m * rng.random_range(-0.3..0.3),
+                                m * rng.random_range(-0.3..0.3),
+                            ],
+                            tones: amps
+                                .iter()
+                                .map(|a| {
+                                    (
+                                        rng.random_range(1.8..3.5),
+                                        a / total,
+                                        rng.random_range(0.0..std::f64::consts::TAU),
+                                    )
+                                })
+                                .collect(),
+                        }
+                    },
                 }
             })
             .collect();
@@ -309,6 +378,76 @@ impl Station {
             .fold([0.0; 3], |acc, tr| add(acc, tr.field_ut(t, point)))
     }
 
+    /// The noise floor an analysis through the thesis's chain should find outside transits,
+    /// per family: the filtered background (currents' residual, noise-free) and the sensor's
+    /// white noise and quantisation through the same filters, for the median element.
+    fn noise_floors(&self) -> BTreeMap<String, f64> {
+        let chain =
+            msas_dsp::neighbor_train_chain(self.sync_hz, self.traction_hz).unwrap_or_default();
+        // White noise through the zero-phase chain: the energy of its impulse response.
+        let n = (40.0 * self.sync_hz) as usize;
+        let mut impulse = vec![0.0; n];
+        impulse[n / 2] = 1.0;
+        let gain = msas_dsp::sosfiltfilt(&chain, &impulse)
+            .map(|y| y.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .unwrap_or(0.0);
+        // The background over a stretch without trains: the first minute, or up to the first.
+        let quiet_end = self
+            .trains
+            .iter()
+            .map(|t| t.start_s)
+            .fold(60.0f64, f64::min)
+            .max(20.0);
+        let m = (quiet_end * self.sync_hz) as usize;
+        // What each sensor reads of the background on its X axis (its cross-axis distortion
+        // mixes in the large Y and Z currents), filtered; the median element per family.
+        let families = [crate::sensors::Family::Pni, crate::sensors::Family::Kmx];
+        families
+            .into_iter()
+            .map(|family| {
+                let mut floors: Vec<f64> = self
+                    .array
+                    .elements
+                    .iter()
+                    .zip(&self.yaw_rad)
+                    .map(|(e, &yaw)| {
+                        let sensor = match family {
+                            crate::sensors::Family::Pni => &e.pni,
+                            crate::sensors::Family::Kmx => &e.kmx,
+                        };
+                        let p = Self::element_point(e.lateral_m);
+                        let x: Vec<f64> = (0..m)
+                            .map(|k| {
+                                let b = self.background_ut(k as f64 / self.sync_hz, p);
+                                let (s, c) = yaw.sin_cos();
+                                let body = [c * b[0] + s * b[1], -s * b[0] + c * b[1], -b[2]];
+                                sensor.distorted_ut(body)[0]
+                            })
+                            .collect();
+                        let bg = msas_dsp::sosfiltfilt(&chain, &x)
+                            .map(|y| {
+                                let core = &y[y.len() / 4..3 * y.len() / 4];
+                                (core.iter().map(|v| v * v).sum::<f64>() / core.len() as f64).sqrt()
+                            })
+                            .unwrap_or(0.0);
+                        let q = family.ut_per_count();
+                        let sigma = (family.noise_ut().powi(2) + q * q / 12.0).sqrt();
+                        (bg * bg + (sigma * gain).powi(2)).sqrt()
+                    })
+                    .collect();
+                floors.sort_by(f64::total_cmp);
+                let name = match family {
+                    crate::sensors::Family::Pni => "pni",
+                    crate::sensors::Family::Kmx => "kmx",
+                };
+                (
+                    name.to_owned(),
+                    floors.get(floors.len() / 2).copied().unwrap_or(0.0),
+                )
+            })
+            .collect()
+    }
+
     /// The truth of the stay.
     pub fn truth(&self) -> StationTruth {
         let duration = self.samples as f64 / self.sync_hz;
@@ -317,18 +456,55 @@ impl Station {
             .trains
             .iter()
             .map(|train| {
-                let (t0, t1) = train.window_s(duration);
-                let mut peak = vec![0.0f64; self.array.elements.len()];
-                let mut t = t0;
-                while t <= t1 {
-                    for (i, e) in self.array.elements.iter().enumerate() {
-                        let b = train.field_ut(t, Self::element_point(e.lateral_m));
-                        peak[i] = peak[i].max(b[0].abs());
+                let (w0, w1) = train.window_s(duration);
+                let points: Vec<Vec3> = self
+                    .array
+                    .elements
+                    .iter()
+                    .map(|e| Self::element_point(e.lateral_m))
+                    .collect();
+                let nearest_index = if train.side > 0.0 {
+                    points.len() - 1
+                } else {
+                    0
+                };
+                let mut peak = vec![0.0f64; points.len()];
+                // The noise-free field of the train through the thesis's filter chain, as an
+                // ideal array would see it after the analysis's filters.
+                let from = (w0 - 30.0).max(0.0);
+                let to = (w1 + 30.0).min(duration);
+                let n = ((to - from) * self.sync_hz) as usize;
+                let chain = msas_dsp::neighbor_train_chain(self.sync_hz, self.traction_hz)
+                    .unwrap_or_default();
+                let mut band_peak = vec![0.0f64; points.len()];
+                let mut nearest_band = Vec::new();
+                for (i, p) in points.iter().enumerate() {
+                    let x: Vec<f64> = (0..n)
+                        .map(|k| train.field_ut(from + k as f64 / self.sync_hz, *p)[0])
+                        .collect();
+                    peak[i] = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    if let Ok(y) = msas_dsp::sosfiltfilt(&chain, &x) {
+                        band_peak[i] = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                        if i == nearest_index {
+                            nearest_band = y;
+                        }
                     }
-                    t += 0.02;
                 }
-                let nearest_index = if train.side > 0.0 { peak.len() - 1 } else { 0 };
+                // The transit is where that filtered disturbance at the nearest element is
+                // above 5 % of its largest value.
+                let threshold = 0.05 * band_peak[nearest_index];
+                let above: Vec<usize> = (0..nearest_band.len())
+                    .filter(|&k| nearest_band[k].abs() >= threshold)
+                    .collect();
+                let (t0, t1) = match (above.first(), above.last()) {
+                    (Some(&a), Some(&b)) => (
+                        from + a as f64 / self.sync_hz,
+                        from + b as f64 / self.sync_hz,
+                    ),
+                    _ => (w0, w1),
+                };
                 let reference = peak[nearest_index].max(1e-12);
+                let band_reference = band_peak[nearest_index].max(1e-12);
                 TransitTruth {
                     start_unix_s: start + t0,
                     end_unix_s: start + t1,
@@ -338,6 +514,8 @@ impl Station {
                     speed_mps: train.speed_mps,
                     normalized: peak.iter().map(|p| p / reference).collect(),
                     peak_ut: peak,
+                    band_normalized: band_peak.iter().map(|p| p / band_reference).collect(),
+                    band_peak_ut: band_peak,
                 }
             })
             .collect();
@@ -345,6 +523,7 @@ impl Station {
             traction_hz: self.traction_hz,
             harmonics: HARMONICS.to_vec(),
             track_offset_m: TRACK_OFFSET_M,
+            noise_floor_ut: self.noise_floors(),
             transits,
             noise_ut: [
                 ("pni".to_owned(), crate::sensors::Family::Pni.noise_ut()),

@@ -120,9 +120,10 @@ pub struct PpsTruth {
 /// One neighbouring train passing the platform.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TransitTruth {
-    /// When its nearest wheelset comes within 10 m (along the track) of the array, Unix s.
+    /// When the train's noise-free field at the nearest element, through the thesis's filter
+    /// chain (`msas_dsp::neighbor_train_chain`), first reaches 5 % of its largest value, Unix s.
     pub start_unix_s: f64,
-    /// When its last wheelset is 10 m past, Unix s.
+    /// When it last does, Unix s.
     pub end_unix_s: f64,
     /// `left` (track on element 1's side) or `right`.
     pub side: String,
@@ -136,6 +137,11 @@ pub struct TransitTruth {
     pub peak_ut: Vec<f64>,
     /// `peak_ut` over its value at the nearest element.
     pub normalized: Vec<f64>,
+    /// Peak |ΔB_x| of the train's noise-free field through the thesis's filter chain at each
+    /// element, µT: what the 1–5 Hz analysis can see.
+    pub band_peak_ut: Vec<f64>,
+    /// `band_peak_ut` over its value at the nearest element.
+    pub band_normalized: Vec<f64>,
 }
 
 /// Truth of a station stay.
@@ -151,6 +157,9 @@ pub struct StationTruth {
     pub transits: Vec<TransitTruth>,
     /// White noise of one sample, µT, per family.
     pub noise_ut: BTreeMap<String, f64>,
+    /// The noise floor outside transits after the thesis's filter chain, µT, per family: the
+    /// currents' filtered residual and the sensors' noise through the same filters.
+    pub noise_floor_ut: BTreeMap<String, f64>,
 }
 
 /// One static pose of the calibration session.

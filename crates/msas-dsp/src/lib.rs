@@ -1,4 +1,4 @@
-//! IIR filter design and filtering: Butterworth and Chebyshev type II (low-pass, high-pass,
+//! IIR filter design and filtering for the MSAS toolkit: Butterworth and Chebyshev type II (low-pass, high-pass,
 //! band-pass, band-stop) as second-order sections, notch filters, and forward or zero-phase
 //! filtering, equal to `scipy.signal` (`butter`, `cheby2`, `iirnotch` with `output='sos'`,
 //! `sosfilt`, `sosfiltfilt` with odd padding) to rounding.
@@ -7,6 +7,8 @@
 //! come out paired and ordered the same way: analog prototype (zeros, poles, gain), frequency
 //! transformation with pre-warped edges, bilinear transform, and scipy's "nearest" pairing
 //! of poles and zeros into sections, the poles nearest the unit circle last.
+
+#![deny(missing_docs)]
 
 use rustfft::num_complex::Complex;
 
@@ -566,6 +568,24 @@ pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
         .map(|k| k as f64 * fs_hz / nperseg as f64)
         .collect();
     (freqs, psd)
+}
+
+/// The thesis's chain for the neighbouring-train analysis (chapter 5) at `fs_hz`: Chebyshev
+/// II band-stops at every harmonic of the traction current below Nyquist (±1 Hz, order 4,
+/// 40 dB), a 1 Hz high-pass and a 5 Hz low-pass (order 4, 40 dB).
+pub fn neighbor_train_chain(fs_hz: f64, traction_hz: f64) -> Result<Vec<Section>, FilterError> {
+    let mut sos = Vec::new();
+    let mut h = 1.0;
+    while h * traction_hz + 1.0 < fs_hz / 2.0 {
+        let f = h * traction_hz;
+        if f > 1.0 {
+            sos.extend(cheby2(4, 40.0, Band::BandStop(f - 1.0, f + 1.0), fs_hz)?);
+        }
+        h += 1.0;
+    }
+    sos.extend(cheby2(4, 40.0, Band::HighPass(1.0), fs_hz)?);
+    sos.extend(cheby2(4, 40.0, Band::LowPass(5.0), fs_hz)?);
+    Ok(sos)
 }
 
 #[cfg(test)]

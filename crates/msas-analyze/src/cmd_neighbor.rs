@@ -1,0 +1,623 @@
+//! `msas-analyze neighbor-train` (thesis chapter 5): with the array still on a platform, find
+//! the neighbouring trains that pass, and how their disturbance fades across the array.
+//!
+//! The chosen axis (X, along the track, by default) of every magnetometer goes through the
+//! thesis's filter chain: Chebyshev II band-stops at the traction frequency and each harmonic
+//! below Nyquist, a 1 Hz high-pass and a 5 Hz low-pass, zero-phase. A transit is a stretch where
+//! the filtered signal of some element rises well above its own noise floor and the elements
+//! move together (a train's pattern is synchronised across the array, the currents' residual
+//! is not).
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use msas_mcap::Recording;
+use serde::Serialize;
+
+use crate::calfile::CalibrationFile;
+use crate::error::{Error, Result};
+use crate::filter::{sosfiltfilt, welch, Section};
+use crate::plot::{Chart, Style};
+use crate::sensors::{for_each_sample, magnetometers, Family, SensorId};
+
+/// Options of the analysis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeighborOptions {
+    /// The recording.
+    pub recording: PathBuf,
+    /// A calibration to apply on load.
+    pub calibration: Option<PathBuf>,
+    /// Axis analysed: 0 X, 1 Y, 2 Z.
+    pub axis: usize,
+    /// Traction-current fundamental, Hz; from the recording's array configuration when `None`.
+    pub traction_hz: Option<f64>,
+    /// Output folder.
+    pub output: PathBuf,
+}
+
+/// The thesis's filter chain at `fs_hz` (see [`crate::filter::neighbor_train_chain`]).
+pub fn filter_chain(fs_hz: f64, traction_hz: f64) -> Result<Vec<Section>> {
+    crate::filter::neighbor_train_chain(fs_hz, traction_hz).map_err(|e| Error::Input(e.to_string()))
+}
+
+/// One transit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Transit {
+    /// Start, Unix s.
+    pub start_unix_s: f64,
+    /// End, Unix s.
+    pub end_unix_s: f64,
+    /// The element with the largest disturbance.
+    pub nearest_element: u8,
+    /// `left` (element 1's side) or `right`.
+    pub side: &'static str,
+    /// Peak |filtered axis| of every element of the detection family, µT.
+    pub peak_ut: Vec<f64>,
+    /// `peak_ut` over the nearest element's.
+    pub normalized: Vec<f64>,
+    /// Median correlation of the elements with the nearest one in the window.
+    pub coherence: f64,
+}
+
+/// What the analysis found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeighborReport {
+    /// The transits.
+    pub transits: Vec<Transit>,
+    /// Median RMS of the filtered axis outside transits, per family, µT.
+    pub noise_floor_ut: Vec<(&'static str, f64)>,
+    /// RMS of the traction current's components in the raw axis, per family, µT.
+    pub traction_ut: Vec<(&'static str, f64)>,
+    /// Disturbed stretches rejected because the elements did not move together.
+    pub incoherent_rejected: usize,
+    /// Elements of the detection family, in order.
+    pub elements: Vec<u8>,
+    /// Traction frequency used, Hz.
+    pub traction_hz: f64,
+    /// Files written.
+    pub written: Vec<PathBuf>,
+}
+
+fn moving_rms(y: &[f64], half: usize, step: usize) -> Vec<f64> {
+    let mut prefix = vec![0.0; y.len() + 1];
+    for (i, v) in y.iter().enumerate() {
+        prefix[i + 1] = prefix[i] + v * v;
+    }
+    (0..y.len())
+        .step_by(step)
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(half), (i + half + 1).min(y.len()));
+            ((prefix[b] - prefix[a]) / (b - a) as f64).sqrt()
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len()) as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut c, mut va, mut vb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        c += (x - ma) * (y - mb);
+        va += (x - ma).powi(2);
+        vb += (y - mb).powi(2);
+    }
+    if va > 0.0 && vb > 0.0 {
+        c / (va * vb).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// Runs the analysis and writes its files.
+pub fn run(
+    options: &NeighborOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<NeighborReport> {
+    let mut recording = Recording::open(&options.recording)?;
+    let sensors = magnetometers(&recording);
+    if sensors.is_empty() {
+        return Err(Error::Data(
+            "no magnetometer data in the recording".to_owned(),
+        ));
+    }
+    let config = recording.array_config()?.unwrap_or_default();
+    let fs = f64::from(config.sync_hz);
+    let traction_hz = options.traction_hz.unwrap_or(config.traction_hz);
+    let calibration = match &options.calibration {
+        Some(path) => {
+            let c = CalibrationFile::load(path)?;
+            c.check_against(&sensors, path)?;
+            Some(c)
+        }
+        None => None,
+    };
+    let (first_ns, last_ns) = recording
+        .time_span_ns()
+        .ok_or_else(|| Error::Data("the recording is empty".to_owned()))?;
+    let period_ns = config.sample_period_ns();
+    let n = ((last_ns - first_ns) / period_ns + 1) as usize;
+    let total: u64 = sensors
+        .iter()
+        .map(|s| recording.message_count(&s.topic()))
+        .sum();
+    let cal: Vec<_> = sensors
+        .iter()
+        .map(|s| calibration.as_ref().map(|c| c.sensor(*s)))
+        .collect();
+    let mut raw: Vec<Vec<f64>> = vec![vec![f64::NAN; n]; sensors.len()];
+    let mut norm_per_s: Vec<Vec<(f64, u32)>> =
+        vec![vec![(0.0, 0); n / fs as usize + 1]; sensors.len()];
+    for_each_sample(
+        &recording,
+        &sensors,
+        &mut |m| progress(m, total),
+        &mut |i, t, b| {
+            let b = match &cal[i] {
+                Some(c) => c.apply(b),
+                None => b,
+            };
+            let k = ((t - first_ns) / period_ns) as usize;
+            if k < n {
+                raw[i][k] = b[options.axis];
+                let s = &mut norm_per_s[i][k / fs as usize];
+                s.0 += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+                s.1 += 1;
+            }
+        },
+    )?;
+    // Gaps (dropped samples) hold the last value.
+    for series in &mut raw {
+        let mut last = series
+            .iter()
+            .copied()
+            .find(|v| v.is_finite())
+            .unwrap_or(0.0);
+        for v in series.iter_mut() {
+            if v.is_finite() {
+                last = *v;
+            } else {
+                *v = last;
+            }
+        }
+    }
+    let sos = filter_chain(fs, traction_hz)?;
+    let filtered: Vec<Vec<f64>> = std::thread::scope(|scope| {
+        let halves: Vec<&[Vec<f64>]> = raw.chunks(raw.len().div_ceil(2).max(1)).collect();
+        let handles: Vec<_> = halves
+            .into_iter()
+            .map(|part| {
+                let sos = &sos;
+                scope.spawn(move || part.iter().map(|s| sosfiltfilt(sos, s)).collect::<Vec<_>>())
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect::<std::result::Result<Vec<_>, _>>()
+    })
+    .map_err(|e| Error::Data(format!("the recording is too short to filter: {e}")))?;
+
+    // Detection on the quieter family.
+    let family = if sensors.iter().any(|s| s.family == Family::Pni) {
+        Family::Pni
+    } else {
+        Family::Kmx
+    };
+    let members: Vec<usize> = (0..sensors.len())
+        .filter(|&i| sensors[i].family == family)
+        .collect();
+    let step = (fs / 10.0).max(1.0) as usize;
+    let rms: Vec<Vec<f64>> = members
+        .iter()
+        .map(|&i| moving_rms(&filtered[i], fs as usize / 4, step))
+        .collect();
+    let floors: Vec<f64> = rms.iter().map(|r| median(r.clone()).max(1e-12)).collect();
+    // The filters' start and end transients are no transits: the first and last 10 s are
+    // left out of the detection.
+    let settle = (10.0 * fs) as usize / step;
+    let ratio: Vec<f64> = (0..rms[0].len())
+        .map(|k| {
+            if k < settle || k + settle >= rms[0].len() {
+                return 0.0;
+            }
+            rms.iter()
+                .zip(&floors)
+                .map(|(r, f)| r[k] / f)
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    // A transit starts where some element's disturbance rises 8 times above its floor, and
+    // extends while it stays above 5 % of the stretch's largest value (and twice the floor).
+    let (enter, min_len, merge_gap) = (8.0, 10usize, 200usize);
+    let mut windows: Vec<(usize, usize)> = Vec::new();
+    let mut k = 0;
+    while k < ratio.len() {
+        if ratio[k] > enter {
+            let mut top = k;
+            while top + 1 < ratio.len() && ratio[top + 1] > enter {
+                top += 1;
+            }
+            let mut a = k;
+            while a > settle && ratio[a - 1] > 2.0 {
+                a -= 1;
+            }
+            let mut b = top;
+            while b + 1 + settle < ratio.len() && ratio[b + 1] > 2.0 {
+                b += 1;
+            }
+            match windows.last_mut() {
+                Some(last) if a <= last.1 + merge_gap => last.1 = b,
+                _ => windows.push((a, b)),
+            }
+            k = b + 1;
+        } else {
+            k += 1;
+        }
+    }
+    // Each stretch ends where the element that stands out most (the nearest) falls below 5 %
+    // of its largest disturbance in the stretch (in amplitude: 5 %·√2 of the RMS ratio).
+    for w in windows.iter_mut() {
+        let element_ratio = |e: usize, j: usize| rms[e][j] / floors[e];
+        let (best, peak) = (0..rms.len())
+            .map(|e| {
+                (
+                    e,
+                    (w.0..=w.1)
+                        .map(|j| element_ratio(e, j))
+                        .fold(0.0f64, f64::max),
+                )
+            })
+            .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc });
+        let leave = (0.05 * std::f64::consts::SQRT_2 * peak).max(2.0);
+        while w.0 < w.1 && element_ratio(best, w.0) <= leave {
+            w.0 += 1;
+        }
+        while w.1 > w.0 && element_ratio(best, w.1) <= leave {
+            w.1 -= 1;
+        }
+    }
+    windows.retain(|(a, b)| b - a >= min_len);
+    let t0 = first_ns as f64 / 1e9;
+    let mut transits = Vec::new();
+    let mut incoherent = 0;
+    let elements: Vec<u8> = members.iter().map(|&i| sensors[i].element).collect();
+    for (a, b) in &windows {
+        let (sa, sb) = (a * step, ((b + 1) * step).min(n));
+        let peaks: Vec<f64> = members
+            .iter()
+            .map(|&i| {
+                filtered[i][sa..sb]
+                    .iter()
+                    .fold(0.0f64, |m, v| m.max(v.abs()))
+            })
+            .collect();
+        let nearest =
+            (0..peaks.len()).fold(0, |best, j| if peaks[j] > peaks[best] { j } else { best });
+        let reference = &filtered[members[nearest]][sa..sb];
+        let coherence = median(
+            members
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != nearest)
+                .map(|(_, &i)| correlation(&filtered[i][sa..sb], reference).abs())
+                .collect(),
+        );
+        if members.len() > 1 && coherence < 0.5 {
+            incoherent += 1;
+            continue;
+        }
+        let top = peaks[nearest].max(1e-12);
+        let element = elements[nearest];
+        let middle = (f64::from(elements[0]) + f64::from(elements[elements.len() - 1])) / 2.0;
+        transits.push(Transit {
+            start_unix_s: t0 + sa as f64 / fs,
+            end_unix_s: t0 + sb as f64 / fs,
+            nearest_element: element,
+            side: if f64::from(element) > middle {
+                "right"
+            } else {
+                "left"
+            },
+            normalized: peaks.iter().map(|p| p / top).collect(),
+            peak_ut: peaks,
+            coherence,
+        });
+    }
+    // Noise floors outside transits (with 3 s margins), and the traction current in the raw axis.
+    let margin = (3.0 * fs) as usize;
+    let quiet = |k: usize| {
+        windows
+            .iter()
+            .all(|(a, b)| k + margin < a * step || k > (b + 1) * step + margin)
+    };
+    let mut noise_floor_ut = Vec::new();
+    let mut traction_ut = Vec::new();
+    for fam in [Family::Pni, Family::Kmx] {
+        let ids: Vec<usize> = (0..sensors.len())
+            .filter(|&i| sensors[i].family == fam)
+            .collect();
+        if ids.is_empty() {
+            continue;
+        }
+        // The median of 1 s RMS values outside transits: robust to the tails of transits and
+        // to bursts of the currents' residual.
+        let floors: Vec<f64> = ids
+            .iter()
+            .map(|&i| {
+                let windowed = moving_rms(&filtered[i], fs as usize / 2, step);
+                median(
+                    windowed
+                        .iter()
+                        .enumerate()
+                        .filter(|(j, _)| {
+                            *j >= settle && j + settle < windowed.len() && quiet(j * step)
+                        })
+                        .map(|(_, v)| *v)
+                        .collect(),
+                )
+            })
+            .collect();
+        noise_floor_ut.push((fam.name(), median(floors)));
+        let currents: Vec<f64> = ids
+            .iter()
+            .map(|&i| {
+                let (f, psd) = welch(&raw[i], fs, 2048);
+                let df = f.get(1).copied().unwrap_or(1.0);
+                let power: f64 = f
+                    .iter()
+                    .zip(&psd)
+                    .filter(|(freq, _)| {
+                        let h = (*freq / traction_hz).round();
+                        h >= 1.0 && (*freq - h * traction_hz).abs() <= 0.5
+                    })
+                    .map(|(_, p)| p * df)
+                    .sum();
+                power.sqrt()
+            })
+            .collect();
+        traction_ut.push((fam.name(), median(currents)));
+    }
+    let mut report = NeighborReport {
+        transits,
+        noise_floor_ut,
+        traction_ut,
+        incoherent_rejected: incoherent,
+        elements,
+        traction_hz,
+        written: Vec::new(),
+    };
+    report.written = write_outputs(
+        options,
+        &report,
+        &sensors,
+        &members,
+        &raw,
+        &filtered,
+        &norm_per_s,
+        fs,
+        t0,
+    )?;
+    Ok(report)
+}
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    axis: &'static str,
+    traction_hz: f64,
+    elements: &'a [u8],
+    transits: &'a [Transit],
+    noise_floor_ut: std::collections::BTreeMap<&'a str, f64>,
+    traction_current_ut: std::collections::BTreeMap<&'a str, f64>,
+    incoherent_rejected: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    options: &NeighborOptions,
+    report: &NeighborReport,
+    sensors: &[SensorId],
+    members: &[usize],
+    raw: &[Vec<f64>],
+    filtered: &[Vec<f64>],
+    norm_per_s: &[Vec<(f64, u32)>],
+    fs: f64,
+    t0: f64,
+) -> Result<Vec<PathBuf>> {
+    let dir = &options.output;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut written = Vec::new();
+    let mut write = |name: &str, text: &str| -> Result<()> {
+        let path = dir.join(name);
+        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+        written.push(path);
+        Ok(())
+    };
+    let file = FileOut {
+        axis: ["x", "y", "z"][options.axis.min(2)],
+        traction_hz: report.traction_hz,
+        elements: &report.elements,
+        transits: &report.transits,
+        noise_floor_ut: report.noise_floor_ut.iter().copied().collect(),
+        traction_current_ut: report.traction_ut.iter().copied().collect(),
+        incoherent_rejected: report.incoherent_rejected,
+    };
+    let json = serde_json::to_string_pretty(&file).map_err(|e| Error::Data(e.to_string()))?;
+    write("neighbor-train.json", &(json + "\n"))?;
+    let mut csv = String::from(
+        "transit,start_unix_s,end_unix_s,nearest_element,side,element,peak_ut,normalized\n",
+    );
+    for (n, t) in report.transits.iter().enumerate() {
+        for (j, e) in report.elements.iter().enumerate() {
+            let _ = writeln!(
+                csv,
+                "{},{:.2},{:.2},{},{},{e},{:.6},{:.6}",
+                n + 1,
+                t.start_unix_s,
+                t.end_unix_s,
+                t.nearest_element,
+                t.side,
+                t.peak_ut[j],
+                t.normalized[j]
+            );
+        }
+    }
+    write("transits.csv", &csv)?;
+    // Figure 5.2: unfiltered norm with the transit windows.
+    let mut chart = Chart::new(
+        "Unfiltered field norm (1 s means) and transits",
+        "time (s)",
+        "|B| (µT)",
+    );
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for &i in members {
+        let points: Vec<(f64, f64)> = norm_per_s[i]
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, c))| *c > 0)
+            .map(|(s, (sum, c))| (s as f64, sum / f64::from(*c)))
+            .collect();
+        for p in &points {
+            lo = lo.min(p.1);
+            hi = hi.max(p.1);
+        }
+        chart = chart.with(sensors[i].key(), points, Style::Line);
+    }
+    for t in &report.transits {
+        for x in [t.start_unix_s - t0, t.end_unix_s - t0] {
+            chart = chart.with("", vec![(x, lo), (x, hi)], Style::Dashed);
+        }
+    }
+    write("norm-unfiltered.svg", &chart.to_svg())?;
+    // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
+    let probe = report
+        .transits
+        .first()
+        .and_then(|t| {
+            members
+                .iter()
+                .copied()
+                .find(|&i| sensors[i].element == t.nearest_element)
+        })
+        .unwrap_or(*members.last().unwrap_or(&0));
+    for (name, series, title) in [
+        ("spectrum-before.svg", &raw[probe], "before filtering"),
+        ("spectrum-after.svg", &filtered[probe], "after filtering"),
+    ] {
+        let (f, psd) = welch(series, fs, 2048);
+        let mut chart = Chart::new(
+            format!("{} axis spectrum {title}", sensors[probe].key()),
+            "frequency (Hz)",
+            "PSD (µT²/Hz)",
+        );
+        chart.log_y = true;
+        chart = chart.with("", f.into_iter().zip(psd).skip(1).collect(), Style::Line);
+        write(name, &chart.to_svg())?;
+    }
+    // Figure 5.5: the filtered axis of every element during each transit.
+    for (n, t) in report.transits.iter().enumerate() {
+        let (a, b) = (
+            ((t.start_unix_s - t0) * fs) as usize,
+            ((t.end_unix_s - t0) * fs) as usize,
+        );
+        let mut chart = Chart::new(format!("Transit {} (filtered)", n + 1), "time (s)", "µT");
+        for &i in members {
+            let points = (a..b.min(filtered[i].len()))
+                .step_by(4)
+                .map(|k| (k as f64 / fs, filtered[i][k]))
+                .collect();
+            chart = chart.with(sensors[i].key(), points, Style::Line);
+        }
+        write(&format!("transit-{}.svg", n + 1), &chart.to_svg())?;
+    }
+    // Figures 5.7 and 5.8: peak and normalised decay across the array.
+    for (name, title, normalized) in [
+        ("peaks.svg", "Peak disturbance per element", false),
+        (
+            "decay.svg",
+            "Disturbance normalised to the nearest element",
+            true,
+        ),
+    ] {
+        let mut chart = Chart::new(
+            title,
+            "element",
+            if normalized {
+                "share of the nearest"
+            } else {
+                "µT"
+            },
+        );
+        for (n, t) in report.transits.iter().enumerate() {
+            let values = if normalized {
+                &t.normalized
+            } else {
+                &t.peak_ut
+            };
+            let points = report
+                .elements
+                .iter()
+                .zip(values)
+                .map(|(e, v)| (f64::from(*e), *v))
+                .collect();
+            chart = chart.with(format!("transit {}", n + 1), points, Style::Line);
+        }
+        write(name, &chart.to_svg())?;
+    }
+    Ok(written)
+}
+
+/// The summary printed at the end.
+pub fn table(report: &NeighborReport) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:>3} {:>12} {:>8} {:>6} {:>8} {:>10} {:>9}",
+        "#", "start (s)", "length", "side", "nearest", "peak µT", "far/near"
+    );
+    for (n, t) in report.transits.iter().enumerate() {
+        let near = t.peak_ut.iter().fold(0.0f64, |m, v| m.max(*v));
+        let far = if t.side == "right" {
+            t.normalized.first()
+        } else {
+            t.normalized.last()
+        };
+        let _ = writeln!(
+            out,
+            "{:>3} {:>12.1} {:>7.1}s {:>6} {:>8} {:>10.3} {:>9.3}",
+            n + 1,
+            t.start_unix_s,
+            t.end_unix_s - t.start_unix_s,
+            t.side,
+            t.nearest_element,
+            near,
+            far.copied().unwrap_or(f64::NAN)
+        );
+    }
+    for (family, v) in &report.noise_floor_ut {
+        let _ = writeln!(
+            out,
+            "noise floor {family}: {v:.4} µT (filtered, outside transits)"
+        );
+    }
+    for (family, v) in &report.traction_ut {
+        let _ = writeln!(
+            out,
+            "traction current {family}: {v:.3} µT RMS at {} Hz and harmonics (unfiltered)",
+            report.traction_hz
+        );
+    }
+    if report.incoherent_rejected > 0 {
+        let _ = writeln!(
+            out,
+            "{} disturbed stretches were not array-coherent (currents) and not counted",
+            report.incoherent_rejected
+        );
+    }
+    out
+}

@@ -1,0 +1,104 @@
+//! The neighbouring-train analysis on a simulated station stay: every transit found where
+//! the truth has it, on the right side, with the decay across the array and the noise floors
+//! the simulator's model gives.
+#![allow(clippy::unwrap_used)]
+
+use msas_analyze::cmd_neighbor::{run, NeighborOptions};
+use msas_sim::station::StationOptions;
+use msas_sim::{simulate_to_dir, Scenario, SimOptions};
+
+#[test]
+fn transits_decay_and_noise_floors_match_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    // Three trains: two passing on the right, the third stopping on the left.
+    let scenario = Scenario::Station(StationOptions {
+        duration_s: 480,
+        trains: 3,
+    });
+    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let mcap = dir.path().join("station.mcap");
+    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let options = NeighborOptions {
+        recording: mcap,
+        calibration: None,
+        axis: 0,
+        traction_hz: None,
+        output: dir.path().join("results"),
+    };
+    let report = run(&options, &mut |_, _| {}).unwrap();
+    let station = truth.station.unwrap();
+    assert_eq!(
+        report.transits.len(),
+        station.transits.len(),
+        "every transit and no other: {:?}",
+        report.transits
+    );
+    for (found, want) in report.transits.iter().zip(&station.transits) {
+        assert!(
+            (found.start_unix_s - want.start_unix_s).abs() <= 2.0,
+            "start {} vs {}",
+            found.start_unix_s,
+            want.start_unix_s
+        );
+        assert!(
+            (found.end_unix_s - want.end_unix_s).abs() <= 2.0,
+            "end {} vs {}",
+            found.end_unix_s,
+            want.end_unix_s
+        );
+        assert_eq!(found.nearest_element, want.nearest_element);
+        assert_eq!(found.side, want.side);
+        for (got, expect) in found.normalized.iter().zip(&want.band_normalized) {
+            assert!(
+                (got - expect).abs() <= 0.1,
+                "decay {:?} vs {:?}",
+                found.normalized,
+                want.band_normalized
+            );
+        }
+        // The far end keeps 15–30 % of the near end, as the thesis found (75–85 % reduction).
+        let far = if want.side == "right" {
+            found.normalized[0]
+        } else {
+            found.normalized[10]
+        };
+        assert!((0.1..0.4).contains(&far), "far/near {far}");
+    }
+    assert!(
+        station.transits.iter().any(|t| t.stopped)
+            && station.transits.iter().any(|t| t.side == "left")
+    );
+    for (family, floor) in &report.noise_floor_ut {
+        let expect = station.noise_floor_ut[*family];
+        assert!(
+            (floor / expect - 1.0).abs() <= 0.25,
+            "{family} floor {floor} vs {expect}"
+        );
+    }
+    for name in [
+        "neighbor-train.json",
+        "transits.csv",
+        "norm-unfiltered.svg",
+        "spectrum-before.svg",
+        "spectrum-after.svg",
+        "transit-1.svg",
+        "peaks.svg",
+        "decay.svg",
+    ] {
+        assert!(options.output.join(name).exists(), "{name}");
+    }
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(options.output.join("neighbor-train.json")).unwrap(),
+    )
+    .unwrap();
+    for key in [
+        "start_unix_s",
+        "end_unix_s",
+        "nearest_element",
+        "peak_ut",
+        "normalized",
+    ] {
+        assert!(!json["transits"][0][key].is_null(), "{key}");
+    }
+    assert!(json["noise_floor_ut"]["pni"].as_f64().unwrap() > 0.0);
+}
