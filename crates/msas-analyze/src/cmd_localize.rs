@@ -571,69 +571,33 @@ fn estimate_run(
             .count() as f64
             / each.len().max(1) as f64
     };
+    let by_median = |each: &[f64]| median(each).map(|m| (grid(m), agreement(each, m)));
+    let by_mode = |each: &[f64]| mode(each, MODE_TOLERANCE_M).map(|(m, share)| (grid(m), share));
+    let best = |scores: &[f64], lower_is_better: bool| {
+        let j = if lower_is_better {
+            argmin(scores)
+        } else {
+            argmax(scores)
+        };
+        j.map(|j| (j, confidence(scores, j, exclusion, lower_is_better)))
+    };
     for (p, &end) in ends.iter().enumerate() {
-        if let Some(m) = median(&l1_each[p]) {
-            push(
-                "l1-median",
-                String::new(),
-                end,
-                grid(m),
-                agreement(&l1_each[p], m),
-            );
-        }
-        if let Some((m, share)) = mode(&l1_each[p], MODE_TOLERANCE_M) {
-            push("l1-mode", String::new(), end, grid(m), share);
-        }
-        if let Some(j) = argmin(&l1_sum[p]) {
-            push(
-                "l1-joint",
-                String::new(),
-                end,
-                j,
-                confidence(&l1_sum[p], j, exclusion, true),
-            );
-        }
-        if let Some(j) = argmax(&xc_sum[p]) {
-            push(
-                "xcorr-sum",
-                String::new(),
-                end,
-                j,
-                confidence(&xc_sum[p], j, exclusion, false),
-            );
-        }
-        if let Some((_, j)) = xc_best[p] {
-            push(
-                "xcorr-max",
-                String::new(),
-                end,
-                j,
-                agreement(&xc_each[p], j as f64 * MATCH_STEP_M),
-            );
-        }
-        if let Some(m) = median(&xc_each[p]) {
-            push(
-                "xcorr-median",
-                String::new(),
-                end,
-                grid(m),
-                agreement(&xc_each[p], m),
-            );
-        }
-        if let Some((m, share)) = mode(&xc_each[p], MODE_TOLERANCE_M) {
-            push("xcorr-mode", String::new(), end, grid(m), share);
-        }
-        if let Some(j) = argmax(&zn_sum[p]) {
-            push(
-                "zncc-sum",
-                String::new(),
-                end,
-                j,
-                confidence(&zn_sum[p], j, exclusion, false),
-            );
-        }
-        if let Some((m, share)) = mode(&zn_each[p], MODE_TOLERANCE_M) {
-            push("zncc-mode", String::new(), end, grid(m), share);
+        let strongest =
+            xc_best[p].map(|(_, j)| (j, agreement(&xc_each[p], j as f64 * MATCH_STEP_M)));
+        for (method, fused) in [
+            ("l1-median", by_median(&l1_each[p])),
+            ("l1-mode", by_mode(&l1_each[p])),
+            ("l1-joint", best(&l1_sum[p], true)),
+            ("xcorr-sum", best(&xc_sum[p], false)),
+            ("xcorr-max", strongest),
+            ("xcorr-median", by_median(&xc_each[p])),
+            ("xcorr-mode", by_mode(&xc_each[p])),
+            ("zncc-sum", best(&zn_sum[p], false)),
+            ("zncc-mode", by_mode(&zn_each[p])),
+        ] {
+            if let Some((estimate, conf)) = fused {
+                push(method, String::new(), end, estimate, conf);
+            }
         }
     }
 }
