@@ -669,15 +669,7 @@ struct Parameters {
 }
 
 fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<Vec<PathBuf>> {
-    let dir = &options.output;
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut written = Vec::new();
-    let mut write = |name: &str, text: &str| -> Result<()> {
-        let path = dir.join(name);
-        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
-        written.push(path);
-        Ok(())
-    };
+    let mut out = crate::output::OutputDir::create(&options.output)?;
     let file = FileOut {
         reference_run: report.reference_run,
         runs: report.runs.len(),
@@ -706,7 +698,7 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
     };
     let json = serde_json::to_string_pretty(&file)
         .map_err(|e| Error::Data(format!("cannot serialise the results: {e}")))?;
-    write("localization.json", &(json + "\n"))?;
+    out.write("localization.json", &(json + "\n"))?;
     let mut csv = String::from("family,method,length_m,threshold_m,accuracy,estimates\n");
     for r in &report.results {
         let _ = writeln!(
@@ -715,7 +707,7 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
             r.family, r.method, r.length_m, r.threshold_m, r.accuracy, r.estimates
         );
     }
-    write("localization.csv", &csv)?;
+    out.write("localization.csv", &csv)?;
     let mut est = String::with_capacity(report.estimates.len() * 56);
     est.push_str("family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence\n");
     // Rounded, then printed shortest: the exact fixed-precision formatter is several times
@@ -736,7 +728,7 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
             (e.confidence * 1e4).round() / 1e4
         );
     }
-    write("estimates.csv", &est)?;
+    out.write("estimates.csv", &est)?;
     let mut runs_csv =
         String::from("run,start_unix_s,end_unix_s,length_m,duration_s,mean_speed_mps\n");
     for r in &report.runs {
@@ -751,11 +743,11 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
             r.mean_speed_mps
         );
     }
-    write("runs.csv", &runs_csv)?;
+    out.write("runs.csv", &runs_csv)?;
     for (name, svg) in plots(report, options) {
-        write(&name, &svg)?;
+        out.write(&name, &svg)?;
     }
-    Ok(written)
+    Ok(out.finish())
 }
 
 fn accuracy(

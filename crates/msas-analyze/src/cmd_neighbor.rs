@@ -428,15 +428,7 @@ fn write_outputs(
     fs: f64,
     t0: f64,
 ) -> Result<Vec<PathBuf>> {
-    let dir = &options.output;
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut written = Vec::new();
-    let mut write = |name: &str, text: &str| -> Result<()> {
-        let path = dir.join(name);
-        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
-        written.push(path);
-        Ok(())
-    };
+    let mut out = crate::output::OutputDir::create(&options.output)?;
     let file = FileOut {
         axis: ["x", "y", "z"][options.axis.min(2)],
         traction_hz: report.traction_hz,
@@ -447,7 +439,7 @@ fn write_outputs(
         incoherent_rejected: report.incoherent_rejected,
     };
     let json = serde_json::to_string_pretty(&file).map_err(|e| Error::Data(e.to_string()))?;
-    write("neighbor-train.json", &(json + "\n"))?;
+    out.write("neighbor-train.json", &(json + "\n"))?;
     let mut csv = String::from(
         "transit,start_unix_s,end_unix_s,nearest_element,side,element,peak_ut,normalized\n",
     );
@@ -466,7 +458,7 @@ fn write_outputs(
             );
         }
     }
-    write("transits.csv", &csv)?;
+    out.write("transits.csv", &csv)?;
     // Figure 5.2: unfiltered norm with the transit windows.
     let mut chart = Chart::new(
         "Unfiltered field norm (1 s means) and transits",
@@ -493,7 +485,7 @@ fn write_outputs(
             chart = chart.with("", vec![(x, lo), (x, hi)], Style::Dashed);
         }
     }
-    write("norm-unfiltered.svg", &chart.to_svg())?;
+    out.write("norm-unfiltered.svg", &chart.to_svg())?;
     // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
     let probe = report
         .transits
@@ -517,7 +509,7 @@ fn write_outputs(
         );
         chart.log_y = true;
         chart = chart.with("", f.into_iter().zip(psd).skip(1).collect(), Style::Line);
-        write(name, &chart.to_svg())?;
+        out.write(name, &chart.to_svg())?;
     }
     // Figure 5.5: the filtered axis of every element during each transit.
     for (n, t) in report.transits.iter().enumerate() {
@@ -533,7 +525,7 @@ fn write_outputs(
                 .collect();
             chart = chart.with(sensors[i].key(), points, Style::Line);
         }
-        write(&format!("transit-{}.svg", n + 1), &chart.to_svg())?;
+        out.write(&format!("transit-{}.svg", n + 1), &chart.to_svg())?;
     }
     // Figures 5.7 and 5.8: peak and normalised decay across the array.
     for (name, title, normalized) in [
@@ -567,9 +559,9 @@ fn write_outputs(
                 .collect();
             chart = chart.with(format!("transit {}", n + 1), points, Style::Line);
         }
-        write(name, &chart.to_svg())?;
+        out.write(name, &chart.to_svg())?;
     }
-    Ok(written)
+    Ok(out.finish())
 }
 
 /// The summary printed at the end.

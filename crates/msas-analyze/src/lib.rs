@@ -19,6 +19,7 @@ pub mod cmd_localize;
 pub mod cmd_neighbor;
 mod error;
 pub mod matching;
+mod output;
 pub mod plot;
 pub mod runs;
 pub mod sensors;
