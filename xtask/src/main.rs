@@ -240,6 +240,40 @@ fn demo() -> Result<()> {
             &localization.to_string_lossy(),
         ],
     )?;
+    // A drive with trains passing on the neighbouring track: the benchmark with and without
+    // the disturbed sensors.
+    let passing_dir = out_dir.join("drive-passing");
+    cmd(
+        &bin("msas-sim").to_string_lossy(),
+        &[
+            "drive",
+            "--passing-trains",
+            "9",
+            "--seed",
+            "3",
+            "-o",
+            &passing_dir.to_string_lossy(),
+        ],
+    )?;
+    let passing = passing_dir.join("drive-passing.mcap");
+    record(&passing_dir.join("capture.txt"), &passing)?;
+    results.push(("drive: 10 runs, 9 trains passing", passing.clone()));
+    let (start, end) = route_endpoints(&passing_dir.join("truth.json"))?;
+    let excluded = passing_dir.join("localization");
+    cmd(
+        &bin("msas-analyze").to_string_lossy(),
+        &[
+            "localize",
+            &passing.to_string_lossy(),
+            "--start",
+            &start,
+            "--end",
+            &end,
+            "--exclude-disturbed",
+            "-o",
+            &excluded.to_string_lossy(),
+        ],
+    )?;
     // The neighbouring-train analysis of the station stay.
     let neighbor = out_dir.join("station/neighbor-train");
     cmd(
@@ -268,6 +302,10 @@ fn demo() -> Result<()> {
     println!(
         "Localization benchmark of the drive: {} (localization.json, CSV, SVG plots)",
         localization.display()
+    );
+    println!(
+        "The same with trains passing, disturbed sensors left out: {}",
+        excluded.display()
     );
     println!(
         "Neighbouring trains at the station: {} (neighbor-train.json, CSV, SVG plots)",

@@ -51,6 +51,9 @@ pub struct LocalizeOptions {
     pub positions: usize,
     /// Signature component.
     pub component: Component,
+    /// Leave out the sensors and stretches a neighbouring train disturbs (and report the
+    /// accuracy without doing so beside it).
+    pub exclude_disturbed: bool,
     /// Output folder.
     pub output: PathBuf,
 }
@@ -138,6 +141,60 @@ pub struct RunReport {
     pub mean_speed_mps: f64,
 }
 
+/// A stretch of a run that `--exclude-disturbed` found disturbed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DisturbedStretch {
+    /// Family whose sensors found it.
+    pub family: &'static str,
+    /// Run number.
+    pub run: usize,
+    /// Start along the route, m.
+    pub from_m: f64,
+    /// End along the route, m.
+    pub to_m: f64,
+    /// The most disturbed element.
+    pub nearest_element: u8,
+    /// `left` (element 1's side) or `right`.
+    pub side: &'static str,
+    /// Sensors left out of the estimates whose signature touches the stretch.
+    pub dropped: Vec<String>,
+    /// The nearest sensor's residual RMS over its floor, at most.
+    pub peak_ratio: f64,
+    /// Median |correlation| of the residuals with the nearest sensor's.
+    pub coherence: f64,
+}
+
+/// Accuracy of the estimates whose signature touches a disturbed stretch, with and without
+/// leaving the disturbed sensors out.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DisturbedRow {
+    /// `pni` or `kmx`.
+    pub family: &'static str,
+    /// Method name.
+    pub method: &'static str,
+    /// Signature length, m.
+    pub length_m: f64,
+    /// Error threshold, m.
+    pub threshold_m: f64,
+    /// Accuracy with the disturbed sensors left out.
+    pub accuracy_excluded: f64,
+    /// Accuracy with every sensor.
+    pub accuracy_all_sensors: f64,
+    /// Estimates behind it.
+    pub estimates: usize,
+}
+
+/// What `--exclude-disturbed` did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Exclusion {
+    /// The stretches found.
+    pub stretches: Vec<DisturbedStretch>,
+    /// Accuracy figures had every sensor been used.
+    pub results_all_sensors: Vec<ResultRow>,
+    /// The estimates touching a stretch, both ways.
+    pub disturbed: Vec<DisturbedRow>,
+}
+
 /// What the benchmark found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LocalizeReport {
@@ -153,6 +210,8 @@ pub struct LocalizeReport {
     pub warnings: Vec<String>,
     /// The lengths evaluated.
     pub lengths_m: Vec<f64>,
+    /// With `--exclude-disturbed`, what was left out and what it changed.
+    pub exclusion: Option<Exclusion>,
     /// Files written.
     pub written: Vec<PathBuf>,
 }
@@ -327,11 +386,74 @@ pub fn run(
         &mut |n| progress("reading", n, total),
     )?;
     let reference = options.reference_run - 1;
+    let mut warnings = Vec::new();
+    // Per family and run: per member sensor, the bin ranges to leave it out of.
+    let mut exclusions: BTreeMap<(Family, usize), Vec<BinRanges>> = BTreeMap::new();
+    let mut stretches = Vec::new();
+    if options.exclude_disturbed {
+        for family in [Family::Pni, Family::Kmx] {
+            let members: Vec<usize> = (0..sensors.len())
+                .filter(|&i| sensors[i].family == family)
+                .collect();
+            if members.is_empty() {
+                continue;
+            }
+            if members.len() < 3 {
+                warnings.push(format!(
+                    "--exclude-disturbed needs three {} sensors or more to tell a side: \
+                     nothing left out",
+                    family.name()
+                ));
+                continue;
+            }
+            for r in (0..runs.len()).filter(|&r| r != reference) {
+                let query: Vec<&[f64]> = members
+                    .iter()
+                    .map(|&i| sig.per_run[r][i].as_slice())
+                    .collect();
+                let map: Vec<Vec<f64>> = members
+                    .iter()
+                    .map(|&i| crate::disturbance::median_map(&sig.per_run, i, r))
+                    .collect();
+                let map: Vec<&[f64]> = map.iter().map(Vec::as_slice).collect();
+                let found = crate::disturbance::detect(&query, &map, MATCH_STEP_M);
+                if found.is_empty() {
+                    continue;
+                }
+                let mut per_member = vec![Vec::new(); members.len()];
+                for s in &found {
+                    for &k in &s.dropped {
+                        per_member[k].push((s.from_bin, s.to_bin));
+                    }
+                    let element = sensors[members[s.nearest]].element;
+                    stretches.push(DisturbedStretch {
+                        family: family.name(),
+                        run: runs[r].number,
+                        from_m: s.from_bin as f64 * MATCH_STEP_M,
+                        to_m: s.to_bin as f64 * MATCH_STEP_M,
+                        nearest_element: element,
+                        side: if s.nearest > members.len() / 2 {
+                            "right"
+                        } else {
+                            "left"
+                        },
+                        dropped: s
+                            .dropped
+                            .iter()
+                            .map(|&k| sensors[members[k]].key())
+                            .collect(),
+                        peak_ratio: s.peak_ratio,
+                        coherence: s.coherence,
+                    });
+                }
+                exclusions.insert((family, r), per_member);
+            }
+        }
+    }
     let shortest = runs
         .iter()
         .map(|r| r.length_m)
         .fold(f64::INFINITY, f64::min);
-    let mut warnings = Vec::new();
     let lengths: Vec<f64> = options
         .lengths_m
         .iter()
@@ -378,11 +500,12 @@ pub fn run(
         .flat_map(|&f| halves.iter().map(move |h| (f, *h)))
         .collect();
     progress("matching", 0, parts.len() as u64);
-    let results: Vec<Vec<Estimate>> = std::thread::scope(|scope| {
+    let results: Vec<(Vec<Estimate>, Vec<Estimate>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = parts
             .iter()
             .map(|&(family, part)| {
                 let (sig, sensors, runs, lengths) = (&sig, &sensors, &runs, &lengths);
+                let exclusions = &exclusions;
                 scope.spawn(move || {
                     let members: Vec<usize> = (0..sensors.len())
                         .filter(|&i| sensors[i].family == family)
@@ -393,28 +516,39 @@ pub fn run(
                         .map(|&i| Correlator::new(&sig.per_run[reference][i], &mut planner))
                         .collect();
                     let mut out = Vec::new();
+                    let mut all_sensors = Vec::new();
+                    let none = vec![Vec::new(); members.len()];
                     for &r in part {
                         let tables: Vec<L1Table> = members
                             .iter()
                             .map(|&i| L1Table::new(&sig.per_run[r][i], &sig.per_run[reference][i]))
                             .collect();
+                        let excluded = exclusions.get(&(family, r));
                         for &length in lengths {
-                            estimate_run(
+                            let mut job = Job {
                                 family,
-                                &members,
+                                members: &members,
                                 sensors,
                                 sig,
                                 r,
-                                &runs[r],
-                                length,
-                                options.positions,
-                                &tables,
-                                &mut correlators,
-                                &mut out,
-                            );
+                                run: &runs[r],
+                                length_m: length,
+                                positions: options.positions,
+                                tables: &tables,
+                                excluded: &none,
+                            };
+                            let from = out.len();
+                            estimate_run(&job, &mut correlators, &mut out);
+                            if let Some(excluded) = excluded {
+                                all_sensors.extend(out.drain(from..));
+                                job.excluded = excluded;
+                                estimate_run(&job, &mut correlators, &mut out);
+                            } else if options.exclude_disturbed {
+                                all_sensors.extend_from_slice(&out[from..]);
+                            }
                         }
                     }
-                    out
+                    (out, all_sensors)
                 })
             })
             .collect();
@@ -423,19 +557,34 @@ pub fn run(
             .map(|h| h.join().unwrap_or_default())
             .collect()
     });
-    for mut part in results {
+    let mut all_sensors = Vec::new();
+    for (mut part, mut plain) in results {
         estimates.append(&mut part);
+        all_sensors.append(&mut plain);
     }
-    estimates.sort_by(|a, b| {
+    let order = |a: &Estimate, b: &Estimate| {
         (a.family, a.run, a.length_m.to_bits(), a.true_m.to_bits()).cmp(&(
             b.family,
             b.run,
             b.length_m.to_bits(),
             b.true_m.to_bits(),
         ))
-    });
+    };
+    estimates.sort_by(order);
+    all_sensors.sort_by(order);
     progress("matching", parts.len() as u64, parts.len() as u64);
     let results = accuracy_rows(&estimates, &lengths, &options.thresholds_m);
+    let exclusion = options.exclude_disturbed.then(|| Exclusion {
+        results_all_sensors: accuracy_rows(&all_sensors, &lengths, &options.thresholds_m),
+        disturbed: disturbed_rows(
+            &estimates,
+            &all_sensors,
+            &stretches,
+            &lengths,
+            &options.thresholds_m,
+        ),
+        stretches,
+    });
     let run_reports: Vec<RunReport> = runs
         .iter()
         .map(|r| RunReport {
@@ -451,26 +600,44 @@ pub fn run(
         estimates,
         warnings,
         lengths_m: lengths,
+        exclusion,
         written: Vec::new(),
     };
     report.written = write_outputs(options, &report)?;
     Ok(report)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn estimate_run(
+/// Bin ranges (inclusive) of a run's signature grid.
+type BinRanges = Vec<(usize, usize)>;
+
+/// What one call of [`estimate_run`] works on.
+struct Job<'a> {
     family: Family,
-    members: &[usize],
-    sensors: &[SensorId],
-    sig: &Signatures,
+    members: &'a [usize],
+    sensors: &'a [SensorId],
+    sig: &'a Signatures,
     r: usize,
-    run: &Run,
+    run: &'a Run,
     length_m: f64,
     positions: usize,
-    tables: &[L1Table],
-    correlators: &mut [Correlator],
-    out: &mut Vec<Estimate>,
-) {
+    tables: &'a [L1Table],
+    /// Per member: bin ranges of the run in which it is left out.
+    excluded: &'a [BinRanges],
+}
+
+fn estimate_run(job: &Job<'_>, correlators: &mut [Correlator], out: &mut Vec<Estimate>) {
+    let Job {
+        family,
+        members,
+        sensors,
+        sig,
+        r,
+        run,
+        length_m,
+        positions,
+        tables,
+        excluded,
+    } = *job;
     let len = (length_m / MATCH_STEP_M).round() as usize;
     let n_run = sig.per_run[r][members[0]].len();
     if len == 0 || n_run < len {
@@ -488,6 +655,23 @@ fn estimate_run(
         })
         .collect();
     let exclusion = (2.5 / MATCH_STEP_M) as usize;
+    // Which members take part in each position's estimate: all but those left out of a
+    // stretch the signature window touches (all, should that leave none).
+    let active: Vec<Vec<bool>> = ends
+        .iter()
+        .map(|&end| {
+            let lo = end + 1 - len;
+            let keep: Vec<bool> = excluded
+                .iter()
+                .map(|ranges| !ranges.iter().any(|&(a, b)| a <= end && b >= lo))
+                .collect();
+            if keep.iter().any(|&k| k) {
+                keep
+            } else {
+                vec![true; members.len()]
+            }
+        })
+        .collect();
     let mut l1_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
     let mut xc_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
     let mut zn_sum: Vec<Vec<f64>> = vec![Vec::new(); count];
@@ -526,6 +710,9 @@ fn estimate_run(
     for (k, &i) in members.iter().enumerate() {
         let signal = &sig.per_run[r][i];
         for (p, &end) in ends.iter().enumerate() {
+            if !active[p][k] {
+                continue;
+            }
             tables[k].scores(end, len, &mut l1);
             add(&mut l1_sum[p], &l1);
             if let Some(j) = argmin(&l1) {
@@ -549,6 +736,9 @@ fn estimate_run(
             let ([x1, x2], [z1, z2]) = (&mut xc, &mut zn);
             correlators[k].scores_pair(q1, q2, x1, z1, x2, z2);
             for (slot, &p) in pair.iter().enumerate() {
+                if !active[p][k] {
+                    continue;
+                }
                 let (x, z) = (&xc[slot], &zn[slot]);
                 add(&mut xc_sum[p], x);
                 add(&mut zn_sum[p], z);
@@ -602,6 +792,50 @@ fn estimate_run(
     }
 }
 
+/// Accuracy, with and without the exclusion, of the estimates whose signature window touches a
+/// disturbed stretch of their run.
+fn disturbed_rows(
+    excluded: &[Estimate],
+    all_sensors: &[Estimate],
+    stretches: &[DisturbedStretch],
+    lengths: &[f64],
+    thresholds: &[f64],
+) -> Vec<DisturbedRow> {
+    let touches = |e: &Estimate| {
+        stretches.iter().any(|s| {
+            s.family == e.family
+                && s.run == e.run
+                && s.from_m <= e.true_m
+                && s.to_m >= e.true_m - e.length_m
+        })
+    };
+    let pick = |set: &[Estimate]| -> Vec<Estimate> {
+        set.iter()
+            .filter(|e| e.method != "l1-single" && touches(e))
+            .cloned()
+            .collect()
+    };
+    let with = accuracy_rows(&pick(excluded), lengths, thresholds);
+    let without = accuracy_rows(&pick(all_sensors), lengths, thresholds);
+    with.iter()
+        .filter_map(|a| {
+            let b = without.iter().find(|b| {
+                (b.family, b.method, b.length_m, b.threshold_m)
+                    == (a.family, a.method, a.length_m, a.threshold_m)
+            })?;
+            Some(DisturbedRow {
+                family: a.family,
+                method: a.method,
+                length_m: a.length_m,
+                threshold_m: a.threshold_m,
+                accuracy_excluded: a.accuracy,
+                accuracy_all_sensors: b.accuracy,
+                estimates: a.estimates,
+            })
+        })
+        .collect()
+}
+
 /// Accuracy by family, method, length and threshold.
 pub fn accuracy_rows(
     estimates: &[Estimate],
@@ -650,7 +884,16 @@ struct FileOut<'a> {
     run_details: &'a [RunReport],
     parameters: Parameters,
     results: &'a [ResultRow],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    exclude_disturbed: Option<ExclusionOut<'a>>,
     warnings: &'a [String],
+}
+
+#[derive(Serialize)]
+struct ExclusionOut<'a> {
+    stretches: &'a [DisturbedStretch],
+    results_all_sensors: &'a [ResultRow],
+    disturbed_estimates: &'a [DisturbedRow],
 }
 
 #[derive(Serialize)]
@@ -694,6 +937,11 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
                 .map(|p| p.display().to_string()),
         },
         results: &report.results,
+        exclude_disturbed: report.exclusion.as_ref().map(|x| ExclusionOut {
+            stretches: &x.stretches,
+            results_all_sensors: &x.results_all_sensors,
+            disturbed_estimates: &x.disturbed,
+        }),
         warnings: &report.warnings,
     };
     let json = serde_json::to_string_pretty(&file)
@@ -744,6 +992,27 @@ fn write_outputs(options: &LocalizeOptions, report: &LocalizeReport) -> Result<V
         );
     }
     out.write("runs.csv", &runs_csv)?;
+    if let Some(x) = &report.exclusion {
+        let mut csv = String::from(
+            "family,run,from_m,to_m,nearest_element,side,dropped,peak_ratio,coherence\n",
+        );
+        for s in &x.stretches {
+            let _ = writeln!(
+                csv,
+                "{},{},{:.1},{:.1},{},{},{},{:.2},{:.3}",
+                s.family,
+                s.run,
+                s.from_m,
+                s.to_m,
+                s.nearest_element,
+                s.side,
+                s.dropped.join(" "),
+                s.peak_ratio,
+                s.coherence
+            );
+        }
+        out.write("disturbed.csv", &csv)?;
+    }
     for (name, svg) in plots(report, options) {
         out.write(&name, &svg)?;
     }
@@ -962,8 +1231,65 @@ pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
             }
         }
     }
+    if let Some(x) = &report.exclusion {
+        out.push_str(&exclusion_table(report, x, thresholds));
+    }
     for w in &report.warnings {
         let _ = writeln!(out, "warning: {w}");
+    }
+    out
+}
+
+/// What `--exclude-disturbed` found, and the accuracy of the estimates it changed.
+fn exclusion_table(report: &LocalizeReport, x: &Exclusion, thresholds: &[f64]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\n{} disturbed stretch(es) found (sensors left out where a signature touches them):",
+        x.stretches.len()
+    );
+    for s in &x.stretches {
+        let _ = writeln!(
+            out,
+            "  {} run {:>3}: {:>6.1}–{:<6.1} m, {} side (element {}), {} sensor(s) left out",
+            s.family,
+            s.run,
+            s.from_m,
+            s.to_m,
+            s.side,
+            s.nearest_element,
+            s.dropped.len()
+        );
+    }
+    let Some(&threshold) = thresholds.first() else {
+        return out;
+    };
+    let length = headline_length(&report.lengths_m);
+    for family in ["pni", "kmx"] {
+        let rows: Vec<&DisturbedRow> = x
+            .disturbed
+            .iter()
+            .filter(|r| r.family == family && r.length_m == length && r.threshold_m == threshold)
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            out,
+            "{} estimates touching them ({length} m, within {threshold} m): all sensors → \
+             disturbed left out",
+            family.to_uppercase()
+        );
+        for r in rows {
+            let _ = writeln!(
+                out,
+                "  {:<13} {:>5.1}% → {:>5.1}%  ({} estimates)",
+                r.method,
+                100.0 * r.accuracy_all_sensors,
+                100.0 * r.accuracy_excluded,
+                r.estimates
+            );
+        }
     }
     out
 }

@@ -17,6 +17,7 @@ pub mod calibrate;
 pub mod cmd_calibrate;
 pub mod cmd_localize;
 pub mod cmd_neighbor;
+pub mod disturbance;
 mod error;
 pub mod matching;
 mod output;
@@ -24,6 +25,7 @@ pub mod plot;
 pub mod runs;
 pub mod sensors;
 pub mod signature;
+mod stats;
 
 pub use error::{Error, Result};
 /// The filters, from `msas-dsp`.

@@ -108,6 +108,11 @@ enum Command {
         /// Signature component: norm, x, y or z.
         #[arg(long, default_value = "norm")]
         component: String,
+        /// Leave out the sensors on the near side of a neighbouring train where it disturbs
+        /// a run (residual against the reference run, fading across the array from one
+        /// end), and report the accuracy with every sensor beside it.
+        #[arg(long)]
+        exclude_disturbed: bool,
         /// Output folder.
         #[arg(short, long, default_value = "localization")]
         output: PathBuf,
@@ -229,6 +234,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             band,
             positions,
             component,
+            exclude_disturbed,
             output,
             quiet,
         } => {
@@ -267,6 +273,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 band_m,
                 positions,
                 component,
+                exclude_disturbed,
                 output,
             };
             let progress = bar(quiet);

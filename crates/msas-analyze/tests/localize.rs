@@ -63,6 +63,7 @@ fn options(d: &Drive, lengths: Vec<f64>) -> LocalizeOptions {
         band_m: (5.0, 25.0),
         positions: 100,
         component: Component::Norm,
+        exclude_disturbed: false,
         output: d.out.clone(),
     }
 }
@@ -260,4 +261,58 @@ fn bad_inputs_give_the_documented_errors() {
         options(&one, vec![10.0]),
         "1 run(s) from the start to the end point",
     );
+}
+
+#[test]
+fn exclude_disturbed_finds_the_passing_trains_on_their_side_and_reports_both_accuracies() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Scenario::Drive(DriveOptions {
+        runs: 8,
+        passing_trains: 7,
+        ..DriveOptions::default()
+    });
+    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let mcap = dir.path().join("drive.mcap");
+    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let d = Drive {
+        out: dir.path().join("results"),
+        mcap,
+        truth,
+        _dir: dir,
+    };
+    let mut o = options(&d, vec![25.0]);
+    o.positions = 40;
+    o.exclude_disturbed = true;
+    let report = run(&o, &mut |_, _, _| {}).unwrap();
+    let x = report.exclusion.as_ref().unwrap();
+    let passing = &d.truth.drive.as_ref().unwrap().passing;
+    assert_eq!(passing.len(), 7);
+    // A train is found when a stretch of its run overlaps where it was within 10 m.
+    let found = passing
+        .iter()
+        .filter(|p| {
+            x.stretches
+                .iter()
+                .any(|s| s.run == p.run as usize && s.from_m <= p.to_s_m && s.to_m >= p.from_s_m)
+        })
+        .count();
+    assert!(found >= 5, "{found} of 7 trains found: {:?}", x.stretches);
+    // The trains ran on the right: most stretches say so, and leave out the right-hand
+    // sensors, not the far ones.
+    let right = x.stretches.iter().filter(|s| s.side == "right").count();
+    assert!(3 * right >= 2 * x.stretches.len(), "{:?}", x.stretches);
+    for s in x.stretches.iter().filter(|s| s.side == "right") {
+        assert!(
+            s.dropped.iter().all(|k| k.as_str() > "e05"),
+            "a right-side stretch drops a left sensor: {s:?}"
+        );
+    }
+    // Both accuracies, over the same estimates.
+    assert!(!x.disturbed.is_empty());
+    assert_eq!(x.results_all_sensors.len(), report.results.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.out.join("localization.json")).unwrap())
+            .unwrap();
+    assert!(json["exclude_disturbed"]["stretches"].is_array());
+    assert!(d.out.join("disturbed.csv").exists());
 }

@@ -524,6 +524,94 @@ pub fn sosfiltfilt(sos: &[Section], x: &[f64]) -> Result<Vec<f64>, FilterError> 
     Ok(y[padlen..padlen + n].to_vec())
 }
 
+/// How many samples the sections' impulse response takes to fall below `tolerance` times its
+/// peak (and stay there for as long again): the margin that makes [`StreamingFiltFilt`]
+/// equal to [`sosfiltfilt`] to that tolerance. At most ten million.
+pub fn settling_samples(sos: &[Section], tolerance: f64) -> usize {
+    let mut state = vec![[0.0; 2]; sos.len()];
+    let mut peak = 0.0f64;
+    let mut last_above = 0;
+    let mut input = [1.0];
+    for i in 0..10_000_000 {
+        let y = sosfilt(sos, &input, &mut state)[0].abs();
+        input[0] = 0.0;
+        peak = peak.max(y);
+        if y > tolerance * peak {
+            last_above = i;
+        } else if i > 2 * last_above + 64 {
+            break;
+        }
+    }
+    last_above + 1
+}
+
+/// Zero-phase filtering of a signal too long to hold in memory, in overlapping blocks: each
+/// block is filtered with [`sosfiltfilt`] together with `margin` samples either side, and
+/// only its middle is kept. With a margin of [`settling_samples`] the result equals filtering
+/// the whole signal at once to that tolerance (the ends, where the whole signal's odd
+/// extension applies, are handled exactly as [`sosfiltfilt`] does). It holds at most
+/// `block + 2·margin` samples.
+#[derive(Debug, Clone)]
+pub struct StreamingFiltFilt {
+    sos: Vec<Section>,
+    block: usize,
+    margin: usize,
+    /// Samples from absolute index `buffer_start` on.
+    buffer: Vec<f64>,
+    buffer_start: usize,
+    /// Absolute index of the next output sample.
+    emitted: usize,
+}
+
+impl StreamingFiltFilt {
+    /// A filter emitting `block` samples at a time, with `margin` samples of overlap.
+    pub fn new(sos: &[Section], block: usize, margin: usize) -> Self {
+        StreamingFiltFilt {
+            sos: sos.to_vec(),
+            block: block.max(1),
+            margin,
+            buffer: Vec::with_capacity(block + 2 * margin),
+            buffer_start: 0,
+            emitted: 0,
+        }
+    }
+
+    /// The most samples it ever holds.
+    pub fn capacity_bound(&self) -> usize {
+        self.block + 2 * self.margin
+    }
+
+    /// Feeds samples; `out` receives the filtered signal in order, a block at a time.
+    pub fn push(&mut self, mut x: &[f64], out: &mut dyn FnMut(&[f64])) -> Result<(), FilterError> {
+        while !x.is_empty() {
+            let wanted = (self.emitted - self.buffer_start) + self.block + self.margin;
+            let take = (wanted - self.buffer.len()).min(x.len());
+            self.buffer.extend_from_slice(&x[..take]);
+            x = &x[take..];
+            if self.buffer.len() == wanted {
+                let y = sosfiltfilt(&self.sos, &self.buffer)?;
+                let from = self.emitted - self.buffer_start;
+                out(&y[from..from + self.block]);
+                self.emitted += self.block;
+                let keep_from = self.emitted.saturating_sub(self.margin);
+                self.buffer.drain(..keep_from - self.buffer_start);
+                self.buffer_start = keep_from;
+            }
+        }
+        Ok(())
+    }
+
+    /// Ends the signal: `out` receives the rest.
+    pub fn finish(mut self, out: &mut dyn FnMut(&[f64])) -> Result<(), FilterError> {
+        if self.buffer.len() > self.emitted - self.buffer_start {
+            let y = sosfiltfilt(&self.sos, &self.buffer)?;
+            out(&y[self.emitted - self.buffer_start..]);
+        }
+        self.buffer.clear();
+        Ok(())
+    }
+}
+
 /// Welch's power spectral density, like `scipy.signal.welch(x, fs, nperseg=nperseg)`:
 /// periodic Hann window, half-overlapping segments, each with its mean removed, one-sided
 /// density (units² per Hz). Returns the frequencies (Hz) and the densities.
@@ -627,5 +715,44 @@ mod tests {
             sosfiltfilt(&sos, &x[..10]),
             Err(FilterError::TooShort { .. })
         ));
+    }
+
+    #[test]
+    fn streaming_zero_phase_filtering_equals_filtering_the_whole_signal_in_bounded_memory() {
+        let sos = neighbor_train_chain(200.0, 16.7).unwrap();
+        // 20 minutes at 200 Hz: a traction current, a slow drift, a few-hertz pattern.
+        let x: Vec<f64> = (0..240_000)
+            .map(|i| {
+                let t = i as f64 / 200.0;
+                let tau = std::f64::consts::TAU;
+                30.0 * (tau * 16.7 * t).sin()
+                    + 5.0 * (tau * t / 300.0).sin()
+                    + (tau * 2.3 * t).sin() * (-((t - 400.0) / 20.0).powi(2)).exp()
+                    + 0.01 * ((i * 7919 % 1000) as f64 / 1000.0 - 0.5)
+            })
+            .collect();
+        let whole = sosfiltfilt(&sos, &x).unwrap();
+        let margin = settling_samples(&sos, 1e-13);
+        assert!(margin > 200 && margin < 20_000, "{margin}");
+        let mut streamed = Vec::new();
+        let mut filter = StreamingFiltFilt::new(&sos, 12_000, margin);
+        let bound = filter.capacity_bound();
+        for chunk in x.chunks(7_777) {
+            filter
+                .push(chunk, &mut |y| streamed.extend_from_slice(y))
+                .unwrap();
+            assert!(filter.buffer.len() <= bound);
+        }
+        filter
+            .finish(&mut |y| streamed.extend_from_slice(y))
+            .unwrap();
+        assert_eq!(streamed.len(), x.len());
+        let scale = whole.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = whole
+            .iter()
+            .zip(&streamed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-9 * scale, "{worst} of {scale}");
     }
 }

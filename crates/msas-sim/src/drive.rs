@@ -8,11 +8,12 @@ use rand_distr::StandardNormal;
 
 use crate::array::SimArray;
 use crate::capture::ElementReading;
+use crate::consist::{random_wheelsets, Consist, Onboard, Placement};
 use crate::field::{dipoles_field_ut, Dipole};
 use crate::geometry::{add, norm, scale, Origin, Rotation, Vec3};
 use crate::gnss::GnssFix;
 use crate::route::{default_paths, Path};
-use crate::truth::{DriveTruth, LatLon, PathTruth, PpsTruth, RunTruth, SampleTruth};
+use crate::truth::{DriveTruth, LatLon, PassingTruth, PathTruth, PpsTruth, RunTruth, SampleTruth};
 use crate::Model;
 
 /// Kind of vehicle.
@@ -35,6 +36,9 @@ pub struct DriveOptions {
     pub vehicle: Vehicle,
     /// Whether the route forks; every third run then takes the branch.
     pub fork: bool,
+    /// Trains on a neighbouring track that meet the vehicle, one per run from run 2 on
+    /// (spread over the runs when there are fewer).
+    pub passing_trains: u32,
 }
 
 impl Default for DriveOptions {
@@ -44,6 +48,7 @@ impl Default for DriveOptions {
             route_length_m: 360.0,
             vehicle: Vehicle::Car,
             fork: false,
+            passing_trains: 0,
         }
     }
 }
@@ -54,6 +59,27 @@ const SENSOR_HEIGHT_M: f64 = 0.35;
 const WINDOW_M: f64 = 30.0;
 /// Lateral offset of the lane driven back in, m (left of the outbound lane).
 const RETURN_LANE_M: f64 = -3.5;
+/// Lateral distance of the neighbouring track from the outbound lane, m (to the right).
+const NEIGHBOUR_TRACK_M: f64 = 4.0;
+/// Along-track distance within which a passing train counts as under way, m.
+const PASSING_REACH_M: f64 = 10.0;
+/// Along-track distance beyond which a passing train's field is left out, m.
+const PASSING_WINDOW_M: f64 = 60.0;
+
+/// A train on the neighbouring track, meeting the vehicle head-on during a run.
+#[derive(Debug, Clone)]
+struct Passing {
+    run: u32,
+    /// Sample at which the train's front is level with the array.
+    meet_index: usize,
+    speed_mps: f64,
+    /// +1 the vehicle's way, −1 toward it.
+    direction: f64,
+    consist: Consist,
+    /// Samples during which its field is computed.
+    from_index: usize,
+    to_index: usize,
+}
 
 #[derive(Debug, Clone, Copy)]
 struct State {
@@ -78,6 +104,7 @@ pub struct Drive {
     earth_ut: Vec3,
     vehicle_dipole: Dipole,
     vehicle: Vehicle,
+    passing: Vec<Passing>,
     origin: Origin,
     start_utc_s: i64,
     sync_hz: f64,
@@ -333,7 +360,7 @@ impl Drive {
                 moment_am2: [150.0, 0.0, 100.0],
             },
         };
-        Drive {
+        let mut drive = Drive {
             array,
             paths,
             dipoles,
@@ -342,10 +369,117 @@ impl Drive {
             earth_ut: earth,
             vehicle_dipole,
             vehicle: options.vehicle,
+            passing: Vec::new(),
             origin: ORIGIN,
             start_utc_s,
             sync_hz: hz,
+        };
+        drive.passing = drive.draw_passing(options.passing_trains, rng);
+        drive
+    }
+
+    /// Trains on the neighbouring track: the n-th is level with the array in the middle part
+    /// of run 2 + n (spread over runs 2… when there are fewer runs than trains).
+    fn draw_passing(&self, count: u32, rng: &mut ChaCha8Rng) -> Vec<Passing> {
+        let runs = self.runs.len();
+        if count == 0 || runs == 0 {
+            return Vec::new();
         }
+        let later = runs.saturating_sub(1).max(1);
+        (0..count as usize)
+            .map(|i| {
+                let run = &self.runs[(1 + i * later / count as usize).min(runs - 1)];
+                let span = (run.end_index - run.start_index) as f64;
+                let meet_index =
+                    run.start_index as usize + (rng.random_range(0.3..0.7) * span) as usize;
+                // Every other train is met head-on; the others run the same way, slowly (leaving
+                // a station), and the vehicle overtakes them.
+                let (speed_mps, direction) = if i % 2 == 0 {
+                    (rng.random_range(8.0..16.0), -1.0)
+                } else {
+                    (rng.random_range(0.5..3.0), 1.0)
+                };
+                let mut wheelsets = random_wheelsets(rng);
+                // A locomotive's traction motors at the front: far stronger than a coach's
+                // wheelsets, so that the array's near side sees as much as the route's own
+                // signature (thesis §5.2).
+                for offset in [3.0, 5.5, 14.0, 16.5] {
+                    let m = rng.random_range(1500.0..3000.0);
+                    wheelsets.push((
+                        offset,
+                        [
+                            m * rng.random_range(0.5..1.0),
+                            m * rng.random_range(-0.3..0.3),
+                            -m * rng.random_range(0.3..0.8),
+                        ],
+                    ));
+                }
+                let consist = Consist {
+                    wheelsets,
+                    onboard: Onboard::random(rng),
+                };
+                let mut passing = Passing {
+                    run: run.run,
+                    meet_index,
+                    speed_mps,
+                    direction,
+                    consist,
+                    from_index: meet_index,
+                    to_index: meet_index,
+                };
+                let near = |p: &Passing, k: usize| {
+                    let at = self.passing_placement(p, k);
+                    let tail = at.front_m - at.direction * p.consist.length_m();
+                    at.front_m.min(tail) < PASSING_WINDOW_M
+                        && at.front_m.max(tail) > -PASSING_WINDOW_M
+                };
+                while passing.from_index > run.start_index as usize
+                    && near(&passing, passing.from_index)
+                {
+                    passing.from_index -= 1;
+                }
+                while passing.to_index < run.end_index as usize && near(&passing, passing.to_index)
+                {
+                    passing.to_index += 1;
+                }
+                passing
+            })
+            .collect()
+    }
+
+    /// Where the front of a passing train is at sample `index`, along the track ahead of the
+    /// array, m.
+    fn passing_front_m(&self, passing: &Passing, index: usize) -> f64 {
+        let s_meet = self.states[passing.meet_index].s_m;
+        let s_now = self.states[index].s_m;
+        let dt = (index as f64 - passing.meet_index as f64) / self.sync_hz;
+        s_meet + passing.direction * passing.speed_mps * dt - s_now
+    }
+
+    fn passing_placement(&self, passing: &Passing, index: usize) -> Placement {
+        Placement {
+            front_m: self.passing_front_m(passing, index),
+            direction: passing.direction,
+            track_y_m: NEIGHBOUR_TRACK_M,
+            rail_z_m: -SENSOR_HEIGHT_M,
+        }
+    }
+
+    /// The passing trains' field at element `lateral_m`, body axes (FRD), µT.
+    fn passing_ut(&self, index: u64, lateral_m: f64) -> Vec3 {
+        let index = index as usize;
+        let t = index as f64 / self.sync_hz;
+        let point = [0.0, lateral_m, 0.0];
+        self.passing
+            .iter()
+            .filter(|p| (p.from_index..=p.to_index).contains(&index))
+            .fold([0.0; 3], |acc, p| {
+                // The track frame has Z up; the body's Z points down.
+                let b = p
+                    .consist
+                    .field_ut(self.passing_placement(p, index), t, point);
+                add(acc, [b[0], b[1], -b[2]])
+            })
     }
 
     /// Pose of the array at a sample: where element `lateral_m` is and how the body is turned.
@@ -383,6 +517,45 @@ impl Drive {
                 norm(add(self.earth_ut, self.anomaly_ut(path, s, point)))
             })
             .collect()
+    }
+
+    fn passing_truth(&self, passing: &Passing) -> PassingTruth {
+        let mut within = (passing.from_index..=passing.to_index).filter(|&k| {
+            passing
+                .consist
+                .wheelset_x_m(self.passing_placement(passing, k))
+                .any(|x| x.abs() <= PASSING_REACH_M)
+        });
+        let first = within.next().unwrap_or(passing.meet_index);
+        let last = within.next_back().unwrap_or(first);
+        let peak_ut = self
+            .array
+            .elements
+            .iter()
+            .map(|e| {
+                (passing.from_index..=passing.to_index)
+                    .map(|k| norm(self.passing_ut(k as u64, e.lateral_m)))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let unix = |k: usize| self.start_utc_s as f64 + k as f64 / self.sync_hz;
+        PassingTruth {
+            run: passing.run,
+            start_unix_s: unix(first),
+            end_unix_s: unix(last),
+            from_s_m: self.states[first].s_m,
+            to_s_m: self.states[last].s_m,
+            side: "right".to_owned(),
+            nearest_element: self
+                .array
+                .elements
+                .iter()
+                .max_by(|a, b| a.lateral_m.total_cmp(&b.lateral_m))
+                .map_or(0, |e| e.element),
+            speed_mps: passing.speed_mps,
+            same_direction: passing.direction > 0.0,
+            peak_ut,
+        }
     }
 
     /// The paths of the route.
@@ -442,6 +615,7 @@ impl Drive {
                     .map(|s| ((s.speed_mps * 1000.0).round() / 1000.0) as f32)
                     .collect(),
             },
+            passing: self.passing.iter().map(|p| self.passing_truth(p)).collect(),
         }
     }
 }
@@ -483,8 +657,11 @@ impl Model for Drive {
                 let (p, _) = self.element_point(&st, e.lateral_m);
                 let world = add(earth, self.anomaly_ut(path, st.s_m, p));
                 add(
-                    body.to_body(world),
-                    vehicle.field_ut([0.0, e.lateral_m, 0.0]),
+                    add(
+                        body.to_body(world),
+                        vehicle.field_ut([0.0, e.lateral_m, 0.0]),
+                    ),
+                    self.passing_ut(index, e.lateral_m),
                 )
             })
             .collect();

@@ -26,6 +26,7 @@
 pub mod array;
 pub mod calibration;
 pub mod capture;
+mod consist;
 pub mod drive;
 pub mod field;
 pub mod fixtures;

@@ -51,6 +51,10 @@ enum Command {
         /// The route forks after about 130 m; every third run takes the branch.
         #[arg(long)]
         fork: bool,
+        /// Trains on a neighbouring track 4 m to the right that meet the vehicle (one per run
+        /// from run 2 on).
+        #[arg(long, default_value_t = 0)]
+        passing_trains: u32,
     },
     /// The array still on a platform between two tracks (thesis chapter 5).
     Station {
@@ -98,6 +102,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             length_m,
             vehicle,
             fork,
+            passing_trains,
         } => {
             if !(20.0..=5000.0).contains(length_m) {
                 anyhow::bail!("--length-m must be 20 to 5000 m, not {length_m}");
@@ -111,6 +116,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                     other => anyhow::bail!("--vehicle must be car or train, not {other:?}"),
                 },
                 fork: *fork,
+                passing_trains: *passing_trains,
             })
         }
         Command::Station { duration_s, trains } => Scenario::Station(StationOptions {

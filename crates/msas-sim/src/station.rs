@@ -11,6 +11,7 @@ use rand_distr::StandardNormal;
 
 use crate::array::SimArray;
 use crate::capture::ElementReading;
+use crate::consist::{random_wheelsets, Consist, Onboard, Placement};
 use crate::drive::{EARTH_FIELD_UT, ORIGIN, STANDARD_GRAVITY_MPS2};
 use crate::field::{dipoles_field_ut, earth_field_ut, line_current_field_ut_per_a, Dipole};
 use crate::geometry::{add, Vec3};
@@ -43,8 +44,6 @@ pub const TRACK_OFFSET_M: f64 = 3.5;
 const RAIL_LEVEL_M: f64 = -0.76;
 /// Catenary height above the rail, m.
 const CATENARY_HEIGHT_M: f64 = 5.5;
-/// Height of the wheelsets' magnetisation above the rail, m.
-const WHEELSET_HEIGHT_M: f64 = 0.45;
 /// Along-track distance from the array within which a transit counts as under way, m.
 const TRANSIT_REACH_M: f64 = 10.0;
 /// Harmonics of the traction current present in the field.
@@ -89,30 +88,14 @@ impl Conductor {
 struct Train {
     /// Track side: −1 left (element 1), +1 right (element 11).
     side: f64,
-    /// Wheelset offsets behind the front, m, with their dipole moments.
-    wheelsets: Vec<(f64, Vec3)>,
+    consist: Consist,
     /// Time the front passes x = −`approach`, s, and the motion after it.
     start_s: f64,
     speed_mps: f64,
     /// Where it stops (front position) and for how long, if it stops.
     stop: Option<(f64, f64)>,
     direction: f64,
-    /// Its on-board equipment (traction converters, auxiliaries): a dipole at `offset`
-    /// behind the front whose moment varies at a few hertz, the pattern the thesis sees
-    /// synchronised across the array after filtering.
-    onboard: Onboard,
 }
-
-#[derive(Debug, Clone)]
-struct Onboard {
-    offset_m: f64,
-    moment_am2: Vec3,
-    /// (frequency Hz, relative amplitude, phase); amplitudes sum to 1.
-    tones: Vec<(f64, f64, f64)>,
-}
-
-/// Height of the on-board equipment above the rail, m.
-const EQUIPMENT_HEIGHT_M: f64 = 1.0;
 
 impl Train {
     /// Front position along the track at time t (the array is at 0).
@@ -137,50 +120,17 @@ impl Train {
         self.direction * (travelled - approach)
     }
 
-    /// The on-board source's field at unit modulation (its envelope), µT.
-    fn onboard_envelope_ut(&self, t: f64, point: Vec3) -> Vec3 {
-        let x = self.front_m(t) - self.direction * self.onboard.offset_m;
-        Dipole {
-            position_m: [
-                x,
-                self.side * TRACK_OFFSET_M,
-                RAIL_LEVEL_M + EQUIPMENT_HEIGHT_M,
-            ],
-            moment_am2: self.onboard.moment_am2,
+    fn placement(&self, t: f64) -> Placement {
+        Placement {
+            front_m: self.front_m(t),
+            direction: self.direction,
+            track_y_m: self.side * TRACK_OFFSET_M,
+            rail_z_m: RAIL_LEVEL_M,
         }
-        .field_ut(point)
-    }
-
-    fn modulation(&self, t: f64) -> f64 {
-        self.onboard
-            .tones
-            .iter()
-            .map(|&(f, a, phase)| a * (std::f64::consts::TAU * f * t + phase).sin())
-            .sum()
     }
 
     fn field_ut(&self, t: f64, point: Vec3) -> Vec3 {
-        let onboard = self
-            .onboard_envelope_ut(t, point)
-            .map(|v| v * self.modulation(t));
-        add(self.wheelsets_ut(t, point), onboard)
-    }
-
-    fn wheelsets_ut(&self, t: f64, point: Vec3) -> Vec3 {
-        let front = self.front_m(t);
-        let y = self.side * TRACK_OFFSET_M;
-        let dipoles: Vec<Dipole> = self
-            .wheelsets
-            .iter()
-            .filter_map(|&(offset, moment)| {
-                let x = front - self.direction * offset;
-                (x.abs() < 40.0).then_some(Dipole {
-                    position_m: [x, y, RAIL_LEVEL_M + WHEELSET_HEIGHT_M],
-                    moment_am2: moment,
-                })
-            })
-            .collect();
-        dipoles_field_ut(&dipoles, point)
+        self.consist.field_ut(self.placement(t), t, point)
     }
 
     /// Time span during which some wheelset is within reach of the array.
@@ -190,11 +140,10 @@ impl Train {
         let step = 0.05;
         let mut t = self.start_s;
         while t < duration {
-            let front = self.front_m(t);
             let near = self
-                .wheelsets
-                .iter()
-                .any(|&(offset, _)| (front - self.direction * offset).abs() <= TRANSIT_REACH_M);
+                .consist
+                .wheelset_x_m(self.placement(t))
+                .any(|x| x.abs() <= TRANSIT_REACH_M);
             if near {
                 if start.is_nan() {
                     start = t;
@@ -286,53 +235,16 @@ impl Station {
                 let start = slot * i as f64 + rng.random_range(0.1..0.4) * slot;
                 let side = if i % 4 == 2 { -1.0 } else { 1.0 };
                 let stops = i % 4 >= 2;
-                let cars = rng.random_range(2..5);
-                let mut wheelsets = Vec::new();
-                for car in 0..cars {
-                    let car_start = f64::from(car) * 26.0 + 3.0;
-                    for bogie in [0.0, 19.0] {
-                        for axle in [0.0, 2.5] {
-                            let m = rng.random_range(150.0..400.0);
-                            wheelsets.push((
-                                car_start + bogie + axle,
-                                [
-                                    m * rng.random_range(0.5..1.0),
-                                    m * rng.random_range(-0.3..0.3),
-                                    -m * rng.random_range(0.3..0.8),
-                                ],
-                            ));
-                        }
-                    }
-                }
+                let wheelsets = random_wheelsets(rng);
                 Train {
                     side,
-                    wheelsets,
                     start_s: start,
                     speed_mps: rng.random_range(3.0..7.0),
                     stop: stops.then(|| (rng.random_range(5.0..20.0), rng.random_range(5.0..15.0))),
                     direction: if rng.random_bool(0.5) { 1.0 } else { -1.0 },
-                    onboard: {
-                        let amps: Vec<f64> = (0..3).map(|_| rng.random_range(0.3..1.0)).collect();
-                        let total: f64 = amps.iter().sum();
-                        let m = rng.random_range(150.0..300.0);
-                        Onboard {
-                            offset_m: rng.random_range(8.0..20.0),
-                            moment_am2: [
-                                m,
-                                m * rng.random_range(-0.3..0.3),
-                                m * rng.random_range(-0.3..0.3),
-                            ],
-                            tones: amps
-                                .iter()
-                                .map(|a| {
-                                    (
-                                        rng.random_range(1.8..3.5),
-                                        a / total,
-                                        rng.random_range(0.0..std::f64::consts::TAU),
-                                    )
-                                })
-                                .collect(),
-                        }
+                    consist: Consist {
+                        wheelsets,
+                        onboard: Onboard::random(rng),
                     },
                 }
             })

@@ -102,6 +102,34 @@ pub struct DriveTruth {
     pub samples: SampleTruth,
     /// The true (noise-free) position and speed of the array at every PPS.
     pub pps: Vec<PpsTruth>,
+    /// Trains on the neighbouring track that met the vehicle.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub passing: Vec<PassingTruth>,
+}
+
+/// A train on the neighbouring track meeting the vehicle during a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PassingTruth {
+    /// The run it disturbed.
+    pub run: u32,
+    /// First and last time some wheelset was within 10 m along the track of the array, Unix s.
+    pub start_unix_s: f64,
+    /// See `start_unix_s`.
+    pub end_unix_s: f64,
+    /// Where along the run's path the array was meanwhile, m.
+    pub from_s_m: f64,
+    /// See `from_s_m`.
+    pub to_s_m: f64,
+    /// `right` (element 11's side) or `left`.
+    pub side: String,
+    /// The element nearest to its track.
+    pub nearest_element: u8,
+    /// Its speed, m/s.
+    pub speed_mps: f64,
+    /// Whether it ran the vehicle's way (overtaken) rather than toward it.
+    pub same_direction: bool,
+    /// Largest magnitude of its noise-free field at every element, µT.
+    pub peak_ut: Vec<f64>,
 }
 
 /// Where the array truly was at one PPS (what a perfect receiver would report).
