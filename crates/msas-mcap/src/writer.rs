@@ -54,6 +54,8 @@ enum Command {
     Channel(u16, u16, String),
     Messages(Batch),
     Metadata(String, BTreeMap<String, String>),
+    /// Close the chunk and flush the sink (a chunk boundary the file can be recovered to).
+    Flush,
 }
 
 /// Writes JSON messages on named topics into an MCAP file.
@@ -116,6 +118,11 @@ fn write_loop<W: Write + Seek>(mut inner: mcap::Writer<W>, queue: Receiver<Comma
                     })
                     .map_err(|e| Error::mcap(format!("cannot write metadata {name}"), e))?;
             }
+            Command::Flush => {
+                inner
+                    .flush()
+                    .map_err(|e| Error::mcap("cannot close a chunk", e))?;
+            }
         }
     }
     inner
@@ -124,17 +131,22 @@ fn write_loop<W: Write + Seek>(mut inner: mcap::Writer<W>, queue: Receiver<Comma
     Ok(inner.into_inner())
 }
 
+/// The MCAP writer options of every MSAS file (CONTRACT §5).
+pub(crate) fn mcap_options(library: &str, options: WriterOptions) -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(options.zstd_level)
+        // Compression already has a thread of its own; zstd's workers would only add
+        // locking for the small writes of a message stream.
+        .compression_threads(0)
+        .chunk_size(Some(options.chunk_size_bytes))
+        .library(library)
+}
+
 impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     /// Starts an MCAP file on `sink`; `library` names the writing program and version.
     pub fn new(sink: W, library: &str, options: WriterOptions) -> Result<Self> {
-        let inner = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(options.zstd_level)
-            // Compression already has a thread of its own; zstd's workers would only add
-            // locking for the small writes of a message stream.
-            .compression_threads(0)
-            .chunk_size(Some(options.chunk_size_bytes))
-            .library(library)
+        let inner = mcap_options(library, options)
             .create(sink)
             .map_err(|e| Error::mcap("cannot start the MCAP file", e))?;
         let (queue, receiver) = sync_channel(QUEUE_BATCHES);
@@ -282,6 +294,13 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()> {
         self.flush_batch()?;
         self.send(Command::Metadata(name.to_owned(), entries))
+    }
+
+    /// Closes the current chunk and flushes the sink: everything written so far survives the
+    /// process being killed, and [`crate::recover`] gets it back.
+    pub fn flush_chunk(&mut self) -> Result<()> {
+        self.flush_batch()?;
+        self.send(Command::Flush)
     }
 
     /// Finishes the file: last chunk, summary section with statistics and indexes, footer.
