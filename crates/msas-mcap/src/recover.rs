@@ -131,20 +131,15 @@ fn copy_intact(
                     }
                 };
                 match record {
-                    Record::Schema { header, data } => {
-                        if schemas_seen.insert(header.id) {
-                            writer
-                                .add_schema_with_id(
-                                    header.id,
-                                    &header.name,
-                                    &header.encoding,
-                                    &data,
-                                )
-                                .map_err(|e| Error::mcap("cannot copy a schema", e))?;
-                        }
+                    Record::Schema { header, data } if schemas_seen.insert(header.id) => {
+                        writer
+                            .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                            .map_err(|e| Error::mcap("cannot copy a schema", e))?;
                     }
                     Record::Channel(channel) => {
-                        if !topics.contains_key(&channel.id) {
+                        if let std::collections::btree_map::Entry::Vacant(slot) =
+                            topics.entry(channel.id)
+                        {
                             writer
                                 .add_channel_with_id(
                                     channel.id,
@@ -154,7 +149,7 @@ fn copy_intact(
                                     &channel.metadata,
                                 )
                                 .map_err(|e| Error::mcap("cannot copy a channel", e))?;
-                            topics.insert(channel.id, channel.topic.clone());
+                            slot.insert(channel.topic.clone());
                         }
                     }
                     Record::Message { header, data } => {
