@@ -94,7 +94,7 @@ fn a_file_cut_anywhere_gives_back_every_message_of_its_complete_chunks() {
         let complete = ends
             .iter()
             .filter(|(end, _)| *end <= cut)
-            .last()
+            .next_back()
             .map_or(0, |e| e.1);
         let got = read_back(&fixed);
         assert_eq!(got.len(), complete, "cut at {cut}");
