@@ -91,11 +91,7 @@ fn a_file_cut_anywhere_gives_back_every_message_of_its_complete_chunks() {
         std::fs::write(&broken, &bytes[..cut]).unwrap();
         let fixed = dir.path().join("fixed.mcap");
         let report = recover(&broken, &fixed, "test").unwrap();
-        let complete = ends
-            .iter()
-            .filter(|(end, _)| *end <= cut)
-            .next_back()
-            .map_or(0, |e| e.1);
+        let complete = ends.iter().rfind(|(end, _)| *end <= cut).map_or(0, |e| e.1);
         let got = read_back(&fixed);
         assert_eq!(got.len(), complete, "cut at {cut}");
         assert_eq!(
