@@ -141,6 +141,17 @@ pub struct Converter<W: Write + Seek + Send + 'static> {
     foreign_elements: BTreeSet<u8>,
     slots: Vec<Slot>,
     slot_index: HashMap<u64, usize>,
+    /// Live recording: the host time the current line was received, ns.
+    host_ns: Option<u64>,
+    /// Live recording: per extended counter of the current epoch, when its first line came.
+    received_ns: Vec<u64>,
+    /// Close an MCAP chunk after every epoch (so that a killed recorder loses at most one).
+    chunk_per_epoch: bool,
+    epochs_flushed: u64,
+    /// Of a split recording: the current part's number, and what the finished parts held.
+    part: Option<u32>,
+    totals: BTreeMap<String, u64>,
+    total_span_ns: Option<(u64, u64)>,
 }
 
 impl<W: Write + Seek + Send + 'static> std::fmt::Debug for Converter<W> {
@@ -180,7 +191,47 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             foreign_elements: BTreeSet::new(),
             slots: Vec::with_capacity(4096),
             slot_index: HashMap::with_capacity(8192),
+            host_ns: None,
+            received_ns: Vec::with_capacity(256),
+            chunk_per_epoch: false,
+            epochs_flushed: 0,
+            part: None,
+            totals: BTreeMap::new(),
+            total_span_ns: None,
         })
+    }
+
+    /// Closes an MCAP chunk after every epoch, so that everything up to the last second is
+    /// on disk in complete chunks (live recording).
+    pub fn set_chunk_per_epoch(&mut self, on: bool) {
+        self.chunk_per_epoch = on;
+    }
+
+    /// Live recording: the host time at which the next lines were received. From the first
+    /// call on, `publish_time` is the host time at which the first line of each sample's
+    /// SYNC period arrived (instead of the sample's time).
+    pub fn set_receive_time_ns(&mut self, host_ns: u64) {
+        self.host_ns = Some(host_ns);
+    }
+
+    fn note_received(&mut self, ext: u64) {
+        if let Some(now) = self.host_ns {
+            while self.received_ns.len() as u64 <= ext.min(1 << 16) {
+                self.received_ns.push(now);
+            }
+        }
+    }
+
+    /// The publish time of something at extended counter `at` with log time `log_ns`.
+    fn publish_ns(&self, at: u64, log_ns: u64) -> u64 {
+        match self.host_ns {
+            None => log_ns,
+            Some(now) => usize::try_from(at)
+                .ok()
+                .and_then(|i| self.received_ns.get(i))
+                .copied()
+                .unwrap_or(now),
+        }
     }
 
     /// The counters so far.
@@ -197,6 +248,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             Classified::Raw(frame, why) => {
                 *self.counters.frames_raw.entry(why.name()).or_insert(0) += 1;
                 let at = self.tracker.newest_counter();
+                self.note_received(at);
                 self.items.push(Item::Raw(at, frame));
             }
             Classified::Nmea(sentence, info) => self.push_nmea(sentence, info),
@@ -209,6 +261,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         if let Some(closed) = closed {
             self.flush_epoch(closed)?;
         }
+        self.note_received(ext);
         if !self.array.has_element(frame.element) {
             if self.foreign_elements.insert(frame.element) {
                 self.items.push(Item::Log(
@@ -257,6 +310,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
     fn push_nmea(&mut self, sentence: &str, info: GnssInfo) {
         self.counters.nmea_sentences += 1;
         let at = self.tracker.newest_counter();
+        self.note_received(at);
         let utc_ns = self.tracker.utc_of(info.date_days, info.time_of_day_ns);
         if let (Some(utc), TimeBase::Utc) = (utc_ns, self.time_base) {
             self.time_seen_in_epoch = true;
@@ -299,11 +353,12 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         &mut self,
         topic: &'static str,
         schema: schemas::SchemaDef,
-        time_ns: u64,
+        (time_ns, at): (u64, u64),
         message: &T,
     ) -> Result<(), Error> {
         let channel = self.channel(topic, schema)?;
-        self.writer.write(channel, time_ns, time_ns, message)?;
+        let publish = self.publish_ns(at, time_ns);
+        self.writer.write(channel, time_ns, publish, message)?;
         Ok(())
     }
 
@@ -311,7 +366,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         &mut self,
         element: u8,
         kind: SensorKind,
-        time_ns: u64,
+        (time_ns, at): (u64, u64),
         message: &T,
     ) -> Result<(), Error> {
         let channel = match self.sensor_channels.get(&(element, kind)) {
@@ -327,7 +382,8 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                 c
             }
         };
-        self.writer.write(channel, time_ns, time_ns, message)?;
+        let publish = self.publish_ns(at, time_ns);
+        self.writer.write(channel, time_ns, publish, message)?;
         Ok(())
     }
 
@@ -350,11 +406,12 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         dlc: frame.dlc,
                         data: frame.data_hex(),
                     };
-                    self.write_other(topics::CAN_RAW, schemas::CAN_FRAME, t, &message)?;
+                    self.write_other(topics::CAN_RAW, schemas::CAN_FRAME, (t, *at), &message)?;
                 }
                 Item::Log(at, level, text) => {
                     let t = start_ns + at * self.period_ns;
-                    self.write_other(topics::LOG, schemas::LOG, t, &Log::new(t, *level, text))?;
+                    let log = Log::new(t, *level, text);
+                    self.write_other(topics::LOG, schemas::LOG, (t, *at), &log)?;
                 }
                 Item::Sensor(..) | Item::Nmea { .. } => {}
             }
@@ -403,7 +460,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             self.write_other(
                 topics::LOG,
                 schemas::LOG,
-                start_ns,
+                (start_ns, 0),
                 &Log::new(start_ns, level, text),
             )?;
         }
@@ -420,12 +477,17 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         self.write_other(
             topics::DIAGNOSTICS,
             schemas::RECORDER_DIAGNOSTICS,
-            start_ns,
+            (start_ns, 0),
             &diagnostics,
         )?;
         // Hand the buffer back so its allocation is reused.
         self.items = items;
         self.items.clear();
+        self.received_ns.clear();
+        self.epochs_flushed += 1;
+        if self.chunk_per_epoch {
+            self.writer.flush_chunk()?;
+        }
         Ok(())
     }
 
@@ -533,7 +595,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         z: f64::from(raw[2]) * s,
                         raw: raw.map(i32::from),
                     };
-                    self.write_sensor(element, SensorKind::Kmx, t, &m)?;
+                    self.write_sensor(element, SensorKind::Kmx, (t, at), &m)?;
                 }
                 Slot::KmxAcc(element, at, counter, raw) => {
                     let t = start_ns + at * self.period_ns;
@@ -545,7 +607,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         y: f64::from(raw[1]) * g,
                         z: f64::from(raw[2]) * g,
                     };
-                    self.write_sensor(element, SensorKind::KmxAcc, t, &m)?;
+                    self.write_sensor(element, SensorKind::KmxAcc, (t, at), &m)?;
                 }
                 Slot::Pni {
                     element,
@@ -565,7 +627,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         z: f64::from(z) * s,
                         raw: [x, y, z],
                     };
-                    self.write_sensor(element, SensorKind::Pni, t, &m)?;
+                    self.write_sensor(element, SensorKind::Pni, (t, at), &m)?;
                 }
                 Slot::Pni { .. } => self.counters.incomplete_samples += 1,
                 Slot::Imu {
@@ -596,7 +658,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         accel: vector(a),
                         gyro: joined_gyro.map(vector),
                     };
-                    self.write_sensor(element, SensorKind::Imu, t, &m)?;
+                    self.write_sensor(element, SensorKind::Imu, (t, at), &m)?;
                 }
             }
         }
@@ -613,8 +675,8 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             _ => 0,
         };
         let utc_mode = self.time_base == TimeBase::Utc;
-        let mut fixes: BTreeMap<u64, (u8, LocationFix)> = BTreeMap::new();
-        let mut velocities: BTreeMap<u64, GnssVelocity> = BTreeMap::new();
+        let mut fixes: BTreeMap<u64, (u8, u64, LocationFix)> = BTreeMap::new();
+        let mut velocities: BTreeMap<u64, (u64, GnssVelocity)> = BTreeMap::new();
         let mut last_stated: Option<u64> = None;
         for item in items {
             let Item::Nmea {
@@ -637,7 +699,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             self.write_other(
                 topics::GNSS_NMEA,
                 schemas::NMEA_SENTENCE,
-                arrival,
+                (arrival, *at),
                 &NmeaSentence {
                     timestamp: Timestamp::from_ns(arrival),
                     sentence: sentence.clone(),
@@ -646,7 +708,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             if let Some(fix) = info.fix {
                 let t = stated.unwrap_or(arrival);
                 let r = rank(info.kind);
-                if fixes.get(&t).is_none_or(|(best, _)| r > *best) {
+                if fixes.get(&t).is_none_or(|(best, _, _)| r > *best) {
                     let message = LocationFix {
                         timestamp: Timestamp::from_ns(t),
                         frame_id: "gnss".to_owned(),
@@ -656,50 +718,131 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
                         position_covariance: [0.0; 9],
                         position_covariance_type: covariance_type::UNKNOWN,
                     };
-                    fixes.insert(t, (r, message));
+                    fixes.insert(t, (r, *at, message));
                 }
             }
             if let Some(v) = info.velocity {
                 // VTG states no time: it belongs to the fix of the last timed sentence.
                 let t = stated.or(last_stated).unwrap_or(arrival);
-                velocities.entry(t).or_insert(GnssVelocity {
-                    timestamp: Timestamp::from_ns(t),
-                    speed_mps: v.speed_mps,
-                    course_deg: v.course_deg,
-                });
+                velocities.entry(t).or_insert((
+                    *at,
+                    GnssVelocity {
+                        timestamp: Timestamp::from_ns(t),
+                        speed_mps: v.speed_mps,
+                        course_deg: v.course_deg,
+                    },
+                ));
             }
         }
-        for (t, (_, fix)) in fixes {
-            self.write_other(topics::GNSS_FIX, schemas::LOCATION_FIX, t, &fix)?;
+        for (t, (_, at, fix)) in fixes {
+            self.write_other(topics::GNSS_FIX, schemas::LOCATION_FIX, (t, at), &fix)?;
         }
-        for (t, v) in velocities {
-            self.write_other(topics::GNSS_VELOCITY, schemas::GNSS_VELOCITY, t, &v)?;
+        for (t, (at, v)) in velocities {
+            self.write_other(topics::GNSS_VELOCITY, schemas::GNSS_VELOCITY, (t, at), &v)?;
         }
         Ok(())
     }
 
-    /// Writes the last epoch, the `msas.recording` metadata and the summary section.
+    /// Epochs written so far (a new file may begin after any of them).
+    pub fn epochs_flushed(&self) -> u64 {
+        self.epochs_flushed
+    }
+
+    /// First and last log time written into the current file, ns.
+    pub fn part_time_span_ns(&self) -> Option<(u64, u64)> {
+        self.writer.time_span_ns()
+    }
+
+    /// Goes on in a new file (part `part` of a split recording) after the epoch just
+    /// written: the current file is finished with its `msas.recording` record and returned
+    /// with its report; the new one starts with the `msas.array` record. Nothing buffered is
+    /// lost or written twice: the next epoch goes into the new file.
+    pub fn rollover(
+        &mut self,
+        mut writer: RecordingWriter<W>,
+        part: u32,
+    ) -> Result<(W, Report), Error> {
+        let mut entries = BTreeMap::new();
+        entries.insert(ARRAY_METADATA_KEY.to_owned(), self.array.to_json());
+        writer.metadata(ARRAY_METADATA, entries)?;
+        let old = std::mem::replace(&mut self.writer, writer);
+        self.sensor_channels.clear();
+        self.other_channels.clear();
+        let finished = close_part(
+            old,
+            &self.source,
+            self.time_base,
+            &self.counters,
+            Some(part - 1),
+        )?;
+        for (topic, n) in &finished.1.topic_counts {
+            *self.totals.entry(topic.clone()).or_insert(0) += n;
+        }
+        self.total_span_ns = merge_spans(self.total_span_ns, finished.1.time_span_ns);
+        self.part = Some(part);
+        Ok(finished)
+    }
+
+    /// Writes the last epoch, the `msas.recording` metadata and the summary section. The
+    /// report's counts cover every file of a split recording.
     pub fn finish(mut self) -> Result<(W, Report), Error> {
         if !self.items.is_empty() || self.tracker.newest_counter() > 0 {
             let closed = self.tracker.close();
             self.flush_epoch(closed)?;
         }
-        let report = Report {
-            source: self.source.clone(),
-            time_base: self.time_base,
-            topic_counts: self.writer.message_counts(),
-            counters: self.counters.clone(),
-            time_span_ns: self.writer.time_span_ns(),
-        };
-        let info = RecordingInfo {
-            source: self.source.clone(),
-            time_base: self.time_base,
-            recorder_version: format!("msas-record {}", env!("CARGO_PKG_VERSION")),
-            counts: report.metadata_counts(),
-        };
-        self.writer
-            .metadata(msas_mcap::metadata::RECORDING_METADATA, info.to_entries())?;
-        let sink = self.writer.finish()?;
+        let Converter {
+            writer,
+            source,
+            time_base,
+            counters,
+            mut totals,
+            total_span_ns,
+            part,
+            ..
+        } = self;
+        let (sink, mut report) = close_part(writer, &source, time_base, &counters, part)?;
+        for (topic, n) in &report.topic_counts {
+            *totals.entry(topic.clone()).or_insert(0) += n;
+        }
+        report.time_span_ns = merge_spans(total_span_ns, report.time_span_ns);
+        report.topic_counts = totals;
         Ok((sink, report))
     }
+}
+
+fn merge_spans(a: Option<(u64, u64)>, b: Option<(u64, u64)>) -> Option<(u64, u64)> {
+    match (a, b) {
+        (Some((a0, a1)), Some((b0, b1))) => Some((a0.min(b0), a1.max(b1))),
+        (x, None) | (None, x) => x,
+    }
+}
+
+/// Finishes one file: its `msas.recording` record (with `part` when split), the summary.
+fn close_part<W: Write + Seek + Send + 'static>(
+    mut writer: RecordingWriter<W>,
+    source: &str,
+    time_base: TimeBase,
+    counters: &Counters,
+    part: Option<u32>,
+) -> Result<(W, Report), Error> {
+    let report = Report {
+        source: source.to_owned(),
+        time_base,
+        topic_counts: writer.message_counts(),
+        counters: counters.clone(),
+        time_span_ns: writer.time_span_ns(),
+    };
+    let info = RecordingInfo {
+        source: source.to_owned(),
+        time_base,
+        recorder_version: format!("msas-record {}", env!("CARGO_PKG_VERSION")),
+        counts: report.metadata_counts(),
+    };
+    let mut entries = info.to_entries();
+    if let Some(part) = part {
+        entries.insert("part".to_owned(), part.to_string());
+    }
+    writer.metadata(msas_mcap::metadata::RECORDING_METADATA, entries)?;
+    let sink = writer.finish()?;
+    Ok((sink, report))
 }

@@ -100,6 +100,8 @@ pub struct GnssInfo {
     pub fix: Option<Fix>,
     /// The velocity, when stated.
     pub velocity: Option<Velocity>,
+    /// Satellites used in the fix, when stated (GGA).
+    pub satellites: Option<u32>,
 }
 
 fn time_of_day_ns(t: NaiveTime) -> i64 {
@@ -146,6 +148,7 @@ pub fn interpret(sentence: &str) -> GnssInfo {
         ParseResult::GGA(g) => {
             info.kind = Some(SentenceKind::Gga);
             info.time_of_day_ns = g.fix_time.map(time_of_day_ns);
+            info.satellites = g.fix_satellites;
             let valid = g.fix_type.is_some_and(|t| t.is_valid());
             if let (true, Some(lat), Some(lon)) = (valid, g.latitude, g.longitude) {
                 info.fix = Some(Fix {

@@ -38,15 +38,18 @@
 
 pub mod can;
 pub mod classify;
+pub mod command;
 pub mod convert;
 pub mod dbc;
 pub mod encode;
 pub mod gnss;
 pub mod line;
+pub mod live;
 pub mod pattern;
 pub mod reject;
 pub mod report;
 pub mod slcan;
+pub mod split;
 pub mod time;
 
 use std::fs::File;
@@ -58,6 +61,7 @@ use msas_mcap::{ArrayConfig, RecordingWriter, WriterOptions};
 use crate::classify::{classify, Classified};
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
+use crate::live::partial_path;
 pub use crate::report::Report;
 use crate::time::EpochTracker;
 
@@ -105,6 +109,14 @@ pub enum Error {
     /// Writing the MCAP file failed.
     #[error(transparent)]
     Mcap(#[from] msas_mcap::Error),
+    /// The serial port cannot be opened or used.
+    #[error("serial port {port}: {reason}")]
+    Port {
+        /// The port.
+        port: String,
+        /// What went wrong.
+        reason: String,
+    },
 }
 
 /// Options of [`convert_file`].
@@ -114,6 +126,17 @@ pub struct ConvertFileOptions {
     pub array: Option<ArrayConfig>,
     /// MCAP writer tuning.
     pub writer: WriterOptions,
+    /// Roll over to numbered files.
+    pub split: split::Split,
+}
+
+/// What [`convert_file_parts`] wrote.
+#[derive(Debug, Clone)]
+pub struct Converted {
+    /// Counts over all files.
+    pub report: Report,
+    /// The files, in order (one unless splitting).
+    pub files: Vec<PathBuf>,
 }
 
 /// Which pass a [`Progress`] report belongs to.
@@ -203,6 +226,17 @@ pub fn convert_file(
     options: &ConvertFileOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Report, Error> {
+    convert_file_parts(input, output, options, progress).map(|c| c.report)
+}
+
+/// [`convert_file`], splitting the recording into numbered files when `options.split` says
+/// so (`OUT-001.mcap`, `OUT-002.mcap`, …, each begun between two epochs).
+pub fn convert_file_parts(
+    input: &Path,
+    output: &Path,
+    options: &ConvertFileOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Converted, Error> {
     let array = options.array.clone().unwrap_or_default();
     let (scan_file, total_bytes) = open(input)?;
     let offset = find_time_offset(scan_file, array.sync_hz, &mut |bytes, frames| {
@@ -220,20 +254,34 @@ pub fn convert_file(
     })?;
     let (file, _) = open(input)?;
 
-    let partial = partial_path(output);
-    let out_err = |source| Error::Output {
-        path: output.to_owned(),
-        source,
-    };
-    let sink = File::create(&partial).map_err(out_err)?;
-    let result = (|| {
-        let writer = RecordingWriter::new(
+    let namer = split::PartNamer::new(output, options.split);
+    let library = format!("msas-record {}", env!("CARGO_PKG_VERSION"));
+    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<File>>, Error> {
+        let sink = File::create(partial_path(path)).map_err(|source| Error::Output {
+            path: path.to_owned(),
+            source,
+        })?;
+        Ok(RecordingWriter::new(
             BufWriter::with_capacity(1 << 20, sink),
-            &format!("msas-record {}", env!("CARGO_PKG_VERSION")),
+            &library,
             options.writer,
-        )?;
+        )?)
+    };
+    let finish_part = |sink: BufWriter<File>, path: &Path| -> Result<(), Error> {
+        let out_err = |source| Error::Output {
+            path: path.to_owned(),
+            source,
+        };
+        sink.into_inner()
+            .map_err(|e| out_err(e.into_error()))?
+            .sync_all()
+            .map_err(out_err)
+    };
+    let mut finished: Vec<PathBuf> = Vec::new();
+    let mut path = namer.path(1);
+    let result = (|| {
         let mut converter = Converter::new(
-            writer,
+            open_part(&path)?,
             ConvertOptions {
                 array,
                 source: input.display().to_string(),
@@ -243,13 +291,37 @@ pub fn convert_file(
         let mut reader = LineReader::new(file);
         let mut next_report = PROGRESS_EVERY_BYTES;
         let mut read_error = None;
+        let mut part = 1;
+        let mut part_start_ns: Option<u64> = None;
         loop {
+            let epochs = converter.epochs_flushed();
             match reader.next_line() {
                 Ok(Some(line)) => converter.push(classify(line))?,
                 Ok(None) => break,
                 Err(source) => {
                     read_error = Some(source);
                     break;
+                }
+            }
+            if options.split.is_on() && converter.epochs_flushed() != epochs {
+                let span = converter.part_time_span_ns();
+                if part_start_ns.is_none() {
+                    part_start_ns = span.map(|s| s.0);
+                }
+                let seconds = match (part_start_ns, span) {
+                    (Some(a), Some((_, b))) => {
+                        (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000
+                    }
+                    _ => 0,
+                };
+                let size = std::fs::metadata(partial_path(&path)).map_or(0, |m| m.len());
+                if options.split.due(size, seconds) {
+                    part += 1;
+                    let next = namer.path(part);
+                    let (sink, _) = converter.rollover(open_part(&next)?, part)?;
+                    finish_part(sink, &path)?;
+                    finished.push(std::mem::replace(&mut path, next));
+                    part_start_ns = None;
                 }
             }
             if reader.bytes_consumed() >= next_report {
@@ -264,40 +336,45 @@ pub fn convert_file(
         }
         let bytes = reader.bytes_consumed();
         let (sink, report) = converter.finish()?;
-        sink.into_inner()
-            .map_err(|e| out_err(e.into_error()))?
-            .sync_all()
-            .map_err(out_err)?;
+        finish_part(sink, &path)?;
+        finished.push(path.clone());
         Ok((report, read_error.map(|e| (bytes, e))))
     })();
+    let discard = |files: &[PathBuf], current: &Path| {
+        for f in files.iter().map(PathBuf::as_path).chain([current]) {
+            let _ = std::fs::remove_file(partial_path(f));
+        }
+    };
     match result {
         Ok((report, read_error)) => {
             if !report.has_msas_traffic() && read_error.is_none() {
-                let _ = std::fs::remove_file(&partial);
+                discard(&finished, &path);
                 return Err(Error::NoTraffic {
                     path: input.to_owned(),
                     lines: report.counters.lines,
                 });
             }
-            std::fs::rename(&partial, output).map_err(out_err)?;
+            for f in &finished {
+                std::fs::rename(partial_path(f), f).map_err(|source| Error::Output {
+                    path: f.clone(),
+                    source,
+                })?;
+            }
             match read_error {
                 Some((bytes, source)) => Err(Error::ReadInput {
                     path: input.to_owned(),
                     bytes,
                     source,
                 }),
-                None => Ok(report),
+                None => Ok(Converted {
+                    report,
+                    files: finished,
+                }),
             }
         }
         Err(e) => {
-            let _ = std::fs::remove_file(&partial);
+            discard(&finished, &path);
             Err(e)
         }
     }
-}
-
-fn partial_path(output: &Path) -> PathBuf {
-    let mut name = output.file_name().unwrap_or_default().to_os_string();
-    name.push(".partial");
-    output.with_file_name(name)
 }

@@ -1,0 +1,664 @@
+//! Live recording from the array controller's serial port.
+//!
+//! Three threads: the **reader** drains the port into a bounded queue and does nothing else,
+//! so a slow disk never stalls the port (when the queue is full it drops the bytes, counts
+//! them and says so); the **converter** (the caller's thread) appends every byte to the raw
+//! capture beside the recording, parses and converts exactly as a file conversion does, and
+//! closes an MCAP chunk after every epoch, so that a killed recorder loses at most the last
+//! second; a **status** callback is fed twice a second with rates, counts and warnings.
+//!
+//! The epoch line is anchored to UTC by the first dated NMEA sentence, as in a file
+//! conversion: until it arrives (at most `gnss_wait`), the bytes are held and then converted
+//! from the start, so the recording equals the offline conversion of the raw capture. When no
+//! GNSS time arrives in time, the recording is on a relative time base.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, TrySendError};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use msas_mcap::{ArrayConfig, RecordingWriter, WriterOptions};
+
+use crate::classify::{classify, Classified};
+use crate::convert::{ConvertOptions, Converter};
+use crate::line::LineReader;
+use crate::report::Report;
+use crate::split::{PartNamer, Split};
+use crate::time::EpochTracker;
+use crate::Error;
+
+/// Chunks of serial bytes the queue holds (each read is at most [`READ_BYTES`]).
+const QUEUE_CHUNKS: usize = 4096;
+/// Largest single read from the port.
+const READ_BYTES: usize = 16 * 1024;
+/// An element that sent frames before is silent after this long without one.
+const SILENT_AFTER: Duration = Duration::from_secs(1);
+/// GNSS is lost after this long without a sentence that states a position.
+const GNSS_LOST_AFTER: Duration = Duration::from_secs(3);
+/// Bits on the CAN bus of one standard data frame with 8 data bytes, with typical stuffing.
+const BITS_PER_FRAME: f64 = 125.0;
+/// The bus load above which the recorder warns.
+const BUS_LOAD_WARNING: f64 = 0.9;
+
+/// Options of a live recording.
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    /// The array configuration.
+    pub array: ArrayConfig,
+    /// The MCAP file (or the base name of the parts when splitting).
+    pub output: PathBuf,
+    /// Where the raw bytes are kept as they arrive (a capture `msas-record` converts).
+    pub raw_capture: Option<PathBuf>,
+    /// Stop after this long.
+    pub duration: Option<Duration>,
+    /// How long to wait for the first GNSS time before recording on a relative time base.
+    pub gnss_wait: Duration,
+    /// Stop (finishing the file) when the disk has less than this free, bytes.
+    pub min_free_bytes: u64,
+    /// Roll over to numbered files.
+    pub split: Split,
+    /// CAN bit rate, for the bus load, bit/s.
+    pub can_bitrate: f64,
+    /// The port's name, for the recording's metadata.
+    pub source: String,
+    /// MCAP writer tuning.
+    pub writer: WriterOptions,
+}
+
+/// Why a live recording ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Ending {
+    /// Ctrl-C, SIGTERM or the end of `--duration`.
+    Stopped,
+    /// The port failed or vanished (USB unplugged).
+    DeviceLost(String),
+    /// The disk had less free space than the limit.
+    DiskFull(u64),
+}
+
+/// What a live recording did.
+#[derive(Debug)]
+pub struct LiveReport {
+    /// The conversion's report (counts over the whole recording).
+    pub report: Report,
+    /// Why it ended.
+    pub ending: Ending,
+    /// Bytes the reader had to drop because the converter fell behind.
+    pub bytes_dropped: u64,
+    /// Bytes received from the port.
+    pub bytes_received: u64,
+    /// The MCAP files written, in order.
+    pub files: Vec<PathBuf>,
+    /// The raw capture, if kept.
+    pub raw_capture: Option<PathBuf>,
+}
+
+impl LiveReport {
+    /// Whether data was lost on the way from the port to the file (not counting what the
+    /// controller never sent): the device vanished, the disk filled or bytes were dropped.
+    pub fn lost_data(&self) -> bool {
+        self.bytes_dropped > 0 || self.ending != Ending::Stopped
+    }
+}
+
+/// A snapshot for the status line.
+#[derive(Debug, Clone, Default)]
+pub struct Status {
+    /// Time since the start.
+    pub elapsed: Duration,
+    /// Frames per second per element over the last interval.
+    pub frames_per_s: BTreeMap<u8, f64>,
+    /// All CAN frames per second.
+    pub bus_frames_per_s: f64,
+    /// Estimated bus load, 0 to 1.
+    pub bus_load: f64,
+    /// Counter gaps (dropped frames) so far.
+    pub counter_gaps: u64,
+    /// Incomplete samples so far.
+    pub incomplete_samples: u64,
+    /// Lines rejected so far.
+    pub lines_rejected: u64,
+    /// Whether the last GNSS sentences state a fix.
+    pub gnss_fix: bool,
+    /// Satellites of the last GGA.
+    pub satellites: Option<u32>,
+    /// Bytes in the output files so far.
+    pub file_bytes: u64,
+    /// Bytes dropped by the reader.
+    pub bytes_dropped: u64,
+    /// Waiting for the first GNSS time.
+    pub waiting_for_gnss: bool,
+    /// New warnings since the last snapshot.
+    pub warnings: Vec<String>,
+}
+
+/// Counters the converter thread keeps for the status line.
+#[derive(Debug, Default)]
+struct Tally {
+    frames_by_element: BTreeMap<u8, u64>,
+    all_frames: u64,
+    last_fix: Option<Instant>,
+    satellites: Option<u32>,
+    any_gnss: bool,
+}
+
+impl Tally {
+    fn note(&mut self, line: &Classified<'_>) {
+        match line {
+            Classified::Sensor(frame, _) => {
+                *self.frames_by_element.entry(frame.element).or_insert(0) += 1;
+                self.all_frames += 1;
+            }
+            Classified::Raw(..) => self.all_frames += 1,
+            Classified::Nmea(_, info) => {
+                self.any_gnss = true;
+                if info.fix.is_some() {
+                    self.last_fix = Some(Instant::now());
+                }
+                if info.satellites.is_some() {
+                    self.satellites = info.satellites;
+                }
+            }
+            Classified::Rejected(_) => {}
+        }
+    }
+}
+
+/// Builds the status snapshots and their warnings from successive tallies.
+#[derive(Debug)]
+struct Watch {
+    started: Instant,
+    last: Instant,
+    last_frames: BTreeMap<u8, u64>,
+    last_all: u64,
+    last_seen: BTreeMap<u8, Instant>,
+    silent: BTreeMap<u8, bool>,
+    gnss_lost: bool,
+    bus_warned: bool,
+    dropped_warned: u64,
+    can_bitrate: f64,
+}
+
+impl Watch {
+    /// A warning when the reader dropped more bytes since the last one.
+    fn dropped(&mut self, total: u64) -> Option<String> {
+        if total <= self.dropped_warned {
+            return None;
+        }
+        self.dropped_warned = total;
+        Some(format!(
+            "the recorder fell behind the port: {total} bytes dropped so far"
+        ))
+    }
+
+    fn new(can_bitrate: f64) -> Self {
+        let now = Instant::now();
+        Watch {
+            started: now,
+            last: now,
+            last_frames: BTreeMap::new(),
+            last_all: 0,
+            last_seen: BTreeMap::new(),
+            silent: BTreeMap::new(),
+            gnss_lost: false,
+            bus_warned: false,
+            dropped_warned: 0,
+            can_bitrate,
+        }
+    }
+
+    fn snapshot(&mut self, tally: &Tally, counters: Option<&crate::convert::Counters>) -> Status {
+        let now = Instant::now();
+        let dt = now.duration_since(self.last).as_secs_f64().max(1e-3);
+        let mut status = Status {
+            elapsed: now.duration_since(self.started),
+            satellites: tally.satellites,
+            ..Status::default()
+        };
+        for (&element, &count) in &tally.frames_by_element {
+            let before = self.last_frames.get(&element).copied().unwrap_or(0);
+            status
+                .frames_per_s
+                .insert(element, (count - before) as f64 / dt);
+            if count > before {
+                self.last_seen.insert(element, now);
+                if self.silent.insert(element, false) == Some(true) {
+                    status
+                        .warnings
+                        .push(format!("element {element} sends again"));
+                }
+            } else if let Some(&seen) = self.last_seen.get(&element) {
+                if now.duration_since(seen) >= SILENT_AFTER
+                    && self.silent.insert(element, true) != Some(true)
+                {
+                    status.warnings.push(format!(
+                        "element {element} fell silent (no frame for {:.1} s)",
+                        now.duration_since(seen).as_secs_f64()
+                    ));
+                }
+            }
+        }
+        status.bus_frames_per_s = (tally.all_frames - self.last_all) as f64 / dt;
+        status.bus_load = status.bus_frames_per_s * BITS_PER_FRAME / self.can_bitrate;
+        if status.bus_load > BUS_LOAD_WARNING && !self.bus_warned {
+            self.bus_warned = true;
+            status.warnings.push(format!(
+                "CAN bus load {:.0} % of {:.0} kbit/s: frames may be lost on the bus",
+                100.0 * status.bus_load,
+                self.can_bitrate / 1000.0
+            ));
+        } else if status.bus_load < 0.8 * BUS_LOAD_WARNING {
+            self.bus_warned = false;
+        }
+        status.gnss_fix = tally
+            .last_fix
+            .is_some_and(|t| now.duration_since(t) < GNSS_LOST_AFTER);
+        let started_long_ago = now.duration_since(self.started) > GNSS_LOST_AFTER;
+        if !status.gnss_fix && started_long_ago && !self.gnss_lost {
+            self.gnss_lost = true;
+            status.warnings.push(if tally.any_gnss {
+                "GNSS fix lost".to_owned()
+            } else {
+                "no GNSS sentence with a fix yet".to_owned()
+            });
+        } else if status.gnss_fix && self.gnss_lost {
+            self.gnss_lost = false;
+            status.warnings.push("GNSS fix regained".to_owned());
+        }
+        if let Some(c) = counters {
+            status.counter_gaps = c.counter_gaps;
+            status.incomplete_samples = c.incomplete_samples;
+            status.lines_rejected = c.lines_rejected();
+        }
+        self.last = now;
+        self.last_frames = tally.frames_by_element.clone();
+        self.last_all = tally.all_frames;
+        status
+    }
+}
+
+/// The serial bytes as the converter sees them: a `Read` over the queue that also keeps the
+/// raw capture, remembers when each chunk arrived, and can replay what it has handed out.
+struct QueueSource<'a> {
+    queue: Receiver<Arrival>,
+    current: Vec<u8>,
+    position: usize,
+    /// (absolute end offset, host receive ns) of the chunks not yet consumed.
+    arrivals: Rc<RefCell<VecDeque<(u64, u64)>>>,
+    offset: u64,
+    raw: Option<BufWriter<File>>,
+    raw_path: Option<PathBuf>,
+    raw_error: Option<std::io::Error>,
+    /// While scanning for the first GNSS time: everything handed out.
+    replay: Option<Vec<u8>>,
+    /// Called while waiting for bytes, about every 100 ms.
+    idle: Rc<RefCell<dyn FnMut() + 'a>>,
+}
+
+impl Read for QueueSource<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        while self.position == self.current.len() {
+            match self.queue.recv_timeout(Duration::from_millis(100)) {
+                Ok((received_ns, bytes)) => {
+                    if let (Some(raw), None) = (&mut self.raw, &self.raw_error) {
+                        if let Err(e) = raw.write_all(&bytes) {
+                            self.raw_error = Some(e);
+                        }
+                    }
+                    self.offset += bytes.len() as u64;
+                    self.arrivals
+                        .borrow_mut()
+                        .push_back((self.offset, received_ns));
+                    self.current = bytes;
+                    self.position = 0;
+                }
+                Err(RecvTimeoutError::Timeout) => (self.idle.borrow_mut())(),
+                Err(RecvTimeoutError::Disconnected) => return Ok(0),
+            }
+            (self.idle.borrow_mut())();
+        }
+        let n = buf.len().min(self.current.len() - self.position);
+        buf[..n].copy_from_slice(&self.current[self.position..self.position + n]);
+        if let Some(replay) = &mut self.replay {
+            replay.extend_from_slice(&buf[..n]);
+        }
+        self.position += n;
+        Ok(n)
+    }
+}
+
+fn host_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Serial bytes with the host time they were read at, ns.
+type Arrival = (u64, Vec<u8>);
+
+/// What the reader thread reports when it ends.
+#[derive(Debug, Default)]
+struct ReaderEnd {
+    device_lost: Option<String>,
+}
+
+/// Starts the reader thread on `port`: bytes go into the queue until `stop` is set or the
+/// port fails.
+fn spawn_reader(
+    mut port: Box<dyn Read + Send>,
+    stop: Arc<AtomicBool>,
+    dropped: Arc<AtomicU64>,
+    received: Arc<AtomicU64>,
+) -> std::io::Result<(Receiver<Arrival>, std::thread::JoinHandle<ReaderEnd>)> {
+    let (sender, receiver) = sync_channel::<Arrival>(QUEUE_CHUNKS);
+    let handle = std::thread::Builder::new()
+        .name("serial-reader".to_owned())
+        .spawn(move || {
+            let mut buf = vec![0u8; READ_BYTES];
+            let mut end = ReaderEnd::default();
+            while !stop.load(Ordering::Relaxed) {
+                match port.read(&mut buf) {
+                    Ok(0) => {
+                        end.device_lost = Some("the port closed (end of file)".to_owned());
+                        break;
+                    }
+                    Ok(n) => {
+                        received.fetch_add(n as u64, Ordering::Relaxed);
+                        match sender.try_send((host_now_ns(), buf[..n].to_vec())) {
+                            Ok(()) => {}
+                            Err(TrySendError::Full(_)) => {
+                                dropped.fetch_add(n as u64, Ordering::Relaxed);
+                            }
+                            Err(TrySendError::Disconnected(_)) => break,
+                        }
+                    }
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::TimedOut
+                                | std::io::ErrorKind::Interrupted
+                                | std::io::ErrorKind::WouldBlock
+                        ) => {}
+                    Err(e) => {
+                        end.device_lost = Some(e.to_string());
+                        break;
+                    }
+                }
+            }
+            end
+        })?;
+    Ok((receiver, handle))
+}
+
+/// Opens a serial port for recording.
+pub fn open_port(path: &str, baud: u32) -> Result<Box<dyn serialport::SerialPort>, Error> {
+    serialport::new(path, baud)
+        .timeout(Duration::from_millis(100))
+        .open()
+        .map_err(|e| Error::Port {
+            port: path.to_owned(),
+            reason: e.to_string(),
+        })
+}
+
+/// Records from `port` until `stop` is set (by a signal handler), `--duration` passes, the
+/// port fails, or the disk fills; the files are always finished.
+pub fn record_live(
+    port: Box<dyn Read + Send>,
+    options: &LiveOptions,
+    stop: Arc<AtomicBool>,
+    status: &mut dyn FnMut(Status),
+) -> Result<LiveReport, Error> {
+    let dropped = Arc::new(AtomicU64::new(0));
+    let received = Arc::new(AtomicU64::new(0));
+    let (queue, reader) = spawn_reader(port, stop.clone(), dropped.clone(), received.clone())
+        .map_err(|e| Error::Port {
+            port: options.source.clone(),
+            reason: format!("cannot start the reader thread: {e}"),
+        })?;
+    let raw = match &options.raw_capture {
+        Some(path) => Some(BufWriter::new(File::create(path).map_err(|source| {
+            Error::Output {
+                path: path.clone(),
+                source,
+            }
+        })?)),
+        None => None,
+    };
+    let started = Instant::now();
+    let tally = Rc::new(RefCell::new(Tally::default()));
+    let watch = Rc::new(RefCell::new(Watch::new(options.can_bitrate)));
+    let counters: Rc<RefCell<Option<crate::convert::Counters>>> = Rc::new(RefCell::new(None));
+    let files_so_far: Rc<RefCell<Vec<PathBuf>>> = Rc::new(RefCell::new(Vec::new()));
+    let disk_full: Rc<RefCell<Option<u64>>> = Rc::new(RefCell::new(None));
+    let waiting = Rc::new(RefCell::new(true));
+    let last_status = Rc::new(RefCell::new(Instant::now()));
+    let status_cell: Rc<RefCell<&mut dyn FnMut(Status)>> = Rc::new(RefCell::new(status));
+    let idle = {
+        let (tally, watch, counters) = (tally.clone(), watch.clone(), counters.clone());
+        let (files, disk_full, waiting) =
+            (files_so_far.clone(), disk_full.clone(), waiting.clone());
+        let (last_status, stop, dropped) = (last_status.clone(), stop.clone(), dropped.clone());
+        let (duration, min_free) = (options.duration, options.min_free_bytes);
+        let output_dir = options
+            .output
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let status_cell = status_cell.clone();
+        move || {
+            if duration.is_some_and(|d| started.elapsed() >= d) {
+                stop.store(true, Ordering::Relaxed);
+            }
+            if last_status.borrow().elapsed() < Duration::from_millis(500) {
+                return;
+            }
+            *last_status.borrow_mut() = Instant::now();
+            if let Ok(free) = fs4::available_space(&output_dir) {
+                if free < min_free && disk_full.borrow().is_none() {
+                    *disk_full.borrow_mut() = Some(free);
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+            let mut s = watch
+                .borrow_mut()
+                .snapshot(&tally.borrow(), counters.borrow().as_ref());
+            s.file_bytes = files
+                .borrow()
+                .iter()
+                .filter_map(|p| std::fs::metadata(p).ok())
+                .map(|m| m.len())
+                .sum();
+            s.bytes_dropped = dropped.load(Ordering::Relaxed);
+            s.waiting_for_gnss = *waiting.borrow();
+            if let Some(w) = watch.borrow_mut().dropped(s.bytes_dropped) {
+                s.warnings.push(w);
+            }
+            (status_cell.borrow_mut())(s);
+        }
+    };
+    let idle: Rc<RefCell<dyn FnMut() + '_>> = Rc::new(RefCell::new(idle));
+    let arrivals = Rc::new(RefCell::new(VecDeque::new()));
+    let mut source = QueueSource {
+        queue,
+        current: Vec::new(),
+        position: 0,
+        arrivals: arrivals.clone(),
+        offset: 0,
+        raw,
+        raw_path: options.raw_capture.clone(),
+        raw_error: None,
+        replay: Some(Vec::new()),
+        idle: idle.clone(),
+    };
+
+    // Scan for the first GNSS time, holding the bytes.
+    let offset = {
+        let mut reader = LineReader::new(&mut source);
+        let mut tracker = EpochTracker::new(options.array.sync_hz, None);
+        let mut found = None;
+        loop {
+            if started.elapsed() >= options.gnss_wait {
+                break;
+            }
+            let line = match reader.next_line() {
+                Ok(Some(line)) => line,
+                Ok(None) | Err(_) => break,
+            };
+            match classify(line) {
+                Classified::Sensor(frame, _) => {
+                    tracker.on_counter(frame.counter);
+                }
+                Classified::Nmea(_, info) => {
+                    if let Some(utc) = tracker.utc_of(info.date_days, info.time_of_day_ns) {
+                        tracker.anchor(utc);
+                        found = tracker.offset_s();
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        found
+    };
+    *waiting.borrow_mut() = false;
+    let replay = source.replay.take().unwrap_or_default();
+
+    let namer = PartNamer::new(&options.output, options.split);
+    let library = format!("msas-record {}", env!("CARGO_PKG_VERSION"));
+    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<File>>, Error> {
+        let file = File::create(partial_path(path)).map_err(|source| Error::Output {
+            path: path.to_owned(),
+            source,
+        })?;
+        Ok(RecordingWriter::new(
+            BufWriter::with_capacity(1 << 20, file),
+            &library,
+            options.writer,
+        )?)
+    };
+    let mut part = 1;
+    let mut path = namer.path(part);
+    files_so_far.borrow_mut().push(partial_path(&path));
+    let mut converter = Converter::new(
+        open_part(&path)?,
+        ConvertOptions {
+            array: options.array.clone(),
+            source: options.source.clone(),
+            time_offset_s: offset,
+        },
+    )?;
+    converter.set_chunk_per_epoch(true);
+    let mut finished: Vec<PathBuf> = Vec::new();
+    let mut part_started_ns: Option<u64> = None;
+    {
+        let mut reader = LineReader::new(std::io::Cursor::new(replay).chain(&mut source));
+        let mut lines_since = 0u32;
+        loop {
+            // The line starts after what was consumed so far: it arrived in the chunk that
+            // holds that byte (lines are short; a chunk boundary inside one moves it by a
+            // read, under a millisecond at full rate).
+            let consumed = reader.bytes_consumed() + 1;
+            let line = match reader.next_line() {
+                Ok(Some(line)) => line,
+                Ok(None) | Err(_) => break,
+            };
+            {
+                let mut arrivals = arrivals.borrow_mut();
+                while arrivals.len() > 1 && arrivals.front().is_some_and(|a| a.0 < consumed) {
+                    arrivals.pop_front();
+                }
+                if let Some(&(_, ns)) = arrivals.front() {
+                    converter.set_receive_time_ns(ns);
+                }
+            }
+            let classified = classify(line);
+            tally.borrow_mut().note(&classified);
+            let epochs = converter.epochs_flushed();
+            converter.push(classified)?;
+            if converter.epochs_flushed() != epochs {
+                let span = converter.part_time_span_ns();
+                if part_started_ns.is_none() {
+                    part_started_ns = span.map(|s| s.0);
+                }
+                let size = std::fs::metadata(partial_path(&path)).map_or(0, |m| m.len());
+                let seconds = match (part_started_ns, span) {
+                    (Some(a), Some((_, b))) => {
+                        (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000
+                    }
+                    _ => 0,
+                };
+                if options.split.due(size, seconds) {
+                    part += 1;
+                    let next = namer.path(part);
+                    let (sink, _) = converter.rollover(open_part(&next)?, part)?;
+                    finish_sink(sink, &path)?;
+                    finished.push(path);
+                    path = next;
+                    files_so_far.borrow_mut().push(partial_path(&path));
+                    part_started_ns = None;
+                }
+            }
+            lines_since += 1;
+            if lines_since >= 4096 {
+                lines_since = 0;
+                *counters.borrow_mut() = Some(converter.counters().clone());
+                (idle.borrow_mut())();
+            }
+        }
+    }
+    let (sink, report) = converter.finish()?;
+    finish_sink(sink, &path)?;
+    finished.push(path);
+    if let Some(mut raw) = source.raw.take() {
+        if let Err(e) = raw.flush() {
+            source.raw_error.get_or_insert(e);
+        }
+    }
+    if let (Some(e), Some(path)) = (source.raw_error.take(), source.raw_path.clone()) {
+        return Err(Error::Output { path, source: e });
+    }
+    stop.store(true, Ordering::Relaxed);
+    drop(source);
+    let end = reader.join().unwrap_or_default();
+    let ending = if let Some(free) = *disk_full.borrow() {
+        Ending::DiskFull(free)
+    } else if let Some(reason) = end.device_lost {
+        Ending::DeviceLost(reason)
+    } else {
+        Ending::Stopped
+    };
+    Ok(LiveReport {
+        report,
+        ending,
+        bytes_dropped: dropped.load(Ordering::Relaxed),
+        bytes_received: received.load(Ordering::Relaxed),
+        files: finished,
+        raw_capture: options.raw_capture.clone(),
+    })
+}
+
+fn finish_sink(sink: BufWriter<File>, path: &Path) -> Result<(), Error> {
+    let out_err = |source| Error::Output {
+        path: path.to_owned(),
+        source,
+    };
+    sink.into_inner()
+        .map_err(|e| out_err(e.into_error()))?
+        .sync_all()
+        .map_err(out_err)?;
+    std::fs::rename(partial_path(path), path).map_err(out_err)
+}
+
+/// `OUT.mcap.partial`: the name a file has until it is finished.
+pub fn partial_path(output: &Path) -> PathBuf {
+    let mut name = output.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    output.with_file_name(name)
+}
