@@ -65,7 +65,7 @@ struct Cli {
     #[command(flatten)]
     live: LiveArgs,
     /// Print no progress bar and no summary table.
-    #[arg(short, long)]
+    #[arg(short, long, global = true)]
     quiet: bool,
 }
 

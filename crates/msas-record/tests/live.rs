@@ -1,0 +1,337 @@
+//! Live recording through a pseudo-terminal pair: the test plays the controller on the
+//! master side at the array's real rate (7 000 frames/s), `msas-record --port` records the
+//! slave side. What it records must equal converting the same bytes offline; signals, a
+//! vanishing device and SIGKILL must leave a file that holds every sample up to the loss
+//! bound.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
+use std::os::fd::OwnedFd;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use msas_mcap::Recording;
+use msas_record::pattern::{capture_bytes, Pattern};
+use msas_record::{convert_file, ConvertFileOptions};
+use nix::fcntl::{fcntl, FcntlArg, FdFlag, OFlag};
+use nix::pty::openpty;
+use nix::sys::signal::{kill, Signal};
+use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+use nix::unistd::Pid;
+
+/// Everything of a recording but the publish times: (topic, log time, JSON).
+type Messages = Vec<(String, u64, String)>;
+
+fn messages(path: &Path) -> Messages {
+    let recording = Recording::open(path).unwrap();
+    let topics: Vec<String> = recording.topics().into_iter().map(|t| t.topic).collect();
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let mut out: Messages = recording
+        .messages::<serde_json::Value>(&refs)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.topic.to_string(), m.log_time_ns, m.message.to_string())
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+fn publish_times(path: &Path) -> Vec<u64> {
+    let recording = Recording::open(path).unwrap();
+    recording
+        .messages::<serde_json::Value>(&["/msas/e01/pni"])
+        .unwrap()
+        .map(|m| m.unwrap().publish_time_ns)
+        .collect()
+}
+
+fn offline(bytes: &[u8], dir: &Path) -> Messages {
+    let capture = dir.join("offline.txt");
+    std::fs::write(&capture, bytes).unwrap();
+    let out = dir.join("offline.mcap");
+    convert_file(&capture, &out, &ConvertFileOptions::default(), &mut |_| {}).unwrap();
+    messages(&out)
+}
+
+/// The controller: writes `bytes` to the pty master at `seconds` of real time, then keeps the
+/// master open until told to close it.
+struct Controller {
+    written: Arc<AtomicUsize>,
+    close: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Controller {
+    fn start(master: OwnedFd, bytes: Vec<u8>, seconds: f64) -> Self {
+        let written = Arc::new(AtomicUsize::new(0));
+        let close = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (written, close) = (written.clone(), close.clone());
+            std::thread::spawn(move || {
+                // Non-blocking, so that a recorder that stops reading never wedges the test.
+                let flags = fcntl(&master, FcntlArg::F_GETFL).unwrap();
+                let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
+                fcntl(&master, FcntlArg::F_SETFL(flags)).unwrap();
+                let mut master = File::from(master);
+                let started = Instant::now();
+                let per_s = bytes.len() as f64 / seconds;
+                let mut sent = 0;
+                while sent < bytes.len() && !close.load(Ordering::Relaxed) {
+                    let due =
+                        ((started.elapsed().as_secs_f64() * per_s) as usize + 1).min(bytes.len());
+                    while sent < due && !close.load(Ordering::Relaxed) {
+                        match master.write(&bytes[sent..due]) {
+                            Ok(n) => {
+                                sent += n;
+                                written.store(sent, Ordering::Relaxed);
+                            }
+                            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                                std::thread::sleep(Duration::from_millis(2));
+                            }
+                            Err(_) => return,
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                while !close.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                // Dropping the master: the slave side sees the device vanish.
+            })
+        };
+        Controller {
+            written,
+            close,
+            thread: Some(thread),
+        }
+    }
+
+    fn written(&self) -> usize {
+        self.written.load(Ordering::Relaxed)
+    }
+
+    fn close(mut self) {
+        self.close.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
+}
+
+struct Rig {
+    dir: tempfile::TempDir,
+    output: PathBuf,
+    child: Child,
+    controller: Controller,
+    bytes: Vec<u8>,
+}
+
+fn start(seconds: u64, extra: &[&str]) -> Rig {
+    let bytes = capture_bytes(&Pattern {
+        seconds,
+        ..Pattern::default()
+    });
+    let pty = openpty(None, None).unwrap();
+    // Not inherited by the recorder: it must see only the slave it opens itself, or closing
+    // the master would not hang up the line.
+    for fd in [&pty.master, &pty.slave] {
+        fcntl(fd, FcntlArg::F_SETFD(FdFlag::FD_CLOEXEC)).unwrap();
+    }
+    let mut termios = tcgetattr(&pty.slave).unwrap();
+    cfmakeraw(&mut termios);
+    tcsetattr(&pty.slave, SetArg::TCSANOW, &termios).unwrap();
+    let slave_path = std::fs::read_link(format!(
+        "/proc/self/fd/{}",
+        std::os::fd::AsRawFd::as_raw_fd(&pty.slave)
+    ))
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let output = dir.path().join("live.mcap");
+    let child = Command::new(env!("CARGO_BIN_EXE_msas-record"))
+        .arg("--port")
+        .arg(&slave_path)
+        .arg("-o")
+        .arg(&output)
+        .args(["--quiet", "--gnss-wait", "10"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Give the recorder time to open the port before the first byte.
+    std::thread::sleep(Duration::from_millis(500));
+    let controller = Controller::start(pty.master, bytes.clone(), seconds as f64);
+    drop(pty.slave);
+    Rig {
+        dir,
+        output,
+        child,
+        controller,
+        bytes,
+    }
+}
+
+impl Rig {
+    /// Waits until the controller has written `n` bytes; the recorder must keep running.
+    fn wait_written(&mut self, n: usize) {
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while self.controller.written() < n {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                let mut stderr = String::new();
+                if let Some(mut e) = self.child.stderr.take() {
+                    let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
+                }
+                panic!("the recorder stopped early ({status}): {stderr}");
+            }
+            assert!(Instant::now() < deadline, "the controller could not write");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+fn finish(mut rig: Rig, signal: Signal) -> (i32, String, Rig) {
+    kill(Pid::from_raw(rig.child.id() as i32), signal).unwrap();
+    let output = std::mem::replace(&mut rig.child, Command::new("true").spawn().unwrap())
+        .wait_with_output()
+        .unwrap();
+    let code = output.status.code().unwrap_or(-1);
+    (
+        code,
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+        rig,
+    )
+}
+
+#[test]
+fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
+    let started_ns = now_ns();
+    let mut rig = start(62, &[]);
+    rig.wait_written(rig.bytes.len());
+    // Let the recorder drain the pty, then stop it as a user would.
+    std::thread::sleep(Duration::from_secs(2));
+    let (code, stderr, rig) = finish(rig, Signal::SIGINT);
+    assert_eq!(code, 0, "{stderr}");
+    let raw = std::fs::read(rig.output.with_extension("capture.txt")).unwrap();
+    assert_eq!(raw, rig.bytes, "the raw capture holds every byte, in order");
+    let live = messages(&rig.output);
+    let want = offline(&rig.bytes, rig.dir.path());
+    assert_eq!(live.len(), want.len());
+    assert!(live == want, "the live file equals the offline conversion");
+    let pni = live.iter().filter(|m| m.0 == "/msas/e01/pni").count();
+    assert_eq!(pni, 62 * 200, "every sample of a minute");
+    // Publish times are the host's receive times, in order, during the test.
+    let publish = publish_times(&rig.output);
+    let end_ns = now_ns();
+    assert!(publish.iter().all(|&t| t >= started_ns && t <= end_ns));
+    assert!(publish.windows(2).all(|w| w[0] <= w[1]));
+    rig.controller.close();
+}
+
+#[test]
+fn sigterm_and_a_vanishing_device_finish_the_file_with_the_right_exit_code() {
+    // SIGTERM mid-recording: a finished file, exit 0, a prefix of the offline conversion.
+    let mut rig = start(12, &[]);
+    rig.wait_written(rig.bytes.len() / 2);
+    std::thread::sleep(Duration::from_millis(300));
+    let (code, stderr, rig) = finish(rig, Signal::SIGTERM);
+    assert_eq!(code, 0, "{stderr}");
+    let live = messages(&rig.output);
+    let raw = std::fs::read(rig.output.with_extension("capture.txt")).unwrap();
+    let want = offline(&raw, rig.dir.path());
+    assert_eq!(live, want, "everything that arrived is in the file");
+    assert!(live.len() > 1000);
+    rig.controller.close();
+
+    // The device vanishes (the master side closes): finished, exit 3, and a message.
+    let mut rig = start(12, &[]);
+    rig.wait_written(rig.bytes.len() / 2);
+    let Rig {
+        dir,
+        output,
+        child,
+        controller,
+        ..
+    } = rig;
+    controller.close();
+    let result = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("port failed"), "{stderr}");
+    let live = messages(&output);
+    let raw = std::fs::read(output.with_extension("capture.txt")).unwrap();
+    assert_eq!(live, offline(&raw, dir.path()));
+}
+
+#[test]
+fn after_sigkill_recover_gives_back_everything_but_the_last_second() {
+    let mut rig = start(20, &[]);
+    rig.wait_written(rig.bytes.len() * 3 / 4);
+    std::thread::sleep(Duration::from_millis(500));
+    let (code, _, rig) = finish(rig, Signal::SIGKILL);
+    assert_eq!(code, -1, "killed");
+    let partial = rig.output.with_extension("mcap.partial");
+    assert!(partial.exists());
+    let fixed = rig.dir.path().join("fixed.mcap");
+    let status = Command::new(env!("CARGO_BIN_EXE_msas-record"))
+        .arg("recover")
+        .arg(&partial)
+        .arg("-o")
+        .arg(&fixed)
+        .arg("--quiet")
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let got = messages(&fixed);
+    // What had arrived: the raw capture (flushed as it came) up to the kill.
+    let raw = std::fs::read(rig.output.with_extension("capture.txt")).unwrap();
+    let want = offline(&raw, rig.dir.path());
+    let last = |m: &Messages, topic: &str| {
+        m.iter()
+            .filter(|x| x.0 == topic)
+            .map(|x| x.1)
+            .max()
+            .unwrap_or(0)
+    };
+    let topic = "/msas/e01/pni";
+    let lost_ns = last(&want, topic) - last(&got, topic);
+    assert!(
+        lost_ns <= 2_000_000_000,
+        "lost {:.2} s of samples (bound: the last second, plus what was in flight)",
+        lost_ns as f64 / 1e9
+    );
+    // What was recovered is exactly what the offline conversion has up to there.
+    let cutoff = last(&got, topic);
+    let mut by_topic: BTreeMap<&str, usize> = BTreeMap::new();
+    for m in &got {
+        *by_topic.entry(m.0.as_str()).or_insert(0) += 1;
+    }
+    let expect: Messages = want
+        .iter()
+        .filter(|m| m.1 <= cutoff && m.0.starts_with("/msas/e"))
+        .cloned()
+        .collect();
+    let got_samples: Messages = got
+        .iter()
+        .filter(|m| m.0.starts_with("/msas/e"))
+        .cloned()
+        .collect();
+    assert_eq!(
+        got_samples, expect,
+        "no sample lost or changed before the cut"
+    );
+    rig.controller.close();
+}
