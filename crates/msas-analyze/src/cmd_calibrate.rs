@@ -164,7 +164,7 @@ pub fn run(
     options: &CalibrateOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CalibrateReport> {
-    let mut recording = Recording::open(&options.recording)?;
+    let mut recording = crate::sensors::open_recording(&options.recording)?;
     let sensors = magnetometers(&recording);
     if sensors.is_empty() {
         return Err(Error::Data(format!(

@@ -342,7 +342,7 @@ pub fn run(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(&str, u64, u64),
 ) -> Result<LocalizeReport> {
-    let recording = Recording::open(&options.recording)?;
+    let recording = crate::sensors::open_recording(&options.recording)?;
     let track = Track::read(&options.recording)?;
     let runs = find_runs(&track, options.start, options.end, options.radius_m)?;
     if runs.len() < 2 {

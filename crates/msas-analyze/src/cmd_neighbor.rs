@@ -11,7 +11,6 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use msas_mcap::Recording;
 use serde::Serialize;
 
 use crate::calfile::CalibrationFile;
@@ -84,7 +83,7 @@ pub fn run(
     options: &NeighborOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<NeighborReport> {
-    let mut recording = Recording::open(&options.recording)?;
+    let mut recording = crate::sensors::open_recording(&options.recording)?;
     let sensors = magnetometers(&recording);
     if sensors.is_empty() {
         return Err(Error::Data(

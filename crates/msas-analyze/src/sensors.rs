@@ -130,3 +130,27 @@ mod tests {
         }
     }
 }
+
+/// Opens a recording for an analysis: an MCAP file that `msas-record` wrote, with messages.
+/// Anything else is refused with the reason (an empty file, one without MSAS topics).
+pub fn open_recording(path: &std::path::Path) -> crate::error::Result<msas_mcap::Recording> {
+    let recording = msas_mcap::Recording::open(path)?;
+    let topics = recording.topics();
+    let messages: u64 = topics.iter().map(|t| t.message_count).sum();
+    if messages == 0 {
+        return Err(crate::error::Error::Data(format!(
+            "{} is an empty recording (no messages)",
+            path.display()
+        )));
+    }
+    if !topics
+        .iter()
+        .any(|t| t.topic.starts_with("/msas/") || t.topic.starts_with("/gnss/"))
+    {
+        return Err(crate::error::Error::Data(format!(
+            "{} holds no MSAS topics (nothing on /msas/… or /gnss/…): not a recording of msas-record",
+            path.display()
+        )));
+    }
+    Ok(recording)
+}

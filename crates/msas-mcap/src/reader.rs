@@ -74,7 +74,7 @@ impl Recording {
         let summary = read_summary(&mut file).map_err(|e| match e {
             Error::Mcap { source, .. } => Error::Mcap {
                 context: format!(
-                    "{}: the MCAP summary cannot be read (truncated or unfinished file?)",
+                    "{}: the MCAP summary cannot be read (truncated or unfinished file? msas-record recover rebuilds one)",
                     path.display()
                 ),
                 source,
@@ -85,7 +85,7 @@ impl Recording {
         let Some(summary) = summary else {
             return Err(Error::NotMsas {
                 path: path.to_owned(),
-                reason: "the MCAP file has no summary section (truncated or unfinished file?)"
+                reason: "the MCAP file has no summary section (truncated or unfinished file? msas-record recover rebuilds one)"
                     .to_owned(),
             });
         };

@@ -1,0 +1,133 @@
+//! Bad recordings given to every command: one line that names the problem, a non-zero exit,
+//! no panic, and nothing written where the results would go.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use msas_mcap::messages::{NmeaSentence, Timestamp};
+use msas_mcap::{schemas, RecordingWriter, WriterOptions};
+
+/// The bad inputs, each with what its error must say.
+fn bad_inputs(dir: &Path) -> Vec<(&'static str, PathBuf, &'static str)> {
+    let not_mcap = dir.join("notes.mcap");
+    std::fs::write(&not_mcap, "hello, this is text").unwrap();
+
+    // A real recording, cut in the middle (no summary, no footer).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim/station");
+    let whole = dir.join("whole.mcap");
+    msas_record::convert_file(
+        &root.join("capture.txt"),
+        &whole,
+        &Default::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let bytes = std::fs::read(&whole).unwrap();
+    let truncated = dir.join("truncated.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+
+    // A valid MCAP file with other topics only.
+    let foreign = dir.join("foreign.mcap");
+    let mut writer = RecordingWriter::new(
+        std::fs::File::create(&foreign).unwrap(),
+        "test",
+        WriterOptions::default(),
+    )
+    .unwrap();
+    let channel = writer.channel("/chatter", schemas::NMEA_SENTENCE).unwrap();
+    for i in 0..100u64 {
+        let m = NmeaSentence {
+            timestamp: Timestamp::from_ns(i),
+            sentence: "hello".to_owned(),
+        };
+        writer.write(channel, i, i, &m).unwrap();
+    }
+    writer.finish().unwrap();
+
+    // A valid MCAP file with nothing in it.
+    let empty = dir.join("empty.mcap");
+    RecordingWriter::new(
+        std::fs::File::create(&empty).unwrap(),
+        "test",
+        WriterOptions::default(),
+    )
+    .unwrap()
+    .finish()
+    .unwrap();
+
+    vec![
+        ("not MCAP", not_mcap, "not an MCAP file"),
+        ("truncated", truncated, "truncated"),
+        ("no MSAS topics", foreign, "holds no MSAS topics"),
+        ("empty", empty, "is an empty recording"),
+    ]
+}
+
+fn commands(input: &Path, out: &Path) -> Vec<(&'static str, Vec<std::ffi::OsString>)> {
+    let os = |s: &str| std::ffi::OsString::from(s);
+    vec![
+        (
+            "calibrate",
+            vec![
+                os("calibrate"),
+                input.into(),
+                os("-o"),
+                out.join("calibration.json").into(),
+                os("--quiet"),
+            ],
+        ),
+        (
+            "localize",
+            vec![
+                os("localize"),
+                input.into(),
+                os("--start"),
+                os("48.0867,11.28"),
+                os("--end"),
+                os("48.0869,11.2847"),
+                os("-o"),
+                out.into(),
+                os("--quiet"),
+            ],
+        ),
+        (
+            "neighbor-train",
+            vec![
+                os("neighbor-train"),
+                input.into(),
+                os("-o"),
+                out.into(),
+                os("--quiet"),
+            ],
+        ),
+    ]
+}
+
+#[test]
+fn every_command_refuses_every_bad_recording_in_one_line_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    for (what, input, expect) in bad_inputs(dir.path()) {
+        let out = dir.path().join(format!("out-{}", what.replace(' ', "-")));
+        for (command, args) in commands(&input, &out) {
+            let result = Command::new(env!("CARGO_BIN_EXE_msas-analyze"))
+                .args(&args)
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&result.stderr);
+            let case = format!("{command} on a {what} file");
+            assert_eq!(result.status.code(), Some(1), "{case}: {stderr}");
+            assert!(!stderr.contains("panicked"), "{case}: {stderr}");
+            assert_eq!(stderr.trim_end().lines().count(), 1, "{case}: {stderr}");
+            assert!(
+                stderr.starts_with("msas-analyze: error: "),
+                "{case}: {stderr}"
+            );
+            assert!(
+                stderr.contains(expect),
+                "{case}: {expect:?} not in {stderr}"
+            );
+            assert!(!out.exists(), "{case}: {} was written", out.display());
+        }
+    }
+}
