@@ -112,25 +112,6 @@ pub fn for_each_sample(
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn keys_round_trip() {
-        let s = SensorId {
-            element: 7,
-            family: Family::Kmx,
-        };
-        assert_eq!(s.key(), "e07/kmx");
-        assert_eq!(s.topic(), "/msas/e07/kmx");
-        assert_eq!(SensorId::parse("e07/kmx"), Some(s));
-        for bad in ["e7/kmx", "e07/imu", "07/pni", "e00/pni", "e07"] {
-            assert_eq!(SensorId::parse(bad), None, "{bad}");
-        }
-    }
-}
-
 /// Opens a recording for an analysis: an MCAP file that `msas-record` wrote, with messages.
 /// Anything else is refused with the reason (an empty file, one without MSAS topics).
 pub fn open_recording(path: &std::path::Path) -> crate::error::Result<msas_mcap::Recording> {
@@ -153,4 +134,23 @@ pub fn open_recording(path: &std::path::Path) -> crate::error::Result<msas_mcap:
         )));
     }
     Ok(recording)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_round_trip() {
+        let s = SensorId {
+            element: 7,
+            family: Family::Kmx,
+        };
+        assert_eq!(s.key(), "e07/kmx");
+        assert_eq!(s.topic(), "/msas/e07/kmx");
+        assert_eq!(SensorId::parse("e07/kmx"), Some(s));
+        for bad in ["e7/kmx", "e07/imu", "07/pni", "e00/pni", "e07"] {
+            assert_eq!(SensorId::parse(bad), None, "{bad}");
+        }
+    }
 }
