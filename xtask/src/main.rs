@@ -1,6 +1,7 @@
 //! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
 
 mod bench;
+mod fuzz;
 mod interop;
 
 use std::path::{Path, PathBuf};
@@ -12,11 +13,14 @@ const HELP: &str = "\
 cargo xtask <task>
 
   ci                 everything CI runs: fmt --check, clippy -D warnings, the tests,
-                     the generated-file checks and the interoperability tests
+                     the generated-file checks, the interoperability tests and 30 s of
+                     each fuzz target
   codegen [--check]  write schemas/msas.dbc from the default array (--check: fail if stale)
   testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
   interop            interoperability tests against the official tools (Python mcap reader,
                      cantools, jsonschema, Foxglove's published schemas), in target/interop
+  fuzz [SECONDS]     run the recorder's fuzz targets (stream parser, CAN decoder) for
+                     SECONDS each (default 30); installs cargo-fuzz into target/tools
   bench record [--minutes N]
                      time and peak memory of converting an N-minute capture (default 25)
   bench sim          time of simulating the default drive, station stay and calibration
@@ -47,6 +51,12 @@ fn run(args: &[String]) -> Result<()> {
         ["testdata"] => testdata(false),
         ["testdata", "--check"] => testdata(true),
         ["interop"] => interop::run(),
+        ["fuzz"] => fuzz::run(30),
+        ["fuzz", seconds] => fuzz::run(
+            seconds
+                .parse()
+                .with_context(|| format!("fuzz takes seconds, not {seconds:?}"))?,
+        ),
         ["bench", "record", rest @ ..] => bench::record(rest),
         ["bench", "sim"] => bench::sim(),
         ["bench", "calibrate"] => bench::calibrate(),
@@ -125,7 +135,8 @@ fn ci() -> Result<()> {
     testdata(true)?;
     cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
     cmd(&cargo, &["test", "--workspace", "--doc"])?;
-    interop::run()
+    interop::run()?;
+    fuzz::run(30)
 }
 
 fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {
