@@ -12,7 +12,8 @@ use msas_record::convert::{ConvertOptions, Converter};
 use msas_record::line::LineReader;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(writer) = RecordingWriter::new(Cursor::new(Vec::new()), "fuzz", WriterOptions::default())
+    let Ok(writer) =
+        RecordingWriter::new(Cursor::new(Vec::new()), "fuzz", WriterOptions::default())
     else {
         return;
     };
@@ -24,7 +25,9 @@ fuzz_target!(|data: &[u8]| {
     let mut converter = Converter::new(writer, options).expect("a converter on memory");
     let mut reader = LineReader::new(Cursor::new(data));
     while let Some(line) = reader.next_line().expect("reading memory cannot fail") {
-        converter.push(classify(line)).expect("a bad line is counted, never an error");
+        converter
+            .push(classify(line))
+            .expect("a bad line is counted, never an error");
     }
     let (sink, _) = converter.finish().expect("the conversion finishes");
     assert!(sink.into_inner().starts_with(b"\x89MCAP0\r\n"));
