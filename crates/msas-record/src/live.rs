@@ -213,8 +213,12 @@ impl Watch {
         }
     }
 
-    fn snapshot(&mut self, tally: &Tally, counters: Option<&crate::convert::Counters>) -> Status {
-        let now = Instant::now();
+    fn snapshot(
+        &mut self,
+        tally: &Tally,
+        counters: Option<&crate::convert::Counters>,
+        now: Instant,
+    ) -> Status {
         let dt = now.duration_since(self.last).as_secs_f64().max(1e-3);
         let mut status = Status {
             elapsed: now.duration_since(self.started),
@@ -466,9 +470,11 @@ pub fn record_live(
                     stop.store(true, Ordering::Relaxed);
                 }
             }
-            let mut s = watch
-                .borrow_mut()
-                .snapshot(&tally.borrow(), counters.borrow().as_ref());
+            let mut s = watch.borrow_mut().snapshot(
+                &tally.borrow(),
+                counters.borrow().as_ref(),
+                Instant::now(),
+            );
             s.file_bytes = files
                 .borrow()
                 .iter()
@@ -661,4 +667,95 @@ pub fn partial_path(output: &Path) -> PathBuf {
     let mut name = output.file_name().unwrap_or_default().to_os_string();
     name.push(".partial");
     output.with_file_name(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_watch_warns_of_silent_elements_lost_gnss_and_a_full_bus() {
+        let mut watch = Watch::new(1_000_000.0);
+        let t0 = watch.started;
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut tally = Tally::default();
+        // Two elements at 600 frames/s, a fix: no warning.
+        tally.frames_by_element.insert(1, 300);
+        tally.frames_by_element.insert(2, 300);
+        tally.all_frames = 600;
+        tally.last_fix = Some(at(400));
+        tally.any_gnss = true;
+        let s = watch.snapshot(&tally, None, at(500));
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        assert!((s.frames_per_s[&1] - 600.0).abs() < 1e-6);
+        assert!((s.bus_load - 600.0 * 2.0 * BITS_PER_FRAME / 1e6).abs() < 1e-9);
+        // Element 2 stops; after a second it is silent.
+        *tally.frames_by_element.get_mut(&1).unwrap() += 300;
+        tally.all_frames += 300;
+        let s = watch.snapshot(&tally, None, at(1000));
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        *tally.frames_by_element.get_mut(&1).unwrap() += 600;
+        tally.all_frames += 600;
+        let s = watch.snapshot(&tally, None, at(1600));
+        assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
+        assert!(s.warnings[0].contains("element 2 fell silent"));
+        // Said once, not every time.
+        let s = watch.snapshot(&tally, None, at(2100));
+        assert!(!s.warnings.iter().any(|w| w.contains("element 2")));
+        // The fix is 3 s old: lost. The bus carries 8 000 frames/s: 100 % of 1 Mbit/s.
+        *tally.frames_by_element.get_mut(&2).unwrap() += 4000;
+        tally.all_frames += 4000;
+        let s = watch.snapshot(&tally, None, at(2600));
+        let text = s.warnings.join("; ");
+        assert!(text.contains("element 2 sends again"), "{text}");
+        assert!(text.contains("CAN bus load 100 %"), "{text}");
+        let s = watch.snapshot(&tally, None, at(3500));
+        assert!(
+            s.warnings.iter().any(|w| w == "GNSS fix lost"),
+            "{:?}",
+            s.warnings
+        );
+        assert!(!s.gnss_fix);
+        tally.last_fix = Some(at(3900));
+        let s = watch.snapshot(&tally, None, at(4000));
+        assert!(s.warnings.iter().any(|w| w == "GNSS fix regained"));
+        assert_eq!(watch.dropped(0), None);
+        assert!(watch
+            .dropped(10)
+            .is_some_and(|w| w.contains("10 bytes dropped")));
+        assert_eq!(watch.dropped(10), None);
+    }
+
+    #[test]
+    fn a_reader_whose_queue_is_full_drops_and_counts_instead_of_blocking() {
+        let stop = Arc::new(AtomicBool::new(false));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let received = Arc::new(AtomicU64::new(0));
+        // A port that never runs dry, and nobody taking from the queue.
+        let (queue, reader) = spawn_reader(
+            Box::new(std::io::repeat(b'x')),
+            stop.clone(),
+            dropped.clone(),
+            received.clone(),
+        )
+        .unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while dropped.load(Ordering::Relaxed) == 0 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        stop.store(true, Ordering::Relaxed);
+        let end = reader.join().unwrap();
+        assert!(end.device_lost.is_none());
+        let queued: u64 = queue.try_iter().map(|(_, b)| b.len() as u64).sum();
+        let (got, lost) = (
+            received.load(Ordering::Relaxed),
+            dropped.load(Ordering::Relaxed),
+        );
+        assert!(lost > 0, "the reader went on reading");
+        assert_eq!(
+            queued + lost,
+            got,
+            "every byte read is queued or counted as dropped"
+        );
+    }
 }

@@ -277,6 +277,41 @@ fn sigterm_and_a_vanishing_device_finish_the_file_with_the_right_exit_code() {
 }
 
 #[test]
+fn a_nearly_full_disk_stops_the_recording_finished_with_exit_3() {
+    // More free space asked for than any disk has: the recorder stops at its first check.
+    let mut rig = start(12, &["--min-free-mib", "1000000000000"]);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = rig.child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the recorder did not stop");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut rig.child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("left on the disk"), "{stderr}");
+    let raw = std::fs::read(rig.output.with_extension("capture.txt")).unwrap();
+    assert_eq!(
+        messages(&rig.output),
+        offline_or_empty(&raw, rig.dir.path())
+    );
+    rig.controller.close();
+}
+
+/// The offline conversion, or nothing when the bytes hold no traffic yet.
+fn offline_or_empty(bytes: &[u8], dir: &Path) -> Messages {
+    let capture = dir.join("offline.txt");
+    std::fs::write(&capture, bytes).unwrap();
+    let out = dir.join("offline.mcap");
+    match convert_file(&capture, &out, &ConvertFileOptions::default(), &mut |_| {}) {
+        Ok(_) => messages(&out),
+        Err(_) => Vec::new(),
+    }
+}
+
+#[test]
 fn after_sigkill_recover_gives_back_everything_but_the_last_second() {
     let mut rig = start(20, &[]);
     rig.wait_written(rig.bytes.len() * 3 / 4);
