@@ -299,6 +299,7 @@ struct QueueSource<'a> {
     raw: Option<BufWriter<File>>,
     raw_path: Option<PathBuf>,
     raw_error: Option<std::io::Error>,
+    raw_synced: Instant,
     /// While scanning for the first GNSS time: everything handed out.
     replay: Option<Vec<u8>>,
     /// Called while waiting for bytes, about every 100 ms.
@@ -311,7 +312,13 @@ impl Read for QueueSource<'_> {
             match self.queue.recv_timeout(Duration::from_millis(100)) {
                 Ok((received_ns, bytes)) => {
                     if let (Some(raw), None) = (&mut self.raw, &self.raw_error) {
-                        if let Err(e) = raw.write_all(&bytes) {
+                        let mut kept = raw.write_all(&bytes);
+                        // On the disk at least every second, like the recording.
+                        if kept.is_ok() && self.raw_synced.elapsed() >= Duration::from_secs(1) {
+                            self.raw_synced = Instant::now();
+                            kept = raw.flush().and_then(|()| raw.get_ref().sync_data());
+                        }
+                        if let Err(e) = kept {
                             self.raw_error = Some(e);
                         }
                     }
@@ -334,6 +341,28 @@ impl Read for QueueSource<'_> {
         }
         self.position += n;
         Ok(n)
+    }
+}
+
+/// A file whose `flush` also asks the disk to keep what was written (`fdatasync`): the MCAP
+/// writer flushes after every chunk, so a power loss costs at most the last chunk.
+#[derive(Debug)]
+pub struct SyncedFile(pub File);
+
+impl Write for SyncedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()?;
+        self.0.sync_data()
+    }
+}
+
+impl std::io::Seek for SyncedFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
     }
 }
 
@@ -500,6 +529,7 @@ pub fn record_live(
         raw,
         raw_path: options.raw_capture.clone(),
         raw_error: None,
+        raw_synced: Instant::now(),
         replay: Some(Vec::new()),
         idle: idle.clone(),
     };
@@ -538,13 +568,13 @@ pub fn record_live(
 
     let namer = PartNamer::new(&options.output, options.split);
     let library = format!("msas-record {}", env!("CARGO_PKG_VERSION"));
-    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<File>>, Error> {
+    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<SyncedFile>>, Error> {
         let file = File::create(partial_path(path)).map_err(|source| Error::Output {
             path: path.to_owned(),
             source,
         })?;
         Ok(RecordingWriter::new(
-            BufWriter::with_capacity(1 << 20, file),
+            BufWriter::with_capacity(1 << 20, SyncedFile(file)),
             &library,
             options.writer,
         )?)
@@ -650,13 +680,14 @@ pub fn record_live(
     })
 }
 
-fn finish_sink(sink: BufWriter<File>, path: &Path) -> Result<(), Error> {
+fn finish_sink(sink: BufWriter<SyncedFile>, path: &Path) -> Result<(), Error> {
     let out_err = |source| Error::Output {
         path: path.to_owned(),
         source,
     };
     sink.into_inner()
         .map_err(|e| out_err(e.into_error()))?
+        .0
         .sync_all()
         .map_err(out_err)?;
     std::fs::rename(partial_path(path), path).map_err(out_err)

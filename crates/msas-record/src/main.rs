@@ -274,22 +274,8 @@ fn bar(quiet: bool) -> ProgressBar {
     }
 }
 
+/// Two lines: the recording's state, then every element's frames per second.
 fn status_line(s: &Status) -> String {
-    let rates: Vec<f64> = s.frames_per_s.values().copied().collect();
-    let slowest = s
-        .frames_per_s
-        .iter()
-        .min_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(e, _)| *e);
-    let elements = match (rates.iter().copied().reduce(f64::min), slowest) {
-        (Some(lo), Some(e)) => format!(
-            "{} elements, {:.0}–{:.0} frames/s (slowest e{e:02})",
-            rates.len(),
-            lo,
-            rates.iter().copied().fold(0.0, f64::max)
-        ),
-        _ => "no frames yet".to_owned(),
-    };
     let gnss = if s.waiting_for_gnss {
         "waiting for GNSS time".to_owned()
     } else if s.gnss_fix {
@@ -301,13 +287,14 @@ fn status_line(s: &Status) -> String {
         "no GNSS fix".to_owned()
     };
     let secs = s.elapsed.as_secs();
-    format!(
-        "{:02}:{:02}:{:02} | {elements} | bus {:.0} % | gaps {} | rejected {} | {gnss} | {:.1} MB{}",
+    let mut text = format!(
+        "{:02}:{:02}:{:02} | bus {:.0} % | gaps {} | incomplete {} | rejected {} | {gnss} | {:.1} MB{}",
         secs / 3600,
         secs / 60 % 60,
         secs % 60,
         100.0 * s.bus_load,
         s.counter_gaps,
+        s.incomplete_samples,
         s.lines_rejected,
         s.file_bytes as f64 / 1e6,
         if s.bytes_dropped > 0 {
@@ -315,7 +302,15 @@ fn status_line(s: &Status) -> String {
         } else {
             String::new()
         }
-    )
+    );
+    text.push_str("\n  frames/s:");
+    if s.frames_per_s.is_empty() {
+        text.push_str(" none yet");
+    }
+    for (element, rate) in &s.frames_per_s {
+        text.push_str(&format!(" e{element:02} {rate:.0}"));
+    }
+    text
 }
 
 fn record_live(
