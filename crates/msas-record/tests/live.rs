@@ -138,6 +138,11 @@ fn start(seconds: u64, extra: &[&str]) -> Rig {
         seconds,
         ..Pattern::default()
     });
+    start_with(bytes, seconds, extra)
+}
+
+/// The recorder on a fresh pty, with the controller playing `bytes` over `seconds`.
+fn start_with(bytes: Vec<u8>, seconds: u64, extra: &[&str]) -> Rig {
     let pty = openpty(None, None).unwrap();
     // Not inherited by the recorder: it must see only the slave it opens itself, or closing
     // the master would not hang up the line.
@@ -218,8 +223,19 @@ fn finish(mut rig: Rig, signal: Signal) -> (i32, String, Rig) {
 
 #[test]
 fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
+    // The simulator's station stay with the whole array: 35 frames a SYNC, 7 000 frames/s.
+    let sim_dir = tempfile::tempdir().unwrap();
+    let scenario = msas_sim::Scenario::Station(msas_sim::station::StationOptions {
+        duration_s: 62,
+        trains: 1,
+    });
+    let (written, truth) =
+        msas_sim::simulate_to_dir(&scenario, &Default::default(), sim_dir.path()).unwrap();
+    let bytes = std::fs::read(written.capture).unwrap();
+    let frames = bytes.iter().filter(|&&b| b == b't').count() as f64 / 62.0;
+    assert!(frames > 6_900.0, "{frames} frames/s");
     let started_ns = now_ns();
-    let mut rig = start(62, &[]);
+    let mut rig = start_with(bytes, 62, &[]);
     rig.wait_written(rig.bytes.len());
     // Let the recorder drain the pty, then stop it as a user would.
     std::thread::sleep(Duration::from_secs(2));
@@ -231,8 +247,8 @@ fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
     let want = offline(&rig.bytes, rig.dir.path());
     assert_eq!(live.len(), want.len());
     assert!(live == want, "the live file equals the offline conversion");
-    let pni = live.iter().filter(|m| m.0 == "/msas/e01/pni").count();
-    assert_eq!(pni, 62 * 200, "every sample of a minute");
+    let pni = live.iter().filter(|m| m.0 == "/msas/e01/pni").count() as u64;
+    assert_eq!(pni, truth.samples, "every sample the simulator made");
     // Publish times are the host's receive times, in order, during the test.
     let publish = publish_times(&rig.output);
     let end_ns = now_ns();
