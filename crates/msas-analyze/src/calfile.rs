@@ -101,6 +101,17 @@ impl CalibrationFile {
         }
     }
 
+    /// The calibration `--calibration` names, if any, loaded and checked against the
+    /// recording's sensors.
+    pub fn load_checked(path: Option<&Path>, present: &[SensorId]) -> Result<Option<Self>> {
+        let Some(path) = path else {
+            return Ok(None);
+        };
+        let file = CalibrationFile::load(path)?;
+        file.check_against(present, path)?;
+        Ok(Some(file))
+    }
+
     /// The calibration of a sensor; the identity when the file does not name it.
     pub fn sensor(&self, id: SensorId) -> SensorCalibration {
         self.sensors

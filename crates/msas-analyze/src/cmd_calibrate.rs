@@ -15,7 +15,7 @@ use crate::calibrate::{
 };
 use crate::error::{Error, Result};
 use crate::plot::{Chart, Style};
-use crate::sensors::{for_each_sample, magnetometers, Family, SensorId};
+use crate::sensors::{for_each_sample, require_magnetometers, Family, SensorId};
 
 /// Options of a calibration.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,13 +165,7 @@ pub fn run(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CalibrateReport> {
     let mut recording = crate::sensors::open_recording(&options.recording)?;
-    let sensors = magnetometers(&recording);
-    if sensors.is_empty() {
-        return Err(Error::Data(format!(
-            "{}: no magnetometer data (no /msas/eNN/pni or /msas/eNN/kmx messages)",
-            options.recording.display()
-        )));
-    }
+    let sensors = require_magnetometers(&recording, &options.recording)?;
     let total: u64 = sensors
         .iter()
         .map(|s| recording.message_count(&s.topic()))

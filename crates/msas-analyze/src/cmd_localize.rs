@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::matching::{argmax, argmin, confidence, median, mode, Correlator, L1Table};
 use crate::plot::{Chart, Style};
 use crate::runs::{find_runs, LatLon, Run, Track};
-use crate::sensors::{magnetometers, Family, SensorId};
+use crate::sensors::{require_magnetometers, Family, SensorId};
 use crate::signature::{band_pass, Binner};
 
 /// Which part of the field makes the signature.
@@ -358,20 +358,8 @@ pub fn run(
             runs.len()
         )));
     }
-    let mut sensors = magnetometers(&recording);
-    if sensors.is_empty() {
-        return Err(Error::Data(
-            "no magnetometer data in the recording".to_owned(),
-        ));
-    }
-    let calibration = match &options.calibration {
-        Some(path) => {
-            let c = CalibrationFile::load(path)?;
-            c.check_against(&sensors, path)?;
-            Some(c)
-        }
-        None => None,
-    };
+    let mut sensors = require_magnetometers(&recording, &options.recording)?;
+    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
     sensors.sort_by_key(|s| (s.family, s.element));
     let total: u64 = sensors
         .iter()

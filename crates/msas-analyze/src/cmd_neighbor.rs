@@ -17,7 +17,7 @@ use crate::calfile::CalibrationFile;
 use crate::error::{Error, Result};
 use crate::filter::{sosfiltfilt, welch, Section};
 use crate::plot::{Chart, Style};
-use crate::sensors::{for_each_sample, magnetometers, Family, SensorId};
+use crate::sensors::{for_each_sample, require_magnetometers, Family, SensorId};
 use crate::stats::{correlation, median, moving_rms};
 
 /// Options of the analysis.
@@ -84,23 +84,11 @@ pub fn run(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<NeighborReport> {
     let mut recording = crate::sensors::open_recording(&options.recording)?;
-    let sensors = magnetometers(&recording);
-    if sensors.is_empty() {
-        return Err(Error::Data(
-            "no magnetometer data in the recording".to_owned(),
-        ));
-    }
+    let sensors = require_magnetometers(&recording, &options.recording)?;
     let config = recording.array_config()?.unwrap_or_default();
     let fs = f64::from(config.sync_hz);
     let traction_hz = options.traction_hz.unwrap_or(config.traction_hz);
-    let calibration = match &options.calibration {
-        Some(path) => {
-            let c = CalibrationFile::load(path)?;
-            c.check_against(&sensors, path)?;
-            Some(c)
-        }
-        None => None,
-    };
+    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
     let (first_ns, last_ns) = recording
         .time_span_ns()
         .ok_or_else(|| Error::Data("the recording is empty".to_owned()))?;

@@ -112,6 +112,21 @@ pub fn for_each_sample(
     Ok(())
 }
 
+/// The magnetometers of a recording; an error naming it when it has none.
+pub fn require_magnetometers(
+    recording: &msas_mcap::Recording,
+    path: &std::path::Path,
+) -> crate::error::Result<Vec<SensorId>> {
+    let sensors = magnetometers(recording);
+    if sensors.is_empty() {
+        return Err(crate::error::Error::Data(format!(
+            "{}: no magnetometer data (no /msas/eNN/pni or /msas/eNN/kmx messages)",
+            path.display()
+        )));
+    }
+    Ok(sensors)
+}
+
 /// Opens a recording for an analysis: an MCAP file that `msas-record` wrote, with messages.
 /// Anything else is refused with the reason (an empty file, one without MSAS topics).
 pub fn open_recording(path: &std::path::Path) -> crate::error::Result<msas_mcap::Recording> {
