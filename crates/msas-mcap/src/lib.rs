@@ -48,5 +48,5 @@ mod writer;
 pub use array::ArrayConfig;
 pub use error::{Error, Result};
 pub use reader::{Decoded, Messages, Recording, TopicInfo};
-pub use recover::{recover, RecoverReport};
+pub use recover::{partial_path, recover, RecoverReport};
 pub use writer::{ChannelId, RecordingWriter, WriterOptions};

@@ -50,11 +50,7 @@ pub fn recover(input: &Path, output: &Path, library: &str) -> Result<RecoverRepo
             reason: "not an MCAP file (no MCAP magic at the start)".to_owned(),
         });
     }
-    let partial = {
-        let mut name = output.file_name().unwrap_or_default().to_os_string();
-        name.push(".partial");
-        output.with_file_name(name)
-    };
+    let partial = partial_path(output);
     let sink = File::create(&partial).map_err(|e| Error::io(&partial, e))?;
     let result = copy_intact(input, file, sink, library, bytes_total);
     match result {
@@ -68,6 +64,13 @@ pub fn recover(input: &Path, output: &Path, library: &str) -> Result<RecoverRepo
             Err(e)
         }
     }
+}
+
+/// `OUT.mcap.partial`: the name an MSAS file has until it is finished.
+pub fn partial_path(output: &Path) -> PathBuf {
+    let mut name = output.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    output.with_file_name(name)
 }
 
 fn read_full(file: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {

@@ -52,16 +52,7 @@ pub fn send_and_confirm<P: Read + Write + ?Sized>(
         let n = match port.read(&mut buf) {
             Ok(0) => break,
             Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                        | std::io::ErrorKind::WouldBlock
-                ) =>
-            {
-                continue
-            }
+            Err(e) if crate::live::nothing_yet(&e) => continue,
             Err(e) => return Err(e),
         };
         pending.extend_from_slice(&buf[..n]);

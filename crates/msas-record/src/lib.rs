@@ -53,17 +53,18 @@ pub mod split;
 pub mod time;
 
 use std::fs::File;
-use std::io::{BufWriter, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use msas_mcap::{ArrayConfig, RecordingWriter, WriterOptions};
+use msas_mcap::{ArrayConfig, WriterOptions};
 
 use crate::classify::{classify, Classified};
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
-use crate::live::partial_path;
 pub use crate::report::Report;
+use crate::split::{create_part, publish_part, sync_part, Parts};
 use crate::time::EpochTracker;
+use msas_mcap::partial_path;
 
 /// Everything that stops a conversion.
 #[derive(Debug, thiserror::Error)]
@@ -188,11 +189,25 @@ pub fn find_time_offset(
     sync_hz: u32,
     progress: &mut dyn FnMut(u64, u64),
 ) -> std::io::Result<Option<i64>> {
+    find_time_offset_until(source, sync_hz, progress, &mut || false)
+}
+
+/// [`find_time_offset`] that stops looking (`None`) as soon as `give_up` says so, which it
+/// is asked before every line (a live recording waits only so long for GNSS).
+pub fn find_time_offset_until(
+    source: impl Read,
+    sync_hz: u32,
+    progress: &mut dyn FnMut(u64, u64),
+    give_up: &mut dyn FnMut() -> bool,
+) -> std::io::Result<Option<i64>> {
     let mut reader = LineReader::new(source);
     let mut tracker = EpochTracker::new(sync_hz, None);
     let mut next_report = PROGRESS_EVERY_BYTES;
     let mut frames = 0;
-    while let Some(line) = reader.next_line()? {
+    while !give_up() {
+        let Some(line) = reader.next_line()? else {
+            break;
+        };
         match classify(line) {
             Classified::Sensor(frame, _) => {
                 frames += 1;
@@ -254,34 +269,11 @@ pub fn convert_file_parts(
     })?;
     let (file, _) = open(input)?;
 
-    let namer = split::PartNamer::new(output, options.split);
-    let library = format!("msas-record {}", env!("CARGO_PKG_VERSION"));
-    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<File>>, Error> {
-        let sink = File::create(partial_path(path)).map_err(|source| Error::Output {
-            path: path.to_owned(),
-            source,
-        })?;
-        Ok(RecordingWriter::new(
-            BufWriter::with_capacity(1 << 20, sink),
-            &library,
-            options.writer,
-        )?)
-    };
-    let finish_part = |sink: BufWriter<File>, path: &Path| -> Result<(), Error> {
-        let out_err = |source| Error::Output {
-            path: path.to_owned(),
-            source,
-        };
-        sink.into_inner()
-            .map_err(|e| out_err(e.into_error()))?
-            .sync_all()
-            .map_err(out_err)
-    };
+    let mut parts = Parts::new(output, options.split);
     let mut finished: Vec<PathBuf> = Vec::new();
-    let mut path = namer.path(1);
     let result = (|| {
         let mut converter = Converter::new(
-            open_part(&path)?,
+            create_part(parts.current(), options.writer)?,
             ConvertOptions {
                 array,
                 source: input.display().to_string(),
@@ -291,8 +283,6 @@ pub fn convert_file_parts(
         let mut reader = LineReader::new(file);
         let mut next_report = PROGRESS_EVERY_BYTES;
         let mut read_error = None;
-        let mut part = 1;
-        let mut part_start_ns: Option<u64> = None;
         loop {
             let epochs = converter.epochs_flushed();
             match reader.next_line() {
@@ -303,26 +293,12 @@ pub fn convert_file_parts(
                     break;
                 }
             }
-            if options.split.is_on() && converter.epochs_flushed() != epochs {
-                let span = converter.part_time_span_ns();
-                if part_start_ns.is_none() {
-                    part_start_ns = span.map(|s| s.0);
-                }
-                let seconds = match (part_start_ns, span) {
-                    (Some(a), Some((_, b))) => {
-                        (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000
-                    }
-                    _ => 0,
-                };
-                let size = std::fs::metadata(partial_path(&path)).map_or(0, |m| m.len());
-                if options.split.due(size, seconds) {
-                    part += 1;
-                    let next = namer.path(part);
-                    let (sink, _) = converter.rollover(open_part(&next)?, part)?;
-                    finish_part(sink, &path)?;
-                    finished.push(std::mem::replace(&mut path, next));
-                    part_start_ns = None;
-                }
+            if converter.epochs_flushed() != epochs && parts.due(converter.part_time_span_ns()) {
+                let (done, number) = parts.advance();
+                let (sink, _) =
+                    converter.rollover(create_part(parts.current(), options.writer)?, number)?;
+                sync_part(sink, &done)?;
+                finished.push(done);
             }
             if reader.bytes_consumed() >= next_report {
                 next_report += PROGRESS_EVERY_BYTES;
@@ -336,10 +312,11 @@ pub fn convert_file_parts(
         }
         let bytes = reader.bytes_consumed();
         let (sink, report) = converter.finish()?;
-        finish_part(sink, &path)?;
-        finished.push(path.clone());
+        sync_part(sink, parts.current())?;
+        finished.push(parts.current().to_owned());
         Ok((report, read_error.map(|e| (bytes, e))))
     })();
+    let path = parts.current().to_owned();
     let discard = |files: &[PathBuf], current: &Path| {
         for f in files.iter().map(PathBuf::as_path).chain([current]) {
             let _ = std::fs::remove_file(partial_path(f));
@@ -355,10 +332,7 @@ pub fn convert_file_parts(
                 });
             }
             for f in &finished {
-                std::fs::rename(partial_path(f), f).map_err(|source| Error::Output {
-                    path: f.clone(),
-                    source,
-                })?;
+                publish_part(f)?;
             }
             match read_error {
                 Some((bytes, source)) => Err(Error::ReadInput {

@@ -23,15 +23,15 @@ use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, TrySendError};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use msas_mcap::{ArrayConfig, RecordingWriter, WriterOptions};
+use msas_mcap::{ArrayConfig, WriterOptions};
 
 use crate::classify::{classify, Classified};
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
 use crate::report::Report;
-use crate::split::{PartNamer, Split};
-use crate::time::EpochTracker;
+use crate::split::{create_part, publish_part, sync_part, Parts, Split};
 use crate::Error;
+use msas_mcap::partial_path;
 
 /// Chunks of serial bytes the queue holds (each read is at most [`READ_BYTES`]).
 const QUEUE_CHUNKS: usize = 4096;
@@ -344,28 +344,6 @@ impl Read for QueueSource<'_> {
     }
 }
 
-/// A file whose `flush` also asks the disk to keep what was written (`fdatasync`): the MCAP
-/// writer flushes after every chunk, so a power loss costs at most the last chunk.
-#[derive(Debug)]
-pub struct SyncedFile(pub File);
-
-impl Write for SyncedFile {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.write(buf)
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.0.flush()?;
-        self.0.sync_data()
-    }
-}
-
-impl std::io::Seek for SyncedFile {
-    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
-        self.0.seek(pos)
-    }
-}
-
 fn host_now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -411,13 +389,7 @@ fn spawn_reader(
                             Err(TrySendError::Disconnected(_)) => break,
                         }
                     }
-                    Err(e)
-                        if matches!(
-                            e.kind(),
-                            std::io::ErrorKind::TimedOut
-                                | std::io::ErrorKind::Interrupted
-                                | std::io::ErrorKind::WouldBlock
-                        ) => {}
+                    Err(e) if nothing_yet(&e) => {}
                     Err(e) => {
                         end.device_lost = Some(e.to_string());
                         break;
@@ -427,6 +399,17 @@ fn spawn_reader(
             end
         })?;
     Ok((receiver, handle))
+}
+
+/// Whether a read from a port failed only because nothing came in time (the port's timeout,
+/// a signal): try again, the port is still there.
+pub(crate) fn nothing_yet(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::TimedOut
+            | std::io::ErrorKind::Interrupted
+            | std::io::ErrorKind::WouldBlock
+    )
 }
 
 /// Opens a serial port for recording.
@@ -534,56 +517,24 @@ pub fn record_live(
         idle: idle.clone(),
     };
 
-    // Scan for the first GNSS time, holding the bytes.
-    let offset = {
-        let mut reader = LineReader::new(&mut source);
-        let mut tracker = EpochTracker::new(options.array.sync_hz, None);
-        let mut found = None;
-        loop {
-            if started.elapsed() >= options.gnss_wait {
-                break;
-            }
-            let line = match reader.next_line() {
-                Ok(Some(line)) => line,
-                Ok(None) | Err(_) => break,
-            };
-            match classify(line) {
-                Classified::Sensor(frame, _) => {
-                    tracker.on_counter(frame.counter);
-                }
-                Classified::Nmea(_, info) => {
-                    if let Some(utc) = tracker.utc_of(info.date_days, info.time_of_day_ns) {
-                        tracker.anchor(utc);
-                        found = tracker.offset_s();
-                        break;
-                    }
-                }
-                _ => {}
-            }
-        }
-        found
-    };
+    // Scan for the first GNSS time, holding the bytes (a port that fails meanwhile ends the
+    // scan; the conversion then meets the same end).
+    let offset = crate::find_time_offset_until(
+        &mut source,
+        options.array.sync_hz,
+        &mut |_, _| {},
+        &mut || started.elapsed() >= options.gnss_wait,
+    )
+    .unwrap_or(None);
     *waiting.borrow_mut() = false;
     let replay = source.replay.take().unwrap_or_default();
 
-    let namer = PartNamer::new(&options.output, options.split);
-    let library = format!("msas-record {}", env!("CARGO_PKG_VERSION"));
-    let open_part = |path: &Path| -> Result<RecordingWriter<BufWriter<SyncedFile>>, Error> {
-        let file = File::create(partial_path(path)).map_err(|source| Error::Output {
-            path: path.to_owned(),
-            source,
-        })?;
-        Ok(RecordingWriter::new(
-            BufWriter::with_capacity(1 << 20, SyncedFile(file)),
-            &library,
-            options.writer,
-        )?)
-    };
-    let mut part = 1;
-    let mut path = namer.path(part);
-    files_so_far.borrow_mut().push(partial_path(&path));
+    let mut parts = Parts::new(&options.output, options.split);
+    files_so_far
+        .borrow_mut()
+        .push(partial_path(parts.current()));
     let mut converter = Converter::new(
-        open_part(&path)?,
+        create_part(parts.current(), options.writer)?,
         ConvertOptions {
             array: options.array.clone(),
             source: options.source.clone(),
@@ -592,7 +543,6 @@ pub fn record_live(
     )?;
     converter.set_chunk_per_epoch(true);
     let mut finished: Vec<PathBuf> = Vec::new();
-    let mut part_started_ns: Option<u64> = None;
     {
         let mut reader = LineReader::new(std::io::Cursor::new(replay).chain(&mut source));
         let mut lines_since = 0u32;
@@ -618,28 +568,17 @@ pub fn record_live(
             tally.borrow_mut().note(&classified);
             let epochs = converter.epochs_flushed();
             converter.push(classified)?;
-            if converter.epochs_flushed() != epochs {
-                let span = converter.part_time_span_ns();
-                if part_started_ns.is_none() {
-                    part_started_ns = span.map(|s| s.0);
-                }
-                let size = std::fs::metadata(partial_path(&path)).map_or(0, |m| m.len());
-                let seconds = match (part_started_ns, span) {
-                    (Some(a), Some((_, b))) => {
-                        (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000
-                    }
-                    _ => 0,
-                };
-                if options.split.due(size, seconds) {
-                    part += 1;
-                    let next = namer.path(part);
-                    let (sink, _) = converter.rollover(open_part(&next)?, part)?;
-                    finish_sink(sink, &path)?;
-                    finished.push(path);
-                    path = next;
-                    files_so_far.borrow_mut().push(partial_path(&path));
-                    part_started_ns = None;
-                }
+            if converter.epochs_flushed() != epochs && parts.due(converter.part_time_span_ns()) {
+                let (done, number) = parts.advance();
+                let (sink, _) =
+                    converter.rollover(create_part(parts.current(), options.writer)?, number)?;
+                sync_part(sink, &done)?;
+                publish_part(&done)?;
+                let mut files = files_so_far.borrow_mut();
+                files.pop();
+                files.push(done.clone());
+                files.push(partial_path(parts.current()));
+                finished.push(done);
             }
             lines_since += 1;
             if lines_since >= 4096 {
@@ -650,8 +589,9 @@ pub fn record_live(
         }
     }
     let (sink, report) = converter.finish()?;
-    finish_sink(sink, &path)?;
-    finished.push(path);
+    sync_part(sink, parts.current())?;
+    publish_part(parts.current())?;
+    finished.push(parts.current().to_owned());
     if let Some(mut raw) = source.raw.take() {
         if let Err(e) = raw.flush() {
             source.raw_error.get_or_insert(e);
@@ -678,26 +618,6 @@ pub fn record_live(
         files: finished,
         raw_capture: options.raw_capture.clone(),
     })
-}
-
-fn finish_sink(sink: BufWriter<SyncedFile>, path: &Path) -> Result<(), Error> {
-    let out_err = |source| Error::Output {
-        path: path.to_owned(),
-        source,
-    };
-    sink.into_inner()
-        .map_err(|e| out_err(e.into_error()))?
-        .0
-        .sync_all()
-        .map_err(out_err)?;
-    std::fs::rename(partial_path(path), path).map_err(out_err)
-}
-
-/// `OUT.mcap.partial`: the name a file has until it is finished.
-pub fn partial_path(output: &Path) -> PathBuf {
-    let mut name = output.file_name().unwrap_or_default().to_os_string();
-    name.push(".partial");
-    output.with_file_name(name)
 }
 
 #[cfg(test)]

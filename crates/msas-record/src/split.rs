@@ -1,9 +1,134 @@
-//! Splitting a recording into numbered files (`--split-size`, `--split-duration`).
+//! The files a recording is written to: each under `OUT.mcap.partial` until finished, and
+//! numbered parts when splitting (`--split-size`, `--split-duration`).
 //!
 //! A new file begins only between epochs, so every sample is in exactly one file and the
 //! files, read one after the other, hold exactly what one unsplit file would.
 
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
+
+use msas_mcap::{partial_path, RecordingWriter, WriterOptions};
+
+use crate::Error;
+
+/// A file whose `flush` also asks the disk to keep what was written (`fdatasync`). The MCAP
+/// writer flushes when a chunk is closed on demand (every epoch of a live recording), so a
+/// power loss costs at most the last chunk; a conversion flushes only when it finishes.
+#[derive(Debug)]
+pub struct SyncedFile(pub File);
+
+impl Write for SyncedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()?;
+        self.0.sync_data()
+    }
+}
+
+impl Seek for SyncedFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
+    }
+}
+
+/// The sink of one file.
+pub type PartSink = BufWriter<SyncedFile>;
+
+/// Starts the MCAP writer of a file, under its `.partial` name.
+pub fn create_part(
+    path: &Path,
+    options: WriterOptions,
+) -> Result<RecordingWriter<PartSink>, Error> {
+    let file = File::create(partial_path(path)).map_err(|source| Error::Output {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(RecordingWriter::new(
+        BufWriter::with_capacity(1 << 20, SyncedFile(file)),
+        &format!("msas-record {}", env!("CARGO_PKG_VERSION")),
+        options,
+    )?)
+}
+
+/// Puts a finished file's bytes on the disk (it keeps its `.partial` name).
+pub fn sync_part(sink: PartSink, path: &Path) -> Result<(), Error> {
+    let out_err = |source| Error::Output {
+        path: path.to_owned(),
+        source,
+    };
+    sink.into_inner()
+        .map_err(|e| out_err(e.into_error()))?
+        .0
+        .sync_all()
+        .map_err(out_err)
+}
+
+/// Gives a finished file its name.
+pub fn publish_part(path: &Path) -> Result<(), Error> {
+    std::fs::rename(partial_path(path), path).map_err(|source| Error::Output {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// The parts of one recording, and when the current one is due to end.
+#[derive(Debug)]
+pub struct Parts {
+    namer: PartNamer,
+    split: Split,
+    number: u32,
+    current: PathBuf,
+    started_ns: Option<u64>,
+}
+
+impl Parts {
+    /// The parts of `output`, the first one current.
+    pub fn new(output: &Path, split: Split) -> Self {
+        let namer = PartNamer::new(output, split);
+        let current = namer.path(1);
+        Parts {
+            namer,
+            split,
+            number: 1,
+            current,
+            started_ns: None,
+        }
+    }
+
+    /// The file being written.
+    pub fn current(&self) -> &Path {
+        &self.current
+    }
+
+    /// Called after an epoch was written, with the current file's log-time span: whether
+    /// the file has reached `--split-size` or `--split-duration`.
+    pub fn due(&mut self, span_ns: Option<(u64, u64)>) -> bool {
+        if !self.split.is_on() {
+            return false;
+        }
+        if self.started_ns.is_none() {
+            self.started_ns = span_ns.map(|s| s.0);
+        }
+        let seconds = match (self.started_ns, span_ns) {
+            (Some(a), Some((_, b))) => (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000,
+            _ => 0,
+        };
+        let size = std::fs::metadata(partial_path(&self.current)).map_or(0, |m| m.len());
+        self.split.due(size, seconds)
+    }
+
+    /// Moves on to the next part: returns the finished one's path and the new one's number.
+    pub fn advance(&mut self) -> (PathBuf, u32) {
+        self.number += 1;
+        self.started_ns = None;
+        let next = self.namer.path(self.number);
+        (std::mem::replace(&mut self.current, next), self.number)
+    }
+}
 
 /// When to begin a new file; both `None`: never.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -4,28 +4,16 @@
 
 use std::fs::File;
 use std::io::{Read, Write};
-use std::os::fd::AsRawFd;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use nix::fcntl::{fcntl, FcntlArg, FdFlag, OFlag};
-use nix::pty::openpty;
-use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+mod common;
 
 /// Runs `msas-record` with `args` on a fresh pty; the controller side reads what it writes
 /// and, when `echo`, sends each line back with an SLCAN timestamp. Returns (exit code,
 /// stderr, bytes written by the recorder).
 fn talk(args: &[&str], echo: bool) -> (Option<i32>, String, Vec<u8>) {
-    let pty = openpty(None, None).unwrap();
-    for fd in [&pty.master, &pty.slave] {
-        fcntl(fd, FcntlArg::F_SETFD(FdFlag::FD_CLOEXEC)).unwrap();
-    }
-    let mut termios = tcgetattr(&pty.slave).unwrap();
-    cfmakeraw(&mut termios);
-    tcsetattr(&pty.slave, SetArg::TCSANOW, &termios).unwrap();
-    let slave = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
-    let flags = OFlag::from_bits_truncate(fcntl(&pty.master, FcntlArg::F_GETFL).unwrap());
-    fcntl(&pty.master, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).unwrap();
+    let (master, slave_fd, slave) = common::serial_pty();
     let mut child = Command::new(env!("CARGO_BIN_EXE_msas-record"))
         .args(args)
         .arg("--port")
@@ -33,7 +21,7 @@ fn talk(args: &[&str], echo: bool) -> (Option<i32>, String, Vec<u8>) {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut master = File::from(pty.master);
+    let mut master = File::from(master);
     let mut got = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(20);
     let mut buf = [0u8; 256];
@@ -53,6 +41,7 @@ fn talk(args: &[&str], echo: bool) -> (Option<i32>, String, Vec<u8>) {
         }
     }
     let out = child.wait_with_output().unwrap();
+    drop(slave_fd);
     (
         out.status.code(),
         String::from_utf8_lossy(&out.stderr).into_owned(),

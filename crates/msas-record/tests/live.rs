@@ -18,30 +18,11 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use msas_mcap::Recording;
 use msas_record::pattern::{capture_bytes, Pattern};
 use msas_record::{convert_file, ConvertFileOptions};
-use nix::fcntl::{fcntl, FcntlArg, FdFlag, OFlag};
-use nix::pty::openpty;
 use nix::sys::signal::{kill, Signal};
-use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
 use nix::unistd::Pid;
 
-/// Everything of a recording but the publish times: (topic, log time, JSON).
-type Messages = Vec<(String, u64, String)>;
-
-fn messages(path: &Path) -> Messages {
-    let recording = Recording::open(path).unwrap();
-    let topics: Vec<String> = recording.topics().into_iter().map(|t| t.topic).collect();
-    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
-    let mut out: Messages = recording
-        .messages::<serde_json::Value>(&refs)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.topic.to_string(), m.log_time_ns, m.message.to_string())
-        })
-        .collect();
-    out.sort();
-    out
-}
+mod common;
+use common::{messages, Messages};
 
 fn publish_times(path: &Path) -> Vec<u64> {
     let recording = Recording::open(path).unwrap();
@@ -75,10 +56,8 @@ impl Controller {
         let thread = {
             let (written, close) = (written.clone(), close.clone());
             std::thread::spawn(move || {
-                // Non-blocking, so that a recorder that stops reading never wedges the test.
-                let flags = fcntl(&master, FcntlArg::F_GETFL).unwrap();
-                let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
-                fcntl(&master, FcntlArg::F_SETFL(flags)).unwrap();
+                // The master is non-blocking: a recorder that stops reading never wedges
+                // the test.
                 let mut master = File::from(master);
                 let started = Instant::now();
                 let per_s = bytes.len() as f64 / seconds;
@@ -143,20 +122,7 @@ fn start(seconds: u64, extra: &[&str]) -> Rig {
 
 /// The recorder on a fresh pty, with the controller playing `bytes` over `seconds`.
 fn start_with(bytes: Vec<u8>, seconds: u64, extra: &[&str]) -> Rig {
-    let pty = openpty(None, None).unwrap();
-    // Not inherited by the recorder: it must see only the slave it opens itself, or closing
-    // the master would not hang up the line.
-    for fd in [&pty.master, &pty.slave] {
-        fcntl(fd, FcntlArg::F_SETFD(FdFlag::FD_CLOEXEC)).unwrap();
-    }
-    let mut termios = tcgetattr(&pty.slave).unwrap();
-    cfmakeraw(&mut termios);
-    tcsetattr(&pty.slave, SetArg::TCSANOW, &termios).unwrap();
-    let slave_path = std::fs::read_link(format!(
-        "/proc/self/fd/{}",
-        std::os::fd::AsRawFd::as_raw_fd(&pty.slave)
-    ))
-    .unwrap();
+    let (master, slave, slave_path) = common::serial_pty();
     let dir = tempfile::tempdir().unwrap();
     let output = dir.path().join("live.mcap");
     let child = Command::new(env!("CARGO_BIN_EXE_msas-record"))
@@ -172,8 +138,8 @@ fn start_with(bytes: Vec<u8>, seconds: u64, extra: &[&str]) -> Rig {
         .unwrap();
     // Give the recorder time to open the port before the first byte.
     std::thread::sleep(Duration::from_millis(500));
-    let controller = Controller::start(pty.master, bytes.clone(), seconds as f64);
-    drop(pty.slave);
+    let controller = Controller::start(master, bytes.clone(), seconds as f64);
+    drop(slave);
     Rig {
         dir,
         output,

@@ -2,28 +2,13 @@
 //! the unsplit file holds, every sample once, and each is a complete recording on its own.
 #![allow(clippy::unwrap_used)]
 
-use std::path::Path;
-
 use msas_mcap::Recording;
 use msas_record::pattern::{capture_bytes, Pattern};
 use msas_record::split::Split;
 use msas_record::{convert_file_parts, ConvertFileOptions};
 
-fn messages(path: &Path) -> Vec<(String, u64, String)> {
-    let recording = Recording::open(path).unwrap();
-    let topics: Vec<String> = recording.topics().into_iter().map(|t| t.topic).collect();
-    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
-    let mut out: Vec<_> = recording
-        .messages::<serde_json::Value>(&refs)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.topic.to_string(), m.log_time_ns, m.message.to_string())
-        })
-        .collect();
-    out.sort();
-    out
-}
+mod common;
+use common::messages;
 
 #[test]
 fn split_files_hold_every_sample_exactly_once() {

@@ -105,3 +105,44 @@ pub fn all_indices(p: &Pattern) -> Vec<u64> {
     let hz = u64::from(p.sync_hz);
     (u64::from(p.first_counter)..p.seconds * hz).collect()
 }
+
+/// Everything of a recording but the publish times: (topic, log time, message JSON), sorted.
+pub type Messages = Vec<(String, u64, String)>;
+
+/// Every message of every topic of a recording.
+pub fn messages(path: &std::path::Path) -> Messages {
+    let recording = Recording::open(path).unwrap();
+    let topics: Vec<String> = recording.topics().into_iter().map(|t| t.topic).collect();
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let mut out: Messages = recording
+        .messages::<serde_json::Value>(&refs)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.topic.to_string(), m.log_time_ns, m.message.to_string())
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// A pseudo-terminal pair set up like a serial line: the slave raw, neither side inherited by
+/// child processes (a recorder must see only the slave it opens itself, or closing the master
+/// would not hang up the line), the master non-blocking. Returns (master, slave, slave path);
+/// keep the slave open until the recorder has opened its path.
+pub fn serial_pty() -> (std::os::fd::OwnedFd, std::os::fd::OwnedFd, PathBuf) {
+    use nix::fcntl::{fcntl, FcntlArg, FdFlag, OFlag};
+    use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+    use std::os::fd::AsRawFd;
+    let pty = nix::pty::openpty(None, None).unwrap();
+    for fd in [&pty.master, &pty.slave] {
+        fcntl(fd, FcntlArg::F_SETFD(FdFlag::FD_CLOEXEC)).unwrap();
+    }
+    let mut termios = tcgetattr(&pty.slave).unwrap();
+    cfmakeraw(&mut termios);
+    tcsetattr(&pty.slave, SetArg::TCSANOW, &termios).unwrap();
+    let flags = OFlag::from_bits_truncate(fcntl(&pty.master, FcntlArg::F_GETFL).unwrap());
+    fcntl(&pty.master, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).unwrap();
+    let path = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
+    (pty.master, pty.slave, path)
+}
