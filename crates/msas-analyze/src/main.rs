@@ -109,8 +109,8 @@ enum Command {
         #[arg(long, default_value = "norm")]
         component: String,
         /// Leave out the sensors on the near side of a neighbouring train where it disturbs
-        /// a run (residual against the reference run, fading across the array from one
-        /// end), and report the accuracy with every sensor beside it.
+        /// a run (a residual against the median of the other runs that fades across the
+        /// array from one end), and report the accuracy with every sensor beside it.
         #[arg(long)]
         exclude_disturbed: bool,
         /// Output folder.

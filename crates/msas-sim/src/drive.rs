@@ -36,8 +36,8 @@ pub struct DriveOptions {
     pub vehicle: Vehicle,
     /// Whether the route forks; every third run then takes the branch.
     pub fork: bool,
-    /// Trains on a neighbouring track that meet the vehicle, one per run from run 2 on
-    /// (spread over the runs when there are fewer).
+    /// Trains on a neighbouring track level with the vehicle during a run, one per run from
+    /// run 2 on (spread over the runs when there are fewer): head-on and overtaken in turn.
     pub passing_trains: u32,
 }
 

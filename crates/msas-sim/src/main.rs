@@ -51,8 +51,9 @@ enum Command {
         /// The route forks after about 130 m; every third run takes the branch.
         #[arg(long)]
         fork: bool,
-        /// Trains on a neighbouring track 4 m to the right that meet the vehicle (one per run
-        /// from run 2 on).
+        /// Trains on a neighbouring track 4 m to the right, one per run from run 2 on: every
+        /// other one comes the other way, the others run the same way slowly and are
+        /// overtaken.
         #[arg(long, default_value_t = 0)]
         passing_trains: u32,
     },

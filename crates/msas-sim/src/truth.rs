@@ -102,12 +102,12 @@ pub struct DriveTruth {
     pub samples: SampleTruth,
     /// The true (noise-free) position and speed of the array at every PPS.
     pub pps: Vec<PpsTruth>,
-    /// Trains on the neighbouring track that met the vehicle.
+    /// Trains on the neighbouring track that passed the vehicle (or that it overtook).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub passing: Vec<PassingTruth>,
 }
 
-/// A train on the neighbouring track meeting the vehicle during a run.
+/// A train on the neighbouring track passing the vehicle during a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PassingTruth {
     /// The run it disturbed.
