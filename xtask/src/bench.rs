@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _, Result};
-use msas_record::pattern::{generate, Pattern, Tag};
+use msas_wire::testing::{generate, Pattern, Tag};
 
 use crate::{cmd, root};
 

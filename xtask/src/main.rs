@@ -159,13 +159,14 @@ fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {
 }
 
 fn codegen(check: bool) -> Result<()> {
-    let dbc = msas_record::dbc::generate(&msas_mcap::ArrayConfig::default());
+    let array = msas_mcap::ArrayConfig::default();
+    let dbc = msas_wire::dbc::generate(array.elements, array.imu_element, &array.scales);
     write_or_check(&root().join("schemas/msas.dbc"), dbc.as_bytes(), check)
 }
 
 /// The committed sample capture: five seconds of the test pattern from the default array.
 pub fn sample_capture() -> Vec<u8> {
-    msas_record::pattern::capture_bytes(&msas_record::pattern::Pattern::default())
+    msas_wire::testing::capture_bytes(&msas_wire::testing::Pattern::default())
 }
 
 fn testdata(check: bool) -> Result<()> {

@@ -1,11 +1,11 @@
 //! One line of the capture, classified: a sensor frame, a frame kept raw, an NMEA sentence, or a
 //! rejected line. Both passes of the conversion use this, so they see the same stream.
 
-use crate::can::{self, NotSensor, SensorFrame};
 use crate::gnss::{self, GnssInfo};
 use crate::line::Line;
-use crate::reject::Reject;
-use crate::slcan::{self, SlcanFrame};
+use msas_wire::can::{self, NotSensor, SensorFrame};
+use msas_wire::reject::Reject;
+use msas_wire::slcan::{self, SlcanFrame};
 
 /// What one line is.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,7 +27,7 @@ pub fn classify<'a>(line: Line<'a>) -> Classified<'a> {
         Line::Text(text) => text,
     };
     match text.first() {
-        Some(b'$') => match gnss::check_sentence(text) {
+        Some(b'$') => match msas_wire::nmea::check_sentence(text) {
             Ok(sentence) => Classified::Nmea(sentence, gnss::interpret(sentence)),
             Err(reject) => Classified::Rejected(reject),
         },

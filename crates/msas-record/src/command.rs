@@ -5,9 +5,9 @@
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
-use crate::can::{can_id, controller_msg};
-use crate::encode::frame_line;
-use crate::slcan;
+use msas_wire::can::{can_id, controller_msg};
+use msas_wire::encode::frame_line;
+use msas_wire::slcan;
 
 /// The SLCAN line (with its CR) of the CAN test message: LED of `element` on or off.
 ///

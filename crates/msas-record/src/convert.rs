@@ -13,14 +13,14 @@ use msas_mcap::metadata::{RecordingInfo, TimeBase, ARRAY_METADATA, ARRAY_METADAT
 use msas_mcap::topics::{self, sensor_topic, SensorKind};
 use msas_mcap::{schemas, ArrayConfig, ChannelId, RecordingWriter};
 
-use crate::can::{join_xsens, Payload, SensorFrame, XsensVector};
 use crate::classify::Classified;
 use crate::gnss::{GnssInfo, SentenceKind};
-use crate::reject::Reject;
 use crate::report::Report;
-use crate::slcan::SlcanFrame;
 use crate::time::{Anchor, ClosedEpoch, EpochTracker};
 use crate::Error;
+use msas_wire::can::{join_xsens, Payload, SensorFrame, XsensVector};
+use msas_wire::reject::Reject;
+use msas_wire::slcan::SlcanFrame;
 
 /// Epochs without any NMEA time after which GNSS counts as lost.
 const GNSS_LOST_AFTER_EPOCHS: u64 = 3;

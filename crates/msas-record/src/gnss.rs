@@ -1,56 +1,13 @@
-//! NMEA 0183 sentences: checksum validation, and the time, fix and velocity they carry,
-//! decoded with the `nmea` crate (RMC, GGA, VTG, GNS, ZDA; any talker).
+//! The time, fix and velocity NMEA 0183 sentences carry, decoded with the `nmea` crate (RMC,
+//! GGA, VTG, GNS, ZDA; any talker). Checksums are [`msas_wire::nmea`]'s.
 
 use chrono::{Datelike, NaiveDate, NaiveTime, Timelike};
 
-use crate::reject::Reject;
-
-/// Metres per second in one knot.
-pub const MPS_PER_KNOT: f64 = 1852.0 / 3600.0;
+use msas_wire::nmea::MPS_PER_KNOT;
+#[cfg(test)]
+use msas_wire::nmea::{check_sentence, with_checksum};
 
 const NANOS_PER_DAY: i64 = 86_400 * 1_000_000_000;
-
-/// Checks `$…*hh` and its checksum; returns the sentence as text.
-///
-/// ```
-/// use msas_record::gnss::check_sentence;
-/// let ok = b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47";
-/// assert!(check_sentence(ok).is_ok());
-/// let bad = b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*48";
-/// assert!(check_sentence(bad).is_err());
-/// ```
-pub fn check_sentence(line: &[u8]) -> Result<&str, Reject> {
-    if line.iter().any(|b| !(b.is_ascii_graphic() || *b == b' ')) {
-        return Err(Reject::NotAscii);
-    }
-    let Some(body_and_sum) = line.strip_prefix(b"$") else {
-        return Err(Reject::UnknownStart);
-    };
-    let Some(star) = body_and_sum.iter().rposition(|&b| b == b'*') else {
-        return Err(Reject::NmeaMalformed);
-    };
-    let (body, sum) = (&body_and_sum[..star], &body_and_sum[star + 1..]);
-    let stated = match sum {
-        [h, l] => match (hex(*h), hex(*l)) {
-            (Some(h), Some(l)) => (h << 4) | l,
-            _ => return Err(Reject::NmeaMalformed),
-        },
-        _ => return Err(Reject::NmeaMalformed),
-    };
-    if body.len() < 6 || body.contains(&b'$') {
-        return Err(Reject::NmeaMalformed);
-    }
-    let computed = body.iter().fold(0u8, |acc, b| acc ^ b);
-    if computed != stated {
-        return Err(Reject::NmeaChecksum);
-    }
-    // All bytes were checked to be ASCII above.
-    std::str::from_utf8(line).map_err(|_| Reject::NotAscii)
-}
-
-fn hex(b: u8) -> Option<u8> {
-    (b as char).to_digit(16).map(|d| d as u8)
-}
 
 /// The sentence types this recorder decodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -186,20 +143,6 @@ pub fn interpret(sentence: &str) -> GnssInfo {
     info
 }
 
-/// Formats a sentence with its checksum: `$` + body + `*hh` (no line end).
-///
-/// ```
-/// use msas_record::gnss::with_checksum;
-/// assert_eq!(
-///     with_checksum("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
-///     "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
-/// );
-/// ```
-pub fn with_checksum(body: &str) -> String {
-    let sum = body.bytes().fold(0u8, |acc, b| acc ^ b);
-    format!("${body}*{sum:02X}")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,17 +205,5 @@ mod tests {
         let txt = with_checksum("GPTXT,01,01,02,u-blox ag - www.u-blox.com");
         assert!(check_sentence(txt.as_bytes()).is_ok());
         assert_eq!(interpret(&txt), GnssInfo::default());
-    }
-
-    #[test]
-    fn malformed_sentences_say_why() {
-        assert_eq!(check_sentence(b"$GPGGA,1*4"), Err(Reject::NmeaMalformed));
-        assert_eq!(check_sentence(b"$GPGGA,123519"), Err(Reject::NmeaMalformed));
-        assert_eq!(check_sentence(b"$GPGGA,1*ZZ"), Err(Reject::NmeaMalformed));
-        assert_eq!(check_sentence(b"$GPGGA,1\xB5*00"), Err(Reject::NotAscii));
-        assert_eq!(
-            check_sentence(b"$GPGGA,1$GPRMC*00"),
-            Err(Reject::NmeaMalformed)
-        );
     }
 }

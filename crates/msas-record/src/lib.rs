@@ -8,7 +8,8 @@
 //! is counted by reason and skipped; it never costs a good one.
 //!
 //! ```
-//! use msas_record::{convert_file, encode, gnss, ConvertFileOptions};
+//! use msas_record::{convert_file, ConvertFileOptions};
+//! use msas_wire::{encode, nmea};
 //! use msas_mcap::{messages::MagneticField, Recording};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -20,7 +21,7 @@
 //!     let [a, b] = encode::pni_payloads(counter, [760, -57, -1900]);
 //!     text += &format!("{}\r{}\r", encode::frame_line(0x061, &a), encode::frame_line(0x081, &b));
 //! }
-//! text += &gnss::with_checksum("GPRMC,120000.00,A,4807.03800,N,01131.00000,E,0.0,,050819,,,A");
+//! text += &nmea::with_checksum("GPRMC,120000.00,A,4807.03800,N,01131.00000,E,0.0,,050819,,,A");
 //! text += "\r\n";
 //! std::fs::write(&capture, text)?;
 //!
@@ -36,19 +37,13 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod can;
 pub mod classify;
 pub mod command;
 pub mod convert;
-pub mod dbc;
-pub mod encode;
 pub mod gnss;
 pub mod line;
 pub mod live;
-pub mod pattern;
-pub mod reject;
 pub mod report;
-pub mod slcan;
 pub mod split;
 pub mod time;
 

@@ -3,7 +3,7 @@
 use std::io::{self, Read};
 
 /// Longest line accepted, bytes without the line end (CONTRACT §1).
-pub const MAX_LINE_BYTES: usize = 128;
+pub use msas_wire::MAX_LINE_BYTES;
 
 /// One line of the capture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

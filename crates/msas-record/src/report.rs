@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use msas_mcap::metadata::TimeBase;
 
 use crate::convert::Counters;
-use crate::reject::Reject;
+use msas_wire::reject::Reject;
 
 /// What a conversion produced.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use msas_record::pattern::{capture_bytes, Pattern};
+use msas_wire::testing::{capture_bytes, Pattern};
 
 fn record(args: &[&std::ffi::OsStr]) -> (bool, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_msas-record"))

@@ -8,9 +8,9 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use common::{check_samples, convert_bytes, read_all};
 use msas_mcap::messages::{CanFrame, NmeaSentence, RecorderDiagnostics};
-use msas_record::can::msg;
-use msas_record::pattern::{generate, Pattern, Tag};
-use msas_record::reject::Reject;
+use msas_wire::can::msg;
+use msas_wire::reject::Reject;
+use msas_wire::testing::{generate, Pattern, Tag};
 
 const START_NS: u64 = 1_565_006_400 * 1_000_000_000;
 

@@ -16,8 +16,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use msas_mcap::Recording;
-use msas_record::pattern::{capture_bytes, Pattern};
 use msas_record::{convert_file, ConvertFileOptions};
+use msas_wire::testing::{capture_bytes, Pattern};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 

@@ -7,8 +7,8 @@ use std::io::Cursor;
 use msas_mcap::{RecordingWriter, WriterOptions};
 use msas_record::classify::{classify, Classified};
 use msas_record::convert::{ConvertOptions, Converter};
-use msas_record::encode::{frame_line, pni_payloads};
 use msas_record::line::LineReader;
+use msas_wire::encode::{frame_line, pni_payloads};
 use proptest::prelude::*;
 
 /// Every frame the parser finds in `bytes`: (identifier, data).

@@ -3,9 +3,9 @@
 #![allow(clippy::unwrap_used)]
 
 use msas_mcap::Recording;
-use msas_record::pattern::{capture_bytes, Pattern};
 use msas_record::split::Split;
 use msas_record::{convert_file_parts, ConvertFileOptions};
+use msas_wire::testing::{capture_bytes, Pattern};
 
 mod common;
 use common::messages;

@@ -8,7 +8,7 @@ use common::{all_indices, check_samples, convert_bytes, read_all};
 use msas_mcap::messages::{Log, RecorderDiagnostics};
 use msas_mcap::metadata::{RecordingInfo, TimeBase, RECORDING_METADATA};
 use msas_mcap::Recording;
-use msas_record::pattern::{capture_bytes, Pattern};
+use msas_wire::testing::{capture_bytes, Pattern};
 
 const START_NS: u64 = 1_565_006_400 * 1_000_000_000;
 
@@ -155,8 +155,8 @@ fn a_capture_without_gnss_is_relative_from_zero_and_says_so() {
 #[test]
 fn kmx_accelerations_and_xsens_angular_rates_are_decoded_when_sent() {
     use msas_mcap::messages::{Acceleration, Imu};
-    use msas_record::can::msg;
-    use msas_record::pattern::{gyro_value, value, xsens_value};
+    use msas_wire::can::msg;
+    use msas_wire::testing::{gyro_value, value, xsens_value};
     let p = Pattern {
         seconds: 2,
         elements: vec![2, 6],

@@ -54,8 +54,8 @@ impl SimArray {
             .map(|element| Element {
                 element,
                 lateral_m: config.lateral_position_m(element).unwrap_or_default(),
-                pni: Sensor::random(Family::Pni, rng),
-                kmx: Sensor::random(Family::Kmx, rng),
+                pni: Sensor::random(Family::Pni, Family::Pni.ut_per_count(&config.scales), rng),
+                kmx: Sensor::random(Family::Kmx, Family::Kmx.ut_per_count(&config.scales), rng),
             })
             .collect();
         SimArray {

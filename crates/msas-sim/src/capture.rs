@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 use std::io::{self, Write};
 
-use msas_record::can::{can_id, msg};
-use msas_record::encode::{frame_line, kmx_mag_payload, pni_payloads, xsens_payloads};
+use msas_wire::can::{can_id, msg};
+use msas_wire::encode::{frame_line, kmx_mag_payload, pni_payloads, xsens_payloads};
 use rand::RngExt as _;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};

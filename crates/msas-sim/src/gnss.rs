@@ -1,7 +1,7 @@
 //! The u-blox receiver's 1 Hz NMEA output: RMC, VTG and GGA for the fix at each PPS.
 
-use msas_record::encode::{nmea_angle, nmea_date, nmea_time};
-use msas_record::gnss::{with_checksum, MPS_PER_KNOT};
+use msas_wire::nmea::{nmea_angle, nmea_date, nmea_time};
+use msas_wire::nmea::{with_checksum, MPS_PER_KNOT};
 
 /// What the receiver states for one second.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,7 +29,7 @@ pub struct GnssFix {
 ///     altitude_m: 590.0, speed_mps: 10.0, course_deg: Some(90.0),
 /// });
 /// assert!(s[0].starts_with("$GPRMC,120000.00,A,4805.20200,N,01116.80000,E,19.438,90.0,050819"));
-/// assert!(msas_record::gnss::check_sentence(s[2].as_bytes()).is_ok());
+/// assert!(msas_wire::nmea::check_sentence(s[2].as_bytes()).is_ok());
 /// ```
 pub fn sentences(fix: &GnssFix) -> Vec<String> {
     let tod_ns = fix.utc_s.rem_euclid(86_400) * 1_000_000_000;

@@ -6,6 +6,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use msas_wire::Scales;
+
 use crate::geometry::{inverse, mat_vec, sub, Mat3, Vec3};
 
 /// The two magnetometer families.
@@ -35,11 +37,12 @@ impl Family {
         }
     }
 
-    /// Counts of the firmware's output, µT per count (CONTRACT §2 defaults).
-    pub fn ut_per_count(self) -> f64 {
+    /// Counts of the firmware's output, µT per count, as the array configuration states them
+    /// (CONTRACT §4).
+    pub fn ut_per_count(self, scales: &Scales) -> f64 {
         match self {
-            Family::Pni => 1.0 / 38.0,
-            Family::Kmx => 1200.0 / 32768.0,
+            Family::Pni => scales.pni_mag_ut_per_count,
+            Family::Kmx => scales.kmx_mag_ut_per_count,
         }
     }
 
@@ -61,13 +64,15 @@ pub struct Sensor {
     pub a: Mat3,
     /// Offset of that calibration, µT.
     pub b: Vec3,
+    /// The size of one count of its output, µT.
+    pub ut_per_count: f64,
     a_inverse: Mat3,
 }
 
 impl Sensor {
     /// A sensor with a random distortion: A within ±0.05 of identity, offsets uniform within
-    /// the family's range.
-    pub fn random(family: Family, rng: &mut ChaCha8Rng) -> Self {
+    /// the family's range; its counts are `ut_per_count` µT.
+    pub fn random(family: Family, ut_per_count: f64, rng: &mut ChaCha8Rng) -> Self {
         loop {
             let mut a = [[0.0; 3]; 3];
             for (i, row) in a.iter_mut().enumerate() {
@@ -81,18 +86,19 @@ impl Sensor {
                 rng.random_range(-m..m),
                 rng.random_range(-m..m),
             ];
-            if let Some(s) = Sensor::new(family, a, b) {
+            if let Some(s) = Sensor::new(family, ut_per_count, a, b) {
                 return s;
             }
         }
     }
 
-    /// A sensor with the given calibration; `None` if A is singular.
-    pub fn new(family: Family, a: Mat3, b: Vec3) -> Option<Self> {
+    /// A sensor with the given calibration and count size; `None` if A is singular.
+    pub fn new(family: Family, ut_per_count: f64, a: Mat3, b: Vec3) -> Option<Self> {
         Some(Sensor {
             family,
             a,
             b,
+            ut_per_count,
             a_inverse: inverse(&a)?,
         })
     }
@@ -109,9 +115,7 @@ impl Sensor {
         m.map(|v| {
             let z: f64 = rng.sample(StandardNormal);
             let noisy = v + self.family.noise_ut() * z;
-            (noisy / self.family.ut_per_count())
-                .round()
-                .clamp(-max - 1.0, max) as i32
+            (noisy / self.ut_per_count).round().clamp(-max - 1.0, max) as i32
         })
     }
 }
@@ -126,7 +130,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for family in [Family::Pni, Family::Kmx] {
             for _ in 0..50 {
-                let s = Sensor::random(family, &mut rng);
+                let s = Sensor::random(family, family.ut_per_count(&Scales::default()), &mut rng);
                 for (i, row) in s.a.iter().enumerate() {
                     for (j, v) in row.iter().enumerate() {
                         let ideal = f64::from(u8::from(i == j));

@@ -342,7 +342,7 @@ impl Station {
                                 (core.iter().map(|v| v * v).sum::<f64>() / core.len() as f64).sqrt()
                             })
                             .unwrap_or(0.0);
-                        let q = family.ut_per_count();
+                        let q = sensor.ut_per_count;
                         let sigma = (family.noise_ut().powi(2) + q * q / 12.0).sqrt();
                         (bg * bg + (sigma * gain).powi(2)).sqrt()
                     })

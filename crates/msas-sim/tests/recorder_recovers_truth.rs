@@ -7,7 +7,6 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use msas_mcap::messages::{Imu, MagneticField};
 use msas_mcap::Recording;
-use msas_record::can::msg;
 use msas_record::{convert_file, ConvertFileOptions};
 use msas_sim::calibration::CalibrationOptions;
 use msas_sim::capture::{ElementReading, Faults};
@@ -15,6 +14,7 @@ use msas_sim::drive::DriveOptions;
 use msas_sim::station::StationOptions;
 use msas_sim::truth::Truth;
 use msas_sim::{simulate, Scenario, SimOptions};
+use msas_wire::can::msg;
 
 /// (topic, sample index) → raw counts.
 type Expected = BTreeMap<(String, u64), [i32; 3]>;
@@ -151,7 +151,7 @@ fn with_every_fault_the_recorder_counts_what_the_simulator_did() {
     assert!(!f.dropped_frames.is_empty() && !f.damaged_lines.is_empty());
     assert_eq!(f.missed_rst_s.len(), 2);
     assert_eq!(report.counters.missed_rst, 2);
-    for reason in msas_record::reject::Reject::ALL {
+    for reason in msas_wire::reject::Reject::ALL {
         assert_eq!(
             report.rejected(reason),
             f.expected_rejects.get(reason.name()).copied().unwrap_or(0),
@@ -216,5 +216,68 @@ fn gnss_fixes_are_within_a_metre_of_the_truth_at_the_pps() {
             "speed {v} vs {}",
             truth.speed_mps
         );
+    }
+}
+
+/// The PNI µT of a small drive simulated and recorded with `array`, by (topic, log time).
+fn pni_ut(array: &msas_mcap::ArrayConfig) -> BTreeMap<(String, u64), [f64; 3]> {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("capture.txt");
+    let options = SimOptions {
+        seed: 11,
+        array: array.clone(),
+        ..SimOptions::default()
+    };
+    simulate(
+        &small_drive(),
+        &options,
+        std::fs::File::create(&capture).unwrap(),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let output = dir.path().join("out.mcap");
+    let convert = ConvertFileOptions {
+        array: Some(array.clone()),
+        ..ConvertFileOptions::default()
+    };
+    convert_file(&capture, &output, &convert, &mut |_| {}).unwrap();
+    let recording = Recording::open(&output).unwrap();
+    let topics: Vec<String> = (1..=array.elements)
+        .map(|e| format!("/msas/e{e:02}/pni"))
+        .collect();
+    let topics: Vec<&str> = topics.iter().map(String::as_str).collect();
+    recording
+        .messages::<MagneticField>(&topics)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            let v = &m.message;
+            ((m.topic.to_string(), m.log_time_ns), [v.x, v.y, v.z])
+        })
+        .collect()
+}
+
+#[test]
+fn a_changed_sensor_scale_in_the_array_file_decodes_to_the_same_field() {
+    let default = msas_mcap::ArrayConfig::default();
+    let mut coarse = default.clone();
+    // The RM3100 at cycle count 200 counts 75 per µT instead of 38; the KMX62 at ±2400 µT.
+    coarse.scales.pni_mag_ut_per_count = 1.0 / 75.0;
+    coarse.scales.kmx_mag_ut_per_count = 2400.0 / 32768.0;
+    let (a, b) = (pni_ut(&default), pni_ut(&coarse));
+    assert_eq!(a.len(), b.len());
+    assert!(!a.is_empty());
+    // Same seed, same field and noise: the two differ by the rounding to counts alone.
+    let tolerance_ut = 0.5 / 38.0 + 0.5 / 75.0 + 1e-9;
+    for (key, va) in &a {
+        let vb = b[key];
+        for axis in 0..3 {
+            assert!(
+                (va[axis] - vb[axis]).abs() <= tolerance_ut,
+                "{key:?} axis {axis}: {} µT with 1/38, {} µT with 1/75",
+                va[axis],
+                vb[axis]
+            );
+        }
     }
 }

@@ -3,8 +3,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use msas_record::can::decode;
-use msas_record::slcan::{parse, SlcanFrame};
+use msas_wire::can::decode;
+use msas_wire::slcan::{parse, SlcanFrame};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&mode, rest)) = data.split_first() else {

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 
 use msas_mcap::messages::{Imu, MagneticField};
 use msas_mcap::Recording;
-use msas_record::can::msg;
-use msas_record::pattern::{self, Pattern};
 use msas_record::{convert_file, ConvertFileOptions, Report};
+use msas_wire::can::msg;
+use msas_wire::testing::{self, Pattern};
 
 pub struct Converted {
     pub dir: tempfile::TempDir,
@@ -68,7 +68,7 @@ pub fn check_samples(
             for (t, m) in read_all::<MagneticField>(path, &topic) {
                 let index = index_of(t, start_ns);
                 assert_eq!(m.timestamp.as_ns(), t, "timestamp field equals log time");
-                let mut want = pattern::value(element, message, index);
+                let mut want = testing::value(element, message, index);
                 if suffix == "kmx" {
                     want = want.map(|v| i32::from(v as i16));
                 }
@@ -87,7 +87,7 @@ pub fn check_samples(
         let mut indices = Vec::new();
         for (t, m) in read_all::<Imu>(path, &topic) {
             let index = index_of(t, start_ns);
-            let want = pattern::xsens_value(index);
+            let want = testing::xsens_value(index);
             assert_eq!(
                 [m.accel.x, m.accel.y, m.accel.z],
                 want.map(f64::from),

@@ -7,7 +7,7 @@ use crate::can::{can_id, msg};
 /// end.
 ///
 /// ```
-/// use msas_record::encode::frame_line;
+/// use msas_wire::encode::frame_line;
 /// assert_eq!(frame_line(0x066, &[0, 7, 0xff, 0xff, 0xff, 0, 0, 0x26]), "t0668 0007FFFFFF000026".replace(' ', ""));
 /// ```
 pub fn frame_line(id: u16, data: &[u8]) -> String {
@@ -115,62 +115,60 @@ pub fn element_lines(element: u8, counter: u16, sample: &ElementSample) -> Vec<(
     lines
 }
 
-/// NMEA `hhmmss.ss` of a time of day in ns.
-pub fn nmea_time(time_of_day_ns: i64) -> String {
-    let centis = time_of_day_ns.rem_euclid(86_400_000_000_000) / 10_000_000;
-    let (h, rest) = (centis / 360_000, centis % 360_000);
-    let (m, rest) = (rest / 6000, rest % 6000);
-    format!("{h:02}{m:02}{:02}.{:02}", rest / 100, rest % 100)
-}
-
-/// NMEA `ddmmyy` of a date in days since 1970-01-01.
-pub fn nmea_date(date_days: i64) -> String {
-    let date = chrono::DateTime::from_timestamp(date_days * 86_400, 0)
-        .map(|t| t.date_naive())
-        .unwrap_or_default();
-    use chrono::Datelike;
-    format!(
-        "{:02}{:02}{:02}",
-        date.day(),
-        date.month(),
-        date.year().rem_euclid(100)
-    )
-}
-
-/// NMEA `ddmm.mmmmm,N` or `dddmm.mmmmm,E` of a latitude or longitude.
-pub fn nmea_angle(degrees: f64, is_latitude: bool) -> String {
-    let hemisphere = match (is_latitude, degrees < 0.0) {
-        (true, false) => 'N',
-        (true, true) => 'S',
-        (false, false) => 'E',
-        (false, true) => 'W',
-    };
-    let a = degrees.abs();
-    let mut whole = a.trunc();
-    let mut minutes = ((a - whole) * 60.0 * 1e5).round() / 1e5;
-    if minutes >= 60.0 {
-        whole += 1.0;
-        minutes -= 60.0;
-    }
-    if is_latitude {
-        format!("{:02}{:08.5},{hemisphere}", whole as u32, minutes)
-    } else {
-        format!("{:03}{:08.5},{hemisphere}", whole as u32, minutes)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::{decode, join_xsens, Payload};
+    use crate::slcan::parse;
+
+    fn decoded(line: &str) -> crate::can::SensorFrame {
+        decode(&parse(line.as_bytes()).expect("a valid SLCAN line")).expect("a sensor frame")
+    }
 
     #[test]
-    fn nmea_fields_are_formatted_as_receivers_do() {
-        assert_eq!(
-            nmea_time((12 * 3600 + 35 * 60 + 19) * 1_000_000_000 + 250_000_000),
-            "123519.25"
-        );
-        assert_eq!(nmea_date(8847), "230394");
-        assert_eq!(nmea_angle(48.1173, true), "4807.03800,N");
-        assert_eq!(nmea_angle(-11.516666666, false), "01131.00000,W");
+    fn every_encoded_frame_decodes_to_its_values() {
+        // Extremes of every field, and ordinary values.
+        let counters = [0u16, 1, 0x7FFF, 0xFFFF];
+        let kmx = [[0i16, 1, -1], [i16::MAX, i16::MIN, 12345]];
+        let pni = [[0i32, 1, -1], [8_388_607, -8_388_608, 760]];
+        let xsens = [[0.0f32, -9.81, 1e-7], [f32::MAX, f32::MIN_POSITIVE, -0.0]];
+        for counter in counters {
+            for element in [1u8, 6, 31] {
+                for raw in kmx {
+                    let f = decoded(&frame_line(
+                        can_id(false, msg::KMX_MAG, element),
+                        &kmx_mag_payload(counter, raw),
+                    ));
+                    assert_eq!((f.element, f.counter), (element, counter));
+                    assert_eq!(f.payload, Payload::KmxMag(raw));
+                    let f = decoded(&frame_line(
+                        can_id(false, msg::KMX_ACC, element),
+                        &kmx_acc_payload(counter, raw),
+                    ));
+                    assert_eq!(f.payload, Payload::KmxAcc(raw));
+                }
+                for raw in pni {
+                    let [xy, z] = pni_payloads(counter, raw);
+                    let a = decoded(&frame_line(can_id(false, msg::PNI_XY, element), &xy));
+                    let b = decoded(&frame_line(can_id(false, msg::PNI_Z, element), &z));
+                    assert_eq!(a.payload, Payload::PniXy([raw[0], raw[1]]));
+                    assert_eq!(b.payload, Payload::PniZ(raw[2]));
+                }
+                for v in xsens {
+                    let [a, b] = xsens_payloads(counter, v);
+                    let a = decoded(&frame_line(can_id(false, msg::XSENS_ACC_A, element), &a));
+                    let b = decoded(&frame_line(can_id(false, msg::XSENS_ACC_B, element), &b));
+                    let (
+                        Payload::XsensA { x_bits, y_high, .. },
+                        Payload::XsensB { y_low, z_bits, .. },
+                    ) = (a.payload, b.payload)
+                    else {
+                        panic!("Xsens halves expected, got {a:?} and {b:?}");
+                    };
+                    let joined = join_xsens(x_bits, y_high, y_low, z_bits);
+                    assert_eq!(joined.map(f32::to_bits), v.map(f32::to_bits));
+                }
+            }
+        }
     }
 }

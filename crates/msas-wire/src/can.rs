@@ -37,7 +37,7 @@ pub mod controller_msg {
 /// The 11-bit identifier of a frame: `origin(1) | msg(5) | element(5)`.
 ///
 /// ```
-/// use msas_record::can::can_id;
+/// use msas_wire::can::can_id;
 /// assert_eq!(can_id(false, 3, 6), 0x066);
 /// assert_eq!(can_id(true, 1, 11), 0x42B);
 /// ```
@@ -161,7 +161,7 @@ fn be_u32(b: &[u8]) -> u32 {
 /// Decodes a frame as MSAS sensor data.
 ///
 /// ```
-/// use msas_record::{can, slcan};
+/// use msas_wire::{can, slcan};
 /// // PNI part 1 of element 6, counter 7: X = -1 (FFFFFF), Y = 38 (000026).
 /// let frame = slcan::parse(b"t06680007FFFFFF000026").unwrap();
 /// let decoded = can::decode(&frame).unwrap();

@@ -3,7 +3,7 @@
 /// The reason a line of the capture was not used (CONTRACT §1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Reject {
-    /// Longer than [`crate::line::MAX_LINE_BYTES`] before its line end.
+    /// Longer than [`crate::MAX_LINE_BYTES`] before its line end.
     TooLong,
     /// Holds bytes that are not printable ASCII (binary UBX packets, line noise).
     NotAscii,

@@ -7,7 +7,7 @@ use std::ops::Range;
 
 use crate::can::msg;
 use crate::encode::{self, ElementSample};
-use crate::gnss::with_checksum;
+use crate::nmea::{nmea_angle, nmea_date, nmea_time, with_checksum};
 
 /// What a generated line is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,11 +148,11 @@ pub fn nmea_for(p: &Pattern, second: u64) -> Vec<String> {
     let utc = p.start_utc_s + second as i64;
     let date_days = utc.div_euclid(86_400);
     let tod_ns = utc.rem_euclid(86_400) * 1_000_000_000;
-    let time = encode::nmea_time(tod_ns);
-    let date = encode::nmea_date(date_days);
+    let time = nmea_time(tod_ns);
+    let date = nmea_date(date_days);
     // 10 m/s north-east from Braunschweig, 1e-4 degrees a second.
-    let lat = encode::nmea_angle(52.3 + second as f64 * 1e-4, true);
-    let lon = encode::nmea_angle(10.5 + second as f64 * 1e-4, false);
+    let lat = nmea_angle(52.3 + second as f64 * 1e-4, true);
+    let lon = nmea_angle(10.5 + second as f64 * 1e-4, false);
     vec![
         with_checksum(&format!(
             "GPRMC,{time},A,{lat},{lon},19.438,45.0,{date},,,A"

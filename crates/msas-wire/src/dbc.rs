@@ -8,9 +8,8 @@
 
 use std::fmt::Write as _;
 
-use msas_mcap::ArrayConfig;
-
 use crate::can::{can_id, controller_msg, msg};
+use crate::Scales;
 
 struct Signal {
     name: &'static str,
@@ -82,17 +81,17 @@ fn range(s: &Signal) -> (f64, f64) {
     (lo * s.factor, hi * s.factor)
 }
 
-/// The DBC text for an array configuration.
-pub fn generate(array: &ArrayConfig) -> String {
-    let s = array.scales;
+/// The DBC text for an array of `elements` elements, the Xsens on `imu_element`, and the
+/// scales given (CONTRACT §4's array configuration).
+pub fn generate(elements: u8, imu_element: Option<u8>, s: &Scales) -> String {
     let acc_mps2_per_count = s.kmx_acc_g_per_count * s.standard_gravity_mps2;
     let mut out = String::new();
     out.push_str("VERSION \"msas 1\"\n\nNS_ :\n\tCM_\n\tSIG_VALTYPE_\n\nBS_:\n\n");
-    let nodes: Vec<String> = (1..=array.elements).map(|e| format!("E{e:02}")).collect();
+    let nodes: Vec<String> = (1..=elements).map(|e| format!("E{e:02}")).collect();
     let _ = writeln!(out, "BU_: CONTROLLER {}\n", nodes.join(" "));
     let mut floats = Vec::new();
     let mut comments = Vec::new();
-    for element in 1..=array.elements {
+    for element in 1..=elements {
         let node = format!("E{element:02}");
         let mut messages: Vec<(u16, String, Vec<Signal>, u8, &str)> = vec![
             (
@@ -141,7 +140,7 @@ pub fn generate(array: &ArrayConfig) -> String {
                 &node,
             ),
         ];
-        if array.imu_element == Some(element) {
+        if imu_element == Some(element) {
             for (a, b, what, unit) in [
                 (msg::XSENS_ACC_A, msg::XSENS_ACC_B, "ACC", "m/s2"),
                 (msg::XSENS_GYRO_A, msg::XSENS_GYRO_B, "GYR", "rad/s"),
@@ -243,7 +242,7 @@ mod tests {
     #[test]
     fn the_committed_dbc_is_the_generated_one() {
         let committed = include_str!("../../../schemas/msas.dbc");
-        let generated = generate(&ArrayConfig::default());
+        let generated = generate(11, Some(6), &Scales::default());
         assert!(
             committed == generated,
             "schemas/msas.dbc is out of date: run `cargo xtask codegen`"
@@ -252,7 +251,7 @@ mod tests {
 
     #[test]
     fn signals_sit_where_figure_2_6_puts_them() {
-        let dbc = generate(&ArrayConfig::default());
+        let dbc = generate(11, Some(6), &Scales::default());
         // Element 1, KMX magnetometer: id 0 00001 00001 = 33, X little-endian from byte 2.
         assert!(dbc.contains("BO_ 33 E01_KMX_MAG: 8 E01\n SG_ Counter : 7|16@0+ (1,0)"));
         assert!(dbc.contains(" SG_ MagX : 16|16@1- (0.03662109375,0)"));

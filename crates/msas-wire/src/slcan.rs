@@ -60,14 +60,16 @@ const HEX_VALUE: [u8; 256] = {
 };
 const INVALID: u8 = 0xFF;
 
-/// The value of hex digits, or `INVALID` in the high bits when one is not a digit.
+/// The value of hex digits, or `None` when one of them is not a hex digit.
 #[inline]
-fn hex_number(digits: &[u8]) -> u32 {
-    digits.iter().fold(0u32, |acc, &b| {
+fn hex_number(digits: &[u8]) -> Option<u32> {
+    let mut invalid = 0u8;
+    let value = digits.iter().fold(0u32, |acc, &b| {
         let v = HEX_VALUE[usize::from(b)];
-        // An invalid digit sets bit 31 and above, which no valid 29-bit identifier reaches.
-        (acc << 4) | u32::from(v & 0x0F) | (u32::from(v >> 4) << 31)
-    })
+        invalid |= v;
+        (acc << 4) | u32::from(v & 0x0F)
+    });
+    (invalid & 0xF0 == 0).then_some(value)
 }
 
 fn bad_char(body: &[u8]) -> Option<Reject> {
@@ -89,7 +91,7 @@ pub fn is_slcan(line: &[u8]) -> bool {
 /// Parses one SLCAN frame line (without its line end).
 ///
 /// ```
-/// use msas_record::slcan::parse;
+/// use msas_wire::slcan::parse;
 /// let f = parse(b"t06180011223344556677").unwrap();
 /// assert_eq!((f.id, f.dlc), (0x061, 8));
 /// assert_eq!(f.payload(), &[0x00, 0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77]);
@@ -114,14 +116,10 @@ fn parse_body(body: &[u8], extended: bool, remote: bool) -> Result<SlcanFrame, R
     if body.len() < id_digits + 1 {
         return Err(Reject::DlcMismatch);
     }
-    let id = hex_number(&body[..id_digits]);
+    let id = hex_number(&body[..id_digits]).ok_or(Reject::BadHex)?;
     let id_limit = if extended { 0x1FFF_FFFF } else { 0x7FF };
     if id > id_limit {
-        return Err(if id >> 31 != 0 {
-            Reject::BadHex
-        } else {
-            Reject::BadId
-        });
+        return Err(Reject::BadId);
     }
     let dlc = match body[id_digits] {
         d @ b'0'..=b'8' => d - b'0',
@@ -132,10 +130,8 @@ fn parse_body(body: &[u8], extended: bool, remote: bool) -> Result<SlcanFrame, R
     let slcan_time_ms = match rest.len().checked_sub(data_digits) {
         Some(0) => None,
         Some(4) => {
-            let t = hex_number(&rest[data_digits..]);
-            if t >> 31 != 0 {
-                return Err(Reject::BadHex);
-            }
+            let t = hex_number(&rest[data_digits..]).ok_or(Reject::BadHex)?;
+            // Four hex digits fit 16 bits.
             Some(t as u16)
         }
         _ => return Err(Reject::DlcMismatch),
@@ -200,6 +196,25 @@ mod tests {
         check("r0213", Ok((0x021, false, true, &[], None)));
         check("R000000018", Ok((1, true, true, &[], None)));
         check("R0000000181234", Ok((1, true, true, &[], Some(0x1234))));
+    }
+
+    #[test]
+    fn a_bad_digit_is_bad_hex_in_every_position_of_identifier_and_timestamp() {
+        for line in ["tg618001122", "t0g18001122", "t06g8001122"] {
+            check(line, Err(Reject::BadHex));
+        }
+        for line in ["Tg00000618001122", "T0000g0618001122", "T0000006g8001122"] {
+            check(line, Err(Reject::BadHex));
+        }
+        for line in [
+            "t0612abcdgA60",
+            "t0612abcdEgA0",
+            "t0612abcdEAg0",
+            "t0612abcdEA6g",
+        ] {
+            check(line, Err(Reject::BadHex));
+        }
+        check("r021g", Err(Reject::BadHex));
     }
 
     #[test]
