@@ -186,6 +186,19 @@ fn copy_intact(
             }
         }
     }
+    if report.topic_counts.is_empty() {
+        return Err(Error::NotMsas {
+            path: input.to_owned(),
+            reason: format!(
+                "nothing to recover: no complete chunk with a message in its {bytes_total} bytes{}",
+                report
+                    .stopped_by
+                    .as_ref()
+                    .map(|why| format!(" ({why})"))
+                    .unwrap_or_default()
+            ),
+        });
+    }
     if !has_recording_info {
         let utc = report
             .time_span_ns

@@ -90,8 +90,14 @@ fn a_file_cut_anywhere_gives_back_every_message_of_its_complete_chunks() {
         let broken = dir.path().join("broken.mcap");
         std::fs::write(&broken, &bytes[..cut]).unwrap();
         let fixed = dir.path().join("fixed.mcap");
-        let report = recover(&broken, &fixed, "test").unwrap();
         let complete = ends.iter().rfind(|(end, _)| *end <= cut).map_or(0, |e| e.1);
+        if complete == 0 {
+            let err = recover(&broken, &fixed, "test").unwrap_err();
+            assert!(err.to_string().contains("nothing to recover"), "{err}");
+            assert!(!fixed.exists() && !dir.path().join("fixed.mcap.partial").exists());
+            continue;
+        }
+        let report = recover(&broken, &fixed, "test").unwrap();
         let got = read_back(&fixed);
         assert_eq!(got.len(), complete, "cut at {cut}");
         assert_eq!(
@@ -123,4 +129,26 @@ fn a_complete_file_is_copied_whole_and_garbage_is_refused() {
     assert!(err.to_string().contains("not an MCAP file"), "{err}");
     assert!(!dir.path().join("out.mcap").exists());
     assert!(!dir.path().join("out.mcap.partial").exists());
+}
+
+#[test]
+fn a_stub_without_a_complete_chunk_is_an_error_not_an_empty_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole.mcap");
+    write_file(&whole);
+    let bytes = std::fs::read(&whole).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let first = &summary.chunk_indexes[0];
+    let first_chunk_end = (first.chunk_start_offset + first.chunk_length) as usize;
+    for stub_len in [8, 100, 300, first_chunk_end - 1] {
+        let stub = dir.path().join("stub.mcap.partial");
+        std::fs::write(&stub, &bytes[..stub_len]).unwrap();
+        let fixed = dir.path().join("fixed.mcap");
+        let err = recover(&stub, &fixed, "test").unwrap_err();
+        assert!(
+            err.to_string().contains("nothing to recover"),
+            "{stub_len} bytes: {err}"
+        );
+        assert!(!fixed.exists(), "{stub_len} bytes: no output");
+    }
 }

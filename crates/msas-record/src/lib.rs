@@ -94,6 +94,14 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// The output path cannot name a recording (a directory, or in a folder that is missing).
+    #[error("output {path}: {reason}")]
+    OutputPath {
+        /// The output.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The capture has no CAN frame and no NMEA sentence.
     #[error("{path} holds no MSAS traffic: no SLCAN frame and no NMEA sentence in {lines} lines")]
     NoTraffic {
@@ -113,6 +121,34 @@ pub enum Error {
         /// What went wrong.
         reason: String,
     },
+}
+
+/// Checks, before any work, that `output` can name a file to be written: not a directory
+/// (nor a path ending in `/`), and in a folder that exists.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// assert!(msas_record::check_output_path(&dir.path().join("out.mcap")).is_ok());
+/// let err = msas_record::check_output_path(dir.path()).unwrap_err();
+/// assert!(err.to_string().contains("is a directory"));
+/// ```
+pub fn check_output_path(output: &Path) -> Result<(), Error> {
+    let bad = |reason: String| {
+        Err(Error::OutputPath {
+            path: output.to_owned(),
+            reason,
+        })
+    };
+    let text = output.as_os_str().to_string_lossy();
+    if output.is_dir() || text.ends_with('/') || text.ends_with(std::path::MAIN_SEPARATOR) {
+        return bad("is a directory; give a file name such as DIR/recording.mcap".to_owned());
+    }
+    match output.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(folder) if !folder.is_dir() => {
+            bad(format!("folder {} does not exist", folder.display()))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Options of [`convert_file`].
@@ -249,6 +285,7 @@ pub fn convert_file_parts(
 ) -> Result<Converted, Error> {
     let array = options.array.clone().unwrap_or_default();
     let (scan_file, total_bytes) = open(input)?;
+    check_output_path(output)?;
     let offset = find_time_offset(scan_file, array.sync_hz, &mut |bytes, frames| {
         progress(Progress {
             phase: Phase::Scan,

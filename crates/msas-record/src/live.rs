@@ -431,6 +431,7 @@ pub fn record_live(
     stop: Arc<AtomicBool>,
     status: &mut dyn FnMut(Status),
 ) -> Result<LiveReport, Error> {
+    crate::check_output_path(&options.output)?;
     let dropped = Arc::new(AtomicU64::new(0));
     let received = Arc::new(AtomicU64::new(0));
     let (queue, reader) = spawn_reader(port, stop.clone(), dropped.clone(), received.clone())

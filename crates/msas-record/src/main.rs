@@ -423,6 +423,7 @@ fn recover(broken: &Path, output: &Path, quiet: bool) -> anyhow::Result<ExitCode
     if broken == output {
         anyhow::bail!("the repaired file must not overwrite the damaged one; give another -o");
     }
+    msas_record::check_output_path(output)?;
     let report = msas_mcap::recover(
         broken,
         output,

@@ -62,7 +62,9 @@ fn an_unwritable_output_is_one_line_naming_it() {
     assert!(!ok);
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(
-        stderr.starts_with("msas-record: error: cannot write /nonexistent-dir/out.mcap:"),
+        stderr.starts_with(
+            "msas-record: error: output /nonexistent-dir/out.mcap: folder /nonexistent-dir does not exist"
+        ),
         "{stderr}"
     );
 }
@@ -133,4 +135,36 @@ fn a_directory_as_capture_is_one_line() {
     assert!(!ok);
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(stderr.contains("is a directory"), "{stderr}");
+}
+
+#[test]
+fn a_directory_as_output_is_refused_before_converting_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    let out_dir = dir.path().join("out");
+    std::fs::create_dir(&out_dir).unwrap();
+    let with_slash = format!("{}/", dir.path().join("new").display());
+    for output in [out_dir.as_os_str(), with_slash.as_ref()] {
+        let (ok, stderr) = record(&[input.as_os_str(), "-o".as_ref(), output]);
+        assert!(!ok, "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains("is a directory"), "{stderr}");
+        assert!(!stderr.contains("Not a directory"), "{stderr}");
+    }
+    // Nothing was converted: no part file beside the directory, the directory still empty.
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 2, "{left:?}");
+    assert_eq!(std::fs::read_dir(&out_dir).unwrap().count(), 0);
+
+    let (ok, stderr) = record(&[
+        "recover".as_ref(),
+        input.as_os_str(),
+        "-o".as_ref(),
+        out_dir.as_os_str(),
+    ]);
+    assert!(!ok && stderr.contains("is a directory"), "{stderr}");
 }
