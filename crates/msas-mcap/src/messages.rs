@@ -174,7 +174,7 @@ pub struct CanFrame {
 }
 
 /// Cumulative recorder statistics, `msas.RecorderDiagnostics` (topic `/msas/diagnostics`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RecorderDiagnostics {
     /// Epoch start time.
     pub timestamp: Timestamp,
@@ -192,6 +192,14 @@ pub struct RecorderDiagnostics {
     pub counter_gaps: u64,
     /// RST pulses missed.
     pub missed_rst: u64,
+    /// Samples not written, all sensors: a sensor's sample with a frame missing, whether its
+    /// other frames came or not, and every sample of a skipped counter.
+    #[serde(default)]
+    pub samples_lost: u64,
+    /// The same per sensor (`e01/pni`, `e01/kmx`, `e01/kmx_acc`, `e06/imu`), for every sensor
+    /// the capture holds.
+    #[serde(default)]
+    pub samples_lost_by_sensor: std::collections::BTreeMap<String, u64>,
 }
 
 /// Foxglove's log levels.

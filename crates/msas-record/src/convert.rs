@@ -15,6 +15,7 @@ use msas_mcap::{schemas, ArrayConfig, ChannelId, RecordingWriter};
 
 use crate::classify::Classified;
 use crate::gnss::{GnssInfo, SentenceKind};
+use crate::loss::LossTracker;
 use crate::report::Report;
 use crate::time::{Anchor, ClosedEpoch, EpochTracker};
 use crate::Error;
@@ -105,6 +106,9 @@ pub struct Counters {
     pub incomplete_samples: u64,
     /// SYNC pulses for which an element sent no frame.
     pub counter_gaps: u64,
+    /// Samples not written, per sensor (`e01/pni`): a frame of the sample lost, or the
+    /// element's counter skipped.
+    pub samples_lost: BTreeMap<String, u64>,
     /// RST pulses missed.
     pub missed_rst: u64,
     /// Times the GNSS time disagreed with the counted epochs.
@@ -141,6 +145,7 @@ pub struct Converter<W: Write + Seek + Send + 'static> {
     foreign_elements: BTreeSet<u8>,
     slots: Vec<Slot>,
     slot_index: HashMap<u64, usize>,
+    loss: LossTracker,
     /// Live recording: the host time the current line was received, ns.
     host_ns: Option<u64>,
     /// Live recording: per extended counter of the current epoch, when its first line came.
@@ -191,6 +196,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             foreign_elements: BTreeSet::new(),
             slots: Vec::with_capacity(4096),
             slot_index: HashMap::with_capacity(8192),
+            loss: LossTracker::default(),
             host_ns: None,
             received_ns: Vec::with_capacity(256),
             chunk_per_epoch: false,
@@ -288,6 +294,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             Some(previous) if index > previous + 1 => {
                 let missing = index - previous - 1;
                 self.counters.counter_gaps += missing;
+                self.loss.skipped(frame.element, missing);
                 if missing >= u64::from(self.array.sync_hz / 10) {
                     self.items.push(Item::Log(
                         ext,
@@ -473,6 +480,8 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             incomplete_samples: self.counters.incomplete_samples,
             counter_gaps: self.counters.counter_gaps,
             missed_rst: self.counters.missed_rst,
+            samples_lost: self.loss.total(),
+            samples_lost_by_sensor: self.counters.samples_lost.clone(),
         };
         self.write_other(
             topics::DIAGNOSTICS,
@@ -582,6 +591,17 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         let g = scales.kmx_acc_g_per_count * scales.standard_gravity_mps2;
         let slots = std::mem::take(&mut self.slots);
         for slot in &slots {
+            let (element, at, kind, complete) = match *slot {
+                Slot::Kmx(e, at, ..) => (e, at, SensorKind::Kmx, true),
+                Slot::KmxAcc(e, at, ..) => (e, at, SensorKind::KmxAcc, true),
+                Slot::Pni {
+                    element, at, xy, z, ..
+                } => (element, at, SensorKind::Pni, xy.is_some() && z.is_some()),
+                Slot::Imu {
+                    element, at, accel, ..
+                } => (element, at, SensorKind::Imu, accel.joined().is_some()),
+            };
+            self.loss.sample(element, at, kind, complete);
             match *slot {
                 Slot::Kmx(element, at, counter, raw) => {
                     let t = start_ns + at * self.period_ns;
@@ -663,6 +683,8 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             }
         }
         self.slots = slots;
+        self.loss.end_epoch();
+        self.counters.samples_lost = self.loss.by_sensor();
         Ok(())
     }
 

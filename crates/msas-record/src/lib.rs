@@ -43,6 +43,7 @@ pub mod convert;
 pub mod gnss;
 pub mod line;
 pub mod live;
+pub mod loss;
 pub mod report;
 pub mod split;
 pub mod time;

@@ -53,6 +53,10 @@ impl Report {
         m.insert("nmea_sentences".to_owned(), c.nmea_sentences);
         m.insert("incomplete_samples".to_owned(), c.incomplete_samples);
         m.insert("counter_gaps".to_owned(), c.counter_gaps);
+        m.insert("samples_lost".to_owned(), c.samples_lost.values().sum());
+        for (sensor, n) in &c.samples_lost {
+            m.insert(format!("samples_lost.{sensor}"), *n);
+        }
         m.insert("missed_rst".to_owned(), c.missed_rst);
         m.insert("time_corrections".to_owned(), c.time_corrections);
         m.insert("messages".to_owned(), self.messages());
@@ -111,6 +115,15 @@ impl Report {
         .chain([
             ("incomplete samples".to_owned(), c.incomplete_samples),
             ("counter gaps".to_owned(), c.counter_gaps),
+            ("samples lost".to_owned(), c.samples_lost.values().sum()),
+        ])
+        .chain(
+            c.samples_lost
+                .iter()
+                .filter(|(_, n)| **n > 0)
+                .map(|(sensor, n)| (format!("  lost: {sensor}"), *n)),
+        )
+        .chain([
             ("missed RST".to_owned(), c.missed_rst),
             ("GNSS time corrections".to_owned(), c.time_corrections),
         ])

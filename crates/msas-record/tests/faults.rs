@@ -151,6 +151,7 @@ fn every_intact_line_survives_and_every_rejection_is_counted_by_reason() {
     // Every sample is there unless one of its frames was destroyed, and each has its value.
     let found = check_samples(&out.path, &p, START_NS);
     let mut incomplete = 0;
+    let mut lost_by_sensor = std::collections::BTreeMap::new();
     for &element in &p.elements {
         for (suffix, frames) in [
             ("pni", &[msg::PNI_XY, msg::PNI_Z][..]),
@@ -170,6 +171,7 @@ fn every_intact_line_survives_and_every_rejection_is_counted_by_reason() {
                 })
                 .collect();
             assert_eq!(found[&topic], want, "{topic}");
+            lost_by_sensor.insert(format!("e{element:02}/{suffix}"), 800 - want.len() as u64);
         }
     }
     let imu_want: Vec<u64> = (0..800)
@@ -185,12 +187,20 @@ fn every_intact_line_survives_and_every_rejection_is_counted_by_reason() {
         })
         .collect();
     assert_eq!(found["/msas/e06/imu"], imu_want);
+    lost_by_sensor.insert("e06/imu".to_owned(), 800 - imu_want.len() as u64);
     assert_eq!(out.report.counters.incomplete_samples, incomplete);
+    // Every sample that did not make it is counted against its sensor: KMX samples whose one
+    // frame was destroyed as much as PNI samples missing a half.
+    assert!(lost_by_sensor.values().any(|n| *n > 0));
+    assert_eq!(out.report.counters.samples_lost, lost_by_sensor);
 
     // The diagnostics topic ends with the same counts.
-    let (_, last) = *read_all::<RecorderDiagnostics>(&out.path, "/msas/diagnostics")
+    let (_, last) = read_all::<RecorderDiagnostics>(&out.path, "/msas/diagnostics")
         .last()
+        .cloned()
         .unwrap();
+    assert_eq!(last.samples_lost_by_sensor, lost_by_sensor);
+    assert_eq!(last.samples_lost, lost_by_sensor.values().sum::<u64>());
     assert_eq!(last.lines_rejected, rejected.values().sum::<u64>());
     assert_eq!(last.nmea_checksum_errors, rejected[&Reject::NmeaChecksum]);
     assert_eq!(last.incomplete_samples, incomplete);

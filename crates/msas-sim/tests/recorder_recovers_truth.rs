@@ -146,8 +146,23 @@ fn a_station_stay_and_a_calibration_session_are_recovered() {
 #[test]
 fn with_every_fault_the_recorder_counts_what_the_simulator_did() {
     let faults = Faults::parse("drop=0.002,missed-rst=2,corrupt=0.003,gnss-outage=4+5").unwrap();
-    let (truth, _, _, report) = run(small_drive(), faults);
+    let (truth, expected, _, report) = run(small_drive(), faults);
     let f = &truth.faults;
+    // Every sample the faults cost is counted against its sensor.
+    let mut lost_by_sensor = BTreeMap::new();
+    for e in 1..=11u8 {
+        for suffix in ["pni", "kmx"] {
+            let topic = format!("/msas/e{e:02}/{suffix}");
+            let kept = expected.keys().filter(|(t, _)| *t == topic).count() as u64;
+            lost_by_sensor.insert(format!("e{e:02}/{suffix}"), truth.samples - kept);
+        }
+    }
+    assert!(lost_by_sensor.values().sum::<u64>() > 100);
+    let magnetometers: BTreeMap<String, u64> = (report.counters.samples_lost.iter())
+        .filter(|(sensor, _)| !sensor.ends_with("/imu"))
+        .map(|(sensor, n)| (sensor.clone(), *n))
+        .collect();
+    assert_eq!(magnetometers, lost_by_sensor);
     assert!(!f.dropped_frames.is_empty() && !f.damaged_lines.is_empty());
     assert_eq!(f.missed_rst_s.len(), 2);
     assert_eq!(report.counters.missed_rst, 2);
