@@ -3,12 +3,14 @@
 //!
 //! Serialising messages and compressing chunks each take about half of a conversion's time, so
 //! the MCAP writer runs on its own thread: [`RecordingWriter`] serialises messages into batches
-//! on the caller's thread and hands them over a bounded queue (a few hundred kilobytes), which
+//! on the caller's thread and hands them over a bounded queue (64 batches of 128 KiB), which
 //! keeps memory bounded and both cores busy.
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use serde::Serialize;
@@ -56,6 +58,35 @@ enum Command {
     Metadata(String, BTreeMap<String, String>),
     /// Close the chunk and flush the sink (a chunk boundary the file can be recovered to).
     Flush,
+    /// Close the chunk and answer with the file's size so far.
+    Size(SyncSender<u64>),
+}
+
+/// The sink, counting the file's size as the MCAP writer writes and seeks.
+struct Counted<W> {
+    inner: W,
+    position: u64,
+    size: Arc<AtomicU64>,
+}
+
+impl<W: Write> Write for Counted<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.position += n as u64;
+        self.size.fetch_max(self.position, Ordering::Relaxed);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl<W: Seek> Seek for Counted<W> {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.position = self.inner.seek(pos)?;
+        Ok(self.position)
+    }
 }
 
 /// Writes JSON messages on named topics into an MCAP file.
@@ -81,7 +112,11 @@ impl<W: Write + Seek + Send + 'static> std::fmt::Debug for RecordingWriter<W> {
     }
 }
 
-fn write_loop<W: Write + Seek>(mut inner: mcap::Writer<W>, queue: Receiver<Command>) -> Result<W> {
+fn write_loop<W: Write + Seek>(
+    mut inner: mcap::Writer<Counted<W>>,
+    queue: Receiver<Command>,
+    size: Arc<AtomicU64>,
+) -> Result<W> {
     let empty = BTreeMap::new();
     for command in queue {
         match command {
@@ -123,12 +158,19 @@ fn write_loop<W: Write + Seek>(mut inner: mcap::Writer<W>, queue: Receiver<Comma
                     .flush()
                     .map_err(|e| Error::mcap("cannot close a chunk", e))?;
             }
+            Command::Size(answer) => {
+                inner
+                    .flush()
+                    .map_err(|e| Error::mcap("cannot close a chunk", e))?;
+                // The caller may have given up waiting; nothing to do then.
+                let _ = answer.send(size.load(Ordering::Relaxed));
+            }
         }
     }
     inner
         .finish()
         .map_err(|e| Error::mcap("cannot finish the MCAP file", e))?;
-    Ok(inner.into_inner())
+    Ok(inner.into_inner().inner)
 }
 
 /// The MCAP writer options of every MSAS file (CONTRACT §5).
@@ -146,13 +188,19 @@ pub(crate) fn mcap_options(library: &str, options: WriterOptions) -> mcap::Write
 impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     /// Starts an MCAP file on `sink`; `library` names the writing program and version.
     pub fn new(sink: W, library: &str, options: WriterOptions) -> Result<Self> {
+        let size = Arc::new(AtomicU64::new(0));
+        let counted = Counted {
+            inner: sink,
+            position: 0,
+            size: size.clone(),
+        };
         let inner = mcap_options(library, options)
-            .create(sink)
+            .create(counted)
             .map_err(|e| Error::mcap("cannot start the MCAP file", e))?;
         let (queue, receiver) = sync_channel(QUEUE_BATCHES);
         let thread = std::thread::Builder::new()
             .name("mcap-writer".to_owned())
-            .spawn(move || write_loop(inner, receiver))
+            .spawn(move || write_loop(inner, receiver, size))
             .map_err(|e| Error::io("mcap writer thread", e))?;
         Ok(RecordingWriter {
             queue: Some(queue),
@@ -301,6 +349,27 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     pub fn flush_chunk(&mut self) -> Result<()> {
         self.flush_batch()?;
         self.send(Command::Flush)
+    }
+
+    /// Closes the current chunk, waits until the writer thread has written everything handed
+    /// to it, and returns the size of the file so far, bytes (the summary section that
+    /// [`finish`](Self::finish) adds is not yet in it).
+    pub fn size_so_far(&mut self) -> Result<u64> {
+        self.flush_batch()?;
+        let (answer, size) = sync_channel(1);
+        self.send(Command::Size(answer))?;
+        match size.recv() {
+            Ok(bytes) => Ok(bytes),
+            Err(_) => {
+                self.queue = None;
+                self.join().and_then(|_| {
+                    Err(Error::mcap(
+                        "the MCAP writer stopped",
+                        mcap::McapError::UnexpectedEof,
+                    ))
+                })
+            }
+        }
     }
 
     /// Finishes the file: last chunk, summary section with statistics and indexes, footer.

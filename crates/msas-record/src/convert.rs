@@ -770,6 +770,12 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         self.epochs_flushed
     }
 
+    /// The size of the current file so far, bytes: closes the chunk and waits for the writer
+    /// thread (to decide on `--split-size`).
+    pub fn part_size_bytes(&mut self) -> Result<u64, Error> {
+        Ok(self.writer.size_so_far()?)
+    }
+
     /// First and last log time written into the current file, ns.
     pub fn part_time_span_ns(&self) -> Option<(u64, u64)> {
         self.writer.time_span_ns()

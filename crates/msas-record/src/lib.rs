@@ -58,7 +58,7 @@ use crate::classify::{classify, Classified};
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
 pub use crate::report::Report;
-use crate::split::{create_part, publish_part, sync_part, Parts};
+use crate::split::{create_part, part_due, publish_part, sync_part, Parts};
 use crate::time::EpochTracker;
 use msas_mcap::partial_path;
 
@@ -326,8 +326,8 @@ pub fn convert_file_parts(
                     break;
                 }
             }
-            if converter.epochs_flushed() != epochs && parts.due(converter.part_time_span_ns()) {
-                let (done, number) = parts.advance();
+            if converter.epochs_flushed() != epochs && part_due(&mut parts, &mut converter)? {
+                let (done, number) = parts.advance()?;
                 let (sink, _) =
                     converter.rollover(create_part(parts.current(), options.writer)?, number)?;
                 sync_part(sink, &done)?;

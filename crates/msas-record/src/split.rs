@@ -75,7 +75,17 @@ pub fn publish_part(path: &Path) -> Result<(), Error> {
     })
 }
 
+/// Room kept in a part for what `finish` adds after the last epoch: the summary section
+/// (schemas, channels, statistics, indexes) and the `msas.recording` metadata, bytes.
+const SUMMARY_RESERVE_BYTES: u64 = 32 * 1024;
+
+/// And per chunk (its index entry and message-index offsets in the summary), bytes.
+const SUMMARY_BYTES_PER_CHUNK: u64 = 512;
+
 /// The parts of one recording, and when the current one is due to end.
+///
+/// The first part is written under the output's plain name; when a second one begins, the
+/// first is renamed `OUT-001.mcap`, so a recording that fits one part keeps its name.
 #[derive(Debug)]
 pub struct Parts {
     namer: PartNamer,
@@ -83,19 +93,22 @@ pub struct Parts {
     number: u32,
     current: PathBuf,
     started_ns: Option<u64>,
+    last_size: u64,
+    epochs: u64,
 }
 
 impl Parts {
     /// The parts of `output`, the first one current.
     pub fn new(output: &Path, split: Split) -> Self {
         let namer = PartNamer::new(output, split);
-        let current = namer.path(1);
         Parts {
+            current: output.to_owned(),
             namer,
             split,
             number: 1,
-            current,
             started_ns: None,
+            last_size: 0,
+            epochs: 0,
         }
     }
 
@@ -104,12 +117,20 @@ impl Parts {
         &self.current
     }
 
-    /// Called after an epoch was written, with the current file's log-time span: whether
-    /// the file has reached `--split-size` or `--split-duration`.
-    pub fn due(&mut self, span_ns: Option<(u64, u64)>) -> bool {
+    /// Whether the size of the current file is needed to decide ([`Parts::due`]).
+    pub fn splits_by_size(&self) -> bool {
+        self.split.max_bytes.is_some()
+    }
+
+    /// Called after an epoch was written, with the current file's log-time span and, when
+    /// splitting by size, its size so far: whether the file must end now, because the next
+    /// epoch (taken to be as large as this one) and the summary would no longer fit
+    /// `--split-size`, or because it spans `--split-duration`.
+    pub fn due(&mut self, span_ns: Option<(u64, u64)>, size_bytes: Option<u64>) -> bool {
         if !self.split.is_on() {
             return false;
         }
+        self.epochs += 1;
         if self.started_ns.is_none() {
             self.started_ns = span_ns.map(|s| s.0);
         }
@@ -117,17 +138,47 @@ impl Parts {
             (Some(a), Some((_, b))) => (b.saturating_sub(a) + 1_000_000_000) / 1_000_000_000,
             _ => 0,
         };
-        let size = std::fs::metadata(partial_path(&self.current)).map_or(0, |m| m.len());
-        self.split.due(size, seconds)
+        let predicted = size_bytes.map_or(0, |size| {
+            let epoch = size.saturating_sub(self.last_size);
+            self.last_size = size;
+            size + epoch + SUMMARY_RESERVE_BYTES + SUMMARY_BYTES_PER_CHUNK * (self.epochs + 1)
+        });
+        self.split.due(predicted, seconds)
     }
 
     /// Moves on to the next part: returns the finished one's path and the new one's number.
-    pub fn advance(&mut self) -> (PathBuf, u32) {
+    /// The first part, written under the plain name, is renamed `OUT-001` here.
+    pub fn advance(&mut self) -> Result<(PathBuf, u32), Error> {
+        if self.number == 1 {
+            let first = self.namer.path(1);
+            std::fs::rename(partial_path(&self.current), partial_path(&first)).map_err(
+                |source| Error::Output {
+                    path: first.clone(),
+                    source,
+                },
+            )?;
+            self.current = first;
+        }
         self.number += 1;
         self.started_ns = None;
+        self.last_size = 0;
+        self.epochs = 0;
         let next = self.namer.path(self.number);
-        (std::mem::replace(&mut self.current, next), self.number)
+        Ok((std::mem::replace(&mut self.current, next), self.number))
     }
+}
+
+/// After an epoch: whether the converter's current file is to end (see [`Parts::due`]).
+pub fn part_due<W: Write + Seek + Send + 'static>(
+    parts: &mut Parts,
+    converter: &mut crate::convert::Converter<W>,
+) -> Result<bool, Error> {
+    let size = if parts.splits_by_size() {
+        Some(converter.part_size_bytes()?)
+    } else {
+        None
+    };
+    Ok(parts.due(converter.part_time_span_ns(), size))
 }
 
 /// When to begin a new file; both `None`: never.
@@ -145,9 +196,10 @@ impl Split {
         self.max_bytes.is_some() || self.max_seconds.is_some()
     }
 
-    /// Whether a file of `bytes` spanning `seconds` should be closed.
+    /// Whether a file that would reach `bytes` with one more epoch, spanning `seconds`, should
+    /// be closed.
     pub fn due(self, bytes: u64, seconds: u64) -> bool {
-        self.max_bytes.is_some_and(|m| bytes >= m) || self.max_seconds.is_some_and(|m| seconds >= m)
+        self.max_bytes.is_some_and(|m| bytes > m) || self.max_seconds.is_some_and(|m| seconds >= m)
     }
 }
 
@@ -225,6 +277,6 @@ mod tests {
         assert_eq!(parse_size("1000"), Some(1000));
         assert_eq!(parse_size("ten"), None);
         assert_eq!(parse_size("0"), None);
-        assert!(split.due(1, 0) && !Split::default().due(u64::MAX, u64::MAX));
+        assert!(split.due(2, 0) && !split.due(1, 0) && !Split::default().due(u64::MAX, u64::MAX));
     }
 }

@@ -95,3 +95,76 @@ fn split_files_hold_every_sample_exactly_once() {
         }
     }
 }
+
+#[test]
+fn parts_stay_within_the_split_size_and_one_part_keeps_the_plain_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("capture.txt");
+    std::fs::write(
+        &capture,
+        capture_bytes(&Pattern {
+            seconds: 30,
+            ..Pattern::default()
+        }),
+    )
+    .unwrap();
+    let whole = dir.path().join("whole.mcap");
+    convert_file_parts(
+        &capture,
+        &whole,
+        &ConvertFileOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let whole_bytes = std::fs::metadata(&whole).unwrap().len();
+
+    for max_bytes in [whole_bytes / 7, whole_bytes / 3] {
+        let out = dir.path().join("run.mcap");
+        let options = ConvertFileOptions {
+            split: Split {
+                max_bytes: Some(max_bytes),
+                max_seconds: None,
+            },
+            ..ConvertFileOptions::default()
+        };
+        let converted = convert_file_parts(&capture, &out, &options, &mut |_| {}).unwrap();
+        let sizes: Vec<u64> = converted
+            .files
+            .iter()
+            .map(|f| std::fs::metadata(f).unwrap().len())
+            .collect();
+        assert!(sizes.len() >= 3, "{max_bytes}: {sizes:?}");
+        for (i, size) in sizes.iter().enumerate() {
+            assert!(
+                *size <= max_bytes,
+                "part {} of {sizes:?} over {max_bytes}",
+                i + 1
+            );
+        }
+        // Not split needlessly small: every part but the last holds at least half the limit.
+        for size in &sizes[..sizes.len() - 1] {
+            assert!(*size > max_bytes / 2, "{sizes:?} for {max_bytes}");
+        }
+        assert!(
+            !out.exists(),
+            "the parts are numbered, the plain name unused"
+        );
+        for f in &converted.files {
+            std::fs::remove_file(f).unwrap();
+        }
+    }
+
+    // A limit the recording never reaches: one file, under the plain name.
+    let out = dir.path().join("small.mcap");
+    let options = ConvertFileOptions {
+        split: Split {
+            max_bytes: Some(whole_bytes * 2),
+            max_seconds: None,
+        },
+        ..ConvertFileOptions::default()
+    };
+    let converted = convert_file_parts(&capture, &out, &options, &mut |_| {}).unwrap();
+    assert_eq!(converted.files, vec![out.clone()]);
+    assert!(!dir.path().join("small-001.mcap").exists());
+    assert_eq!(messages(&out), messages(&whole));
+}
