@@ -1,9 +1,11 @@
-//! The analyses of MSAS recordings: sensor calibration (thesis chapter 3), and the shared
-//! pieces the localization benchmark and the neighbouring-train analysis build on (reading a
-//! recording's magnetometers, applying `calibration.json`, SVG plots).
+//! The analyses of MSAS recordings, one module tree per command: [`calibrate`] (thesis
+//! chapter 3), [`localize`] (the localization benchmark, chapter 4) and [`neighbor`] (the
+//! neighbouring-train analysis, chapter 5), on a shared [`core`]: the names of things, the
+//! one pass over a recording's samples, `calibration.json`, statistics, the transit
+//! detector, output folders and SVG charts.
 //!
 //! ```
-//! use msas_analyze::calibrate::{fit_reference, Fit};
+//! use msas_analyze::calibrate::fit::{fit_reference, Fit};
 //! // Four poses and their reference readings; the sensor reads 2 µT too much on X.
 //! let reference = [[48.0, 0.0, 0.0], [0.0, 48.0, 0.0], [0.0, 0.0, 48.0], [-30.0, -30.0, -20.0]];
 //! let sensor = reference.map(|r| [r[0] + 2.0, r[1], r[2]]);
@@ -12,20 +14,11 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod calfile;
 pub mod calibrate;
-pub mod cmd_calibrate;
-pub mod cmd_localize;
-pub mod cmd_neighbor;
-pub mod disturbance;
+pub mod core;
 mod error;
-pub mod matching;
-mod output;
-pub mod plot;
-pub mod runs;
-pub mod sensors;
-pub mod signature;
-mod stats;
+pub mod localize;
+pub mod neighbor;
 
 pub use error::{Error, Result};
 /// The filters, from `msas-dsp`.

@@ -5,11 +5,12 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use msas_analyze::calibrate::Method;
-use msas_analyze::cmd_calibrate::{self, CalibrateOptions};
-use msas_analyze::cmd_localize::{self, Component, LocalizeOptions};
-use msas_analyze::cmd_neighbor::{self, NeighborOptions};
-use msas_analyze::runs::LatLon;
+use msas_analyze::calibrate::fit::Method;
+use msas_analyze::calibrate::{self, CalibrateOptions};
+use msas_analyze::core::kinds::Axis;
+use msas_analyze::localize::runs::LatLon;
+use msas_analyze::localize::{self, Component, LocalizeOptions};
+use msas_analyze::neighbor::{self, NeighborOptions};
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
 /// signature extraction and localization, neighbouring-train disturbances.
@@ -60,6 +61,10 @@ enum Command {
         /// Output file.
         #[arg(short, long, default_value = "calibration.json")]
         output: PathBuf,
+        /// Write the calibration even if it makes a sensor's norm error larger than without
+        /// it (which otherwise stops with exit 1: usually poses of another session).
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -186,6 +191,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             field_ut,
             draws,
             output,
+            force,
             quiet,
         } => {
             if readings == 0 {
@@ -201,6 +207,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let options = CalibrateOptions {
                 recording,
+                force,
                 reference,
                 method,
                 readings_per_pose: readings,
@@ -210,13 +217,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let progress = bar(quiet);
             progress.set_prefix("reading");
-            let report = cmd_calibrate::run(&options, &mut |n, total| {
+            let report = calibrate::run(&options, &mut |n, total| {
                 progress.set_length(total);
                 progress.set_position(n);
             });
             progress.finish_and_clear();
             let report = report?;
-            print!("{}", cmd_calibrate::table(&report));
+            for warning in &report.warnings {
+                eprintln!("warning: {warning}");
+            }
+            print!("{}", calibrate::table(&report));
             for path in &report.written {
                 eprintln!("wrote {}", path.display());
             }
@@ -254,12 +264,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if !(radius.is_finite() && radius > 0.0) || positions == 0 {
                 anyhow::bail!("--radius must be positive and --positions at least 1");
             }
-            let component = match component.as_str() {
-                "norm" => Component::Norm,
-                "x" => Component::Axis(0),
-                "y" => Component::Axis(1),
-                "z" => Component::Axis(2),
-                other => anyhow::bail!("--component must be norm, x, y or z, not {other:?}"),
+            let Some(component) = Component::parse(&component) else {
+                anyhow::bail!("--component must be norm, x, y or z, not {component:?}");
             };
             let options = LocalizeOptions {
                 recording,
@@ -277,14 +283,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 output,
             };
             let progress = bar(quiet);
-            let report = cmd_localize::run(&options, &mut |phase, n, total| {
+            let report = localize::run(&options, &mut |phase, n, total| {
                 progress.set_prefix(phase.to_owned());
                 progress.set_length(total);
                 progress.set_position(n);
             });
             progress.finish_and_clear();
             let report = report?;
-            print!("{}", cmd_localize::table(&report, &thresholds));
+            print!("{}", localize::output::table(&report, &thresholds));
             eprintln!(
                 "wrote {} files into {}",
                 report.written.len(),
@@ -300,11 +306,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             output,
             quiet,
         } => {
-            let axis = match axis.as_str() {
-                "x" => 0,
-                "y" => 1,
-                "z" => 2,
-                other => anyhow::bail!("--axis must be x, y or z, not {other:?}"),
+            let Some(axis) = Axis::parse(&axis) else {
+                anyhow::bail!("--axis must be x, y or z, not {axis:?}");
             };
             if traction_hz.is_some_and(|f| !(f.is_finite() && f > 1.0)) {
                 anyhow::bail!("--traction-hz must be a frequency above 1 Hz");
@@ -318,13 +321,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let progress = bar(quiet);
             progress.set_prefix("reading");
-            let report = cmd_neighbor::run(&options, &mut |n, total| {
+            let report = neighbor::run(&options, &mut |n, total| {
                 progress.set_length(total);
                 progress.set_position(n);
             });
             progress.finish_and_clear();
             let report = report?;
-            print!("{}", cmd_neighbor::table(&report));
+            for warning in &report.warnings {
+                eprintln!("warning: {warning}");
+            }
+            print!("{}", neighbor::table(&report));
             eprintln!(
                 "wrote {} files into {}",
                 report.written.len(),

@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use msas_analyze::calibrate::Method;
-use msas_analyze::cmd_calibrate::{run, CalibrateOptions, CalibrateReport};
+use msas_analyze::calibrate::fit::Method;
+use msas_analyze::calibrate::{run, CalibrateOptions, CalibrateReport};
 use msas_sim::calibration::CalibrationOptions;
 use msas_sim::truth::Truth;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
@@ -52,6 +52,7 @@ fn options(s: &Session, reference: Option<&Path>, method: Method) -> CalibrateOp
         field_ut: None,
         draws: 5,
         output: s.out.clone(),
+        force: false,
     }
 }
 
@@ -113,7 +114,7 @@ fn the_reference_fit_recovers_the_true_distortion_of_every_sensor() {
         serde_json::from_str(&std::fs::read_to_string(&s.out).unwrap()).unwrap();
     assert_eq!(json["sensors"]["e11/kmx"]["A"].as_array().unwrap().len(), 3);
     // The file is what every other command loads.
-    let loaded = msas_analyze::calfile::CalibrationFile::load(&s.out).unwrap();
+    let loaded = msas_analyze::core::calfile::CalibrationFile::load(&s.out).unwrap();
     assert_eq!(loaded.sensors.len(), 22);
 }
 
@@ -158,7 +159,7 @@ fn the_ellipsoid_is_compared_with_the_reference_fit_on_the_same_data() {
         assert_eq!((r.method, c.method), ("ellipsoid", "reference"));
         assert!(r.norm_error_after_max_ut < 2.9 && c.norm_error_max_ut < 2.9);
     }
-    assert!(msas_analyze::cmd_calibrate::table(&report)
+    assert!(msas_analyze::calibrate::table(&report)
         .contains("ellipsoid (no reference) against the reference fit"));
 }
 
@@ -275,6 +276,7 @@ fn coplanar_attitudes_and_a_sensor_without_data_are_errors() {
         field_ut: None,
         draws: 2,
         output: dir.path().join("calibration.json"),
+        force: false,
     };
     let err = run(&opts(write("planar.mcap", false)), &mut |_, _| {})
         .unwrap_err()

@@ -90,3 +90,122 @@ fn southern_and_western_coordinates_are_accepted() {
         "{stderr}"
     );
 }
+
+/// The committed simulated capture `name`, recorded into `dir`.
+fn recorded(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim");
+    let mcap = dir.join(format!("{name}.mcap"));
+    msas_record::convert_file(
+        &root.join(name).join("capture.txt"),
+        &mcap,
+        &Default::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    mcap
+}
+
+#[test]
+fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = recorded("calibration", dir.path());
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim");
+    // The right times, the wrong readings: each pose gets the next pose's reference.
+    let csv = std::fs::read_to_string(root.join("calibration/poses.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    let mut wrong = vec![lines[0].to_owned()];
+    for i in 1..lines.len() {
+        let next = lines[if i + 1 < lines.len() { i + 1 } else { 1 }];
+        let (time, _) = lines[i].split_once(',').unwrap();
+        let (_, reading) = next.split_once(',').unwrap();
+        wrong.push(format!("{time},{reading}"));
+    }
+    let poses = dir.path().join("wrong-poses.csv");
+    std::fs::write(&poses, wrong.join("\n") + "\n").unwrap();
+    let out = dir.path().join("calibration.json");
+    let args = |force: bool| {
+        let mut a = vec![
+            "calibrate".as_ref(),
+            mcap.as_os_str(),
+            "--reference".as_ref(),
+            poses.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "-q".as_ref(),
+        ];
+        if force {
+            a.push("--force".as_ref());
+        }
+        analyze(&a)
+    };
+    let (ok, _, stderr) = args(false);
+    assert!(!ok, "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("makes the norm error larger") && stderr.contains("--force"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "nothing written");
+    let (ok, _, stderr) = args(true);
+    assert!(ok, "{stderr}");
+    assert!(
+        stderr.contains("warning: the calibration makes"),
+        "{stderr}"
+    );
+    assert!(out.exists());
+}
+
+#[test]
+fn nonsense_parameters_are_one_line_naming_the_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let drive = recorded("drive", dir.path());
+    let station = recorded("station", dir.path());
+    let out = dir.path().join("out");
+    let localize = |band: &str| {
+        analyze(&[
+            "localize".as_ref(),
+            drive.as_os_str(),
+            "--start".as_ref(),
+            "48.0867,11.28".as_ref(),
+            "--end".as_ref(),
+            "48.086762571400016,11.280529550416508".as_ref(),
+            "--band".as_ref(),
+            band.as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "-q".as_ref(),
+        ])
+    };
+    let (ok, _, stderr) = localize("0.5,25");
+    assert!(!ok, "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("--band 0.5,25: periods under 1 m"),
+        "{stderr}"
+    );
+    let neighbor = |recording: &std::path::Path, extra: &[&str]| {
+        let mut a: Vec<&std::ffi::OsStr> = vec![
+            "neighbor-train".as_ref(),
+            recording.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "-q".as_ref(),
+        ];
+        a.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
+        analyze(&a)
+    };
+    let (ok, _, stderr) = neighbor(&station, &["--traction-hz", "100"]);
+    assert!(
+        !ok && stderr.contains("--traction-hz 100: at or above the Nyquist frequency (100 Hz)"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = neighbor(&drive, &[]);
+    assert!(!ok, "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("moves (median GNSS speed")
+            && stderr.contains("localize --exclude-disturbed"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "nothing written");
+}

@@ -4,8 +4,9 @@
 
 use std::path::PathBuf;
 
-use msas_analyze::cmd_localize::{run, Component, LocalizeOptions, LocalizeReport};
-use msas_analyze::runs::{find_runs, LatLon, Track};
+use msas_analyze::core::kinds::SensorId;
+use msas_analyze::localize::runs::{find_runs, LatLon, Track};
+use msas_analyze::localize::{run, Component, LocalizeOptions, LocalizeReport};
 use msas_sim::drive::DriveOptions;
 use msas_sim::truth::Truth;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
@@ -79,8 +80,8 @@ fn accuracy(
         .results
         .iter()
         .find(|r| {
-            r.family == family
-                && r.method == method
+            r.family.name() == family
+                && r.method.name() == method
                 && r.length_m == length
                 && r.threshold_m == threshold
         })
@@ -156,21 +157,55 @@ fn the_default_drive_reproduces_the_thesis_findings() {
             }
         }
     }
-    // Every estimate's error is measured against the GNSS positions on the same grid.
-    assert!(report
-        .estimates
-        .iter()
-        .all(|e| (e.error_m - (e.estimate_m - e.true_m)).abs() < 1e-9));
+    // The files say what the report says: every accuracy in localization.csv is the share
+    // of the rows of estimates.csv of its family, method and length within the threshold.
+    let estimates = std::fs::read_to_string(d.out.join("estimates.csv")).unwrap();
+    let mut errors: std::collections::BTreeMap<(String, String, String), Vec<f64>> =
+        Default::default();
+    for line in estimates.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (true_m, estimate_m): (f64, f64) = (f[5].parse().unwrap(), f[6].parse().unwrap());
+        errors
+            .entry((f[0].to_owned(), f[1].to_owned(), f[3].to_owned()))
+            .or_default()
+            .push((estimate_m - true_m).abs());
+    }
+    let accuracy_csv = std::fs::read_to_string(d.out.join("localization.csv")).unwrap();
+    let mut checked = 0;
+    for line in accuracy_csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let threshold: f64 = f[3].parse().unwrap();
+        let group = &errors[&(f[0].to_owned(), f[1].to_owned(), f[2].to_owned())];
+        // estimates.csv rounds to 0.1 m: allow for estimates right at the threshold.
+        let within = group.iter().filter(|e| **e <= threshold + 0.051).count();
+        let clear = group.iter().filter(|e| **e <= threshold - 0.051).count();
+        let stated: f64 = f[4].parse().unwrap();
+        let n = group.len() as f64;
+        assert!(
+            stated <= within as f64 / n + 1e-6 && stated >= clear as f64 / n - 1e-6,
+            "{line}: {clear}..{within} of {n}"
+        );
+        assert_eq!(f[5].parse::<usize>().unwrap(), group.len(), "{line}");
+        checked += 1;
+    }
+    assert_eq!(
+        checked,
+        2 * 10 * 3 * 2,
+        "families × methods × lengths × thresholds"
+    );
+    // The figures are charts with data, not empty pages.
     for name in [
-        "localization.json",
-        "localization.csv",
-        "estimates.csv",
-        "runs.csv",
         "accuracy-vs-length-pni-2.5m.svg",
         "error-along-route-kmx.svg",
         "pni-vs-kmx-4m.svg",
     ] {
-        assert!(d.out.join(name).exists(), "{name}");
+        let svg = std::fs::read_to_string(d.out.join(name)).unwrap();
+        assert!(
+            svg.starts_with("<svg") || svg.starts_with("<?xml"),
+            "{name}"
+        );
+        let marks = svg.matches("<circle").count() + svg.matches("<polyline").count();
+        assert!(marks >= 5, "{name}: {marks} data marks");
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.out.join("localization.json")).unwrap())
@@ -225,6 +260,20 @@ fn bad_inputs_give_the_documented_errors() {
     fails(
         options(&d, vec![100.0]),
         "every signature length is longer than the shortest run",
+    );
+    fails(
+        LocalizeOptions {
+            band_m: (5.0, 500.0),
+            ..options(&d, vec![10.0])
+        },
+        "--band 5,500: 500 m is longer than the shortest run",
+    );
+    fails(
+        LocalizeOptions {
+            band_m: (0.8, 25.0),
+            ..options(&d, vec![10.0])
+        },
+        "--band 0.8,25: periods under 1 m (twice the 0.5 m matching step) cannot be matched",
     );
     let report = run(&options(&d, vec![10.0, 100.0]), &mut |_, _, _| {}).unwrap();
     assert!(
@@ -299,12 +348,22 @@ fn exclude_disturbed_finds_the_passing_trains_on_their_side_and_reports_both_acc
     assert!(found >= 5, "{found} of 7 trains found: {:?}", x.stretches);
     // The trains ran on the right: most stretches say so, and leave out the right-hand
     // sensors, not the far ones.
-    let right = x.stretches.iter().filter(|s| s.side == "right").count();
+    let right = x
+        .stretches
+        .iter()
+        .filter(|s| s.side.name() == "right")
+        .count();
     assert!(3 * right >= 2 * x.stretches.len(), "{:?}", x.stretches);
-    for s in x.stretches.iter().filter(|s| s.side == "right") {
+    // A train on the right fades towards the left (thesis §5.2): what a right-side stretch
+    // leaves out starts at element 11 and never reaches the far quarter (elements 1 and 2).
+    for s in x.stretches.iter().filter(|s| s.side.name() == "right") {
+        let mut elements: Vec<u8> = (s.dropped.iter())
+            .map(|k| SensorId::parse(k).unwrap().element)
+            .collect();
+        elements.sort_unstable();
         assert!(
-            s.dropped.iter().all(|k| k.as_str() > "e05"),
-            "a right-side stretch drops a left sensor: {s:?}"
+            elements.last() == Some(&11) && elements[0] >= 3,
+            "a right-side stretch drops {elements:?}: {s:?}"
         );
     }
     // Both accuracies, over the same estimates.
@@ -315,4 +374,98 @@ fn exclude_disturbed_finds_the_passing_trains_on_their_side_and_reports_both_acc
             .unwrap();
     assert!(json["exclude_disturbed"]["stretches"].is_array());
     assert!(d.out.join("disturbed.csv").exists());
+}
+
+/// Drops every frame of one sensor in one run's stretch of the capture: the sample counter
+/// of each SLCAN line tells its sample, counted from the start of the capture.
+fn without_sensor_in_run(capture: &str, element: u8, msgs: &[u8], from: u64, to: u64) -> String {
+    let ids: Vec<String> = msgs
+        .iter()
+        .map(|m| format!("{:03X}", (u16::from(*m) << 5) | u16::from(element)))
+        .collect();
+    let mut epoch = 0u64;
+    let mut last_counter = None;
+    let mut out = String::with_capacity(capture.len());
+    for line in capture.split_inclusive('\r') {
+        let body = line.trim_start_matches('\n');
+        if body.len() >= 9
+            && body.starts_with('t')
+            && ids.iter().any(|id| body[1..4].eq_ignore_ascii_case(id))
+        {
+            let counter = u64::from_str_radix(&body[5..9], 16).unwrap();
+            if body[1..4].eq_ignore_ascii_case(&ids[0]) {
+                if last_counter.is_some_and(|c| counter < c) {
+                    epoch += 1;
+                }
+                last_counter = Some(counter);
+            }
+            let index = epoch * 200 + counter;
+            if (from..=to).contains(&index) {
+                continue;
+            }
+        }
+        out.push_str(line);
+    }
+    out
+}
+
+#[test]
+fn a_sensor_missing_from_one_run_is_left_out_of_that_run_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Scenario::Drive(DriveOptions {
+        runs: 3,
+        route_length_m: 150.0,
+        ..DriveOptions::default()
+    });
+    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let runs = &truth.drive.as_ref().unwrap().runs;
+    // Element 3's PNI (messages 3 and 4) sends nothing from the end of run 1 to the start
+    // of run 3, so nothing during run 2 however far its ends reach.
+    let capture = std::fs::read_to_string(&written.capture).unwrap();
+    let (from, to) = (runs[0].end_index + 1, runs[2].start_index - 1);
+    let cut = without_sensor_in_run(&capture, 3, &[3, 4], from, to);
+    assert!(cut.len() < capture.len());
+    let cut_path = dir.path().join("cut.txt");
+    std::fs::write(&cut_path, cut).unwrap();
+    let mcap = dir.path().join("drive.mcap");
+    msas_record::convert_file(&cut_path, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let d = Drive {
+        out: dir.path().join("results"),
+        mcap,
+        truth,
+        _dir: dir,
+    };
+    let mut o = options(&d, vec![25.0]);
+    o.positions = 20;
+    let report = run(&o, &mut |_, _, _| {}).unwrap();
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("e03/pni: 0 % of its samples in run 2: left out")),
+        "{:?}",
+        report.warnings
+    );
+    // The family is all there: every method has its figures, on both runs.
+    for method in ["l1-single", "l1-mode", "l1-joint", "xcorr-sum"] {
+        let rows: Vec<_> = report
+            .results
+            .iter()
+            .filter(|r| r.family.name() == "pni" && r.method.name() == method)
+            .collect();
+        assert_eq!(rows.len(), 2, "{method}: {rows:?}");
+    }
+    let singles = |run: usize| -> Vec<String> {
+        report
+            .estimates
+            .iter()
+            .filter(|e| e.run == run && e.method.name() == "l1-single" && e.family.name() == "pni")
+            .map(|e| e.sensor.clone())
+            .collect()
+    };
+    assert!(!singles(2).is_empty() && !singles(2).iter().any(|s| s == "e03/pni"));
+    assert!(singles(3).iter().any(|s| s == "e03/pni"));
+    // Ten of eleven sensors in run 2, all eleven in run 3, 20 positions each.
+    assert_eq!(singles(2).len(), 10 * 20);
+    assert_eq!(singles(3).len(), 11 * 20);
 }

@@ -3,7 +3,7 @@
 //! the simulator's model gives.
 #![allow(clippy::unwrap_used)]
 
-use msas_analyze::cmd_neighbor::{run, NeighborOptions};
+use msas_analyze::neighbor::{run, NeighborOptions};
 use msas_sim::station::StationOptions;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
 
@@ -21,7 +21,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
     let options = NeighborOptions {
         recording: mcap,
         calibration: None,
-        axis: 0,
+        axis: msas_analyze::core::kinds::Axis::X,
         traction_hz: None,
         output: dir.path().join("results"),
     };
@@ -47,7 +47,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
             want.end_unix_s
         );
         assert_eq!(found.nearest_element, want.nearest_element);
-        assert_eq!(found.side, want.side);
+        assert_eq!(found.side.name(), want.side);
         for (got, expect) in found.normalized.iter().zip(&want.band_normalized) {
             assert!(
                 (got - expect).abs() <= 0.1,

@@ -9,19 +9,24 @@ use msas_mcap::metadata::{RecordingInfo, TimeBase, RECORDING_METADATA};
 use msas_mcap::Recording;
 use serde::Serialize;
 
-use crate::calibrate::{
+use crate::calibrate::fit::{
     check_poses, families, fit_ellipsoid, fit_reference, leave_one_out, max_abs, norm_errors,
     poses_analysis, rms, Comparison, Fit, Method, PosesRow, SensorResult,
 };
+use crate::core::kinds::{Family, SensorId};
+use crate::core::plot::{Chart, Style};
+use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
 use crate::error::{Error, Result};
-use crate::plot::{Chart, Style};
-use crate::sensors::{for_each_sample, require_magnetometers, Family, SensorId};
+
+pub mod fit;
 
 /// Options of a calibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrateOptions {
     /// The recording.
     pub recording: PathBuf,
+    /// Write the calibration even when it makes some sensor worse than uncalibrated.
+    pub force: bool,
     /// Reference fluxgate readings (`poses.csv`); without it only the ellipsoid fit works.
     pub reference: Option<PathBuf>,
     /// The method.
@@ -89,6 +94,12 @@ pub fn read_poses(path: &Path) -> Result<Vec<Pose>> {
 /// Finds still periods from one sensor: 0.1 s block means that change less than a few times
 /// the noise for at least a second; returns the centre time of each, Unix s.
 fn still_periods(recording: &Recording, probe: SensorId, sync_hz: f64) -> Result<Vec<f64>> {
+    let pass = Pass {
+        sensors: &[probe],
+        window_ns: None,
+        calibration: None,
+        period_ns: (1e9 / sync_hz) as u64,
+    };
     let block = (sync_hz / 10.0).max(1.0) as usize;
     let limit = match probe.family {
         Family::Pni => 0.1,
@@ -96,7 +107,7 @@ fn still_periods(recording: &Recording, probe: SensorId, sync_hz: f64) -> Result
     };
     let mut blocks: Vec<(f64, [f64; 3])> = Vec::new();
     let mut acc = ([0.0; 3], 0usize, 0.0);
-    for_each_sample(recording, &[probe], &mut |_| {}, &mut |_, t, m| {
+    for_each_sample(recording, &pass, &mut |_| {}, &mut |_, t, m| {
         for (a, v) in acc.0.iter_mut().zip(m) {
             *a += v;
         }
@@ -137,6 +148,8 @@ pub struct CalibrateReport {
     pub poses: Vec<Pose>,
     /// Field magnitude of the ellipsoid fit, µT.
     pub field_ut: f64,
+    /// Sensors the calibration made worse (written with `force` only).
+    pub warnings: Vec<String>,
     /// Files written.
     pub written: Vec<PathBuf>,
 }
@@ -164,7 +177,7 @@ pub fn run(
     options: &CalibrateOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CalibrateReport> {
-    let mut recording = crate::sensors::open_recording(&options.recording)?;
+    let mut recording = open_recording(&options.recording)?;
     let sensors = require_magnetometers(&recording, &options.recording)?;
     let total: u64 = sensors
         .iter()
@@ -211,9 +224,15 @@ pub fn run(
         .map(|p| (p.unix_time_s - half_s, p.unix_time_s + half_s))
         .collect();
     let mut sums = vec![vec![([0.0f64; 3], 0usize); windows.len()]; sensors.len()];
+    let pass = Pass {
+        sensors: &sensors,
+        window_ns: None,
+        calibration: None,
+        period_ns: (period_s * 1e9) as u64,
+    };
     for_each_sample(
         &recording,
-        &sensors,
+        &pass,
         &mut |n| progress(n, total),
         &mut |i, t_ns, m| {
             let t = t_ns as f64 / 1e9;
@@ -359,12 +378,41 @@ pub fn run(
     } else {
         poses_analysis(&per_sensor_data, options.draws, 1)
     };
+    let worse: Vec<String> = results
+        .iter()
+        .filter(|r| r.norm_error_after_rms_ut > r.norm_error_before_rms_ut)
+        .map(|r| {
+            format!(
+                "{} ({:.3} → {:.3} µT)",
+                r.id.key(),
+                r.norm_error_before_rms_ut,
+                r.norm_error_after_rms_ut
+            )
+        })
+        .collect();
+    let mut warnings = Vec::new();
+    if !worse.is_empty() {
+        let text = format!(
+            "the calibration makes the norm error larger than without it for {} of {} sensors: {} \
+             (are the reference poses those of this recording?)",
+            worse.len(),
+            results.len(),
+            worse.join(", ")
+        );
+        if !options.force {
+            return Err(Error::Data(format!(
+                "{text}; nothing written (--force writes it anyway)"
+            )));
+        }
+        warnings.push(text);
+    }
     let written = write_outputs(options, &results, &analysis, &poses, field_ut)?;
     Ok(CalibrateReport {
         sensors: results,
         poses_analysis: analysis,
         poses,
         field_ut,
+        warnings,
         written,
     })
 }
@@ -386,7 +434,7 @@ fn median_pni_norm(sensors: &[SensorId], sums: &[Vec<([f64; 3], usize)>], needed
     } else {
         Family::Kmx
     };
-    let mut norms: Vec<f64> = sensors
+    let norms: Vec<f64> = sensors
         .iter()
         .zip(sums)
         .filter(|(s, _)| s.family == family)
@@ -396,8 +444,7 @@ fn median_pni_norm(sensors: &[SensorId], sums: &[Vec<([f64; 3], usize)>], needed
                 .map(|(s, n)| norm3(s.map(|v| v / *n as f64)))
         })
         .collect();
-    norms.sort_by(f64::total_cmp);
-    norms.get(norms.len() / 2).copied().unwrap_or(48.0)
+    crate::core::stats::median(&norms).unwrap_or(48.0)
 }
 
 fn write_outputs(

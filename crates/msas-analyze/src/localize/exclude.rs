@@ -1,6 +1,6 @@
 //! Neighbouring-train disturbances in a moving recording, for `localize --exclude-disturbed`.
 //!
-//! On a platform the background is still, so the station analysis ([`crate::cmd_neighbor`])
+//! On a platform the background is still, so the station analysis ([`crate::neighbor`])
 //! can watch the 1–5 Hz band for anything at all. In motion that band is full of the route's
 //! own signature. What a neighbouring train adds is what the route's map cannot explain: the
 //! residual of a run's signature against the route's map at the same distance along the route
@@ -13,25 +13,27 @@
 //! thesis §5.2: to 15–25 % at the far end). The sensors on the near side are then left out of
 //! the estimates whose signature window touches the stretch.
 
+use std::collections::BTreeMap;
+
 use serde::Serialize;
 
-use crate::stats::{correlation, median, moving_rms};
+use super::accuracy::accuracy_rows;
+use super::estimate::BinRanges;
+use super::runs::Run;
+use super::signatures::Signatures;
+use super::{DisturbedRow, DisturbedStretch, Estimate, MATCH_STEP_M};
+use crate::core::kinds::{Family, SensorId};
+use crate::core::stats::{median, moving_rms};
+use crate::core::transit::{self, THRESHOLDS};
 
 /// Length of the residual's RMS window, m.
 const WINDOW_M: f64 = 5.0;
-/// A stretch begins where some sensor's residual RMS exceeds its floor this many times (the
-/// station analysis's threshold too).
-const ENTER_RATIO: f64 = 8.0;
-/// …and lasts while the nearest sensor's stays above this.
-const LEAVE_RATIO: f64 = 2.0;
 /// Stretches closer than this merge, m.
 const MERGE_M: f64 = 10.0;
 /// Shorter stretches are ignored, m.
 const MIN_M: f64 = 5.0;
 /// The far end's excess over its floor must be at most this share of the near end's.
 const FAR_SHARE: f64 = 0.6;
-/// Median |correlation| of the residuals with the nearest sensor's, at least.
-const MIN_COHERENCE: f64 = 0.5;
 /// Sensors whose peak ratio reaches this share of the nearest one's are left out.
 const DROP_SHARE: f64 = 0.7;
 
@@ -67,11 +69,7 @@ pub fn median_map(per_run: &[Vec<Vec<f64>>], sensor: usize, run: usize) -> Vec<f
                     .filter(|(r, _)| *r != run)
                     .filter_map(|(_, sensors)| sensors[sensor].get(i).copied()),
             );
-            if column.is_empty() {
-                per_run[run][sensor][i]
-            } else {
-                median(column.clone())
-            }
+            median(&column).unwrap_or(per_run[run][sensor][i])
         })
         .collect()
 }
@@ -97,46 +95,24 @@ pub fn detect(query: &[&[f64]], reference: &[&[f64]], step_m: f64) -> Vec<Stretc
         .iter()
         .map(|d| {
             let rms = moving_rms(d, half, 1);
-            let floor = median(rms.clone()).max(1e-12);
+            let floor = median(&rms).unwrap_or(0.0).max(1e-12);
             rms.into_iter().map(|v| v / floor).collect()
         })
         .collect();
-    let most = |i: usize| (0..sensors).map(|k| ratio[k][i]).fold(0.0, f64::max);
-    // Candidate stretches: above ENTER somewhere, extended while above LEAVE.
     let (merge, min_len) = (
         (MERGE_M / step_m).round() as usize,
         (MIN_M / step_m).round() as usize,
     );
-    let mut windows: Vec<(usize, usize)> = Vec::new();
-    let mut i = 0;
-    while i < n {
-        if most(i) <= ENTER_RATIO {
-            i += 1;
-            continue;
-        }
-        let (mut a, mut b) = (i, i);
-        while a > 0 && most(a - 1) > LEAVE_RATIO {
-            a -= 1;
-        }
-        while b + 1 < n && most(b + 1) > LEAVE_RATIO {
-            b += 1;
-        }
-        match windows.last_mut() {
-            Some(last) if a <= last.1 + merge => last.1 = b,
-            _ => windows.push((a, b)),
-        }
-        i = b + 1;
-    }
+    let windows = transit::stretches(&transit::largest(&ratio), &THRESHOLDS, merge, 0);
     let excess = |r: f64| (r * r - 1.0).max(0.0).sqrt();
     let edge = (sensors / 4).max(1);
+    let signals: Vec<&[f64]> = residual.iter().map(Vec::as_slice).collect();
     windows
         .into_iter()
         .filter(|(a, b)| b - a + 1 >= min_len)
         .filter_map(|(a, b)| {
-            let peaks: Vec<f64> = (0..sensors)
-                .map(|k| ratio[k][a..=b].iter().copied().fold(0.0, f64::max))
-                .collect();
-            let nearest = (0..sensors).fold(0, |m, k| if peaks[k] > peaks[m] { k } else { m });
+            let peaks = transit::peaks(&ratio, a, b);
+            let nearest = transit::nearest(&peaks);
             // Off to one side: the most disturbed sensor is near an end, and the far end
             // sees much less.
             let far = if nearest < edge {
@@ -149,16 +125,11 @@ pub fn detect(query: &[&[f64]], reference: &[&[f64]], step_m: f64) -> Vec<Stretc
             if excess(peaks[far]) > FAR_SHARE * excess(peaks[nearest]) {
                 return None;
             }
-            let coherence = median(
-                (0..sensors)
-                    .filter(|&k| k != nearest)
-                    .map(|k| correlation(&residual[k][a..=b], &residual[nearest][a..=b]).abs())
-                    .collect(),
-            );
-            if coherence < MIN_COHERENCE {
+            let coherence = transit::coherence(&signals, nearest, a, b + 1);
+            if coherence < THRESHOLDS.min_coherence {
                 return None;
             }
-            let threshold = (DROP_SHARE * peaks[nearest]).max(ENTER_RATIO);
+            let threshold = (DROP_SHARE * peaks[nearest]).max(THRESHOLDS.enter);
             Some(Stretch {
                 from_bin: a,
                 to_bin: b,
@@ -166,6 +137,122 @@ pub fn detect(query: &[&[f64]], reference: &[&[f64]], step_m: f64) -> Vec<Stretc
                 dropped: (0..sensors).filter(|&k| peaks[k] >= threshold).collect(),
                 peak_ratio: peaks[nearest],
                 coherence,
+            })
+        })
+        .collect()
+}
+
+/// What [`find`] found: per run index, per sensor index, the bin ranges to leave the sensor
+/// out of; and the stretches.
+pub type Found = (BTreeMap<usize, Vec<BinRanges>>, Vec<DisturbedStretch>);
+
+/// Looks for neighbouring-train disturbances in every run but the reference, family by
+/// family, among the sensors usable in that run. Warnings go to `warnings`.
+pub fn find(
+    sig: &Signatures,
+    sensors: &[SensorId],
+    runs: &[Run],
+    reference: usize,
+    warnings: &mut Vec<String>,
+) -> Found {
+    let mut exclusions: BTreeMap<usize, Vec<BinRanges>> = BTreeMap::new();
+    let mut stretches = Vec::new();
+    for family in Family::ALL {
+        for r in (0..runs.len()).filter(|&r| r != reference) {
+            let members: Vec<usize> = (0..sensors.len())
+                .filter(|&i| sensors[i].family == family && sig.usable(r, i))
+                .collect();
+            if members.is_empty() {
+                continue;
+            }
+            if members.len() < 3 {
+                warnings.push(format!(
+                    "--exclude-disturbed needs three {family} sensors or more to tell a side \
+                     (run {}): nothing left out",
+                    runs[r].number
+                ));
+                continue;
+            }
+            let query: Vec<&[f64]> = members
+                .iter()
+                .map(|&i| sig.per_run[r][i].as_slice())
+                .collect();
+            let map: Vec<Vec<f64>> = members
+                .iter()
+                .map(|&i| median_map(&sig.per_run, i, r))
+                .collect();
+            let map: Vec<&[f64]> = map.iter().map(Vec::as_slice).collect();
+            let found = detect(&query, &map, MATCH_STEP_M);
+            if found.is_empty() {
+                continue;
+            }
+            let per_sensor = exclusions
+                .entry(r)
+                .or_insert_with(|| vec![Vec::new(); sensors.len()]);
+            for s in &found {
+                for &k in &s.dropped {
+                    per_sensor[members[k]].push((s.from_bin, s.to_bin));
+                }
+                stretches.push(DisturbedStretch {
+                    family,
+                    run: runs[r].number,
+                    from_m: s.from_bin as f64 * MATCH_STEP_M,
+                    to_m: s.to_bin as f64 * MATCH_STEP_M,
+                    nearest_element: sensors[members[s.nearest]].element,
+                    side: transit::side(s.nearest, members.len()),
+                    dropped: s
+                        .dropped
+                        .iter()
+                        .map(|&k| sensors[members[k]].key())
+                        .collect(),
+                    peak_ratio: s.peak_ratio,
+                    coherence: s.coherence,
+                });
+            }
+        }
+    }
+    (exclusions, stretches)
+}
+
+/// Accuracy, with and without the exclusion, of the estimates whose signature window touches a
+/// disturbed stretch of their run.
+pub fn disturbed_rows(
+    excluded: &[Estimate],
+    all_sensors: &[Estimate],
+    stretches: &[DisturbedStretch],
+    lengths: &[f64],
+    thresholds: &[f64],
+) -> Vec<DisturbedRow> {
+    let touches = |e: &Estimate| {
+        stretches.iter().any(|s| {
+            s.family == e.family
+                && s.run == e.run
+                && s.from_m <= e.true_m
+                && s.to_m >= e.true_m - e.length_m
+        })
+    };
+    let pick = |set: &[Estimate]| -> Vec<Estimate> {
+        set.iter()
+            .filter(|e| e.method.is_fused() && touches(e))
+            .cloned()
+            .collect()
+    };
+    let with = accuracy_rows(&pick(excluded), lengths, thresholds);
+    let without = accuracy_rows(&pick(all_sensors), lengths, thresholds);
+    with.iter()
+        .filter_map(|a| {
+            let b = without.iter().find(|b| {
+                (b.family, b.method, b.length_m, b.threshold_m)
+                    == (a.family, a.method, a.length_m, a.threshold_m)
+            })?;
+            Some(DisturbedRow {
+                family: a.family,
+                method: a.method,
+                length_m: a.length_m,
+                threshold_m: a.threshold_m,
+                accuracy_excluded: a.accuracy,
+                accuracy_all_sensors: b.accuracy,
+                estimates: a.estimates,
             })
         })
         .collect()

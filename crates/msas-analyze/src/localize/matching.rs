@@ -8,48 +8,78 @@
 use rustfft::{num_complex::Complex, Fft, FftPlanner};
 use std::sync::Arc;
 
-/// L1 differences of every window of a run against every window of a reference, from the
-/// sums of |x[i] − y[j]| along the diagonals: any window length in O(1).
+use crate::core::stats::median;
+
+/// L1 differences of windows of a run against every window of a reference, from the sums of
+/// |x[i] − y[j]| along the diagonals, any window length up to `max_len` in O(reference).
+///
+/// Only the last `max_len + 1` rows of the diagonal sums are kept, so the memory is the
+/// window being matched times the reference, whatever the length of the route: the run is
+/// walked forward ([`L1Rows::scores`] takes window ends in increasing order).
 #[derive(Debug, Clone)]
-pub struct L1Table {
-    cols: usize,
-    cumulative: Vec<f64>,
+pub struct L1Rows<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    /// Ring of rows: row `i` of the diagonal sums at `(i % rows) * cols`.
+    ring: Vec<f64>,
+    rows: usize,
+    /// Rows computed so far (the next one to compute).
+    next: usize,
 }
 
-impl L1Table {
-    /// The table of run `x` against reference `y`.
-    pub fn new(x: &[f64], y: &[f64]) -> Self {
-        let cols = y.len();
-        let mut c = vec![0.0; x.len() * cols];
-        for i in 0..x.len() {
-            for j in 0..cols {
-                let prev = if i > 0 && j > 0 {
-                    c[(i - 1) * cols + j - 1]
-                } else {
-                    0.0
-                };
-                c[i * cols + j] = prev + (x[i] - y[j]).abs();
-            }
-        }
-        L1Table {
-            cols,
-            cumulative: c,
+impl<'a> L1Rows<'a> {
+    /// The rows of run `x` against reference `y`, for windows of at most `max_len` points.
+    pub fn new(x: &'a [f64], y: &'a [f64], max_len: usize) -> Self {
+        let rows = max_len + 1;
+        L1Rows {
+            x,
+            y,
+            ring: vec![0.0; rows * y.len()],
+            rows,
+            next: 0,
         }
     }
 
-    /// L1 of the run window of `len` points ending at `i` against every reference window.
-    pub fn scores(&self, i: usize, len: usize, out: &mut Vec<f64>) {
+    fn advance_to(&mut self, i: usize) {
+        let cols = self.y.len();
+        while self.next <= i {
+            let r = self.next;
+            let (cur, prev) = (r % self.rows, (r + self.rows - 1) % self.rows);
+            let xv = self.x[r];
+            for j in (0..cols).rev() {
+                let before = if r > 0 && j > 0 {
+                    self.ring[prev * cols + j - 1]
+                } else {
+                    0.0
+                };
+                self.ring[cur * cols + j] = before + (xv - self.y[j]).abs();
+            }
+            self.next += 1;
+        }
+    }
+
+    /// L1 of the run window of `len` points ending at `i` against every reference window
+    /// (NaN where the reference window would start before 0). `i` must not fall more than
+    /// `max_len` rows behind an earlier call's, and `len` not exceed `max_len`.
+    pub fn scores(&mut self, i: usize, len: usize, out: &mut Vec<f64>) {
+        let cols = self.y.len();
         out.clear();
-        out.resize(self.cols, f64::NAN);
-        if len == 0 || i + 1 < len {
+        out.resize(cols, f64::NAN);
+        if len == 0 || len >= self.rows || i + 1 < len || i >= self.x.len() {
             return;
         }
+        self.advance_to(i);
+        let oldest = self.next.saturating_sub(self.rows);
+        if i < oldest || (i >= len && i - len < oldest) {
+            return;
+        }
+        let row = (i % self.rows) * cols;
+        let before_row = (i >= len).then(|| ((i - len) % self.rows) * cols);
         for (j, o) in out.iter_mut().enumerate().skip(len - 1) {
-            let end = self.cumulative[i * self.cols + j];
-            let before = if i >= len && j >= len {
-                self.cumulative[(i - len) * self.cols + j - len]
-            } else {
-                0.0
+            let end = self.ring[row + j];
+            let before = match before_row {
+                Some(b) if j >= len => self.ring[b + j - len],
+                _ => 0.0,
             };
             *o = end - before;
         }
@@ -288,17 +318,6 @@ pub fn confidence(scores: &[f64], best: usize, exclusion: usize, lower_is_better
     c.clamp(0.0, 1.0)
 }
 
-/// The median of estimates (the lower middle one for an even count).
-pub fn median(estimates: &[f64]) -> Option<f64> {
-    let mut v: Vec<f64> = estimates
-        .iter()
-        .copied()
-        .filter(|x| x.is_finite())
-        .collect();
-    v.sort_by(f64::total_cmp);
-    v.get((v.len().max(1) - 1) / 2).copied()
-}
-
 /// The mode of estimates: the value most sensors agree on (the estimate with the most others
 /// within `tolerance`, on a tie the one closest to the start, thesis §4.2.2), returned as the
 /// median of that agreeing group, with the share of estimates in it.
@@ -338,10 +357,19 @@ mod tests {
     #[test]
     fn the_diagonal_l1_equals_the_definition_and_finds_the_same_argmin() {
         let (x, y) = (random(150, 1), random(200, 2));
-        let table = L1Table::new(&x, &y);
+        let mut rows = L1Rows::new(&x, &y, 100);
+        // Only the window's rows are held, whatever the run's length.
+        assert_eq!(rows.ring.len(), 101 * 200);
         let mut fast = Vec::new();
-        for (i, len) in [(149, 50), (60, 61), (30, 1), (100, 100)] {
-            table.scores(i, len, &mut fast);
+        for (i, len) in [
+            (30, 1),
+            (60, 61),
+            (60, 20),
+            (100, 100),
+            (149, 50),
+            (149, 100),
+        ] {
+            rows.scores(i, len, &mut fast);
             let brute = l1_brute(&x, &y, i, len);
             for (a, b) in fast.iter().zip(&brute) {
                 assert!(
@@ -390,12 +418,10 @@ mod tests {
 
     #[test]
     fn fusion_rules() {
-        assert_eq!(median(&[5.0, 1.0, 3.0, 100.0]), Some(3.0));
         assert_eq!(mode(&[10.0, 10.4, 50.0, 9.8, 70.0], 1.0), Some((10.0, 0.6)));
-        assert_eq!(
-            mode(&[10.0, 10.4, 50.0, 50.2, 70.0], 1.0),
-            Some((10.0, 0.4))
-        );
+        // Two groups of two: the one nearer the start, at its median (numpy's: 10.2).
+        let (at, share) = mode(&[10.0, 10.4, 50.0, 50.2, 70.0], 1.0).unwrap();
+        assert!((at - 10.2).abs() < 1e-12 && share == 0.4, "{at} {share}");
         // All different: the one closest to the start.
         assert_eq!(mode(&[30.0, 20.0, 40.0], 1.0), Some((20.0, 1.0 / 3.0)));
         let scores = [5.0, 1.0, 4.0, 4.0, 2.0];

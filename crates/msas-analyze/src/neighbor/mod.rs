@@ -13,12 +13,14 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::calfile::CalibrationFile;
+use crate::core::calfile::CalibrationFile;
+use crate::core::kinds::{Axis, Family, SensorId, Side};
+use crate::core::plot::{Chart, Style};
+use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
+use crate::core::stats::{median, moving_rms};
+use crate::core::transit::{self, THRESHOLDS};
 use crate::error::{Error, Result};
 use crate::filter::{sosfiltfilt, welch, Section};
-use crate::plot::{Chart, Style};
-use crate::sensors::{for_each_sample, require_magnetometers, Family, SensorId};
-use crate::stats::{correlation, median, moving_rms};
 
 /// Options of the analysis.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,8 +29,8 @@ pub struct NeighborOptions {
     pub recording: PathBuf,
     /// A calibration to apply on load.
     pub calibration: Option<PathBuf>,
-    /// Axis analysed: 0 X, 1 Y, 2 Z.
-    pub axis: usize,
+    /// Axis analysed.
+    pub axis: Axis,
     /// Traction-current fundamental, Hz; from the recording's array configuration when `None`.
     pub traction_hz: Option<f64>,
     /// Output folder.
@@ -49,14 +51,37 @@ pub struct Transit {
     pub end_unix_s: f64,
     /// The element with the largest disturbance.
     pub nearest_element: u8,
-    /// `left` (element 1's side) or `right`.
-    pub side: &'static str,
+    /// Element 1's side (`left`) or the other.
+    pub side: Side,
     /// Peak |filtered axis| of every element of the detection family, µT.
     pub peak_ut: Vec<f64>,
     /// `peak_ut` over the nearest element's.
     pub normalized: Vec<f64>,
     /// Median correlation of the elements with the nearest one in the window.
     pub coherence: f64,
+}
+
+/// Faster than this, as the median GNSS speed, the recording is not a stay on a platform.
+const STILL_SPEED_MPS: f64 = 1.0;
+
+/// The analysis is for a stay on a platform: a moving recording is refused with what to use
+/// instead (its 1–5 Hz band is the route's signature, not trains). A recording without GNSS
+/// speed is taken as still.
+fn refuse_moving(path: &std::path::Path) -> Result<()> {
+    let Ok(track) = crate::localize::runs::Track::read(path) else {
+        return Ok(());
+    };
+    let Some(speed) = median(&track.speed_mps) else {
+        return Ok(());
+    };
+    if speed > STILL_SPEED_MPS {
+        return Err(Error::Input(format!(
+            "{} moves (median GNSS speed {speed:.1} m/s): neighbor-train analyses a stay on a platform; \
+             for passing trains in a moving recording use localize --exclude-disturbed",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 /// What the analysis found.
@@ -74,6 +99,8 @@ pub struct NeighborReport {
     pub elements: Vec<u8>,
     /// Traction frequency used, Hz.
     pub traction_hz: f64,
+    /// Sensors that delivered less than 99 % of their samples, and the like.
+    pub warnings: Vec<String>,
     /// Files written.
     pub written: Vec<PathBuf>,
 }
@@ -83,11 +110,18 @@ pub fn run(
     options: &NeighborOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<NeighborReport> {
-    let mut recording = crate::sensors::open_recording(&options.recording)?;
+    let mut recording = open_recording(&options.recording)?;
     let sensors = require_magnetometers(&recording, &options.recording)?;
     let config = recording.array_config()?.unwrap_or_default();
     let fs = f64::from(config.sync_hz);
     let traction_hz = options.traction_hz.unwrap_or(config.traction_hz);
+    if !(traction_hz > 0.0 && traction_hz < fs / 2.0) {
+        return Err(Error::Input(format!(
+            "--traction-hz {traction_hz}: at or above the Nyquist frequency ({} Hz) of this {fs} Hz recording",
+            fs / 2.0
+        )));
+    }
+    refuse_moving(&options.recording)?;
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
     let (first_ns, last_ns) = recording
         .time_span_ns()
@@ -98,25 +132,24 @@ pub fn run(
         .iter()
         .map(|s| recording.message_count(&s.topic()))
         .sum();
-    let cal: Vec<_> = sensors
-        .iter()
-        .map(|s| calibration.as_ref().map(|c| c.sensor(*s)))
-        .collect();
     let mut raw: Vec<Vec<f64>> = vec![vec![f64::NAN; n]; sensors.len()];
     let mut norm_per_s: Vec<Vec<(f64, u32)>> =
         vec![vec![(0.0, 0); n / fs as usize + 1]; sensors.len()];
-    for_each_sample(
+    let axis = options.axis.index();
+    let pass = Pass {
+        sensors: &sensors,
+        window_ns: None,
+        calibration: calibration.as_ref(),
+        period_ns,
+    };
+    let coverage = for_each_sample(
         &recording,
-        &sensors,
+        &pass,
         &mut |m| progress(m, total),
         &mut |i, t, b| {
-            let b = match &cal[i] {
-                Some(c) => c.apply(b),
-                None => b,
-            };
             let k = ((t - first_ns) / period_ns) as usize;
             if k < n {
-                raw[i][k] = b[options.axis];
+                raw[i][k] = b[axis];
                 let s = &mut norm_per_s[i][k / fs as usize];
                 s.0 += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
                 s.1 += 1;
@@ -169,49 +202,22 @@ pub fn run(
         .iter()
         .map(|&i| moving_rms(&filtered[i], fs as usize / 4, step))
         .collect();
-    let floors: Vec<f64> = rms.iter().map(|r| median(r.clone()).max(1e-12)).collect();
+    let floors: Vec<f64> = rms
+        .iter()
+        .map(|r| median(r).unwrap_or(0.0).max(1e-12))
+        .collect();
     // The filters' start and end transients are no transits: the first and last 10 s are
     // left out of the detection.
     let settle = (10.0 * fs) as usize / step;
-    let ratio: Vec<f64> = (0..rms[0].len())
-        .map(|k| {
-            if k < settle || k + settle >= rms[0].len() {
-                return 0.0;
-            }
-            rms.iter()
-                .zip(&floors)
-                .map(|(r, f)| r[k] / f)
-                .fold(0.0, f64::max)
-        })
+    let ratio: Vec<Vec<f64>> = rms
+        .iter()
+        .zip(&floors)
+        .map(|(r, f)| r.iter().map(|v| v / f).collect())
         .collect();
     // A transit starts where some element's disturbance rises 8 times above its floor, and
-    // extends while it stays above 5 % of the stretch's largest value (and twice the floor).
-    let (enter, min_len, merge_gap) = (8.0, 10usize, 200usize);
-    let mut windows: Vec<(usize, usize)> = Vec::new();
-    let mut k = 0;
-    while k < ratio.len() {
-        if ratio[k] > enter {
-            let mut top = k;
-            while top + 1 < ratio.len() && ratio[top + 1] > enter {
-                top += 1;
-            }
-            let mut a = k;
-            while a > settle && ratio[a - 1] > 2.0 {
-                a -= 1;
-            }
-            let mut b = top;
-            while b + 1 + settle < ratio.len() && ratio[b + 1] > 2.0 {
-                b += 1;
-            }
-            match windows.last_mut() {
-                Some(last) if a <= last.1 + merge_gap => last.1 = b,
-                _ => windows.push((a, b)),
-            }
-            k = b + 1;
-        } else {
-            k += 1;
-        }
-    }
+    // extends while it stays above twice the floor (then trimmed, below).
+    let (min_len, merge_gap) = (10usize, 200usize);
+    let mut windows = transit::stretches(&transit::largest(&ratio), &THRESHOLDS, merge_gap, settle);
     // Each stretch ends where the element that stands out most (the nearest) falls below 5 %
     // of its largest disturbance in the stretch (in amplitude: 5 %·√2 of the RMS ratio).
     for w in windows.iter_mut() {
@@ -249,33 +255,19 @@ pub fn run(
                     .fold(0.0f64, |m, v| m.max(v.abs()))
             })
             .collect();
-        let nearest =
-            (0..peaks.len()).fold(0, |best, j| if peaks[j] > peaks[best] { j } else { best });
-        let reference = &filtered[members[nearest]][sa..sb];
-        let coherence = median(
-            members
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != nearest)
-                .map(|(_, &i)| correlation(&filtered[i][sa..sb], reference).abs())
-                .collect(),
-        );
-        if members.len() > 1 && coherence < 0.5 {
+        let nearest = transit::nearest(&peaks);
+        let signals: Vec<&[f64]> = members.iter().map(|&i| filtered[i].as_slice()).collect();
+        let coherence = transit::coherence(&signals, nearest, sa, sb);
+        if members.len() > 1 && coherence < THRESHOLDS.min_coherence {
             incoherent += 1;
             continue;
         }
         let top = peaks[nearest].max(1e-12);
-        let element = elements[nearest];
-        let middle = (f64::from(elements[0]) + f64::from(elements[elements.len() - 1])) / 2.0;
         transits.push(Transit {
             start_unix_s: t0 + sa as f64 / fs,
             end_unix_s: t0 + sb as f64 / fs,
-            nearest_element: element,
-            side: if f64::from(element) > middle {
-                "right"
-            } else {
-                "left"
-            },
+            nearest_element: elements[nearest],
+            side: transit::side(nearest, elements.len()),
             normalized: peaks.iter().map(|p| p / top).collect(),
             peak_ut: peaks,
             coherence,
@@ -303,19 +295,21 @@ pub fn run(
             .iter()
             .map(|&i| {
                 let windowed = moving_rms(&filtered[i], fs as usize / 2, step);
-                median(
-                    windowed
-                        .iter()
-                        .enumerate()
-                        .filter(|(j, _)| {
-                            *j >= settle && j + settle < windowed.len() && quiet(j * step)
-                        })
-                        .map(|(_, v)| *v)
-                        .collect(),
-                )
+                let outside: Vec<f64> = windowed
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j >= settle && j + settle < windowed.len() && quiet(j * step))
+                    .map(|(_, v)| *v)
+                    .collect();
+                median(&outside).ok_or_else(|| {
+                    Error::Data(format!(
+                        "{}: no quiet stretch outside the transits to measure the noise floor on",
+                        sensors[i].key()
+                    ))
+                })
             })
-            .collect();
-        noise_floor_ut.push((fam.name(), median(floors)));
+            .collect::<Result<_>>()?;
+        noise_floor_ut.push((fam.name(), median(&floors).unwrap_or(0.0)));
         let currents: Vec<f64> = ids
             .iter()
             .map(|&i| {
@@ -333,7 +327,7 @@ pub fn run(
                 power.sqrt()
             })
             .collect();
-        traction_ut.push((fam.name(), median(currents)));
+        traction_ut.push((fam.name(), median(&currents).unwrap_or(0.0)));
     }
     let mut report = NeighborReport {
         transits,
@@ -342,6 +336,7 @@ pub fn run(
         incoherent_rejected: incoherent,
         elements,
         traction_hz,
+        warnings: coverage.warnings(&sensors, 0.99, "the recording"),
         written: Vec::new(),
     };
     report.written = write_outputs(
@@ -381,9 +376,9 @@ fn write_outputs(
     fs: f64,
     t0: f64,
 ) -> Result<Vec<PathBuf>> {
-    let mut out = crate::output::OutputDir::create(&options.output)?;
+    let mut out = crate::core::output::OutputDir::create(&options.output)?;
     let file = FileOut {
-        axis: ["x", "y", "z"][options.axis.min(2)],
+        axis: options.axis.name(),
         traction_hz: report.traction_hz,
         elements: &report.elements,
         transits: &report.transits,
@@ -527,7 +522,7 @@ pub fn table(report: &NeighborReport) -> String {
     );
     for (n, t) in report.transits.iter().enumerate() {
         let near = t.peak_ut.iter().fold(0.0f64, |m, v| m.max(*v));
-        let far = if t.side == "right" {
+        let far = if t.side == Side::Right {
             t.normalized.first()
         } else {
             t.normalized.last()

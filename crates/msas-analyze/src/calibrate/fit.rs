@@ -15,8 +15,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::core::kinds::{Family, SensorId};
 use crate::error::{Error, Result};
-use crate::sensors::{Family, SensorId};
 
 /// How the calibration is found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

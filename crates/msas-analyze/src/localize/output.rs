@@ -1,0 +1,273 @@
+//! The benchmark's files (`localization.json`/`.csv`, `estimates.csv`, `runs.csv`,
+//! `disturbed.csv`) and its tables on the terminal.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use super::accuracy::{accuracy, headline_length};
+use super::runs::LatLon;
+use super::{
+    DisturbedRow, DisturbedStretch, Exclusion, LocalizeOptions, LocalizeReport, ResultRow,
+    RunReport, MATCH_STEP_M, RESAMPLE_STEP_M,
+};
+use crate::core::kinds::{Family, Method};
+use crate::error::{Error, Result};
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    reference_run: usize,
+    runs: usize,
+    run_details: &'a [RunReport],
+    parameters: Parameters,
+    results: &'a [ResultRow],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    exclude_disturbed: Option<ExclusionOut<'a>>,
+    warnings: &'a [String],
+}
+
+#[derive(Serialize)]
+struct ExclusionOut<'a> {
+    stretches: &'a [DisturbedStretch],
+    results_all_sensors: &'a [ResultRow],
+    disturbed_estimates: &'a [DisturbedRow],
+}
+
+#[derive(Serialize)]
+struct Parameters {
+    start: LatLon,
+    end: LatLon,
+    radius_m: f64,
+    lengths_m: Vec<f64>,
+    thresholds_m: Vec<f64>,
+    band_m: [f64; 2],
+    positions: usize,
+    resample_step_m: f64,
+    match_step_m: f64,
+    component: String,
+    calibration: Option<String>,
+}
+
+pub(super) fn write_outputs(
+    options: &LocalizeOptions,
+    report: &LocalizeReport,
+) -> Result<Vec<PathBuf>> {
+    let mut out = crate::core::output::OutputDir::create(&options.output)?;
+    let file = FileOut {
+        reference_run: report.reference_run,
+        runs: report.runs.len(),
+        run_details: &report.runs,
+        parameters: Parameters {
+            start: options.start,
+            end: options.end,
+            radius_m: options.radius_m,
+            lengths_m: report.lengths_m.clone(),
+            thresholds_m: options.thresholds_m.clone(),
+            band_m: [options.band_m.0, options.band_m.1],
+            positions: options.positions,
+            resample_step_m: RESAMPLE_STEP_M,
+            match_step_m: MATCH_STEP_M,
+            component: options.component.name().to_owned(),
+            calibration: options
+                .calibration
+                .as_ref()
+                .map(|p| p.display().to_string()),
+        },
+        results: &report.results,
+        exclude_disturbed: report.exclusion.as_ref().map(|x| ExclusionOut {
+            stretches: &x.stretches,
+            results_all_sensors: &x.results_all_sensors,
+            disturbed_estimates: &x.disturbed,
+        }),
+        warnings: &report.warnings,
+    };
+    let json = serde_json::to_string_pretty(&file)
+        .map_err(|e| Error::Data(format!("cannot serialise the results: {e}")))?;
+    out.write("localization.json", &(json + "\n"))?;
+    let mut csv = String::from("family,method,length_m,threshold_m,accuracy,estimates\n");
+    for r in &report.results {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{:.6},{}",
+            r.family, r.method, r.length_m, r.threshold_m, r.accuracy, r.estimates
+        );
+    }
+    out.write("localization.csv", &csv)?;
+    let mut est = String::with_capacity(report.estimates.len() * 56);
+    est.push_str("family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence\n");
+    // Rounded, then printed shortest: the exact fixed-precision formatter is several times
+    // slower, and these files have hundreds of thousands of rows.
+    let r1 = |v: f64| (v * 10.0).round() / 10.0;
+    for e in &report.estimates {
+        let _ = writeln!(
+            est,
+            "{},{},{},{},{},{},{},{},{}",
+            e.family,
+            e.method,
+            e.sensor,
+            e.length_m,
+            e.run,
+            r1(e.true_m),
+            r1(e.estimate_m),
+            r1(e.error_m),
+            (e.confidence * 1e4).round() / 1e4
+        );
+    }
+    out.write("estimates.csv", &est)?;
+    let mut runs_csv =
+        String::from("run,start_unix_s,end_unix_s,length_m,duration_s,mean_speed_mps\n");
+    for r in &report.runs {
+        let _ = writeln!(
+            runs_csv,
+            "{},{:.3},{:.3},{:.2},{:.2},{:.3}",
+            r.run.number,
+            r.run.start_ns as f64 / 1e9,
+            r.run.end_ns as f64 / 1e9,
+            r.run.length_m,
+            r.duration_s,
+            r.mean_speed_mps
+        );
+    }
+    out.write("runs.csv", &runs_csv)?;
+    if let Some(x) = &report.exclusion {
+        let mut csv = String::from(
+            "family,run,from_m,to_m,nearest_element,side,dropped,peak_ratio,coherence\n",
+        );
+        for s in &x.stretches {
+            let _ = writeln!(
+                csv,
+                "{},{},{:.1},{:.1},{},{},{},{:.2},{:.3}",
+                s.family,
+                s.run,
+                s.from_m,
+                s.to_m,
+                s.nearest_element,
+                s.side.name(),
+                s.dropped.join(" "),
+                s.peak_ratio,
+                s.coherence
+            );
+        }
+        out.write("disturbed.csv", &csv)?;
+    }
+    for (name, svg) in super::plots::plots(report, options) {
+        out.write(&name, &svg)?;
+    }
+    Ok(out.finish())
+}
+
+/// The summary tables printed at the end: accuracy (%) by method and length, per family and
+/// threshold.
+pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:>4} {:>9} {:>9} {:>10}",
+        "run", "length m", "time s", "speed m/s"
+    );
+    for r in &report.runs {
+        let marker = if r.run.number == report.reference_run {
+            " (reference)"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            out,
+            "{:>4} {:>9.1} {:>9.1} {:>10.2}{marker}",
+            r.run.number, r.run.length_m, r.duration_s, r.mean_speed_mps
+        );
+    }
+    for family in Family::ALL {
+        for &threshold in thresholds {
+            if !report.results.iter().any(|r| r.family == family) {
+                continue;
+            }
+            let _ = writeln!(
+                out,
+                "\n{} accuracy within {threshold} m (% of estimates):",
+                family.name().to_uppercase()
+            );
+            let _ = write!(out, "{:<13}", "length (m)");
+            for l in &report.lengths_m {
+                let _ = write!(out, "{l:>6}");
+            }
+            out.push('\n');
+            for method in Method::ALL {
+                let _ = write!(out, "{method:<13}");
+                for &l in &report.lengths_m {
+                    match accuracy(report, family, method, l, threshold) {
+                        Some(a) => {
+                            let _ = write!(out, "{:>6.1}", 100.0 * a);
+                        }
+                        None => {
+                            let _ = write!(out, "{:>6}", "-");
+                        }
+                    }
+                }
+                out.push('\n');
+            }
+        }
+    }
+    if let Some(x) = &report.exclusion {
+        out.push_str(&exclusion_table(report, x, thresholds));
+    }
+    for w in &report.warnings {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    out
+}
+
+/// What `--exclude-disturbed` found, and the accuracy of the estimates it changed.
+fn exclusion_table(report: &LocalizeReport, x: &Exclusion, thresholds: &[f64]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\n{} disturbed stretch(es) found (sensors left out where a signature touches them):",
+        x.stretches.len()
+    );
+    for s in &x.stretches {
+        let _ = writeln!(
+            out,
+            "  {} run {:>3}: {:>6.1}–{:<6.1} m, {} side (element {}), {} sensor(s) left out",
+            s.family,
+            s.run,
+            s.from_m,
+            s.to_m,
+            s.side.name(),
+            s.nearest_element,
+            s.dropped.len()
+        );
+    }
+    let Some(&threshold) = thresholds.first() else {
+        return out;
+    };
+    let length = headline_length(&report.lengths_m);
+    for family in Family::ALL {
+        let rows: Vec<&DisturbedRow> = x
+            .disturbed
+            .iter()
+            .filter(|r| r.family == family && r.length_m == length && r.threshold_m == threshold)
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            out,
+            "{} estimates touching them ({length} m, within {threshold} m): all sensors → \
+             disturbed left out",
+            family.name().to_uppercase()
+        );
+        for r in rows {
+            let _ = writeln!(
+                out,
+                "  {:<13} {:>5.1}% → {:>5.1}%  ({} estimates)",
+                r.method,
+                100.0 * r.accuracy_all_sensors,
+                100.0 * r.accuracy_excluded,
+                r.estimates
+            );
+        }
+    }
+    out
+}

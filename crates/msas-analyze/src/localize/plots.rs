@@ -1,0 +1,141 @@
+//! The benchmark's figures (thesis Figures 4.4-4.8) as SVG.
+
+use super::accuracy::{accuracy, headline_length};
+use super::{LocalizeOptions, LocalizeReport};
+use crate::core::kinds::{Family, Method};
+use crate::core::plot::{Chart, Style};
+
+pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let families: Vec<Family> = Family::ALL
+        .into_iter()
+        .filter(|f| report.results.iter().any(|r| r.family == *f))
+        .collect();
+    let l25 = headline_length(&report.lengths_m);
+    for &family in &families {
+        // Figure 4.4: error along the route.
+        let mut chart = Chart::new(
+            format!(
+                "{} localization error along the route, {l25} m signatures",
+                family.name().to_uppercase()
+            ),
+            "position along the route (m)",
+            "error (m)",
+        );
+        for method in Method::ALL.iter().filter(|m| m.is_fused()) {
+            let points = report
+                .estimates
+                .iter()
+                .filter(|e| e.family == family && e.method == *method && e.length_m == l25)
+                .map(|e| (e.true_m, e.error_m))
+                .collect();
+            chart = chart.with(method.name(), points, Style::Points);
+        }
+        out.push((format!("error-along-route-{family}.svg"), chart.to_svg()));
+        // Figures 4.5 (2.5 m) and accuracy at every threshold asked for.
+        for &threshold in &options.thresholds_m {
+            let mut chart = Chart::new(
+                format!(
+                    "{} accuracy within {threshold} m against signature length",
+                    family.name().to_uppercase()
+                ),
+                "signature length (m)",
+                "correct estimates",
+            );
+            chart.y_range = Some((0.0, 1.0));
+            for method in Method::ALL {
+                let points = report
+                    .lengths_m
+                    .iter()
+                    .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, a)))
+                    .collect();
+                let style = if method.is_l1() {
+                    Style::Line
+                } else {
+                    Style::Dashed
+                };
+                chart = chart.with(method.name(), points, style);
+            }
+            out.push((
+                format!("accuracy-vs-length-{family}-{threshold}m.svg"),
+                chart.to_svg(),
+            ));
+        }
+        // Figure 4.6: accuracy against the error threshold.
+        let mut chart = Chart::new(
+            format!(
+                "{} accuracy against error threshold, {l25} m signatures",
+                family.name().to_uppercase()
+            ),
+            "error threshold (m)",
+            "correct estimates",
+        );
+        chart.y_range = Some((0.0, 1.0));
+        for method in Method::ALL {
+            let mut errors: Vec<f64> = report
+                .estimates
+                .iter()
+                .filter(|e| e.family == family && e.method == method && e.length_m == l25)
+                .map(|e| e.error_m.abs())
+                .collect();
+            if errors.is_empty() {
+                continue;
+            }
+            errors.sort_by(f64::total_cmp);
+            let points = (0..=100)
+                .map(|i| {
+                    let t = i as f64 * 0.5;
+                    (
+                        t,
+                        errors.partition_point(|e| *e <= t + 1e-9) as f64 / errors.len() as f64,
+                    )
+                })
+                .collect();
+            let style = if method.is_l1() {
+                Style::Line
+            } else {
+                Style::Dashed
+            };
+            chart = chart.with(method.name(), points, style);
+        }
+        out.push((
+            format!("accuracy-vs-threshold-{family}.svg"),
+            chart.to_svg(),
+        ));
+    }
+    // Figures 4.7 and 4.8: PNI against KMX, L1 methods.
+    if families.len() == 2 {
+        for &threshold in &options.thresholds_m {
+            let mut chart = Chart::new(
+                format!("PNI against KMX within {threshold} m (L1 methods)"),
+                "signature length (m)",
+                "correct estimates",
+            );
+            chart.y_range = Some((0.0, 1.0));
+            for family in Family::ALL {
+                for method in [
+                    Method::L1Single,
+                    Method::L1Median,
+                    Method::L1Mode,
+                    Method::L1Joint,
+                ] {
+                    let points = report
+                        .lengths_m
+                        .iter()
+                        .filter_map(|&l| {
+                            accuracy(report, family, method, l, threshold).map(|a| (l, a))
+                        })
+                        .collect();
+                    let style = if family == Family::Pni {
+                        Style::Line
+                    } else {
+                        Style::Dashed
+                    };
+                    chart = chart.with(format!("{family} {method}"), points, style);
+                }
+            }
+            out.push((format!("pni-vs-kmx-{threshold}m.svg"), chart.to_svg()));
+        }
+    }
+    out
+}
