@@ -1,5 +1,5 @@
-//! `cargo xtask bench record`: converts a long test-pattern capture with the release binary
-//! and reports wall time, throughput and peak memory of the recorder process.
+//! `cargo xtask bench …`: `record` converts a simulated drive and a test-pattern capture with
+//! the release binary and reports wall time, throughput and peak memory of the recorder.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -28,6 +28,96 @@ fn wait_with_peak_rss(child: std::process::Child) -> Result<(bool, u64)> {
     Ok((ok, (usage.ru_maxrss.max(0) as u64) * 1024))
 }
 
+/// One capture to convert: where it is, how long it lasts and how many frames it holds.
+struct Capture {
+    name: &'static str,
+    path: PathBuf,
+    seconds: f64,
+    frames: u64,
+}
+
+/// A simulated drive of at least `minutes`: the 360 m route driven there and back until the
+/// capture lasts that long, 11 elements with 35 frames per SYNC, the noise of thesis Table
+/// 2.1, GNSS at 1 Hz. What real data compresses and formats like.
+fn drive_capture(dir: &Path, minutes: u64) -> Result<Capture> {
+    let folder = dir.join(format!("drive-{minutes}min"));
+    let capture = folder.join("capture.txt");
+    let truth_path = folder.join("truth.json");
+    if !capture.exists() || !truth_path.exists() {
+        eprintln!(
+            "simulating a {minutes}-minute drive into {} ...",
+            folder.display()
+        );
+        // About 102 s a run, there and back. The simulator runs as a process of its own: a
+        // child forked from a process holding the drive's model would report that memory as
+        // the recorder's peak.
+        let runs = (minutes * 60).div_ceil(102).max(1);
+        cmd(
+            &crate::release_bin("msas-sim").to_string_lossy(),
+            &[
+                "drive",
+                "--runs",
+                &runs.to_string(),
+                "-o",
+                &folder.to_string_lossy(),
+            ],
+        )?;
+    }
+    let truth: msas_sim::truth::Truth =
+        serde_json::from_str(&std::fs::read_to_string(&truth_path)?)?;
+    let text = std::fs::read(&capture)?;
+    let frames = text
+        .split(|&b| b == b'\r' || b == b'\n')
+        .filter(|l| l.first() == Some(&b't'))
+        .count() as u64;
+    Ok(Capture {
+        name: "simulated drive",
+        path: capture,
+        seconds: truth.samples as f64 * truth.sample_period_ns as f64 / 1e9,
+        frames,
+    })
+}
+
+/// The test pattern of `minutes`: every value a known function of element and time.
+fn pattern_capture(dir: &Path, minutes: u64) -> Result<Capture> {
+    let capture = dir.join(format!("pattern-{minutes}min.txt"));
+    let pattern = Pattern {
+        seconds: minutes * 60,
+        ..Pattern::default()
+    };
+    let mut frames = 0u64;
+    let write = !capture.exists();
+    if write {
+        eprintln!("generating {} ...", capture.display());
+    }
+    let mut out = if write {
+        Some(BufWriter::new(std::fs::File::create(&capture)?))
+    } else {
+        None
+    };
+    let mut result = Ok(());
+    generate(&pattern, |line, tag| {
+        if matches!(tag, Tag::Frame { .. }) {
+            frames += 1;
+        }
+        if let (Some(out), true) = (out.as_mut(), result.is_ok()) {
+            result = out
+                .write_all(line.as_bytes())
+                .and_then(|_| out.write_all(b"\r"));
+        }
+    });
+    result?;
+    if let Some(mut out) = out {
+        out.flush()?;
+    }
+    Ok(Capture {
+        name: "test pattern",
+        path: capture,
+        seconds: (minutes * 60) as f64,
+        frames,
+    })
+}
+
 pub fn record(args: &[&str]) -> Result<()> {
     let minutes: u64 = match args {
         [] => 25,
@@ -36,86 +126,59 @@ pub fn record(args: &[&str]) -> Result<()> {
     };
     let dir = root().join("target/bench");
     std::fs::create_dir_all(&dir)?;
-    let capture = dir.join(format!("pattern-{minutes}min.txt"));
-    let output = dir.join(format!("pattern-{minutes}min.mcap"));
-    let pattern = Pattern {
-        seconds: minutes * 60,
-        ..Pattern::default()
-    };
-    let mut frames = 0u64;
-    if !capture.exists() {
-        eprintln!("generating {} ...", capture.display());
-        let mut out = BufWriter::new(std::fs::File::create(&capture)?);
-        let mut result = Ok(());
-        generate(&pattern, |line, tag| {
-            if result.is_err() {
-                return;
-            }
-            if matches!(tag, Tag::Frame { .. }) {
-                frames += 1;
-            }
-            result = out
-                .write_all(line.as_bytes())
-                .and_then(|_| out.write_all(b"\r"));
-        });
-        result?;
-        out.flush()?;
-    } else {
-        generate(&pattern, |_, tag| {
-            if matches!(tag, Tag::Frame { .. }) {
-                frames += 1;
-            }
-        });
-    }
-    let bytes = std::fs::metadata(&capture)?.len();
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(
-        &cargo,
-        &["build", "--quiet", "--release", "-p", "msas-record"],
-    )?;
+    crate::build_release()?;
+    let captures = [
+        drive_capture(&dir, minutes)?,
+        pattern_capture(&dir, minutes)?,
+    ];
     let binary = root().join("target/release/msas-record");
-    let mut best = f64::INFINITY;
-    let mut peak = 0;
-    for run in 1..=5 {
-        let started = Instant::now();
-        let child = Command::new(&binary)
-            .arg(&capture)
-            .arg("-o")
-            .arg(&output)
-            .arg("--quiet")
-            .spawn()?;
-        let (ok, rss) = wait_with_peak_rss(child)?;
-        if !ok {
-            bail!("msas-record failed");
+    let mut rows = Vec::new();
+    for c in &captures {
+        let output = c.path.with_extension("mcap");
+        let (mut best, mut peak) = (f64::INFINITY, 0);
+        for run in 1..=5 {
+            let started = Instant::now();
+            let child = Command::new(&binary)
+                .arg(&c.path)
+                .arg("-o")
+                .arg(&output)
+                .arg("--quiet")
+                .spawn()?;
+            let (ok, rss) = wait_with_peak_rss(child)?;
+            if !ok {
+                bail!("msas-record failed on {}", c.path.display());
+            }
+            let secs = started.elapsed().as_secs_f64();
+            eprintln!(
+                "{} run {run}: {secs:.2} s, peak memory {:.0} MB",
+                c.name,
+                rss as f64 / 1e6
+            );
+            best = best.min(secs);
+            peak = peak.max(rss);
         }
-        let secs = started.elapsed().as_secs_f64();
-        eprintln!(
-            "run {run}: {secs:.2} s, peak memory {:.0} MB",
-            rss as f64 / 1e6
-        );
-        best = best.min(secs);
-        peak = peak.max(rss);
+        let bytes = std::fs::metadata(&c.path)?.len();
+        let out_bytes = std::fs::metadata(&output)?.len();
+        rows.push((c, best, peak, bytes, out_bytes));
     }
-    let out_bytes = std::fs::metadata(&output)?.len();
-    let simulated_s = (minutes * 60) as f64;
     println!(
-        "capture:        {minutes} min, {frames} CAN frames, {:.1} MB",
-        bytes as f64 / 1e6
+        "{:<16} {:>8} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9}",
+        "capture", "minutes", "frames", "MB in", "best s", "x real", "M fr/s", "peak MB"
     );
-    println!(
-        "conversion:     {best:.2} s (best of 5), {:.0}x real time",
-        simulated_s / best
-    );
-    println!(
-        "throughput:     {:.1} M frames/s, {:.0} MB/s",
-        frames as f64 / best / 1e6,
-        bytes as f64 / best / 1e6
-    );
-    println!(
-        "peak memory:    {:.0} MB (largest of the runs)",
-        peak as f64 / 1e6
-    );
-    println!("output:         {:.1} MB MCAP", out_bytes as f64 / 1e6);
+    for (c, best, peak, bytes, out_bytes) in rows {
+        println!(
+            "{:<16} {:>8.1} {:>10} {:>9.1} {:>10.2} {:>9.0} {:>9.2} {:>9.0}   ({:.1} MB MCAP)",
+            c.name,
+            c.seconds / 60.0,
+            c.frames,
+            bytes as f64 / 1e6,
+            best,
+            c.seconds / best,
+            c.frames as f64 / best / 1e6,
+            peak as f64 / 1e6,
+            out_bytes as f64 / 1e6
+        );
+    }
     Ok(())
 }
 

@@ -42,6 +42,7 @@ pub mod metadata;
 mod reader;
 pub mod recover;
 pub mod schemas;
+pub mod sink;
 pub mod topics;
 mod writer;
 
@@ -49,4 +50,5 @@ pub use array::ArrayConfig;
 pub use error::{Error, Result};
 pub use reader::{Decoded, Messages, Recording, TopicInfo};
 pub use recover::{partial_path, recover, RecoverReport};
+pub use sink::{MemoryReport, MemorySink, MessageSink};
 pub use writer::{ChannelId, RecordingWriter, WriterOptions};

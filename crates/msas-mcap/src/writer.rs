@@ -40,6 +40,18 @@ impl Default for WriterOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ChannelId(u16);
 
+impl ChannelId {
+    /// The channel with this index (in the order channels were created).
+    pub fn from_index(index: u16) -> Self {
+        ChannelId(index)
+    }
+
+    /// Its index.
+    pub fn index(self) -> u16 {
+        self.0
+    }
+}
+
 /// Messages serialised on the caller's thread, written on the writer's.
 #[derive(Debug, Default)]
 struct Batch {
@@ -377,6 +389,48 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
         self.flush_batch()?;
         self.queue = None;
         self.join()
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> crate::sink::MessageSink for RecordingWriter<W> {
+    type Finished = W;
+
+    fn channel(&mut self, topic: &str, schema: SchemaDef) -> Result<ChannelId> {
+        RecordingWriter::channel(self, topic, schema)
+    }
+
+    fn write<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &T,
+    ) -> Result<()> {
+        RecordingWriter::write(self, channel, log_time_ns, publish_time_ns, message)
+    }
+
+    fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()> {
+        RecordingWriter::metadata(self, name, entries)
+    }
+
+    fn flush_chunk(&mut self) -> Result<()> {
+        RecordingWriter::flush_chunk(self)
+    }
+
+    fn size_so_far(&mut self) -> Result<u64> {
+        RecordingWriter::size_so_far(self)
+    }
+
+    fn message_counts(&self) -> BTreeMap<String, u64> {
+        RecordingWriter::message_counts(self)
+    }
+
+    fn time_span_ns(&self) -> Option<(u64, u64)> {
+        RecordingWriter::time_span_ns(self)
+    }
+
+    fn finish(self) -> Result<W> {
+        RecordingWriter::finish(self)
     }
 }
 

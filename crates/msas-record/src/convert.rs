@@ -3,15 +3,13 @@
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
-use std::io::{Seek, Write};
-
 use msas_mcap::messages::{
     covariance_type, Acceleration, CanFrame, GnssVelocity, Imu, LocationFix, Log, LogLevel,
     MagneticField, NmeaSentence, RecorderDiagnostics, Timestamp, Vector3,
 };
 use msas_mcap::metadata::{RecordingInfo, TimeBase, ARRAY_METADATA, ARRAY_METADATA_KEY};
 use msas_mcap::topics::{self, sensor_topic, SensorKind};
-use msas_mcap::{schemas, ArrayConfig, ChannelId, RecordingWriter};
+use msas_mcap::{schemas, ArrayConfig, ChannelId, MessageSink};
 
 use crate::classify::Classified;
 use crate::gnss::{GnssInfo, SentenceKind};
@@ -127,8 +125,8 @@ impl Counters {
 }
 
 /// Converts classified lines into an MCAP recording.
-pub struct Converter<W: Write + Seek + Send + 'static> {
-    writer: RecordingWriter<W>,
+pub struct Converter<S: MessageSink> {
+    writer: S,
     array: ArrayConfig,
     source: String,
     time_base: TimeBase,
@@ -159,7 +157,7 @@ pub struct Converter<W: Write + Seek + Send + 'static> {
     total_span_ns: Option<(u64, u64)>,
 }
 
-impl<W: Write + Seek + Send + 'static> std::fmt::Debug for Converter<W> {
+impl<S: MessageSink> std::fmt::Debug for Converter<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Converter")
             .field("counters", &self.counters)
@@ -167,9 +165,9 @@ impl<W: Write + Seek + Send + 'static> std::fmt::Debug for Converter<W> {
     }
 }
 
-impl<W: Write + Seek + Send + 'static> Converter<W> {
+impl<S: MessageSink> Converter<S> {
     /// Starts a recording on `writer` and writes the `msas.array` metadata.
-    pub fn new(mut writer: RecordingWriter<W>, options: ConvertOptions) -> Result<Self, Error> {
+    pub fn new(mut writer: S, options: ConvertOptions) -> Result<Self, Error> {
         let mut entries = BTreeMap::new();
         entries.insert(ARRAY_METADATA_KEY.to_owned(), options.array.to_json());
         writer.metadata(ARRAY_METADATA, entries)?;
@@ -185,7 +183,8 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             array: options.array,
             source: options.source,
             time_base,
-            items: Vec::with_capacity(8192),
+            // Buffers grow to an epoch's size on first use and are reused from then on.
+            items: Vec::new(),
             counters: Counters::default(),
             sensor_channels: HashMap::new(),
             other_channels: HashMap::new(),
@@ -194,11 +193,11 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
             epochs_without_time: 0,
             gnss_lost: false,
             foreign_elements: BTreeSet::new(),
-            slots: Vec::with_capacity(4096),
-            slot_index: HashMap::with_capacity(8192),
+            slots: Vec::new(),
+            slot_index: HashMap::new(),
             loss: LossTracker::default(),
             host_ns: None,
-            received_ns: Vec::with_capacity(256),
+            received_ns: Vec::new(),
             chunk_per_epoch: false,
             epochs_flushed: 0,
             part: None,
@@ -684,7 +683,9 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
         }
         self.slots = slots;
         self.loss.end_epoch();
-        self.counters.samples_lost = self.loss.by_sensor();
+        if self.loss.take_changed() {
+            self.counters.samples_lost = self.loss.by_sensor();
+        }
         Ok(())
     }
 
@@ -785,11 +786,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
     /// written: the current file is finished with its `msas.recording` record and returned
     /// with its report; the new one starts with the `msas.array` record. Nothing buffered is
     /// lost or written twice: the next epoch goes into the new file.
-    pub fn rollover(
-        &mut self,
-        mut writer: RecordingWriter<W>,
-        part: u32,
-    ) -> Result<(W, Report), Error> {
+    pub fn rollover(&mut self, mut writer: S, part: u32) -> Result<(S::Finished, Report), Error> {
         let mut entries = BTreeMap::new();
         entries.insert(ARRAY_METADATA_KEY.to_owned(), self.array.to_json());
         writer.metadata(ARRAY_METADATA, entries)?;
@@ -813,7 +810,7 @@ impl<W: Write + Seek + Send + 'static> Converter<W> {
 
     /// Writes the last epoch, the `msas.recording` metadata and the summary section. The
     /// report's counts cover every file of a split recording.
-    pub fn finish(mut self) -> Result<(W, Report), Error> {
+    pub fn finish(mut self) -> Result<(S::Finished, Report), Error> {
         if !self.items.is_empty() || self.tracker.newest_counter() > 0 {
             let closed = self.tracker.close();
             self.flush_epoch(closed)?;
@@ -846,13 +843,13 @@ fn merge_spans(a: Option<(u64, u64)>, b: Option<(u64, u64)>) -> Option<(u64, u64
 }
 
 /// Finishes one file: its `msas.recording` record (with `part` when split), the summary.
-fn close_part<W: Write + Seek + Send + 'static>(
-    mut writer: RecordingWriter<W>,
+fn close_part<S: MessageSink>(
+    mut writer: S,
     source: &str,
     time_base: TimeBase,
     counters: &Counters,
     part: Option<u32>,
-) -> Result<(W, Report), Error> {
+) -> Result<(S::Finished, Report), Error> {
     let report = Report {
         source: source.to_owned(),
         time_base,

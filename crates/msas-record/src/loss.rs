@@ -6,7 +6,8 @@
 //! every SYNC period in which the element sent anything, or which its counter skipped, owes
 //! one sample of that sensor.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
 
 use msas_mcap::topics::SensorKind;
 
@@ -28,8 +29,24 @@ pub struct LossTracker {
     sends: [u8; 32],
     /// Lost samples per (element, sensor), cumulative.
     lost: [[u64; 4]; 32],
-    /// This epoch: per (element, sample slot), which sensors' samples were written.
-    written: HashMap<(u8, u64), u8>,
+    /// This epoch: per element and sample slot, which sensors' samples were written; the
+    /// slots of an element that sent anything, in the order first seen.
+    written: Vec<(u8, u64, u8)>,
+    /// Per element, the index in `written` of its last slot (frames of a slot come together).
+    last: [Option<usize>; 32],
+    /// Whether a count or the set of sensors changed since [`LossTracker::by_sensor`] last ran.
+    changed: bool,
+}
+
+/// `e01/pni` … `e31/imu`, made once.
+fn sensor_name(element: usize, kind: usize) -> &'static str {
+    static NAMES: OnceLock<Vec<String>> = OnceLock::new();
+    let names = NAMES.get_or_init(|| {
+        (0..32)
+            .flat_map(|e| KINDS.iter().map(move |k| format!("e{e:02}/{}", k.suffix())))
+            .collect()
+    });
+    &names[element * KINDS.len() + kind]
 }
 
 impl LossTracker {
@@ -37,10 +54,26 @@ impl LossTracker {
     /// whether the sample was written.
     pub fn sample(&mut self, element: u8, at: u64, kind: SensorKind, complete: bool) {
         let e = usize::from(element & 31);
-        self.sends[e] |= bit(kind);
-        let mask = self.written.entry((element & 31, at)).or_insert(0);
+        if self.sends[e] & bit(kind) == 0 {
+            self.sends[e] |= bit(kind);
+            self.changed = true;
+        }
+        // Slots of an element come in order: a new one is appended, an earlier one (a frame
+        // out of order) looked up.
+        let found = match self.last[e] {
+            Some(i) if self.written[i].1 == at => Some(i),
+            Some(i) if self.written[i].1 > at => {
+                (self.written.iter()).rposition(|w| usize::from(w.0) == e && w.1 == at)
+            }
+            _ => None,
+        };
+        let index = found.unwrap_or_else(|| {
+            self.written.push((e as u8, at, 0));
+            self.written.len() - 1
+        });
+        self.last[e] = Some(index);
         if complete {
-            *mask |= bit(kind);
+            self.written[index].2 |= bit(kind);
         }
     }
 
@@ -48,8 +81,9 @@ impl LossTracker {
     pub fn skipped(&mut self, element: u8, missing: u64) {
         let e = usize::from(element & 31);
         for (i, kind) in KINDS.iter().enumerate() {
-            if self.sends[e] & bit(*kind) != 0 {
+            if self.sends[e] & bit(*kind) != 0 && missing > 0 {
                 self.lost[e][i] += missing;
+                self.changed = true;
             }
         }
     }
@@ -57,16 +91,23 @@ impl LossTracker {
     /// The epoch is written: every sample slot in which an element sent something but not a
     /// whole sample of one of its sensors costs that sensor one sample.
     pub fn end_epoch(&mut self) {
-        for (&(element, _), &mask) in &self.written {
+        for &(element, _, mask) in &self.written {
             let e = usize::from(element);
             for (i, kind) in KINDS.iter().enumerate() {
                 let b = bit(*kind);
                 if self.sends[e] & b != 0 && mask & b == 0 {
                     self.lost[e][i] += 1;
+                    self.changed = true;
                 }
             }
         }
         self.written.clear();
+        self.last = [None; 32];
+    }
+
+    /// Whether the counts changed since the last [`LossTracker::by_sensor`]; clears it.
+    pub fn take_changed(&mut self) -> bool {
+        std::mem::take(&mut self.changed)
     }
 
     /// All samples lost so far.
@@ -80,7 +121,7 @@ impl LossTracker {
         for (e, lost) in self.lost.iter().enumerate() {
             for (i, kind) in KINDS.iter().enumerate() {
                 if self.sends[e] & bit(*kind) != 0 {
-                    out.insert(format!("e{e:02}/{}", kind.suffix()), lost[i]);
+                    out.insert(sensor_name(e, i).to_owned(), lost[i]);
                 }
             }
         }

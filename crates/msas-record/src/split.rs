@@ -169,9 +169,9 @@ impl Parts {
 }
 
 /// After an epoch: whether the converter's current file is to end (see [`Parts::due`]).
-pub fn part_due<W: Write + Seek + Send + 'static>(
+pub fn part_due<S: msas_mcap::MessageSink>(
     parts: &mut Parts,
-    converter: &mut crate::convert::Converter<W>,
+    converter: &mut crate::convert::Converter<S>,
 ) -> Result<bool, Error> {
     let size = if parts.splits_by_size() {
         Some(converter.part_size_bytes()?)

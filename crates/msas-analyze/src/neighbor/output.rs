@@ -1,0 +1,222 @@
+//! The neighbouring-train analysis's files (`neighbor-train.json`, the CSVs, the figures of
+//! thesis Figures 5.2-5.8) and its table on the terminal.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use super::{NeighborOptions, NeighborReport, Transit};
+use crate::core::kinds::{SensorId, Side};
+use crate::core::plot::{Chart, Style};
+use crate::error::{Error, Result};
+use crate::filter::welch;
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    axis: &'static str,
+    traction_hz: f64,
+    elements: &'a [u8],
+    transits: &'a [Transit],
+    noise_floor_ut: std::collections::BTreeMap<&'a str, f64>,
+    traction_current_ut: std::collections::BTreeMap<&'a str, f64>,
+    incoherent_rejected: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn write_outputs(
+    options: &NeighborOptions,
+    report: &NeighborReport,
+    sensors: &[SensorId],
+    members: &[usize],
+    raw: &[Vec<f64>],
+    filtered: &[Vec<f64>],
+    norm_per_s: &[Vec<(f64, u32)>],
+    fs: f64,
+    t0: f64,
+) -> Result<Vec<PathBuf>> {
+    let mut out = crate::core::output::OutputDir::create(&options.output)?;
+    let file = FileOut {
+        axis: options.axis.name(),
+        traction_hz: report.traction_hz,
+        elements: &report.elements,
+        transits: &report.transits,
+        noise_floor_ut: report.noise_floor_ut.iter().copied().collect(),
+        traction_current_ut: report.traction_ut.iter().copied().collect(),
+        incoherent_rejected: report.incoherent_rejected,
+    };
+    let json = serde_json::to_string_pretty(&file).map_err(|e| Error::Data(e.to_string()))?;
+    out.write("neighbor-train.json", &(json + "\n"))?;
+    let mut csv = String::from(
+        "transit,start_unix_s,end_unix_s,nearest_element,side,element,peak_ut,normalized\n",
+    );
+    for (n, t) in report.transits.iter().enumerate() {
+        for (j, e) in report.elements.iter().enumerate() {
+            let _ = writeln!(
+                csv,
+                "{},{:.2},{:.2},{},{},{e},{:.6},{:.6}",
+                n + 1,
+                t.start_unix_s,
+                t.end_unix_s,
+                t.nearest_element,
+                t.side,
+                t.peak_ut[j],
+                t.normalized[j]
+            );
+        }
+    }
+    out.write("transits.csv", &csv)?;
+    // Figure 5.2: unfiltered norm with the transit windows.
+    let mut chart = Chart::new(
+        "Unfiltered field norm (1 s means) and transits",
+        "time (s)",
+        "|B| (µT)",
+    );
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for &i in members {
+        let points: Vec<(f64, f64)> = norm_per_s[i]
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, c))| *c > 0)
+            .map(|(s, (sum, c))| (s as f64, sum / f64::from(*c)))
+            .collect();
+        for p in &points {
+            lo = lo.min(p.1);
+            hi = hi.max(p.1);
+        }
+        chart = chart.with(sensors[i].key(), points, Style::Line);
+    }
+    for t in &report.transits {
+        for x in [t.start_unix_s - t0, t.end_unix_s - t0] {
+            chart = chart.with("", vec![(x, lo), (x, hi)], Style::Dashed);
+        }
+    }
+    out.write("norm-unfiltered.svg", &chart.to_svg())?;
+    // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
+    let probe = report
+        .transits
+        .first()
+        .and_then(|t| {
+            members
+                .iter()
+                .copied()
+                .find(|&i| sensors[i].element == t.nearest_element)
+        })
+        .unwrap_or(*members.last().unwrap_or(&0));
+    for (name, series, title) in [
+        ("spectrum-before.svg", &raw[probe], "before filtering"),
+        ("spectrum-after.svg", &filtered[probe], "after filtering"),
+    ] {
+        let (f, psd) = welch(series, fs, 2048);
+        let mut chart = Chart::new(
+            format!("{} axis spectrum {title}", sensors[probe].key()),
+            "frequency (Hz)",
+            "PSD (µT²/Hz)",
+        );
+        chart.log_y = true;
+        chart = chart.with("", f.into_iter().zip(psd).skip(1).collect(), Style::Line);
+        out.write(name, &chart.to_svg())?;
+    }
+    // Figure 5.5: the filtered axis of every element during each transit.
+    for (n, t) in report.transits.iter().enumerate() {
+        let (a, b) = (
+            ((t.start_unix_s - t0) * fs) as usize,
+            ((t.end_unix_s - t0) * fs) as usize,
+        );
+        let mut chart = Chart::new(format!("Transit {} (filtered)", n + 1), "time (s)", "µT");
+        for &i in members {
+            let points = (a..b.min(filtered[i].len()))
+                .step_by(4)
+                .map(|k| (k as f64 / fs, filtered[i][k]))
+                .collect();
+            chart = chart.with(sensors[i].key(), points, Style::Line);
+        }
+        out.write(&format!("transit-{}.svg", n + 1), &chart.to_svg())?;
+    }
+    // Figures 5.7 and 5.8: peak and normalised decay across the array.
+    for (name, title, normalized) in [
+        ("peaks.svg", "Peak disturbance per element", false),
+        (
+            "decay.svg",
+            "Disturbance normalised to the nearest element",
+            true,
+        ),
+    ] {
+        let mut chart = Chart::new(
+            title,
+            "element",
+            if normalized {
+                "share of the nearest"
+            } else {
+                "µT"
+            },
+        );
+        for (n, t) in report.transits.iter().enumerate() {
+            let values = if normalized {
+                &t.normalized
+            } else {
+                &t.peak_ut
+            };
+            let points = report
+                .elements
+                .iter()
+                .zip(values)
+                .map(|(e, v)| (f64::from(*e), *v))
+                .collect();
+            chart = chart.with(format!("transit {}", n + 1), points, Style::Line);
+        }
+        out.write(name, &chart.to_svg())?;
+    }
+    Ok(out.finish())
+}
+
+/// The summary printed at the end.
+pub fn table(report: &NeighborReport) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:>3} {:>12} {:>8} {:>6} {:>8} {:>10} {:>9}",
+        "#", "start (s)", "length", "side", "nearest", "peak µT", "far/near"
+    );
+    for (n, t) in report.transits.iter().enumerate() {
+        let near = t.peak_ut.iter().fold(0.0f64, |m, v| m.max(*v));
+        let far = if t.side == Side::Right {
+            t.normalized.first()
+        } else {
+            t.normalized.last()
+        };
+        let _ = writeln!(
+            out,
+            "{:>3} {:>12.1} {:>7.1}s {:>6} {:>8} {:>10.3} {:>9.3}",
+            n + 1,
+            t.start_unix_s,
+            t.end_unix_s - t.start_unix_s,
+            t.side,
+            t.nearest_element,
+            near,
+            far.copied().unwrap_or(f64::NAN)
+        );
+    }
+    for (family, v) in &report.noise_floor_ut {
+        let _ = writeln!(
+            out,
+            "noise floor {family}: {v:.4} µT (filtered, outside transits)"
+        );
+    }
+    for (family, v) in &report.traction_ut {
+        let _ = writeln!(
+            out,
+            "traction current {family}: {v:.3} µT RMS at {} Hz and harmonics (unfiltered)",
+            report.traction_hz
+        );
+    }
+    if report.incoherent_rejected > 0 {
+        let _ = writeln!(
+            out,
+            "{} disturbed stretches were not array-coherent (currents) and not counted",
+            report.incoherent_rejected
+        );
+    }
+    out
+}
