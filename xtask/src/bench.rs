@@ -65,11 +65,25 @@ fn drive_capture(dir: &Path, minutes: u64) -> Result<Capture> {
     }
     let truth: msas_sim::truth::Truth =
         serde_json::from_str(&std::fs::read_to_string(&truth_path)?)?;
-    let text = std::fs::read(&capture)?;
-    let frames = text
-        .split(|&b| b == b'\r' || b == b'\n')
-        .filter(|l| l.first() == Some(&b't'))
-        .count() as u64;
+    // Counted streaming: the xtask must stay small, or the recorder forked from it would
+    // report the xtask's memory as its own peak.
+    let mut frames = 0u64;
+    let mut at_line_start = true;
+    let mut reader = std::io::BufReader::new(std::fs::File::open(&capture)?);
+    loop {
+        let buf = std::io::BufRead::fill_buf(&mut reader)?;
+        if buf.is_empty() {
+            break;
+        }
+        for &b in buf {
+            if at_line_start && b == b't' {
+                frames += 1;
+            }
+            at_line_start = b == b'\r' || b == b'\n';
+        }
+        let n = buf.len();
+        std::io::BufRead::consume(&mut reader, n);
+    }
     Ok(Capture {
         name: "simulated drive",
         path: capture,
@@ -254,36 +268,66 @@ pub fn calibrate() -> Result<()> {
 
 /// `cargo xtask bench localize`: the whole benchmark (10 methods × 10 lengths × 2 families)
 /// on the default 10-run drive, with the release binary.
+/// `cargo xtask bench localize`: the benchmark on the default drive (10 runs × 360 m), and
+/// on a 10 km route (2 runs, 25 m signatures, 20 positions a run), whose memory must stay
+/// bounded by the window being matched, not by the route.
 pub fn localize() -> Result<()> {
     crate::build_release()?;
-    let bin = crate::release_bin;
     let dir = root().join("target/bench/localize");
     let mcap = simulate_and_record(&["drive"], &dir, "drive.mcap")?;
+    let (best, peak) = time_localize(&dir, &mcap, &[], 3)?;
+    println!(
+        "msas-analyze localize, default drive (10 runs × 360 m, 10 methods × 10 lengths × 2 families): {best:.2} s (best of 3), peak memory {:.0} MB",
+        peak as f64 / 1e6
+    );
+    let long = root().join("target/bench/localize-10km");
+    let mcap = if long.join("drive.mcap").exists() {
+        long.join("drive.mcap")
+    } else {
+        simulate_and_record(
+            &["drive", "--runs", "2", "--length-m", "10000"],
+            &long,
+            "drive.mcap",
+        )?
+    };
+    let (best, peak) = time_localize(
+        &long,
+        &mcap,
+        &["--lengths", "25", "--positions", "20", "--band", "5,25"],
+        1,
+    )?;
+    println!(
+        "msas-analyze localize, 10 km route (2 runs, 25 m, 20 positions, 10 methods × 2 families): {best:.2} s, peak memory {:.0} MB",
+        peak as f64 / 1e6
+    );
+    Ok(())
+}
+
+/// Runs `msas-analyze localize` on `mcap` `times` times: the best wall time and the peak
+/// memory.
+fn time_localize(dir: &Path, mcap: &Path, extra: &[&str], times: usize) -> Result<(f64, u64)> {
     let (start, end) = crate::route_endpoints(&dir.join("truth.json"))?;
     let mut best = f64::INFINITY;
     let mut peak = 0;
-    for _ in 0..3 {
+    for _ in 0..times {
         let started = Instant::now();
-        let child = Command::new(bin("msas-analyze"))
+        let child = Command::new(crate::release_bin("msas-analyze"))
             .arg("localize")
-            .arg(&mcap)
+            .arg(mcap)
             .args(["--start", &start, "--end", &end, "--quiet", "-o"])
             .arg(dir.join("results"))
+            .args(extra)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()?;
         let (ok, rss) = wait_with_peak_rss(child)?;
         if !ok {
-            bail!("msas-analyze localize failed");
+            bail!("msas-analyze localize failed on {}", mcap.display());
         }
         best = best.min(started.elapsed().as_secs_f64());
         peak = peak.max(rss);
     }
-    println!(
-        "msas-analyze localize, default drive (10 runs × 360 m, 10 methods × 10 lengths × 2 families): {best:.2} s (best of 3), peak memory {:.0} MB",
-        peak as f64 / 1e6
-    );
-    Ok(())
+    Ok((best, peak))
 }
 
 /// Simulates a scenario (`msas-sim ARGS -o DIR`) and records its capture into `DIR/NAME`.

@@ -105,8 +105,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             fork,
             passing_trains,
         } => {
-            if !(20.0..=5000.0).contains(length_m) {
-                anyhow::bail!("--length-m must be 20 to 5000 m, not {length_m}");
+            if !(20.0..=20_000.0).contains(length_m) {
+                anyhow::bail!("--length-m must be 20 to 20000 m, not {length_m}");
             }
             Scenario::Drive(DriveOptions {
                 runs: *runs,

@@ -102,7 +102,19 @@ pub fn default_paths(length_m: f64, fork: bool) -> Vec<Path> {
         [330.0, 20.0],
         [420.0, 35.0],
     ];
-    let mut paths = vec![Path::through(&main, length_m)];
+    // Longer routes repeat the pattern further on (the routes up to 400 m keep exactly the
+    // control points they always had, and so their fields).
+    let mut control = main.to_vec();
+    let mut k = 1.0;
+    while length_m > 400.0 && (k - 1.0) * 420.0 < length_m + 420.0 {
+        control.extend(
+            main[1..]
+                .iter()
+                .map(|p| [p[0] + k * 420.0, p[1] + k * 35.0]),
+        );
+        k += 1.0;
+    }
+    let mut paths = vec![Path::through(&control, length_m)];
     if fork {
         let branch = [
             [0.0, 0.0],

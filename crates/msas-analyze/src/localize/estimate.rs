@@ -6,7 +6,7 @@
 //! sensor without a usable signature in a run (see [`Signatures::usable`]) is left out of that
 //! run's estimates; one without one in the reference run is left out of every run's.
 //! Memory is bounded by the window being matched: the L1 scores come from [`L1Rows`], which
-//! keeps `length + 1` rows of the reference's width.
+//! keeps the whole table only when it is small, else the longest window's rows.
 
 use std::collections::BTreeMap;
 
@@ -137,6 +137,21 @@ fn worker(
             continue;
         }
         let excluded = m.exclusions.get(&r);
+        let longest = m
+            .lengths_m
+            .iter()
+            .map(|l| (l / MATCH_STEP_M).round() as usize)
+            .max()
+            .unwrap_or(1);
+        // One set of L1 rows per sensor for all lengths: the whole table when small, the
+        // window's rows otherwise.
+        let mut rows: Vec<L1Rows<'_>> = here
+            .iter()
+            .map(|&k| {
+                let i = members[k];
+                L1Rows::new(&sig.per_run[r][i], &sig.per_run[reference][i], longest)
+            })
+            .collect();
         for &length_m in m.lengths_m {
             let mut job = Job {
                 family,
@@ -145,18 +160,17 @@ fn worker(
                 sensors: m.sensors,
                 sig,
                 r,
-                reference,
                 run: &m.runs[r],
                 length_m,
                 positions: m.positions,
                 excluded: None,
             };
             let from = out.len();
-            estimate_run(&job, &mut correlators, &mut out);
+            estimate_run(&job, &mut correlators, &mut rows, &mut out);
             if let Some(excluded) = excluded {
                 all_sensors.extend(out.drain(from..));
                 job.excluded = Some(excluded);
-                estimate_run(&job, &mut correlators, &mut out);
+                estimate_run(&job, &mut correlators, &mut rows, &mut out);
             } else if m.keep_all_sensors {
                 all_sensors.extend_from_slice(&out[from..]);
             }
@@ -175,7 +189,6 @@ struct Job<'a> {
     sensors: &'a [SensorId],
     sig: &'a Signatures,
     r: usize,
-    reference: usize,
     run: &'a Run,
     length_m: f64,
     positions: usize,
@@ -205,7 +218,12 @@ fn add(sum: &mut Vec<f64>, v: &[f64]) {
     }
 }
 
-fn estimate_run(job: &Job<'_>, correlators: &mut [Correlator], out: &mut Vec<Estimate>) {
+fn estimate_run(
+    job: &Job<'_>,
+    correlators: &mut [Correlator],
+    rows: &mut [L1Rows<'_>],
+    out: &mut Vec<Estimate>,
+) {
     let Job {
         family,
         members,
@@ -213,7 +231,6 @@ fn estimate_run(job: &Job<'_>, correlators: &mut [Correlator], out: &mut Vec<Est
         sensors,
         sig,
         r,
-        reference,
         run,
         length_m,
         positions,
@@ -276,13 +293,6 @@ fn estimate_run(job: &Job<'_>, correlators: &mut [Correlator], out: &mut Vec<Est
             confidence: conf,
         });
     };
-    let mut rows: Vec<L1Rows<'_>> = here
-        .iter()
-        .map(|&k| {
-            let i = members[k];
-            L1Rows::new(&sig.per_run[r][i], &sig.per_run[reference][i], len)
-        })
-        .collect();
     let mut l1 = Vec::new();
     let mut xc = [Vec::new(), Vec::new()];
     let mut zn = [Vec::new(), Vec::new()];

@@ -13,9 +13,11 @@ use crate::core::stats::median;
 /// L1 differences of windows of a run against every window of a reference, from the sums of
 /// |x[i] − y[j]| along the diagonals, any window length up to `max_len` in O(reference).
 ///
-/// Only the last `max_len + 1` rows of the diagonal sums are kept, so the memory is the
-/// window being matched times the reference, whatever the length of the route: the run is
-/// walked forward ([`L1Rows::scores`] takes window ends in increasing order).
+/// When the whole table of run × reference fits [`FULL_TABLE_CELLS`] it is kept, and any
+/// window is answered from it. Otherwise only the last `max_len + 1` rows of the diagonal
+/// sums are kept, so the memory is the window being matched times the reference, whatever
+/// the length of the route: the run is walked forward, and a window that ends before the
+/// rows held starts the walk again from the run's start.
 #[derive(Debug, Clone)]
 pub struct L1Rows<'a> {
     x: &'a [f64],
@@ -27,10 +29,17 @@ pub struct L1Rows<'a> {
     next: usize,
 }
 
+/// Tables up to this many cells (8 bytes each) are kept whole.
+pub const FULL_TABLE_CELLS: usize = 1 << 20;
+
 impl<'a> L1Rows<'a> {
     /// The rows of run `x` against reference `y`, for windows of at most `max_len` points.
     pub fn new(x: &'a [f64], y: &'a [f64], max_len: usize) -> Self {
-        let rows = max_len + 1;
+        let rows = if x.len().saturating_mul(y.len()) <= FULL_TABLE_CELLS {
+            x.len().max(max_len) + 1
+        } else {
+            max_len + 1
+        };
         L1Rows {
             x,
             y,
@@ -59,8 +68,8 @@ impl<'a> L1Rows<'a> {
     }
 
     /// L1 of the run window of `len` points ending at `i` against every reference window
-    /// (NaN where the reference window would start before 0). `i` must not fall more than
-    /// `max_len` rows behind an earlier call's, and `len` not exceed `max_len`.
+    /// (NaN where the reference window would start before 0); `len` at most `max_len`.
+    /// Windows taken in order of their ends cost one row each.
     pub fn scores(&mut self, i: usize, len: usize, out: &mut Vec<f64>) {
         let cols = self.y.len();
         out.clear();
@@ -68,11 +77,12 @@ impl<'a> L1Rows<'a> {
         if len == 0 || len >= self.rows || i + 1 < len || i >= self.x.len() {
             return;
         }
-        self.advance_to(i);
-        let oldest = self.next.saturating_sub(self.rows);
-        if i < oldest || (i >= len && i - len < oldest) {
-            return;
+        let first_needed = i.saturating_sub(len);
+        if first_needed < self.next.saturating_sub(self.rows) {
+            // Behind the rows held: walk again from the start.
+            self.next = 0;
         }
+        self.advance_to(i);
         let row = (i % self.rows) * cols;
         let before_row = (i >= len).then(|| ((i - len) % self.rows) * cols);
         for (j, o) in out.iter_mut().enumerate().skip(len - 1) {
@@ -357,20 +367,38 @@ mod tests {
     #[test]
     fn the_diagonal_l1_equals_the_definition_and_finds_the_same_argmin() {
         let (x, y) = (random(150, 1), random(200, 2));
-        let mut rows = L1Rows::new(&x, &y, 100);
-        // Only the window's rows are held, whatever the run's length.
-        assert_eq!(rows.ring.len(), 101 * 200);
         let mut fast = Vec::new();
+        let (long_x, long_y) = (random(3000, 4), random(2000, 5));
+        let mut rows = L1Rows::new(&long_x, &long_y, 100);
+        // A table too large to keep: only the window's rows, whatever the run's length.
+        assert_eq!(rows.ring.len(), 101 * 2000);
+        // In order, and back to an earlier window (which walks again from the start).
+        for (i, len) in [(2999, 100), (1500, 30), (2000, 100), (99, 100)] {
+            rows.scores(i, len, &mut fast);
+            let brute = l1_brute(&long_x, &long_y, i, len);
+            assert_eq!(fast.len(), brute.len());
+            for (a, b) in fast.iter().zip(&brute) {
+                assert!(
+                    (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-9,
+                    "{a} {b}"
+                );
+            }
+        }
+        let mut rows = L1Rows::new(&x, &y, 100);
+        // A small table is kept whole.
+        assert_eq!(rows.ring.len(), 151 * 200);
         for (i, len) in [
             (30, 1),
             (60, 61),
             (60, 20),
             (100, 100),
             (149, 50),
+            (10, 5),
             (149, 100),
         ] {
             rows.scores(i, len, &mut fast);
             let brute = l1_brute(&x, &y, i, len);
+            assert_eq!(fast.len(), brute.len());
             for (a, b) in fast.iter().zip(&brute) {
                 assert!(
                     (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-9,
