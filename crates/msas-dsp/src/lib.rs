@@ -658,6 +658,113 @@ pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
     (freqs, psd)
 }
 
+/// [`welch`] on a signal fed a piece at a time, holding one segment: the same segments, the
+/// same result, whatever the signal's length.
+pub struct StreamingWelch {
+    fs_hz: f64,
+    nperseg: usize,
+    step: usize,
+    /// The last `nperseg` samples, oldest first once full.
+    ring: Vec<f64>,
+    seen: usize,
+    sum: Vec<f64>,
+    segments: usize,
+    fft: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    buffer: Vec<C>,
+    window: Vec<f64>,
+}
+
+impl std::fmt::Debug for StreamingWelch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamingWelch")
+            .field("nperseg", &self.nperseg)
+            .field("segments", &self.segments)
+            .finish_non_exhaustive()
+    }
+}
+
+fn hann(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / n as f64).cos())
+        .collect()
+}
+
+impl StreamingWelch {
+    /// Welch's estimate at `fs_hz` with segments of `nperseg` samples.
+    pub fn new(fs_hz: f64, nperseg: usize) -> Self {
+        let nperseg = nperseg.max(1);
+        let mut planner = rustfft::FftPlanner::new();
+        StreamingWelch {
+            fs_hz,
+            nperseg,
+            step: (nperseg - nperseg / 2).max(1),
+            ring: Vec::with_capacity(nperseg),
+            seen: 0,
+            sum: vec![0.0; nperseg / 2 + 1],
+            segments: 0,
+            fft: planner.plan_fft_forward(nperseg),
+            buffer: vec![C::new(0.0, 0.0); nperseg],
+            window: hann(nperseg),
+        }
+    }
+
+    /// Feeds samples.
+    pub fn push(&mut self, x: &[f64]) {
+        for &v in x {
+            if self.ring.len() < self.nperseg {
+                self.ring.push(v);
+            } else {
+                self.ring[self.seen % self.nperseg] = v;
+            }
+            self.seen += 1;
+            if self.seen >= self.nperseg && (self.seen - self.nperseg).is_multiple_of(self.step) {
+                self.segment();
+            }
+        }
+    }
+
+    fn segment(&mut self) {
+        let n = self.nperseg;
+        // The segment is the last n samples: from the oldest in the ring on.
+        let oldest = if self.seen > n { self.seen % n } else { 0 };
+        // Summed in the segment's order, as welch sums it.
+        let mean = (0..n).map(|k| self.ring[(oldest + k) % n]).sum::<f64>() / n as f64;
+        let scale = 1.0 / (self.fs_hz * self.window.iter().map(|w| w * w).sum::<f64>());
+        for (k, b) in self.buffer.iter_mut().enumerate() {
+            *b = C::new((self.ring[(oldest + k) % n] - mean) * self.window[k], 0.0);
+        }
+        self.fft.process(&mut self.buffer);
+        for (s, b) in self.sum.iter_mut().zip(&self.buffer) {
+            *s += b.norm_sqr() * scale;
+        }
+        self.segments += 1;
+    }
+
+    /// The frequencies (Hz) and densities, as [`welch`] gives them for everything pushed (a
+    /// signal shorter than a segment is one segment of its length).
+    pub fn finish(self) -> (Vec<f64>, Vec<f64>) {
+        if self.seen < self.nperseg {
+            return welch(&self.ring, self.fs_hz, self.nperseg);
+        }
+        let bins = self.nperseg / 2 + 1;
+        let n = self.segments.max(1) as f64;
+        let nperseg = self.nperseg;
+        let psd = self
+            .sum
+            .iter()
+            .enumerate()
+            .map(|(k, v)| {
+                let double = k != 0 && !(nperseg.is_multiple_of(2) && k == bins - 1);
+                v / n * if double { 2.0 } else { 1.0 }
+            })
+            .collect();
+        let freqs = (0..bins)
+            .map(|k| k as f64 * self.fs_hz / nperseg as f64)
+            .collect();
+        (freqs, psd)
+    }
+}
+
 /// The thesis's chain for the neighbouring-train analysis (chapter 5) at `fs_hz`: Chebyshev
 /// II band-stops at every harmonic of the traction current below Nyquist (±1 Hz, order 4,
 /// 40 dB), a 1 Hz high-pass and a 5 Hz low-pass (order 4, 40 dB).
@@ -754,5 +861,34 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(worst <= 1e-9 * scale, "{worst} of {scale}");
+    }
+
+    #[test]
+    fn streaming_welch_equals_welch_on_the_whole_signal() {
+        let x: Vec<f64> = (0..10_007)
+            .map(|i| {
+                (i as f64 * 0.37).sin() + 0.3 * (i as f64 * 1.9).cos() + (i % 13) as f64 * 0.01
+            })
+            .collect();
+        for (nperseg, piece) in [(2048, 1000), (256, 7), (255, 300)] {
+            let (f, whole) = welch(&x, 200.0, nperseg);
+            let mut w = StreamingWelch::new(200.0, nperseg);
+            for chunk in x.chunks(piece) {
+                w.push(chunk);
+            }
+            let (g, streamed) = w.finish();
+            assert_eq!(f, g);
+            assert_eq!(whole.len(), streamed.len());
+            for (a, b) in whole.iter().zip(&streamed) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(1e-12),
+                    "{nperseg}: {a} {b}"
+                );
+            }
+        }
+        // Shorter than a segment: one segment of its length, as welch does.
+        let mut w = StreamingWelch::new(200.0, 2048);
+        w.push(&x[..500]);
+        assert_eq!(w.finish(), welch(&x[..500], 200.0, 2048));
     }
 }

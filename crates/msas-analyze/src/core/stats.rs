@@ -15,6 +15,66 @@ pub fn moving_rms(y: &[f64], half: usize, step: usize) -> Vec<f64> {
         .collect()
 }
 
+/// [`moving_rms`] on a signal fed a piece at a time: the same values, holding the prefix sums
+/// of one window.
+#[derive(Debug, Clone)]
+pub struct MovingRms {
+    half: usize,
+    step: usize,
+    /// Prefix sums of squares P[base], P[base + 1], …, P[count].
+    prefix: std::collections::VecDeque<f64>,
+    base: usize,
+    total: f64,
+    count: usize,
+    next: usize,
+}
+
+impl MovingRms {
+    /// RMS over ±`half` samples, every `step` samples.
+    pub fn new(half: usize, step: usize) -> Self {
+        MovingRms {
+            half,
+            step: step.max(1),
+            prefix: std::collections::VecDeque::from([0.0]),
+            base: 0,
+            total: 0.0,
+            count: 0,
+            next: 0,
+        }
+    }
+
+    fn emit(&self, i: usize, b: usize) -> f64 {
+        let a = i.saturating_sub(self.half);
+        let p = |k: usize| self.prefix[k - self.base];
+        ((p(b) - p(a)) / (b - a) as f64).sqrt()
+    }
+
+    /// Feeds samples; the values whose window is complete go to `out`.
+    pub fn push(&mut self, y: &[f64], out: &mut Vec<f64>) {
+        for v in y {
+            self.total += v * v;
+            self.count += 1;
+            self.prefix.push_back(self.total);
+            while self.next + self.half < self.count {
+                out.push(self.emit(self.next, self.next + self.half + 1));
+                self.next += self.step;
+            }
+            while self.base < self.next.saturating_sub(self.half).min(self.count) {
+                self.prefix.pop_front();
+                self.base += 1;
+            }
+        }
+    }
+
+    /// Ends the signal: the last values, whose windows the end cuts, go to `out`.
+    pub fn finish(mut self, out: &mut Vec<f64>) {
+        while self.next < self.count {
+            out.push(self.emit(self.next, self.count));
+            self.next += self.step;
+        }
+    }
+}
+
 /// The median of the finite values: the middle one, or the mean of the two middle ones for
 /// an even count (as numpy's); `None` when there is none.
 pub fn median(values: &[f64]) -> Option<f64> {
@@ -62,6 +122,26 @@ mod tests {
         assert_eq!(median(&[f64::NAN, 1.0, 9.0, f64::INFINITY]), Some(5.0));
         assert_eq!(median(&[]), None);
         assert_eq!(median(&[f64::NAN]), None);
+    }
+
+    #[test]
+    fn streaming_moving_rms_equals_moving_rms() {
+        let y: Vec<f64> = (0..5_003)
+            .map(|i| (i as f64 * 0.01).sin() * (1.0 + (i % 7) as f64))
+            .collect();
+        for (half, step, piece) in [(50, 20, 333), (0, 1, 10), (7, 3, 1), (3000, 500, 4000)] {
+            let whole = moving_rms(&y, half, step);
+            let mut m = MovingRms::new(half, step);
+            let mut streamed = Vec::new();
+            for chunk in y.chunks(piece) {
+                m.push(chunk, &mut streamed);
+            }
+            m.finish(&mut streamed);
+            assert_eq!(whole.len(), streamed.len(), "{half} {step}");
+            for (a, b) in whole.iter().zip(&streamed) {
+                assert!((a - b).abs() < 1e-9, "{half} {step}: {a} {b}");
+            }
+        }
     }
 
     #[test]

@@ -13,14 +13,15 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::core::calfile::CalibrationFile;
-use crate::core::kinds::{Axis, Family, Side};
-use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
-use crate::core::stats::{median, moving_rms};
+use crate::core::kinds::{Axis, Family, SensorId, Side};
+use crate::core::samples::{open_recording, require_magnetometers};
+use crate::core::stats::median;
 use crate::core::transit::{self, THRESHOLDS};
 use crate::error::{Error, Result};
-use crate::filter::{sosfiltfilt, welch, Section};
+use crate::filter::Section;
 
 mod output;
+pub mod stream;
 
 pub use output::table;
 
@@ -134,61 +135,25 @@ pub fn run(
         .iter()
         .map(|s| recording.message_count(&s.topic()))
         .sum();
-    let mut raw: Vec<Vec<f64>> = vec![vec![f64::NAN; n]; sensors.len()];
-    let mut norm_per_s: Vec<Vec<(f64, u32)>> =
-        vec![vec![(0.0, 0); n / fs as usize + 1]; sensors.len()];
-    let axis = options.axis.index();
-    let pass = Pass {
-        sensors: &sensors,
-        window_ns: None,
-        calibration: calibration.as_ref(),
-        period_ns,
-    };
-    let coverage = for_each_sample(
-        &recording,
-        &pass,
-        &mut |m| progress(m, total),
-        &mut |i, t, b| {
-            let k = ((t - first_ns) / period_ns) as usize;
-            if k < n {
-                raw[i][k] = b[axis];
-                let s = &mut norm_per_s[i][k / fs as usize];
-                s.0 += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
-                s.1 += 1;
-            }
-        },
-    )?;
-    // Gaps (dropped samples) hold the last value.
-    for series in &mut raw {
-        let mut last = series
-            .iter()
-            .copied()
-            .find(|v| v.is_finite())
-            .unwrap_or(0.0);
-        for v in series.iter_mut() {
-            if v.is_finite() {
-                last = *v;
-            } else {
-                *v = last;
-            }
-        }
-    }
     let sos = filter_chain(fs, traction_hz)?;
-    let filtered: Vec<Vec<f64>> = std::thread::scope(|scope| {
-        let halves: Vec<&[Vec<f64>]> = raw.chunks(raw.len().div_ceil(2).max(1)).collect();
-        let handles: Vec<_> = halves
-            .into_iter()
-            .map(|part| {
-                let sos = &sos;
-                scope.spawn(move || part.iter().map(|s| sosfiltfilt(sos, s)).collect::<Vec<_>>())
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
-            .collect::<std::result::Result<Vec<_>, _>>()
-    })
-    .map_err(|e| Error::Data(format!("the recording is too short to filter: {e}")))?;
+    let grid = stream::Grid {
+        first_ns,
+        period_ns,
+        n,
+        fs,
+    };
+    let step = (fs / 10.0).max(1.0) as usize;
+    let axis = options.axis.index();
+    let (kept, coverage) = stream::first_pass_parallel(
+        &options.recording,
+        &sensors,
+        calibration.as_ref(),
+        axis,
+        &sos,
+        grid,
+        step,
+        &mut |m| progress(m, total),
+    )?;
 
     // Detection on the quieter family.
     let family = if sensors.iter().any(|s| s.family == Family::Pni) {
@@ -199,10 +164,9 @@ pub fn run(
     let members: Vec<usize> = (0..sensors.len())
         .filter(|&i| sensors[i].family == family)
         .collect();
-    let step = (fs / 10.0).max(1.0) as usize;
     let rms: Vec<Vec<f64>> = members
         .iter()
-        .map(|&i| moving_rms(&filtered[i], fs as usize / 4, step))
+        .map(|&i| kept[i].rms_detect.clone())
         .collect();
     let floors: Vec<f64> = rms
         .iter()
@@ -247,23 +211,33 @@ pub fn run(
     let mut transits = Vec::new();
     let mut incoherent = 0;
     let elements: Vec<u8> = members.iter().map(|&i| sensors[i].element).collect();
+    let member_ids: Vec<SensorId> = members.iter().map(|&i| sensors[i]).collect();
+    // Per transit: its first sample and the filtered axis of every member over it.
+    let mut stretches: Vec<(usize, Vec<Vec<f64>>)> = Vec::new();
     for (a, b) in &windows {
         let (sa, sb) = (a * step, ((b + 1) * step).min(n));
-        let peaks: Vec<f64> = members
+        let filtered = stream::filtered_stretch(
+            &recording,
+            &member_ids,
+            calibration.as_ref(),
+            axis,
+            &sos,
+            grid,
+            sa,
+            sb,
+        )?;
+        let peaks: Vec<f64> = filtered
             .iter()
-            .map(|&i| {
-                filtered[i][sa..sb]
-                    .iter()
-                    .fold(0.0f64, |m, v| m.max(v.abs()))
-            })
+            .map(|y| y.iter().fold(0.0f64, |m, v| m.max(v.abs())))
             .collect();
         let nearest = transit::nearest(&peaks);
-        let signals: Vec<&[f64]> = members.iter().map(|&i| filtered[i].as_slice()).collect();
-        let coherence = transit::coherence(&signals, nearest, sa, sb);
+        let signals: Vec<&[f64]> = filtered.iter().map(Vec::as_slice).collect();
+        let coherence = transit::coherence(&signals, nearest, 0, sb - sa);
         if members.len() > 1 && coherence < THRESHOLDS.min_coherence {
             incoherent += 1;
             continue;
         }
+        stretches.push((sa, filtered));
         let top = peaks[nearest].max(1e-12);
         transits.push(Transit {
             start_unix_s: t0 + sa as f64 / fs,
@@ -296,7 +270,7 @@ pub fn run(
         let floors: Vec<f64> = ids
             .iter()
             .map(|&i| {
-                let windowed = moving_rms(&filtered[i], fs as usize / 2, step);
+                let windowed = &kept[i].rms_floor;
                 let outside: Vec<f64> = windowed
                     .iter()
                     .enumerate()
@@ -315,11 +289,11 @@ pub fn run(
         let currents: Vec<f64> = ids
             .iter()
             .map(|&i| {
-                let (f, psd) = welch(&raw[i], fs, 2048);
+                let (f, psd) = &kept[i].raw_spectrum;
                 let df = f.get(1).copied().unwrap_or(1.0);
                 let power: f64 = f
                     .iter()
-                    .zip(&psd)
+                    .zip(psd)
                     .filter(|(freq, _)| {
                         let h = (*freq / traction_hz).round();
                         h >= 1.0 && (*freq - h * traction_hz).abs() <= 0.5
@@ -342,15 +316,7 @@ pub fn run(
         written: Vec::new(),
     };
     report.written = output::write_outputs(
-        options,
-        &report,
-        &sensors,
-        &members,
-        &raw,
-        &filtered,
-        &norm_per_s,
-        fs,
-        t0,
+        options, &report, &sensors, &members, &kept, &stretches, fs, t0,
     )?;
     Ok(report)
 }

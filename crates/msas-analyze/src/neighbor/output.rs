@@ -6,11 +6,11 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
+use super::stream::Kept;
 use super::{NeighborOptions, NeighborReport, Transit};
 use crate::core::kinds::{SensorId, Side};
 use crate::core::plot::{Chart, Style};
 use crate::error::{Error, Result};
-use crate::filter::welch;
 
 #[derive(Serialize)]
 struct FileOut<'a> {
@@ -29,9 +29,8 @@ pub(super) fn write_outputs(
     report: &NeighborReport,
     sensors: &[SensorId],
     members: &[usize],
-    raw: &[Vec<f64>],
-    filtered: &[Vec<f64>],
-    norm_per_s: &[Vec<(f64, u32)>],
+    kept: &[Kept],
+    stretches: &[(usize, Vec<Vec<f64>>)],
     fs: f64,
     t0: f64,
 ) -> Result<Vec<PathBuf>> {
@@ -75,7 +74,8 @@ pub(super) fn write_outputs(
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for &i in members {
-        let points: Vec<(f64, f64)> = norm_per_s[i]
+        let points: Vec<(f64, f64)> = kept[i]
+            .norm_per_s
             .iter()
             .enumerate()
             .filter(|(_, (_, c))| *c > 0)
@@ -104,31 +104,35 @@ pub(super) fn write_outputs(
                 .find(|&i| sensors[i].element == t.nearest_element)
         })
         .unwrap_or(*members.last().unwrap_or(&0));
-    for (name, series, title) in [
-        ("spectrum-before.svg", &raw[probe], "before filtering"),
-        ("spectrum-after.svg", &filtered[probe], "after filtering"),
+    for (name, (f, psd), title) in [
+        (
+            "spectrum-before.svg",
+            &kept[probe].raw_spectrum,
+            "before filtering",
+        ),
+        (
+            "spectrum-after.svg",
+            &kept[probe].filtered_spectrum,
+            "after filtering",
+        ),
     ] {
-        let (f, psd) = welch(series, fs, 2048);
         let mut chart = Chart::new(
             format!("{} axis spectrum {title}", sensors[probe].key()),
             "frequency (Hz)",
             "PSD (µT²/Hz)",
         );
         chart.log_y = true;
-        chart = chart.with("", f.into_iter().zip(psd).skip(1).collect(), Style::Line);
+        let points = f.iter().copied().zip(psd.iter().copied()).skip(1).collect();
+        chart = chart.with("", points, Style::Line);
         out.write(name, &chart.to_svg())?;
     }
     // Figure 5.5: the filtered axis of every element during each transit.
-    for (n, t) in report.transits.iter().enumerate() {
-        let (a, b) = (
-            ((t.start_unix_s - t0) * fs) as usize,
-            ((t.end_unix_s - t0) * fs) as usize,
-        );
+    for (n, (start, filtered)) in stretches.iter().enumerate() {
         let mut chart = Chart::new(format!("Transit {} (filtered)", n + 1), "time (s)", "µT");
-        for &i in members {
-            let points = (a..b.min(filtered[i].len()))
+        for (&i, y) in members.iter().zip(filtered) {
+            let points = (0..y.len())
                 .step_by(4)
-                .map(|k| (k as f64 / fs, filtered[i][k]))
+                .map(|k| ((start + k) as f64 / fs, y[k]))
                 .collect();
             chart = chart.with(sensors[i].key(), points, Style::Line);
         }
