@@ -167,6 +167,32 @@ fn main() -> ExitCode {
     }
 }
 
+/// Runs an analysis behind a progress bar (`prefix` until the analysis names its phase).
+fn with_bar<T>(
+    quiet: bool,
+    prefix: &str,
+    analysis: impl FnOnce(&mut dyn FnMut(&str, u64, u64)) -> msas_analyze::Result<T>,
+) -> anyhow::Result<T> {
+    let progress = bar(quiet);
+    progress.set_prefix(prefix.to_owned());
+    let result = analysis(&mut |phase, n, total| {
+        if !phase.is_empty() {
+            progress.set_prefix(phase.to_owned());
+        }
+        progress.set_length(total);
+        progress.set_position(n);
+    });
+    progress.finish_and_clear();
+    Ok(result?)
+}
+
+/// Prints an analysis's warnings, one a line.
+fn warn_all(warnings: &[String]) {
+    for warning in warnings {
+        eprintln!("warning: {warning}");
+    }
+}
+
 fn bar(quiet: bool) -> ProgressBar {
     let bar = if quiet {
         ProgressBar::hidden()
@@ -215,17 +241,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 draws,
                 output,
             };
-            let progress = bar(quiet);
-            progress.set_prefix("reading");
-            let report = calibrate::run(&options, &mut |n, total| {
-                progress.set_length(total);
-                progress.set_position(n);
-            });
-            progress.finish_and_clear();
-            let report = report?;
-            for warning in &report.warnings {
-                eprintln!("warning: {warning}");
-            }
+            let report = with_bar(quiet, "reading", |p| {
+                calibrate::run(&options, &mut |n, total| p("", n, total))
+            })?;
+            warn_all(&report.warnings);
             print!("{}", calibrate::table(&report));
             for path in &report.written {
                 eprintln!("wrote {}", path.display());
@@ -282,14 +301,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 exclude_disturbed,
                 output,
             };
-            let progress = bar(quiet);
-            let report = localize::run(&options, &mut |phase, n, total| {
-                progress.set_prefix(phase.to_owned());
-                progress.set_length(total);
-                progress.set_position(n);
-            });
-            progress.finish_and_clear();
-            let report = report?;
+            let report = with_bar(quiet, "reading", |p| localize::run(&options, p))?;
             print!("{}", localize::output::table(&report, &thresholds));
             eprintln!(
                 "wrote {} files into {}",
@@ -319,17 +331,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 traction_hz,
                 output,
             };
-            let progress = bar(quiet);
-            progress.set_prefix("reading");
-            let report = neighbor::run(&options, &mut |n, total| {
-                progress.set_length(total);
-                progress.set_position(n);
-            });
-            progress.finish_and_clear();
-            let report = report?;
-            for warning in &report.warnings {
-                eprintln!("warning: {warning}");
-            }
+            let report = with_bar(quiet, "reading", |p| {
+                neighbor::run(&options, &mut |n, total| p("", n, total))
+            })?;
+            warn_all(&report.warnings);
             print!("{}", neighbor::table(&report));
             eprintln!(
                 "wrote {} files into {}",

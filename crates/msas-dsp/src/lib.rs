@@ -618,9 +618,7 @@ impl StreamingFiltFilt {
 pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
     let nperseg = nperseg.min(x.len()).max(1);
     let step = (nperseg - nperseg / 2).max(1);
-    let window: Vec<f64> = (0..nperseg)
-        .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / nperseg as f64).cos())
-        .collect();
+    let window = hann(nperseg);
     let scale = 1.0 / (fs_hz * window.iter().map(|w| w * w).sum::<f64>());
     let bins = nperseg / 2 + 1;
     let mut planner = rustfft::FftPlanner::new();
@@ -642,6 +640,12 @@ pub fn welch(x: &[f64], fs_hz: f64, nperseg: usize) -> (Vec<f64>, Vec<f64>) {
         segments += 1;
         start += step;
     }
+    one_sided(&sum, segments, nperseg, fs_hz)
+}
+
+/// Frequencies and one-sided densities from the sum of `segments` periodograms.
+fn one_sided(sum: &[f64], segments: usize, nperseg: usize, fs_hz: f64) -> (Vec<f64>, Vec<f64>) {
+    let bins = nperseg / 2 + 1;
     let n = segments.max(1) as f64;
     let psd = sum
         .iter()
@@ -746,22 +750,7 @@ impl StreamingWelch {
         if self.seen < self.nperseg {
             return welch(&self.ring, self.fs_hz, self.nperseg);
         }
-        let bins = self.nperseg / 2 + 1;
-        let n = self.segments.max(1) as f64;
-        let nperseg = self.nperseg;
-        let psd = self
-            .sum
-            .iter()
-            .enumerate()
-            .map(|(k, v)| {
-                let double = k != 0 && !(nperseg.is_multiple_of(2) && k == bins - 1);
-                v / n * if double { 2.0 } else { 1.0 }
-            })
-            .collect();
-        let freqs = (0..bins)
-            .map(|k| k as f64 * self.fs_hz / nperseg as f64)
-            .collect();
-        (freqs, psd)
+        one_sided(&self.sum, self.segments, self.nperseg, self.fs_hz)
     }
 }
 

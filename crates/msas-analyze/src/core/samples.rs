@@ -133,6 +133,42 @@ pub fn for_each_sample(
     Ok(Coverage { samples, expected })
 }
 
+/// Runs `work` on the two halves of `items` in two threads, each with its own handle on the
+/// recording at `path` (so each decompresses what it reads); `progress` gets the messages
+/// both have read so far. A panicking thread is an error.
+pub fn in_two_threads<I: Sync, T: Send>(
+    path: &std::path::Path,
+    items: &[I],
+    work: impl Fn(&mut Recording, &[I], &mut dyn FnMut(u64)) -> Result<T> + Sync,
+    progress: &mut dyn FnMut(u64),
+) -> Result<(T, T)> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let (first, second) = items.split_at(items.len().div_ceil(2));
+    let read = AtomicU64::new(0);
+    let run = |part: &[I], report: &mut dyn FnMut(u64)| -> Result<T> {
+        let mut recording = Recording::open(path)?;
+        let mut last = 0;
+        work(&mut recording, part, &mut |n| {
+            read.fetch_add(n.saturating_sub(last), Ordering::Relaxed);
+            last = n;
+            report(read.load(Ordering::Relaxed));
+        })
+    };
+    let (a, b) = std::thread::scope(|scope| {
+        let handle = scope.spawn(|| run(second, &mut |_| {}));
+        let a = run(first, progress);
+        let b = handle.join().unwrap_or_else(|_| {
+            Err(Error::Data(format!(
+                "a thread reading {} panicked",
+                path.display()
+            )))
+        });
+        (a, b)
+    });
+    progress(read.load(Ordering::Relaxed));
+    Ok((a?, b?))
+}
+
 /// The magnetometers of a recording; an error naming it when it has none.
 pub fn require_magnetometers(
     recording: &msas_mcap::Recording,

@@ -44,17 +44,8 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
             );
             chart.y_range = Some((0.0, 1.0));
             for method in Method::ALL {
-                let points = report
-                    .lengths_m
-                    .iter()
-                    .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, a)))
-                    .collect();
-                let style = if method.is_l1() {
-                    Style::Line
-                } else {
-                    Style::Dashed
-                };
-                chart = chart.with(method.name(), points, style);
+                let points = accuracy_by_length(report, family, method, threshold);
+                chart = chart.with(method.name(), points, style_of(method));
             }
             out.push((
                 format!("accuracy-vs-length-{family}-{threshold}m.svg"),
@@ -91,12 +82,7 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                     )
                 })
                 .collect();
-            let style = if method.is_l1() {
-                Style::Line
-            } else {
-                Style::Dashed
-            };
-            chart = chart.with(method.name(), points, style);
+            chart = chart.with(method.name(), points, style_of(method));
         }
         out.push((
             format!("accuracy-vs-threshold-{family}.svg"),
@@ -119,13 +105,7 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                     Method::L1Mode,
                     Method::L1Joint,
                 ] {
-                    let points = report
-                        .lengths_m
-                        .iter()
-                        .filter_map(|&l| {
-                            accuracy(report, family, method, l, threshold).map(|a| (l, a))
-                        })
-                        .collect();
+                    let points = accuracy_by_length(report, family, method, threshold);
                     let style = if family == Family::Pni {
                         Style::Line
                     } else {
@@ -138,4 +118,27 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
         }
     }
     out
+}
+
+/// Accuracy against signature length, for the lengths estimated.
+fn accuracy_by_length(
+    report: &LocalizeReport,
+    family: Family,
+    method: Method,
+    threshold: f64,
+) -> Vec<(f64, f64)> {
+    report
+        .lengths_m
+        .iter()
+        .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, a)))
+        .collect()
+}
+
+/// L1 methods solid, correlations dashed.
+fn style_of(method: Method) -> Style {
+    if method.is_l1() {
+        Style::Line
+    } else {
+        Style::Dashed
+    }
 }

@@ -8,8 +8,8 @@ use super::runs::{Run, Track};
 use super::{Component, LocalizeOptions, MATCH_STEP_M, RESAMPLE_STEP_M};
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
-use crate::core::samples::{for_each_sample, Pass};
-use crate::error::{Error, Result};
+use crate::core::samples::{for_each_sample, in_two_threads, Pass};
+use crate::error::Result;
 
 /// Averages samples into bins of `step_m` along a run of `length_m`.
 #[derive(Debug, Clone, PartialEq)]
@@ -286,38 +286,23 @@ pub fn parallel_signatures(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Signatures> {
-    let split = runs.len().div_ceil(2);
-    let (first, second) = runs.split_at(split);
-    let read = std::sync::atomic::AtomicU64::new(0);
-    let (a, b) = std::thread::scope(|scope| {
-        let read = &read;
-        let worker = move |part: &[Run]| -> Result<Signatures> {
-            let mut recording = Recording::open(&options.recording)?;
-            let mut last = 0;
+    let (mut a, b) = in_two_threads(
+        &options.recording,
+        runs,
+        |recording, part, report| {
             signatures(
-                &mut recording,
+                recording,
                 track,
                 part,
                 sensors,
                 calibration,
                 options,
-                &mut |n| {
-                    read.fetch_add(n - last, std::sync::atomic::Ordering::Relaxed);
-                    last = n;
-                },
+                report,
             )
-        };
-        let handle = scope.spawn(move || worker(second));
-        let a = worker(first);
-        progress(read.load(std::sync::atomic::Ordering::Relaxed));
-        let b = handle
-            .join()
-            .unwrap_or_else(|_| Err(Error::Data("a reading thread panicked".to_owned())));
-        (a, b)
-    });
-    let (mut a, b) = (a?, b?);
+        },
+        progress,
+    )?;
     a.per_run.extend(b.per_run);
     a.coverage.extend(b.coverage);
-    progress(read.load(std::sync::atomic::Ordering::Relaxed));
     Ok(a)
 }

@@ -144,16 +144,16 @@ pub fn run(
     };
     let step = (fs / 10.0).max(1.0) as usize;
     let axis = options.axis.index();
-    let (kept, coverage) = stream::first_pass_parallel(
-        &options.recording,
-        &sensors,
-        calibration.as_ref(),
+    let chain = stream::Chain {
+        calibration: calibration.as_ref(),
         axis,
-        &sos,
+        sos: &sos,
         grid,
-        step,
-        &mut |m| progress(m, total),
-    )?;
+    };
+    let (kept, coverage) =
+        stream::first_pass_parallel(&options.recording, &sensors, &chain, step, &mut |m| {
+            progress(m, total)
+        })?;
 
     // Detection on the quieter family.
     let family = if sensors.iter().any(|s| s.family == Family::Pni) {
@@ -216,16 +216,7 @@ pub fn run(
     let mut stretches: Vec<(usize, Vec<Vec<f64>>)> = Vec::new();
     for (a, b) in &windows {
         let (sa, sb) = (a * step, ((b + 1) * step).min(n));
-        let filtered = stream::filtered_stretch(
-            &recording,
-            &member_ids,
-            calibration.as_ref(),
-            axis,
-            &sos,
-            grid,
-            sa,
-            sb,
-        )?;
+        let filtered = stream::filtered_stretch(&recording, &member_ids, &chain, sa, sb)?;
         let peaks: Vec<f64> = filtered
             .iter()
             .map(|y| y.iter().fold(0.0f64, |m, v| m.max(v.abs())))

@@ -12,13 +12,26 @@ use msas_mcap::Recording;
 
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
-use crate::core::samples::{for_each_sample, Coverage, Pass};
+use crate::core::samples::{for_each_sample, in_two_threads, Coverage, Pass};
 use crate::core::stats::MovingRms;
 use crate::error::{Error, Result};
 use crate::filter::{settling_samples, sosfiltfilt, Section, StreamingFiltFilt, StreamingWelch};
 
 /// Segment length of the Welch spectra, samples.
 pub const WELCH_SEGMENT: usize = 2048;
+
+/// What the passes filter: the calibrated `axis` of each sensor through `sos`, on `grid`.
+#[derive(Debug, Clone, Copy)]
+pub struct Chain<'a> {
+    /// Applied to every sample first.
+    pub calibration: Option<&'a CalibrationFile>,
+    /// 0 X, 1 Y, 2 Z.
+    pub axis: usize,
+    /// The filter chain.
+    pub sos: &'a [Section],
+    /// The sample grid.
+    pub grid: Grid,
+}
 
 /// The recording's sample grid: first sample time, period and count.
 #[derive(Debug, Clone, Copy)]
@@ -88,65 +101,39 @@ fn too_short(e: impl std::fmt::Display) -> Error {
 
 /// [`first_pass`] with the sensors shared between two threads, each reading the recording
 /// through its own handle.
-#[allow(clippy::too_many_arguments)]
 pub fn first_pass_parallel(
     path: &std::path::Path,
     sensors: &[SensorId],
-    calibration: Option<&CalibrationFile>,
-    axis: usize,
-    sos: &[Section],
-    grid: Grid,
+    chain: &Chain<'_>,
     step: usize,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(Vec<Kept>, Coverage)> {
-    let (first, second) = sensors.split_at(sensors.len().div_ceil(2));
-    let read = std::sync::atomic::AtomicU64::new(0);
-    let run = |part: &[SensorId], report: &mut dyn FnMut(u64)| -> Result<(Vec<Kept>, Coverage)> {
-        let recording = Recording::open(path)?;
-        let mut last = 0;
-        first_pass(
-            &recording,
-            part,
-            calibration,
-            axis,
-            sos,
-            grid,
-            step,
-            &mut |n| {
-                read.fetch_add(n - last, std::sync::atomic::Ordering::Relaxed);
-                last = n;
-                report(read.load(std::sync::atomic::Ordering::Relaxed));
-            },
-        )
-    };
-    let (a, b) = std::thread::scope(|scope| {
-        let handle = scope.spawn(|| run(second, &mut |_| {}));
-        let a = run(first, progress);
-        let b = handle
-            .join()
-            .unwrap_or_else(|_| Err(Error::Data("a filtering thread panicked".to_owned())));
-        (a, b)
-    });
-    let ((mut kept, mut coverage), (kept_b, coverage_b)) = (a?, b?);
+    let ((mut kept, mut coverage), (kept_b, coverage_b)) = in_two_threads(
+        path,
+        sensors,
+        |recording, part, report| first_pass(recording, part, chain, step, report),
+        progress,
+    )?;
     kept.extend(kept_b);
     coverage.samples.extend(coverage_b.samples);
-    progress(read.load(std::sync::atomic::Ordering::Relaxed));
     Ok((kept, coverage))
 }
 
 /// The first pass: every sensor's `axis` (calibrated) through `sos`, gaps holding the last
 /// value, and what [`Kept`] lists of it.
-#[allow(clippy::too_many_arguments)]
 pub fn first_pass(
     recording: &Recording,
     sensors: &[SensorId],
-    calibration: Option<&CalibrationFile>,
-    axis: usize,
-    sos: &[Section],
-    grid: Grid,
+    chain: &Chain<'_>,
     step: usize,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(Vec<Kept>, Coverage)> {
+    let Chain {
+        calibration,
+        axis,
+        sos,
+        grid,
+    } = *chain;
     let fs = grid.fs;
     let margin = margin(sos);
     let block = margin.max((10.0 * fs) as usize);
@@ -228,17 +215,19 @@ pub fn first_pass(
 /// read again with the filter's margin either side (to the recording's ends at most, where
 /// the whole signal's own end handling applies), so that it equals the whole signal
 /// filtered at once.
-#[allow(clippy::too_many_arguments)]
 pub fn filtered_stretch(
     recording: &Recording,
     sensors: &[SensorId],
-    calibration: Option<&CalibrationFile>,
-    axis: usize,
-    sos: &[Section],
-    grid: Grid,
+    chain: &Chain<'_>,
     from: usize,
     to: usize,
 ) -> Result<Vec<Vec<f64>>> {
+    let Chain {
+        calibration,
+        axis,
+        sos,
+        grid,
+    } = *chain;
     let m = margin(sos);
     let (lo, hi) = (from.saturating_sub(m), (to + m).min(grid.n));
     let mut raw: Vec<Vec<f64>> = vec![vec![f64::NAN; hi - lo]; sensors.len()];
