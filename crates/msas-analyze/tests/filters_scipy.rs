@@ -77,6 +77,7 @@ fn every_case_equals_scipy_to_1e_9() {
         let y = sosfiltfilt(&sos, &x).unwrap();
         let theirs = floats(&case["filtfilt"]);
         let scale = theirs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert_eq!(y.len(), theirs.len(), "{name}: filtfilt samples");
         for (i, (a, b)) in y.iter().zip(&theirs).enumerate() {
             close(*a, *b, scale, &format!("{name} filtfilt sample {i}"));
         }
@@ -93,6 +94,7 @@ fn welch_equals_scipy_to_1e_9() {
         let (freqs, psd) = welch(&x, fs, nperseg);
         let (want_f, want) = (floats(&case["freqs"]), floats(&case["psd"]));
         assert_eq!(psd.len(), want.len());
+        assert_eq!(freqs.len(), want_f.len());
         let scale = want.iter().fold(0.0f64, |m, v| m.max(*v));
         for (k, (a, b)) in psd.iter().zip(&want).enumerate() {
             close(*a, *b, scale, &format!("welch {nperseg} bin {k}"));

@@ -48,6 +48,11 @@ fn transits_decay_and_noise_floors_match_the_truth() {
         );
         assert_eq!(found.nearest_element, want.nearest_element);
         assert_eq!(found.side.name(), want.side);
+        assert_eq!(
+            found.normalized.len(),
+            want.band_normalized.len(),
+            "one per element"
+        );
         for (got, expect) in found.normalized.iter().zip(&want.band_normalized) {
             assert!(
                 (got - expect).abs() <= 0.1,

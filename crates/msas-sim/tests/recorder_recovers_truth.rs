@@ -225,6 +225,7 @@ fn gnss_fixes_are_within_a_metre_of_the_truth_at_the_pps() {
         .unwrap()
         .map(|m| m.unwrap().message.speed_mps)
         .collect();
+    assert_eq!(speeds.len(), pps.len(), "one velocity a second");
     for (v, truth) in speeds.iter().zip(&pps) {
         assert!(
             (v - truth.speed_mps).abs() < 0.15,
