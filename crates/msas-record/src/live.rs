@@ -122,6 +122,8 @@ pub struct Status {
     pub counter_gaps: u64,
     /// Incomplete samples so far.
     pub incomplete_samples: u64,
+    /// Samples lost so far, all sensors (a frame lost or a counter skipped).
+    pub samples_lost: u64,
     /// Lines rejected so far.
     pub lines_rejected: u64,
     /// Whether the last GNSS sentences state a fix.
@@ -278,6 +280,7 @@ impl Watch {
         if let Some(c) = counters {
             status.counter_gaps = c.counter_gaps;
             status.incomplete_samples = c.incomplete_samples;
+            status.samples_lost = c.samples_lost.values().sum();
             status.lines_rejected = c.lines_rejected();
         }
         self.last = now;

@@ -288,13 +288,13 @@ fn status_line(s: &Status) -> String {
     };
     let secs = s.elapsed.as_secs();
     let mut text = format!(
-        "{:02}:{:02}:{:02} | bus {:.0} % | gaps {} | incomplete {} | rejected {} | {gnss} | {:.1} MB{}",
+        "{:02}:{:02}:{:02} | bus {:.0} % | gaps {} | lost {} | rejected {} | {gnss} | {:.1} MB{}",
         secs / 3600,
         secs / 60 % 60,
         secs % 60,
         100.0 * s.bus_load,
         s.counter_gaps,
-        s.incomplete_samples,
+        s.samples_lost,
         s.lines_rejected,
         s.file_bytes as f64 / 1e6,
         if s.bytes_dropped > 0 {
