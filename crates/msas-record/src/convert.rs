@@ -532,12 +532,7 @@ impl<S: MessageSink> Converter<S> {
                     x_bits,
                     y_high,
                 } => {
-                    if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
-                        let halves = if vector == XsensVector::Accel {
-                            accel
-                        } else {
-                            gyro
-                        };
+                    if let Some(halves) = self.xsens_halves(e, at, c, vector) {
                         halves.a = Some((x_bits, y_high));
                     }
                 }
@@ -546,16 +541,29 @@ impl<S: MessageSink> Converter<S> {
                     y_low,
                     z_bits,
                 } => {
-                    if let Slot::Imu { accel, gyro, .. } = self.slot(e, 1, at, c) {
-                        let halves = if vector == XsensVector::Accel {
-                            accel
-                        } else {
-                            gyro
-                        };
+                    if let Some(halves) = self.xsens_halves(e, at, c, vector) {
                         halves.b = Some((y_low, z_bits));
                     }
                 }
             }
+        }
+    }
+
+    /// The halves of one Xsens vector of a sample.
+    fn xsens_halves(
+        &mut self,
+        element: u8,
+        at: u64,
+        counter: u16,
+        vector: XsensVector,
+    ) -> Option<&mut Halves> {
+        match self.slot(element, 1, at, counter) {
+            Slot::Imu { accel, gyro, .. } => Some(if vector == XsensVector::Accel {
+                accel
+            } else {
+                gyro
+            }),
+            _ => None,
         }
     }
 
