@@ -58,6 +58,7 @@ fn drive_capture(dir: &Path, minutes: u64) -> Result<Capture> {
                 "drive",
                 "--runs",
                 &runs.to_string(),
+                "--force",
                 "-o",
                 &folder.to_string_lossy(),
             ],
@@ -209,7 +210,7 @@ pub fn sim() -> Result<()> {
         for _ in 0..3 {
             let started = Instant::now();
             let child = Command::new(&binary)
-                .args([scenario, "-o"])
+                .args([scenario, "--force", "-o"])
                 .arg(dir.join(scenario))
                 .stderr(std::process::Stdio::null())
                 .spawn()?;
@@ -334,7 +335,7 @@ fn time_localize(dir: &Path, mcap: &Path, extra: &[&str], times: usize) -> Resul
 fn simulate_and_record(args: &[&str], dir: &Path, name: &str) -> Result<PathBuf> {
     let status = Command::new(crate::release_bin("msas-sim"))
         .args(args)
-        .arg("-o")
+        .args(["--force", "-o"])
         .arg(dir)
         .stderr(std::process::Stdio::null())
         .status()?;

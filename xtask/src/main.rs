@@ -1,6 +1,7 @@
 //! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
 
 mod bench;
+mod docs;
 mod fuzz;
 mod interop;
 
@@ -27,6 +28,9 @@ cargo xtask <task>
   bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
   bench localize     time of the localization benchmark on the default 10-run drive
   bench filter       zero-phase filtering of 66 × 25 min at 200 Hz, ours and scipy's
+  completions        shell completions (bash, zsh, fish) of the three binaries into
+                     target/completions/
+  man                man pages of the binaries and their subcommands into target/man/
   demo               simulate the three scenarios, record them (and the sample capture) and
                      print where the recordings are
 ";
@@ -62,6 +66,8 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "calibrate"] => bench::calibrate(),
         ["bench", "localize"] => bench::localize(),
         ["bench", "filter"] => bench::filter(),
+        ["completions"] => docs::run_completions(),
+        ["man"] => docs::run_man(),
         ["demo"] => demo(),
         [] | ["help"] | ["--help"] | ["-h"] => {
             print!("{HELP}");
@@ -214,7 +220,14 @@ fn demo() -> Result<()> {
         let dir = out_dir.join(scenario);
         cmd(
             &bin("msas-sim").to_string_lossy(),
-            &[scenario, "--seed", "1", "-o", &dir.to_string_lossy()],
+            &[
+                scenario,
+                "--seed",
+                "1",
+                "--force",
+                "-o",
+                &dir.to_string_lossy(),
+            ],
         )?;
         let mcap = dir.join(format!("{scenario}.mcap"));
         record(&dir.join("capture.txt"), &mcap)?;
@@ -263,6 +276,7 @@ fn demo() -> Result<()> {
             "9",
             "--seed",
             "3",
+            "--force",
             "-o",
             &passing_dir.to_string_lossy(),
         ],

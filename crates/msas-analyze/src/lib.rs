@@ -15,6 +15,7 @@
 #![deny(missing_docs)]
 
 pub mod calibrate;
+pub mod cli;
 pub mod core;
 mod error;
 pub mod localize;

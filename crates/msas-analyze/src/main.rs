@@ -1,160 +1,15 @@
 //! `msas-analyze`: analyses of MSAS recordings.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::Parser as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_analyze::calibrate::fit::Method;
 use msas_analyze::calibrate::{self, CalibrateOptions};
+use msas_analyze::cli::{Cli, Command, MethodArg};
 use msas_analyze::core::kinds::Axis;
-use msas_analyze::localize::runs::LatLon;
 use msas_analyze::localize::{self, Component, LocalizeOptions};
 use msas_analyze::neighbor::{self, NeighborOptions};
-
-/// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
-/// signature extraction and localization, neighbouring-train disturbances.
-///
-/// Exit status: 0 done; 1 an error (one line says what), nothing written in place of the
-/// output.
-#[derive(Debug, Parser)]
-#[command(name = "msas-analyze", version, about, long_about)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum MethodArg {
-    /// Least squares against the reference fluxgate readings (thesis eq. 3.8).
-    Reference,
-    /// Ellipsoid fit from the constant field norm (no reference sensor needed).
-    Ellipsoid,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Calibrate every magnetometer: m_real = A·m_sensor + b (thesis chapter 3).
-    ///
-    /// Writes OUTPUT (calibration.json) and beside it OUTPUT-stem.csv (per-sensor summary),
-    /// -norm-before.svg and -norm-after.svg (thesis Figure 3.2) and -poses.svg (max error
-    /// against the number of poses, Table 3.1).
-    Calibrate {
-        /// The recording of the calibration session.
-        recording: PathBuf,
-        /// Reference fluxgate readings: unix_time_s,x_ut,y_ut,z_ut, one per static pose.
-        /// Without it, still periods are detected and the ellipsoid method is used.
-        #[arg(long, value_name = "poses.csv")]
-        reference: Option<PathBuf>,
-        /// Calibration method [default: reference with --reference, else ellipsoid].
-        #[arg(long, value_enum)]
-        method: Option<MethodArg>,
-        /// Readings averaged per pose.
-        #[arg(long, default_value_t = 100)]
-        readings: usize,
-        /// Local field magnitude for the ellipsoid method, µT [default: from the data].
-        #[arg(long)]
-        field_ut: Option<f64>,
-        /// Random subsets per size in the poses analysis.
-        #[arg(long, default_value_t = 30)]
-        draws: usize,
-        /// Output file.
-        #[arg(short, long, default_value = "calibration.json")]
-        output: PathBuf,
-        /// Write the calibration even if it makes a sensor's norm error larger than without
-        /// it (which otherwise stops with exit 1: usually poses of another session).
-        #[arg(long)]
-        force: bool,
-        /// No progress bar.
-        #[arg(short, long)]
-        quiet: bool,
-    },
-    /// Localization benchmark (thesis chapter 4): split the recording into runs from the
-    /// start to the end point, build every sensor's signature, and estimate the position of
-    /// every run against the reference run with L1 and cross-correlation methods.
-    ///
-    /// Writes DIR/localization.json and .csv (accuracy by family, method, length and
-    /// threshold), DIR/estimates.csv (every estimate with its error and confidence),
-    /// DIR/runs.csv, and the plots of thesis Figures 4.4–4.8 as SVG.
-    Localize {
-        /// The recording of the runs.
-        recording: PathBuf,
-        /// Calibration to apply on load.
-        #[arg(long, value_name = "calibration.json")]
-        calibration: Option<PathBuf>,
-        /// Start point of the route.
-        #[arg(long, value_name = "LAT,LON", value_parser = parse_point, allow_hyphen_values = true)]
-        start: LatLon,
-        /// End point of the route.
-        #[arg(long, value_name = "LAT,LON", value_parser = parse_point, allow_hyphen_values = true)]
-        end: LatLon,
-        /// Radius around the start and end points a run must enter, m.
-        #[arg(long, default_value_t = 10.0)]
-        radius: f64,
-        /// The reference run (from 1).
-        #[arg(long, default_value_t = 1)]
-        reference_run: usize,
-        /// Signature lengths, m.
-        #[arg(
-            long,
-            value_delimiter = ',',
-            default_value = "5,10,15,20,25,30,35,40,45,50"
-        )]
-        lengths: Vec<f64>,
-        /// Error thresholds, m.
-        #[arg(long, value_delimiter = ',', default_value = "2.5,4")]
-        thresholds: Vec<f64>,
-        /// Spatial periods kept by the band-pass, m.
-        #[arg(long, value_delimiter = ',', default_value = "5,25", num_args = 1)]
-        band: Vec<f64>,
-        /// Estimates per non-reference run.
-        #[arg(long, default_value_t = 100)]
-        positions: usize,
-        /// Signature component: norm, x, y or z.
-        #[arg(long, default_value = "norm")]
-        component: String,
-        /// Leave out the sensors on the near side of a neighbouring train where it disturbs
-        /// a run (a residual against the median of the other runs that fades across the
-        /// array from one end), and report the accuracy with every sensor beside it.
-        #[arg(long)]
-        exclude_disturbed: bool,
-        /// Output folder.
-        #[arg(short, long, default_value = "localization")]
-        output: PathBuf,
-        /// No progress bar.
-        #[arg(short, long)]
-        quiet: bool,
-    },
-    /// Neighbouring-train disturbances (thesis chapter 5) in a recording of the array still
-    /// on a platform: the thesis's filter chain on one axis, transits found as
-    /// array-coherent disturbances, their peak and decay across the array, noise floors.
-    ///
-    /// Writes DIR/neighbor-train.json, DIR/transits.csv and the plots of thesis Figures
-    /// 5.2–5.8 as SVG (norm-unfiltered, spectrum-before/after, transit-N, peaks, decay).
-    NeighborTrain {
-        /// The recording.
-        recording: PathBuf,
-        /// Calibration to apply on load.
-        #[arg(long, value_name = "calibration.json")]
-        calibration: Option<PathBuf>,
-        /// Axis analysed: x (along the track), y or z.
-        #[arg(long, default_value = "x")]
-        axis: String,
-        /// Traction-current frequency, Hz [default: from the recording's array configuration].
-        #[arg(long)]
-        traction_hz: Option<f64>,
-        /// Output folder.
-        #[arg(short, long, default_value = "neighbor-train")]
-        output: PathBuf,
-        /// No progress bar.
-        #[arg(short, long)]
-        quiet: bool,
-    },
-}
-
-fn parse_point(text: &str) -> Result<LatLon, String> {
-    LatLon::parse(text).ok_or_else(|| format!("{text:?} is not LAT,LON in degrees"))
-}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -284,7 +139,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 anyhow::bail!("--radius must be positive and --positions at least 1");
             }
             let Some(component) = Component::parse(&component) else {
-                anyhow::bail!("--component must be norm, x, y or z, not {component:?}");
+                anyhow::bail!("--axis must be norm, x, y or z, not {component:?}");
             };
             let options = LocalizeOptions {
                 recording,

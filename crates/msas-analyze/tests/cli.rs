@@ -209,3 +209,40 @@ fn nonsense_parameters_are_one_line_naming_the_value() {
     );
     assert!(!out.exists(), "nothing written");
 }
+
+#[test]
+fn axis_is_one_option_for_both_analyses_and_usage_errors_exit_2() {
+    let code = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_msas-analyze"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    // The old spelling is an alias: both reach the recording (which is missing).
+    for option in ["--axis", "--component"] {
+        let out = code(&[
+            "localize",
+            "/nonexistent.mcap",
+            "--start",
+            "1,1",
+            "--end",
+            "2,2",
+            option,
+            "z",
+        ]);
+        assert_eq!(out.status.code(), Some(1), "{option}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("No such file"));
+    }
+    let out = code(&[
+        "localize", "/x.mcap", "--start", "1,1", "--end", "2,2", "--axis", "w",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--axis must be norm, x, y or z"));
+    for args in [
+        &["localize", "--no-such-option"][..],
+        &["neighbor-train"][..],
+        &["frobnicate"][..],
+    ] {
+        assert_eq!(code(args).status.code(), Some(2), "{args:?}");
+    }
+}

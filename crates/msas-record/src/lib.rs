@@ -38,6 +38,7 @@
 #![deny(missing_docs)]
 
 pub mod classify;
+pub mod cli;
 pub mod command;
 pub mod convert;
 pub mod gnss;

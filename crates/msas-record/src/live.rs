@@ -74,7 +74,7 @@ pub struct LiveOptions {
 /// Why a live recording ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Ending {
-    /// Ctrl-C, SIGTERM or the end of `--duration`.
+    /// Ctrl-C, SIGTERM or the end of `--duration-s`.
     Stopped,
     /// The port failed or vanished (USB unplugged).
     DeviceLost(String),
@@ -426,7 +426,7 @@ pub fn open_port(path: &str, baud: u32) -> Result<Box<dyn serialport::SerialPort
         })
 }
 
-/// Records from `port` until `stop` is set (by a signal handler), `--duration` passes, the
+/// Records from `port` until `stop` is set (by a signal handler), `--duration-s` passes, the
 /// port fails, or the disk fills; the files are always finished.
 pub fn record_live(
     port: Box<dyn Read + Send>,

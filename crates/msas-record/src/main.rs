@@ -1,16 +1,17 @@
 //! `msas-record`: records the MSAS controller's serial stream (a capture file or the live
 //! port) into MCAP, recovers cut-short recordings, and sends commands to the controller.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use clap::{Args, Parser, Subcommand};
+use clap::Parser as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_mcap::ArrayConfig;
+use msas_record::cli::{Cli, Command, Target};
 use msas_record::live::{self, Ending, LiveOptions, Status};
 use msas_record::split::{parse_size, Split};
 use msas_record::{command, ConvertFileOptions, Phase, Progress};
@@ -18,138 +19,6 @@ use msas_record::{command, ConvertFileOptions, Phase, Progress};
 /// Exit status when the recording was finished but data was lost on the way (the device
 /// vanished, the disk filled, or the recorder fell behind the port).
 const EXIT_DATA_LOSS: u8 = 3;
-
-/// Record the MSAS controller's serial stream (SLCAN CAN frames and NMEA sentences) into one
-/// MCAP file with a channel per sensor and for GNSS, which Foxglove opens with no setup:
-/// from a capture file (`msas-record CAPTURE`) or live from the port (`msas-record --port
-/// /dev/ttyACM0 -o OUT.mcap`, until Ctrl-C, SIGTERM or --duration).
-///
-/// Exit status: 0 recorded; 1 error (the message says which; no output is left behind,
-/// except after a read error part-way, when the output holds everything read before it);
-/// 3 recorded and finished, but data was lost (the device vanished, the disk filled, or the
-/// recorder fell behind the port).
-#[derive(Debug, Parser)]
-#[command(
-    name = "msas-record",
-    version,
-    about,
-    long_about,
-    args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
-    /// The capture file to convert.
-    #[arg(conflicts_with = "port", required_unless_present = "port")]
-    capture: Option<PathBuf>,
-    /// Record live from this serial port instead.
-    #[arg(long, value_name = "DEVICE")]
-    port: Option<String>,
-    /// Baud rate of the port (USB serial ignores it).
-    #[arg(long, default_value_t = 921_600, requires = "port")]
-    baud: u32,
-    /// The MCAP file to write [default for a capture: its name with .mcap; required live].
-    #[arg(short, long, value_name = "OUT.mcap")]
-    output: Option<PathBuf>,
-    /// Array configuration (JSON, see schemas/array.default.json) [default: the shipped
-    /// 11-element array].
-    #[arg(long, value_name = "array.json")]
-    array: Option<PathBuf>,
-    /// Begin a new numbered file (OUT-001.mcap, OUT-002.mcap, …) at this size (500M, 2G, …).
-    #[arg(long, value_name = "SIZE")]
-    split_size: Option<String>,
-    /// Begin a new numbered file after this many seconds of recording.
-    #[arg(long, value_name = "SECONDS")]
-    split_duration: Option<u64>,
-    #[command(flatten)]
-    live: LiveArgs,
-    /// Print no progress bar and no summary table.
-    #[arg(short, long, global = true)]
-    quiet: bool,
-}
-
-#[derive(Debug, Args)]
-struct LiveArgs {
-    /// Live: stop after this many seconds.
-    #[arg(long, value_name = "SECONDS", requires = "port")]
-    duration: Option<f64>,
-    /// Live: where to keep the raw bytes as they arrive [default: OUT with .capture.txt].
-    #[arg(long, value_name = "PATH", requires = "port")]
-    raw_capture: Option<PathBuf>,
-    /// Live: do not keep the raw bytes.
-    #[arg(long, requires = "port", conflicts_with = "raw_capture")]
-    no_raw_capture: bool,
-    /// Live: seconds to wait for the first GNSS time before recording on a relative time base.
-    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
-    gnss_wait: f64,
-    /// Live: finish and stop when the disk has less than this many MiB free.
-    #[arg(long, default_value_t = 64, value_name = "MIB")]
-    min_free_mib: u64,
-    /// Live: CAN bit rate, for the bus load warning, bit/s.
-    #[arg(long, default_value_t = 1_000_000)]
-    can_bitrate: u32,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Rebuild a valid MCAP file from one cut short (recorder killed, power lost): every
-    /// complete chunk is kept, which loses at most the last second of a live recording.
-    Recover {
-        /// The damaged file (a `.partial` left behind, say).
-        broken: PathBuf,
-        /// The repaired file.
-        #[arg(short, long, value_name = "FIXED.mcap")]
-        output: PathBuf,
-    },
-    /// Switch an element's LED with the CAN test message (thesis Figure 2.6): on, off, or on
-    /// for a moment.
-    Blink {
-        #[command(flatten)]
-        target: Target,
-        /// on, off or blink (on, then off after --seconds).
-        #[arg(long, default_value = "blink")]
-        state: String,
-        /// How long the LED stays on when blinking, s.
-        #[arg(long, default_value_t = 2.0)]
-        seconds: f64,
-    },
-    /// Send a configuration instruction (one byte, thesis Figure 2.6) to an element.
-    Configure {
-        #[command(flatten)]
-        target: Target,
-        /// The instruction byte: decimal or 0x-prefixed hex.
-        #[arg(long, value_parser = parse_byte)]
-        instruction: u8,
-    },
-}
-
-#[derive(Debug, Args)]
-struct Target {
-    /// The controller's serial port.
-    #[arg(long, value_name = "DEVICE")]
-    port: String,
-    /// Baud rate.
-    #[arg(long, default_value_t = 921_600)]
-    baud: u32,
-    /// The element, 1 to 31.
-    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=31))]
-    element: u8,
-    /// How long to wait for the controller's echo, ms.
-    #[arg(long, default_value_t = 1000)]
-    ack_timeout_ms: u64,
-    /// Fail (exit 1) when the controller does not echo the frame.
-    #[arg(long)]
-    require_ack: bool,
-}
-
-fn parse_byte(text: &str) -> Result<u8, String> {
-    let parsed = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
-        Some(hex) => u8::from_str_radix(hex, 16),
-        None => text.parse::<u8>(),
-    };
-    parsed.map_err(|_| format!("{text:?} is not a byte (0 to 255, or 0x00 to 0xFF)"))
-}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -193,7 +62,7 @@ fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
             None => None,
         },
         max_seconds: match cli.split_duration {
-            Some(0) => anyhow::bail!("--split-duration must be at least 1 s"),
+            Some(0) => anyhow::bail!("--split-duration-s must be at least 1 s"),
             other => other,
         },
     };
@@ -334,7 +203,7 @@ fn record_live(
     };
     let duration = match cli.live.duration {
         Some(d) if !(d > 0.0 && d.is_finite()) => {
-            anyhow::bail!("--duration must be a positive number of seconds")
+            anyhow::bail!("--duration-s must be a positive number of seconds")
         }
         other => other.map(Duration::from_secs_f64),
     };
@@ -493,7 +362,7 @@ fn blink(target: &Target, state: &str, seconds: f64) -> anyhow::Result<ExitCode>
         "off" => send(target, &command::led_line(target.element, false), "LED off"),
         "blink" => {
             if !(seconds >= 0.0 && seconds.is_finite()) {
-                anyhow::bail!("--seconds must be zero or more");
+                anyhow::bail!("--duration-s must be zero or more");
             }
             send(target, &command::led_line(target.element, true), "LED on")?;
             std::thread::sleep(Duration::from_secs_f64(seconds));

@@ -59,3 +59,53 @@ fn an_unwritable_output_is_one_line() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_folder_that_is_not_empty_is_refused_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cal");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "calibration",
+            "--poses",
+            "2",
+            "--still-s",
+            "1",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        sim(&a)
+    };
+    let (ok, stderr) = args(&["-q"]);
+    assert!(ok && stderr.is_empty(), "quiet: {stderr}");
+    let first = std::fs::read(out.join("capture.txt")).unwrap();
+    let (ok, stderr) = args(&["--seed", "9"]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("is not empty") && stderr.contains("--force"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("capture.txt")).unwrap(),
+        first,
+        "untouched"
+    );
+    let (ok, stderr) = args(&["--seed", "9", "--force", "-q"]);
+    assert!(ok, "{stderr}");
+    assert_ne!(
+        std::fs::read(out.join("capture.txt")).unwrap(),
+        first,
+        "replaced"
+    );
+}
+
+#[test]
+fn a_usage_error_exits_with_2() {
+    let out = Command::new(env!("CARGO_BIN_EXE_msas-sim"))
+        .args(["drive", "--no-such-option"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,83 @@
+//! The command line, as a clap definition: the binary parses it, and `cargo xtask` makes
+//! shell completions and man pages from it.
+#![allow(missing_docs)]
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// Simulate the Magnetic Sensor Array System: write the controller's serial capture
+/// (DIR/capture.txt, ready for msas-record), the ground truth (DIR/truth.json) and, for a
+/// calibration session, the reference fluxgate readings (DIR/poses.csv).
+///
+/// Exit status: 0 written; 1 an error (one line says what); 2 a usage error (unknown option,
+/// missing value).
+#[derive(Debug, Parser)]
+#[command(name = "msas-sim", version, about, long_about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub scenario: Command,
+    /// Seed of every random choice; the same seed gives the same bytes.
+    #[arg(long, default_value_t = 1, global = true)]
+    pub seed: u64,
+    /// Faults: drop=RATE,missed-rst=N,corrupt=RATE,kinds=hex+truncate+merge+garbage+checksum+overlong,gnss-outage=START+LEN
+    #[arg(long, default_value = "", global = true)]
+    pub faults: String,
+    /// Array configuration (JSON) [default: the shipped 11-element array].
+    #[arg(long, global = true)]
+    pub array: Option<PathBuf>,
+    /// Output folder.
+    #[arg(short, long, global = true, default_value = "sim")]
+    pub output: PathBuf,
+    /// Write into an output folder that is not empty (its files are replaced).
+    #[arg(long, global = true)]
+    pub force: bool,
+    /// Nothing on stderr but errors.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Runs over a route (thesis chapter 4): start to end, back, again.
+    Drive {
+        /// Runs from start to end.
+        #[arg(long, default_value_t = 10)]
+        runs: u32,
+        /// Route length, m.
+        #[arg(long, default_value_t = 360.0)]
+        length_m: f64,
+        /// Vehicle: car or train.
+        #[arg(long, default_value = "car")]
+        vehicle: String,
+        /// The route forks after about 130 m; every third run takes the branch.
+        #[arg(long)]
+        fork: bool,
+        /// Trains on a neighbouring track 4 m to the right, one per run from run 2 on: every
+        /// other one comes the other way, the others run the same way slowly and are
+        /// overtaken.
+        #[arg(long, default_value_t = 0)]
+        passing_trains: u32,
+    },
+    /// The array still on a platform between two tracks (thesis chapter 5).
+    Station {
+        /// Length of the recording, s.
+        #[arg(long, default_value_t = 1500)]
+        duration_s: u64,
+        /// Neighbouring trains passing.
+        #[arg(long, default_value_t = 4)]
+        trains: usize,
+    },
+    /// Still poses in an undisturbed field with a reference fluxgate (thesis chapter 3).
+    Calibration {
+        /// Number of poses.
+        #[arg(long, default_value_t = 42)]
+        poses: usize,
+        /// Still time per pose, s.
+        #[arg(long, default_value_t = 3.0)]
+        still_s: f64,
+        /// Turning time between poses, s.
+        #[arg(long, default_value_t = 2.0)]
+        turn_s: f64,
+    },
+}
