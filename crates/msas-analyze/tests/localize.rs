@@ -19,15 +19,28 @@ struct Drive {
 }
 
 fn drive(runs: u32, length_m: f64) -> Drive {
+    drive_from(
+        DriveOptions {
+            runs,
+            route_length_m: length_m,
+            ..DriveOptions::default()
+        },
+        |_, _| None,
+    )
+}
+
+/// A simulated drive, recorded; `edit` may return a changed capture to record instead.
+fn drive_from(options: DriveOptions, edit: impl FnOnce(&str, &Truth) -> Option<String>) -> Drive {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = Scenario::Drive(DriveOptions {
-        runs,
-        route_length_m: length_m,
-        ..DriveOptions::default()
-    });
+    let scenario = Scenario::Drive(options);
     let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let mut capture = written.capture;
+    if let Some(edited) = edit(&std::fs::read_to_string(&capture).unwrap(), &truth) {
+        capture = dir.path().join("edited.txt");
+        std::fs::write(&capture, edited).unwrap();
+    }
     let mcap = dir.path().join("drive.mcap");
-    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    msas_record::convert_file(&capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
     Drive {
         out: dir.path().join("results"),
         mcap,
@@ -314,21 +327,14 @@ fn bad_inputs_give_the_documented_errors() {
 
 #[test]
 fn exclude_disturbed_finds_the_passing_trains_on_their_side_and_reports_both_accuracies() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = Scenario::Drive(DriveOptions {
-        runs: 8,
-        passing_trains: 7,
-        ..DriveOptions::default()
-    });
-    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
-    let mcap = dir.path().join("drive.mcap");
-    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
-    let d = Drive {
-        out: dir.path().join("results"),
-        mcap,
-        truth,
-        _dir: dir,
-    };
+    let d = drive_from(
+        DriveOptions {
+            runs: 8,
+            passing_trains: 7,
+            ..DriveOptions::default()
+        },
+        |_, _| None,
+    );
     let mut o = options(&d, vec![25.0]);
     o.positions = 40;
     o.exclude_disturbed = true;
@@ -411,30 +417,22 @@ fn without_sensor_in_run(capture: &str, element: u8, msgs: &[u8], from: u64, to:
 
 #[test]
 fn a_sensor_missing_from_one_run_is_left_out_of_that_run_with_a_warning() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = Scenario::Drive(DriveOptions {
-        runs: 3,
-        route_length_m: 150.0,
-        ..DriveOptions::default()
-    });
-    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
-    let runs = &truth.drive.as_ref().unwrap().runs;
     // Element 3's PNI (messages 3 and 4) sends nothing from the end of run 1 to the start
     // of run 3, so nothing during run 2 however far its ends reach.
-    let capture = std::fs::read_to_string(&written.capture).unwrap();
-    let (from, to) = (runs[0].end_index + 1, runs[2].start_index - 1);
-    let cut = without_sensor_in_run(&capture, 3, &[3, 4], from, to);
-    assert!(cut.len() < capture.len());
-    let cut_path = dir.path().join("cut.txt");
-    std::fs::write(&cut_path, cut).unwrap();
-    let mcap = dir.path().join("drive.mcap");
-    msas_record::convert_file(&cut_path, &mcap, &Default::default(), &mut |_| {}).unwrap();
-    let d = Drive {
-        out: dir.path().join("results"),
-        mcap,
-        truth,
-        _dir: dir,
-    };
+    let d = drive_from(
+        DriveOptions {
+            runs: 3,
+            route_length_m: 150.0,
+            ..DriveOptions::default()
+        },
+        |capture, truth| {
+            let runs = &truth.drive.as_ref().unwrap().runs;
+            let (from, to) = (runs[0].end_index + 1, runs[2].start_index - 1);
+            let cut = without_sensor_in_run(capture, 3, &[3, 4], from, to);
+            assert!(cut.len() < capture.len());
+            Some(cut)
+        },
+    );
     let mut o = options(&d, vec![25.0]);
     o.positions = 20;
     let report = run(&o, &mut |_, _, _| {}).unwrap();
