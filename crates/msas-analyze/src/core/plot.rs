@@ -38,8 +38,17 @@ pub struct Chart {
     pub series: Vec<Series>,
     /// Fixed Y range, else from the data.
     pub y_range: Option<(f64, f64)>,
+    /// With a fixed Y range: points outside it are drawn as triangles on the edge they
+    /// passed, instead of disappearing.
+    pub mark_outside: bool,
     /// Logarithmic Y axis.
     pub log_y: bool,
+    /// Logarithmic X axis.
+    pub log_x: bool,
+    /// Shaded stretches of X (from, to), with one legend entry.
+    pub bands: Vec<(f64, f64)>,
+    /// The legend entry of the bands.
+    pub bands_label: String,
 }
 
 const PALETTE: [&str; 12] = [
@@ -81,6 +90,29 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
     out
 }
 
+/// Ticks of a logarithmic axis spanning log10 values `lo..hi`: 1, 2 and 5 times the powers of
+/// ten inside it (only the powers when that would be too many), as log10 positions.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    let decades = (hi - lo).max(0.0);
+    let steps: &[f64] = if decades > 4.0 {
+        &[1.0]
+    } else {
+        &[1.0, 2.0, 5.0]
+    };
+    let mut k = lo.floor() as i32;
+    while f64::from(k) <= hi.ceil() && out.len() < 40 {
+        for m in steps {
+            let t = (m * 10f64.powi(k)).log10();
+            if t >= lo - 1e-9 && t <= hi + 1e-9 {
+                out.push(t);
+            }
+        }
+        k += 1;
+    }
+    out
+}
+
 fn label(v: f64) -> String {
     if v == 0.0 {
         return "0".to_owned();
@@ -113,7 +145,11 @@ impl Chart {
             y_label: y_label.into(),
             series: Vec::new(),
             y_range: None,
+            mark_outside: false,
             log_y: false,
+            log_x: false,
+            bands: Vec::new(),
+            bands_label: String::new(),
         }
     }
 
@@ -130,12 +166,16 @@ impl Chart {
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
         let transform_y = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
+        let transform_x = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
+        let drawable = |&(x, y): &(f64, f64)| {
+            x.is_finite() && y.is_finite() && (!self.log_y || y > 0.0) && (!self.log_x || x > 0.0)
+        };
         let finite: Vec<(f64, f64)> = self
             .series
             .iter()
             .flat_map(|s| s.points.iter().copied())
-            .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_y || *y > 0.0))
-            .map(|(x, y)| (x, transform_y(y)))
+            .filter(drawable)
+            .map(|(x, y)| (transform_x(x), transform_y(y)))
             .collect();
         let (mut x0, mut x1) = finite
             .iter()
@@ -188,17 +228,41 @@ impl Chart {
             svg,
             r##"<rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}" fill="none" stroke="#333"/>"##
         );
-        for t in ticks(x0, x1) {
+        for &(a, b) in &self.bands {
+            let (xa, xb) = (
+                px(transform_x(a)).max(LEFT),
+                px(transform_x(b)).min(LEFT + plot_w),
+            );
+            if xb > xa {
+                let _ = writeln!(
+                    svg,
+                    r##"<rect x="{xa:.1}" y="{TOP}" width="{:.1}" height="{plot_h}" fill="#f4c2c2" fill-opacity="0.5"/>"##,
+                    xb - xa
+                );
+            }
+        }
+        let x_ticks = if self.log_x {
+            log_ticks(x0, x1)
+        } else {
+            ticks(x0, x1)
+        };
+        for t in x_ticks {
             let x = px(t);
+            let shown = if self.log_x { 10f64.powf(t) } else { t };
             let _ = writeln!(
                 svg,
                 r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
                 TOP + plot_h,
                 TOP + plot_h + 18.0,
-                label(t)
+                label(shown)
             );
         }
-        for t in ticks(y0, y1) {
+        let y_ticks = if self.log_y {
+            log_ticks(y0, y1)
+        } else {
+            ticks(y0, y1)
+        };
+        for t in y_ticks {
             let y = py(t);
             let shown = if self.log_y { 10f64.powf(t) } else { t };
             let _ = writeln!(
@@ -229,15 +293,45 @@ impl Chart {
             r#"<clipPath id="plot"><rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}"/></clipPath>"#
         );
         let mut legend_y = TOP + 10.0;
+        let lx = LEFT + plot_w + 15.0;
+        if !self.bands.is_empty() && !self.bands_label.is_empty() {
+            let _ = writeln!(
+                svg,
+                r##"<rect x="{lx}" y="{:.1}" width="20" height="10" fill="#f4c2c2"/><text x="{}" y="{}">{}</text>"##,
+                legend_y - 5.0,
+                lx + 26.0,
+                legend_y + 4.0,
+                escape(&self.bands_label)
+            );
+            legend_y += 18.0;
+        }
+        let (top_y, bottom_y) = (TOP, TOP + plot_h);
         for (i, s) in self.series.iter().enumerate() {
             let colour = PALETTE[i % PALETTE.len()];
             let points: Vec<(f64, f64)> = s
                 .points
                 .iter()
                 .copied()
-                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_y || *y > 0.0))
-                .map(|(x, y)| (px(x), py(transform_y(y))))
+                .filter(drawable)
+                .map(|(x, y)| (px(transform_x(x)), py(transform_y(y))))
                 .collect();
+            if self.mark_outside && self.y_range.is_some() {
+                for &(x, y) in &points {
+                    let (edge, tip) = if y < top_y {
+                        (top_y + 7.0, top_y + 1.0)
+                    } else if y > bottom_y {
+                        (bottom_y - 7.0, bottom_y - 1.0)
+                    } else {
+                        continue;
+                    };
+                    let _ = writeln!(
+                        svg,
+                        r#"<polygon points="{:.1},{edge:.1} {:.1},{edge:.1} {x:.1},{tip:.1}" fill="none" stroke="{colour}"/>"#,
+                        x - 4.0,
+                        x + 4.0
+                    );
+                }
+            }
             match s.style {
                 Style::Line | Style::Dashed => {
                     let path: Vec<String> = points
@@ -265,11 +359,25 @@ impl Chart {
                 }
             }
             if !s.label.is_empty() {
-                let lx = LEFT + plot_w + 15.0;
+                // The swatch is drawn as the series is: a dot, a line or a dashed line.
+                let swatch = match s.style {
+                    Style::Points => format!(
+                        r#"<circle cx="{}" cy="{legend_y}" r="3.5" fill="{colour}"/>"#,
+                        lx + 10.0
+                    ),
+                    Style::Line | Style::Dashed => format!(
+                        r#"<line x1="{lx}" y1="{legend_y}" x2="{}" y2="{legend_y}" stroke="{colour}" stroke-width="2.5"{}/>"#,
+                        lx + 20.0,
+                        if s.style == Style::Dashed {
+                            r#" stroke-dasharray="6,4""#
+                        } else {
+                            ""
+                        }
+                    ),
+                };
                 let _ = writeln!(
                     svg,
-                    r#"<line x1="{lx}" y1="{legend_y}" x2="{}" y2="{legend_y}" stroke="{colour}" stroke-width="3"/><text x="{}" y="{}">{}</text>"#,
-                    lx + 20.0,
+                    r#"{swatch}<text x="{}" y="{}">{}</text>"#,
                     lx + 26.0,
                     legend_y + 4.0,
                     escape(&s.label)
@@ -300,6 +408,42 @@ mod tests {
         assert!(svg.contains("Norm &lt;before&gt;"));
         assert!(svg.contains(">e01/pni</text>") && svg.contains("<circle"));
         assert_eq!(svg.matches("<polyline").count(), 1);
+    }
+
+    #[test]
+    fn points_outside_a_clipped_axis_are_marked_on_its_edge_and_bands_are_shaded() {
+        let mut chart = Chart::new("errors", "m", "m")
+            .with("l1", vec![(1.0, 0.5), (2.0, -0.5)], Style::Points)
+            .with(
+                "xcorr",
+                vec![(1.5, 300.0), (2.5, -250.0), (3.0, 1.0)],
+                Style::Points,
+            );
+        chart.y_range = Some((-10.0, 10.0));
+        chart.mark_outside = true;
+        chart.bands = vec![(1.2, 1.8)];
+        chart.bands_label = "disturbed".to_owned();
+        let svg = chart.to_svg();
+        // Two failures beyond the axis: two triangles, one on each edge.
+        assert_eq!(svg.matches("<polygon").count(), 2);
+        assert!(
+            svg.contains(">disturbed</text>") && svg.contains(r##"fill="#f4c2c2" fill-opacity"##)
+        );
+        // Legend swatches are dots for point series.
+        assert_eq!(svg.matches(r#"r="3.5""#).count(), 2);
+    }
+
+    #[test]
+    fn a_log_axis_has_ticks_at_1_2_5_times_powers_of_ten() {
+        let t: Vec<f64> = log_ticks(-1.0, 1.0)
+            .iter()
+            .map(|v| 10f64.powf(*v))
+            .collect();
+        let want = [0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0];
+        assert_eq!(t.len(), want.len());
+        for (a, b) in t.iter().zip(want) {
+            assert!((a - b).abs() < 1e-9, "{t:?}");
+        }
     }
 
     #[test]

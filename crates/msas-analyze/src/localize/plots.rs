@@ -5,6 +5,9 @@ use super::{LocalizeOptions, LocalizeReport};
 use crate::core::kinds::{Family, Method};
 use crate::core::plot::{Chart, Style};
 
+/// The error axis of the error-along-route figure, ± m.
+const ERROR_AXIS_M: f64 = 10.0;
+
 pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(String, String)> {
     let mut out = Vec::new();
     let families: Vec<Family> = Family::ALL
@@ -20,8 +23,19 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                 family.name().to_uppercase()
             ),
             "position along the route (m)",
-            "error (m)",
+            "error (m); beyond ±10 m marked on the edge",
         );
+        // A clipped axis: the L1 methods' metre-scale errors stay readable, the
+        // correlations' failures at hundreds of metres show as marks on the edges.
+        chart.y_range = Some((-ERROR_AXIS_M, ERROR_AXIS_M));
+        chart.mark_outside = true;
+        if let Some(x) = &report.exclusion {
+            chart.bands = (x.stretches.iter())
+                .filter(|s| s.family == family)
+                .map(|s| (s.from_m, s.to_m))
+                .collect();
+            chart.bands_label = "disturbed (any run)".to_owned();
+        }
         for method in Method::ALL.iter().filter(|m| m.is_fused()) {
             let points = report
                 .estimates
@@ -40,9 +54,9 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                     family.name().to_uppercase()
                 ),
                 "signature length (m)",
-                "correct estimates",
+                "correct estimates (%)",
             );
-            chart.y_range = Some((0.0, 1.0));
+            chart.y_range = Some((0.0, 100.0));
             for method in Method::ALL {
                 let points = accuracy_by_length(report, family, method, threshold);
                 chart = chart.with(method.name(), points, style_of(method));
@@ -58,10 +72,12 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                 "{} accuracy against error threshold, {l25} m signatures",
                 family.name().to_uppercase()
             ),
-            "error threshold (m)",
-            "correct estimates",
+            "error threshold (m, logarithmic)",
+            "correct estimates (%)",
         );
-        chart.y_range = Some((0.0, 1.0));
+        chart.y_range = Some((0.0, 100.0));
+        // The interesting part is the first few metres: a logarithmic threshold axis.
+        chart.log_x = true;
         for method in Method::ALL {
             let mut errors: Vec<f64> = report
                 .estimates
@@ -73,13 +89,12 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                 continue;
             }
             errors.sort_by(f64::total_cmp);
-            let points = (0..=100)
+            // 0.1 m to 100 m, 20 points a decade.
+            let points = (0..=60)
                 .map(|i| {
-                    let t = i as f64 * 0.5;
-                    (
-                        t,
-                        errors.partition_point(|e| *e <= t + 1e-9) as f64 / errors.len() as f64,
-                    )
+                    let t = 10f64.powf(-1.0 + f64::from(i) / 20.0);
+                    let within = errors.partition_point(|e| *e <= t + 1e-9);
+                    (t, 100.0 * within as f64 / errors.len() as f64)
                 })
                 .collect();
             chart = chart.with(method.name(), points, style_of(method));
@@ -95,9 +110,9 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
             let mut chart = Chart::new(
                 format!("PNI against KMX within {threshold} m (L1 methods)"),
                 "signature length (m)",
-                "correct estimates",
+                "correct estimates (%)",
             );
-            chart.y_range = Some((0.0, 1.0));
+            chart.y_range = Some((0.0, 100.0));
             for family in Family::ALL {
                 for method in [
                     Method::L1Single,
@@ -130,7 +145,7 @@ fn accuracy_by_length(
     report
         .lengths_m
         .iter()
-        .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, a)))
+        .filter_map(|&l| accuracy(report, family, method, l, threshold).map(|a| (l, 100.0 * a)))
         .collect()
 }
 
