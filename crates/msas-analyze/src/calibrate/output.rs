@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::fit::{families, Fit, PosesRow, SensorResult};
 use super::{norm3, CalibrateOptions, CalibrateReport, Pose};
 use crate::core::kinds::{Family, SensorId};
-use crate::core::plot::{Chart, Style};
+use crate::core::plot::{small_multiples, Chart, Style};
 use crate::error::{Error, Result};
 
 #[derive(Serialize)]
@@ -84,41 +84,51 @@ pub(super) fn write_outputs(
     }
     write(&sibling(&options.output, ".csv"), &csv, &mut written)?;
 
-    // Thesis Figure 3.2: the norm of every sensor over the poses, before and after.
+    // Thesis Figure 3.2: the norm of every sensor over the poses, before and after, one
+    // panel per element (its PNI, its KMX and the reference), so that no line hides another.
+    let reference: Vec<(f64, f64)> = poses
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| p.reference_ut.map(|v| ((k + 1) as f64, norm3(v))))
+        .collect();
+    let mut elements: Vec<u8> = results.iter().map(|r| r.id.element).collect();
+    elements.sort_unstable();
+    elements.dedup();
     for (suffix, title, after) in [
         ("-norm-before.svg", "Field norm before calibration", false),
         ("-norm-after.svg", "Field norm after calibration", true),
     ] {
-        let mut chart = Chart::new(title, "pose", "|B| (µT)");
-        for r in results {
-            let fit = if after {
-                Fit { a: r.a, b: r.b }
-            } else {
-                Fit::identity()
-            };
-            let points = r
-                .pose_indices
-                .iter()
-                .zip(&r.pose_means_ut)
-                .map(|(&k, m)| ((k + 1) as f64, norm3(fit.apply(*m))))
-                .collect();
-            let style = match r.id.family {
-                Family::Pni => Style::Line,
-                Family::Kmx => Style::Dashed,
-            };
-            chart = chart.with(r.id.key(), points, style);
-        }
-        let reference: Vec<(f64, f64)> = poses
+        let panels: Vec<Chart> = elements
             .iter()
-            .enumerate()
-            .filter_map(|(k, p)| p.reference_ut.map(|v| ((k + 1) as f64, norm3(v))))
+            .map(|&element| {
+                let mut chart = Chart::new(format!("element {element}"), "pose", "|B| (µT)");
+                for r in results.iter().filter(|r| r.id.element == element) {
+                    let fit = if after {
+                        Fit { a: r.a, b: r.b }
+                    } else {
+                        Fit::identity()
+                    };
+                    let points = r
+                        .pose_indices
+                        .iter()
+                        .zip(&r.pose_means_ut)
+                        .map(|(&k, m)| ((k + 1) as f64, norm3(fit.apply(*m))))
+                        .collect();
+                    let style = match r.id.family {
+                        Family::Pni => Style::Line,
+                        Family::Kmx => Style::Dashed,
+                    };
+                    chart = chart.with(r.id.family.name(), points, style);
+                }
+                if !reference.is_empty() {
+                    chart = chart.with("reference", reference.clone(), Style::Points);
+                }
+                chart
+            })
             .collect();
-        if !reference.is_empty() {
-            chart = chart.with("reference", reference, Style::Points);
-        }
         write(
             &sibling(&options.output, suffix),
-            &chart.to_svg(),
+            &small_multiples(title, &panels, 3),
             &mut written,
         )?;
     }

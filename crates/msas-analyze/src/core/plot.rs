@@ -390,6 +390,47 @@ impl Chart {
     }
 }
 
+/// Charts side by side in one SVG, `columns` a row, under one title (small multiples). Each
+/// panel keeps its own axes and legend.
+pub fn small_multiples(title: &str, charts: &[Chart], columns: usize) -> String {
+    let columns = columns.max(1);
+    let rows = charts.len().div_ceil(columns).max(1);
+    let scale = 0.5;
+    let (cell_w, cell_h) = (WIDTH * scale, HEIGHT * scale);
+    let (width, height) = (cell_w * columns as f64, 40.0 + cell_h * rows as f64);
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    let _ = writeln!(
+        svg,
+        r#"<text x="{}" y="26" font-size="18" text-anchor="middle">{}</text>"#,
+        width / 2.0,
+        escape(title)
+    );
+    for (k, chart) in charts.iter().enumerate() {
+        let (x, y) = (
+            cell_w * (k % columns) as f64,
+            40.0 + cell_h * (k / columns) as f64,
+        );
+        // Each panel its own clip path, and placed in its cell.
+        let panel = chart
+            .to_svg()
+            .replace(r#"id="plot""#, &format!(r#"id="plot{k}""#))
+            .replace("url(#plot)", &format!("url(#plot{k})"))
+            .replacen(
+                &format!(r#"width="{WIDTH}" height="{HEIGHT}""#),
+                &format!(r#"x="{x}" y="{y}" width="{cell_w}" height="{cell_h}""#),
+                1,
+            );
+        svg.push_str(&panel);
+    }
+    svg.push_str("</svg>\n");
+    svg
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -431,6 +472,31 @@ mod tests {
         );
         // Legend swatches are dots for point series.
         assert_eq!(svg.matches(r#"r="3.5""#).count(), 2);
+    }
+
+    #[test]
+    fn small_multiples_place_every_panel_in_its_cell_with_its_own_clip() {
+        let charts: Vec<Chart> = (0..5)
+            .map(|k| {
+                Chart::new(format!("panel {k}"), "x", "y").with(
+                    "a",
+                    vec![(0.0, 1.0), (1.0, 2.0)],
+                    Style::Line,
+                )
+            })
+            .collect();
+        let svg = small_multiples("All", &charts, 2);
+        assert_eq!(svg.matches("<svg").count(), 6);
+        for k in 0..5 {
+            assert!(
+                svg.contains(&format!(r#"id="plot{k}""#)) && svg.contains(&format!(">panel {k}<"))
+            );
+        }
+        assert!(!svg.contains("url(#plot)"));
+        // Three rows of two cells of 450 × 260 under a 40 px title.
+        assert!(
+            svg.starts_with(r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="820""#)
+        );
     }
 
     #[test]
