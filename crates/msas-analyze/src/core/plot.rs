@@ -113,17 +113,29 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     out
 }
 
-fn label(v: f64) -> String {
-    if v == 0.0 {
-        return "0".to_owned();
-    }
-    let a = v.abs();
-    if (1e-3..1e5).contains(&a) {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_owned()
-    } else {
-        format!("{v:.1e}")
-    }
+/// The labels of one axis's ticks, all in one format: plain decimals, or, when some tick
+/// needs it (below 0.001 or from 100 000), scientific notation for every tick.
+fn labels(values: &[f64]) -> Vec<String> {
+    let scientific = values
+        .iter()
+        .any(|v| *v != 0.0 && !(1e-3..1e5).contains(&v.abs()));
+    values
+        .iter()
+        .map(|&v| {
+            if v == 0.0 {
+                "0".to_owned()
+            } else if scientific {
+                // Shortest mantissa that shows the tick: 1e-4, 2e-4, 2.5e-4.
+                let s = format!("{v:.2e}");
+                let (mantissa, exponent) = s.split_once('e').unwrap_or((&s, "0"));
+                let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+                format!("{mantissa}e{exponent}")
+            } else {
+                let s = format!("{v:.3}");
+                s.trim_end_matches('0').trim_end_matches('.').to_owned()
+            }
+        })
+        .collect()
 }
 
 fn escape(s: &str) -> String {
@@ -165,8 +177,9 @@ impl Chart {
 
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
-        let transform_y = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
-        let transform_x = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
+        // Only positive values reach a log axis (see `drawable`); no floor is made up.
+        let transform_y = |y: f64| if self.log_y { y.log10() } else { y };
+        let transform_x = |x: f64| if self.log_x { x.log10() } else { x };
         let drawable = |&(x, y): &(f64, f64)| {
             x.is_finite() && y.is_finite() && (!self.log_y || y > 0.0) && (!self.log_x || x > 0.0)
         };
@@ -183,7 +196,8 @@ impl Chart {
                 (a.min(p.0), b.max(p.0))
             });
         let (mut y0, mut y1) = match self.y_range {
-            Some((a, b)) => (transform_y(a), transform_y(b)),
+            Some((a, b)) if !self.log_y || a > 0.0 => (transform_y(a), transform_y(b)),
+            Some((_, b)) => (transform_y(b) - 6.0, transform_y(b)),
             None => finite
                 .iter()
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
@@ -246,15 +260,16 @@ impl Chart {
         } else {
             ticks(x0, x1)
         };
-        for t in x_ticks {
-            let x = px(t);
-            let shown = if self.log_x { 10f64.powf(t) } else { t };
+        let shown: Vec<f64> = (x_ticks.iter())
+            .map(|&t| if self.log_x { 10f64.powf(t) } else { t })
+            .collect();
+        for (t, text) in x_ticks.iter().zip(labels(&shown)) {
+            let x = px(*t);
             let _ = writeln!(
                 svg,
-                r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+                r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{text}</text>"##,
                 TOP + plot_h,
                 TOP + plot_h + 18.0,
-                label(shown)
             );
         }
         let y_ticks = if self.log_y {
@@ -262,16 +277,17 @@ impl Chart {
         } else {
             ticks(y0, y1)
         };
-        for t in y_ticks {
-            let y = py(t);
-            let shown = if self.log_y { 10f64.powf(t) } else { t };
+        let shown: Vec<f64> = (y_ticks.iter())
+            .map(|&t| if self.log_y { 10f64.powf(t) } else { t })
+            .collect();
+        for (t, text) in y_ticks.iter().zip(labels(&shown)) {
+            let y = py(*t);
             let _ = writeln!(
                 svg,
-                r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
+                r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{text}</text>"##,
                 LEFT + plot_w,
                 LEFT - 6.0,
                 y + 4.0,
-                label(shown)
             );
         }
         let _ = writeln!(
@@ -510,6 +526,16 @@ mod tests {
         for (a, b) in t.iter().zip(want) {
             assert!((a - b).abs() < 1e-9, "{t:?}");
         }
+    }
+
+    #[test]
+    fn an_axis_labels_its_ticks_in_one_format() {
+        assert_eq!(labels(&[0.0, 0.5, 1.0, 1.5]), ["0", "0.5", "1", "1.5"]);
+        assert_eq!(
+            labels(&[1e-5, 1e-4, 1e-3, 0.01]),
+            ["1e-5", "1e-4", "1e-3", "1e-2"]
+        );
+        assert_eq!(labels(&[2.5e-7, 1e-6]), ["2.5e-7", "1e-6"]);
     }
 
     #[test]

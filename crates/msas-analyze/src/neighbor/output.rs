@@ -71,8 +71,6 @@ pub(super) fn write_outputs(
         "time (s)",
         "|B| (µT)",
     );
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
     for &i in members {
         let points: Vec<(f64, f64)> = kept[i]
             .norm_per_s
@@ -81,17 +79,13 @@ pub(super) fn write_outputs(
             .filter(|(_, (_, c))| *c > 0)
             .map(|(s, (sum, c))| (s as f64, sum / f64::from(*c)))
             .collect();
-        for p in &points {
-            lo = lo.min(p.1);
-            hi = hi.max(p.1);
-        }
         chart = chart.with(sensors[i].key(), points, Style::Line);
     }
-    for t in &report.transits {
-        for x in [t.start_unix_s - t0, t.end_unix_s - t0] {
-            chart = chart.with("", vec![(x, lo), (x, hi)], Style::Dashed);
-        }
-    }
+    // The transits as shaded stretches with a legend entry, not unlabelled lines.
+    chart.bands = (report.transits.iter())
+        .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
+        .collect();
+    chart.bands_label = "transit".to_owned();
     out.write("norm-unfiltered.svg", &chart.to_svg())?;
     // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
     let probe = report
@@ -118,10 +112,15 @@ pub(super) fn write_outputs(
     ] {
         let mut chart = Chart::new(
             format!("{} axis spectrum {title}", sensors[probe].key()),
-            "frequency (Hz)",
+            "frequency (Hz, logarithmic)",
             "PSD (µT²/Hz)",
         );
         chart.log_y = true;
+        chart.log_x = true;
+        // Eight decades below the peak: what the filters remove leaves the plot at the
+        // bottom instead of lying on an artificial floor.
+        let peak = psd.iter().copied().fold(0.0f64, f64::max).max(1e-30);
+        chart.y_range = Some((peak * 1e-8, peak * 3.0));
         let points = f.iter().copied().zip(psd.iter().copied()).skip(1).collect();
         chart = chart.with("", points, Style::Line);
         out.write(name, &chart.to_svg())?;
