@@ -13,8 +13,23 @@ fn up_to_date(stamp: &Path, pins: &str) -> bool {
     std::fs::read_to_string(stamp).is_ok_and(|s| s == pins)
 }
 
+/// Debian's Chromium, for the report tests: installed with apt-get when missing (CI and the
+/// development machines run as root).
+fn ensure_chromium() -> Result<()> {
+    let found = Command::new("sh")
+        .args(["-c", "command -v chromium"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if found {
+        return Ok(());
+    }
+    cmd("apt-get", &["update", "-qq"])?;
+    cmd("apt-get", &["install", "-y", "-qq", "chromium"])
+}
+
 pub fn run() -> Result<()> {
     let root = root();
+    ensure_chromium()?;
     let work = root.join("target/interop");
     let venv = work.join("venv");
     let node = work.join("node");

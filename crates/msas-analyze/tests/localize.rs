@@ -206,6 +206,26 @@ fn the_default_drive_reproduces_the_thesis_findings() {
         2 * 10 * 3 * 2,
         "families × methods × lengths × thresholds"
     );
+    // report.html shows every figure inline and links every result file, all of which exist.
+    let html = std::fs::read_to_string(d.out.join("report.html")).unwrap();
+    let svgs = std::fs::read_dir(&d.out)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
+        .count();
+    assert!(svgs >= 8);
+    assert_eq!(html.matches("<figure").count(), svgs);
+    assert_eq!(html.matches("<svg").count(), svgs);
+    for link in html.split("href=\"").skip(1) {
+        let target = &link[..link.find('"').unwrap()];
+        assert!(d.out.join(target).exists(), "report links {target}");
+    }
+    assert!(html.contains("Thesis Figure 4.4") && html.contains("l1-mode"));
     // The figures are charts with data, not empty pages.
     for name in [
         "accuracy-vs-length-pni-2.5m.svg",

@@ -294,14 +294,16 @@ pub fn run(
         warnings.push(text);
     }
     let written = output::write_outputs(options, &results, &analysis, &poses, field_ut)?;
-    Ok(CalibrateReport {
+    let mut report = CalibrateReport {
         sensors: results,
         poses_analysis: analysis,
         poses,
         field_ut,
         warnings,
         written,
-    })
+    };
+    output::write_report(options, &mut report)?;
+    Ok(report)
 }
 
 fn norm3(v: [f64; 3]) -> f64 {

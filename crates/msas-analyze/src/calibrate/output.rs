@@ -11,6 +11,7 @@ use super::fit::{families, Fit, PosesRow, SensorResult};
 use super::{norm3, CalibrateOptions, CalibrateReport, Pose};
 use crate::core::kinds::{Family, SensorId};
 use crate::core::plot::{small_multiples, Chart, Style};
+use crate::core::report::{Figure, Report};
 use crate::error::{Error, Result};
 
 #[derive(Serialize)]
@@ -159,6 +160,68 @@ pub(super) fn write_outputs(
         )?;
     }
     Ok(written)
+}
+
+/// Writes `STEM-report.html` beside the calibration: the settings, the table, the warnings,
+/// the figures written and links to the other files; adds it to `report.written`.
+pub(super) fn write_report(options: &CalibrateOptions, report: &mut CalibrateReport) -> Result<()> {
+    let mut figures = Vec::new();
+    let mut files = Vec::new();
+    for path in &report.written {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if path.extension().is_some_and(|e| e == "svg") {
+            let svg = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+            let caption = if name.ends_with("-norm-before.svg") {
+                "Thesis Figure 3.2 (left): the field norm of every sensor over the poses, before calibration"
+            } else if name.ends_with("-norm-after.svg") {
+                "Thesis Figure 3.2 (right): the same after calibration"
+            } else {
+                "Thesis Table 3.1 as a plot: the largest norm error against the number of poses used"
+            };
+            figures.push(Figure {
+                file: name,
+                svg,
+                caption: caption.to_owned(),
+            });
+        } else {
+            files.push(name);
+        }
+    }
+    let page = Report {
+        title: "Calibration".to_owned(),
+        settings: vec![
+            (
+                "recording".to_owned(),
+                options.recording.display().to_string(),
+            ),
+            ("method".to_owned(), options.method.name().to_owned()),
+            (
+                "reference".to_owned(),
+                options
+                    .reference
+                    .as_ref()
+                    .map_or("none (still periods)".to_owned(), |p| {
+                        p.display().to_string()
+                    }),
+            ),
+            (
+                "readings per pose".to_owned(),
+                options.readings_per_pose.to_string(),
+            ),
+            ("field".to_owned(), format!("{:.2} µT", report.field_ut)),
+        ],
+        table: table(report),
+        warnings: report.warnings.clone(),
+        figures,
+        files,
+    };
+    let path = sibling(&options.output, "-report.html");
+    std::fs::write(&path, page.to_html()).map_err(|e| Error::io(&path, e))?;
+    report.written.push(path);
+    Ok(())
 }
 
 /// The summary table printed at the end.

@@ -1,12 +1,13 @@
 //! What every analysis shares: the names of things ([`kinds`]), opening a recording and the
 //! one pass over its samples ([`samples`]), `calibration.json` ([`calfile`]), statistics
-//! ([`stats`]), the transit detector ([`transit`]), the output folder ([`output`]) and SVG
-//! charts ([`plot`]).
+//! ([`stats`]), the transit detector ([`transit`]), the output folder ([`output`]), SVG
+//! charts ([`plot`]) and `report.html` ([`report`]).
 
 pub mod calfile;
 pub mod kinds;
 pub(crate) mod output;
 pub mod plot;
+pub mod report;
 pub mod samples;
 pub mod stats;
 pub mod transit;

@@ -2,13 +2,16 @@
 
 use std::path::{Path, PathBuf};
 
+use super::report::{Figure, Report};
 use crate::error::{Error, Result};
 
-/// An output folder, created on opening, that remembers the files written into it.
+/// An output folder, created on opening, that remembers the files written into it (and the
+/// figures, for `report.html`).
 #[derive(Debug)]
 pub(crate) struct OutputDir {
     dir: PathBuf,
     written: Vec<PathBuf>,
+    figures: Vec<Figure>,
 }
 
 impl OutputDir {
@@ -18,6 +21,7 @@ impl OutputDir {
         Ok(OutputDir {
             dir: dir.to_owned(),
             written: Vec::new(),
+            figures: Vec::new(),
         })
     }
 
@@ -27,6 +31,41 @@ impl OutputDir {
         std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
         self.written.push(path);
         Ok(())
+    }
+
+    /// Writes a figure (SVG) and keeps it for the report, with its caption.
+    pub(crate) fn figure(&mut self, name: &str, svg: &str, caption: &str) -> Result<()> {
+        self.write(name, svg)?;
+        self.figures.push(Figure {
+            file: name.to_owned(),
+            svg: svg.to_owned(),
+            caption: caption.to_owned(),
+        });
+        Ok(())
+    }
+
+    /// Writes `report.html`: the settings, the summary table, the warnings, every figure
+    /// written so far and links to every other file.
+    pub(crate) fn report(
+        &mut self,
+        title: &str,
+        settings: Vec<(String, String)>,
+        table: String,
+        warnings: &[String],
+    ) -> Result<()> {
+        let files = (self.written.iter())
+            .filter(|p| p.extension().is_none_or(|e| e != "svg"))
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect();
+        let report = Report {
+            title: title.to_owned(),
+            settings,
+            table,
+            warnings: warnings.to_vec(),
+            figures: std::mem::take(&mut self.figures),
+            files,
+        };
+        self.write("report.html", &report.to_html())
     }
 
     /// The files written, in order.

@@ -152,9 +152,77 @@ pub(super) fn write_outputs(
         out.write("disturbed.csv", &csv)?;
     }
     for (name, svg) in super::plots::plots(report, options) {
-        out.write(&name, &svg)?;
+        out.figure(&name, &svg, &caption(&name))?;
     }
+    let settings = vec![
+        (
+            "recording".to_owned(),
+            options.recording.display().to_string(),
+        ),
+        (
+            "start, end".to_owned(),
+            format!(
+                "{} {}, {} {}",
+                options.start.lat, options.start.lon, options.end.lat, options.end.lon
+            ),
+        ),
+        ("radius".to_owned(), format!("{} m", options.radius_m)),
+        (
+            "reference run".to_owned(),
+            options.reference_run.to_string(),
+        ),
+        (
+            "signature lengths".to_owned(),
+            format!("{:?} m", report.lengths_m),
+        ),
+        (
+            "error thresholds".to_owned(),
+            format!("{:?} m", options.thresholds_m),
+        ),
+        (
+            "band".to_owned(),
+            format!("{}–{} m", options.band_m.0, options.band_m.1),
+        ),
+        (
+            "positions per run".to_owned(),
+            options.positions.to_string(),
+        ),
+        ("signature".to_owned(), options.component.name().to_owned()),
+        (
+            "calibration".to_owned(),
+            options
+                .calibration
+                .as_ref()
+                .map_or("none".to_owned(), |p| p.display().to_string()),
+        ),
+        (
+            "exclude disturbed".to_owned(),
+            options.exclude_disturbed.to_string(),
+        ),
+    ];
+    out.report(
+        "Localization benchmark",
+        settings,
+        table(report, &options.thresholds_m),
+        &report.warnings,
+    )?;
     Ok(out.finish())
+}
+
+/// What a figure shows and the thesis figure it corresponds to.
+fn caption(name: &str) -> String {
+    let what = if name.starts_with("error-along-route") {
+        "Thesis Figure 4.4: the error of every fused estimate along the route"
+    } else if name.starts_with("accuracy-vs-length") {
+        "Thesis Figure 4.5: the share of estimates within the threshold against signature length"
+    } else if name.starts_with("accuracy-vs-threshold") {
+        "Thesis Figure 4.6: the share of estimates within each error threshold"
+    } else if name.starts_with("pni-vs-kmx") {
+        "Thesis Figures 4.7 and 4.8: PNI against KMX with the L1 methods"
+    } else {
+        "Figure"
+    };
+    what.to_owned()
 }
 
 /// The summary tables printed at the end: accuracy (%) by method and length, per family and

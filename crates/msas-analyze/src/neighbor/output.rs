@@ -86,7 +86,11 @@ pub(super) fn write_outputs(
         .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
         .collect();
     chart.bands_label = "transit".to_owned();
-    out.write("norm-unfiltered.svg", &chart.to_svg())?;
+    out.figure(
+        "norm-unfiltered.svg",
+        &chart.to_svg(),
+        "Thesis Figure 5.2: the unfiltered field norm, transits shaded",
+    )?;
     // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
     let probe = report
         .transits
@@ -123,7 +127,12 @@ pub(super) fn write_outputs(
         chart.y_range = Some((peak * 1e-8, peak * 3.0));
         let points = f.iter().copied().zip(psd.iter().copied()).skip(1).collect();
         chart = chart.with("", points, Style::Line);
-        out.write(name, &chart.to_svg())?;
+        let caption = if name.contains("before") {
+            "Thesis Figure 5.3: the spectrum of the analysed axis before filtering"
+        } else {
+            "Thesis Figure 5.4: the spectrum after the filter chain"
+        };
+        out.figure(name, &chart.to_svg(), caption)?;
     }
     // Figure 5.5: the filtered axis of every element during each transit.
     for (n, (start, filtered)) in stretches.iter().enumerate() {
@@ -135,7 +144,14 @@ pub(super) fn write_outputs(
                 .collect();
             chart = chart.with(sensors[i].key(), points, Style::Line);
         }
-        out.write(&format!("transit-{}.svg", n + 1), &chart.to_svg())?;
+        out.figure(
+            &format!("transit-{}.svg", n + 1),
+            &chart.to_svg(),
+            &format!(
+                "Thesis Figure 5.5: the filtered axis of every element during transit {}",
+                n + 1
+            ),
+        )?;
     }
     // Figures 5.7 and 5.8: peak and normalised decay across the array.
     for (name, title, normalized) in [
@@ -169,8 +185,37 @@ pub(super) fn write_outputs(
                 .collect();
             chart = chart.with(format!("transit {}", n + 1), points, Style::Line);
         }
-        out.write(name, &chart.to_svg())?;
+        let caption = if normalized {
+            "Thesis Figure 5.8: the disturbance across the array, normalised to the nearest element"
+        } else {
+            "Thesis Figure 5.7: the peak disturbance of every element"
+        };
+        out.figure(name, &chart.to_svg(), caption)?;
     }
+    let settings = vec![
+        (
+            "recording".to_owned(),
+            options.recording.display().to_string(),
+        ),
+        ("axis".to_owned(), options.axis.name().to_owned()),
+        (
+            "traction current".to_owned(),
+            format!("{} Hz", report.traction_hz),
+        ),
+        (
+            "calibration".to_owned(),
+            options
+                .calibration
+                .as_ref()
+                .map_or("none".to_owned(), |p| p.display().to_string()),
+        ),
+    ];
+    out.report(
+        "Neighbouring trains",
+        settings,
+        table(report),
+        &report.warnings,
+    )?;
     Ok(out.finish())
 }
 
