@@ -36,14 +36,21 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                 .collect();
             chart.bands_label = "disturbed (any run)".to_owned();
         }
-        for method in Method::ALL.iter().filter(|m| m.is_fused()) {
+        // Every method in the legend; the single sensors first, so the fused estimates are
+        // drawn over them.
+        for method in Method::ALL {
             let points = report
                 .estimates
                 .iter()
-                .filter(|e| e.family == family && e.method == *method && e.length_m == l25)
+                .filter(|e| e.family == family && e.method == method && e.length_m == l25)
                 .map(|e| (e.true_m, e.error_m))
                 .collect();
-            chart = chart.with(method.name(), points, Style::Points);
+            let name = if method.is_fused() {
+                method.name().to_owned()
+            } else {
+                format!("{method} (each sensor)")
+            };
+            chart = chart.with(name, points, Style::Points);
         }
         out.push((format!("error-along-route-{family}.svg"), chart.to_svg()));
         // Figures 4.5 (2.5 m) and accuracy at every threshold asked for.
