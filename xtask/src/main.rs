@@ -322,11 +322,11 @@ fn demo() -> Result<()> {
         out_dir.join("calibration/poses.csv").display()
     );
     println!(
-        "Calibration of the 22 magnetometers: {} (with .csv and .svg plots beside it)",
+        "Calibration of the 22 magnetometers: {} (with calibration-report.html, .csv and .svg plots beside it)",
         calibration.display()
     );
     println!(
-        "Localization benchmark of the drive: {} (localization.json, CSV, SVG plots)",
+        "Localization benchmark of the drive: {} (report.html to open in a browser, localization.json, CSV, SVG plots)",
         localization.display()
     );
     println!(
@@ -334,7 +334,7 @@ fn demo() -> Result<()> {
         excluded.display()
     );
     println!(
-        "Neighbouring trains at the station: {} (neighbor-train.json, CSV, SVG plots)",
+        "Neighbouring trains at the station: {} (report.html, neighbor-train.json, CSV, SVG plots)",
         neighbor.display()
     );
     Ok(())
