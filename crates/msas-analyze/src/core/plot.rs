@@ -113,6 +113,19 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     out
 }
 
+/// An axis's ticks over `lo..hi` (log10 values on a log axis), with their labels.
+fn axis_ticks(lo: f64, hi: f64, log: bool) -> Vec<(f64, String)> {
+    let positions = if log {
+        log_ticks(lo, hi)
+    } else {
+        ticks(lo, hi)
+    };
+    let shown: Vec<f64> = (positions.iter())
+        .map(|&t| if log { 10f64.powf(t) } else { t })
+        .collect();
+    positions.into_iter().zip(labels(&shown)).collect()
+}
+
 /// The labels of one axis's ticks, all in one format: plain decimals, or, when some tick
 /// needs it (below 0.001 or from 100 000), scientific notation for every tick.
 fn labels(values: &[f64]) -> Vec<String> {
@@ -255,16 +268,8 @@ impl Chart {
                 );
             }
         }
-        let x_ticks = if self.log_x {
-            log_ticks(x0, x1)
-        } else {
-            ticks(x0, x1)
-        };
-        let shown: Vec<f64> = (x_ticks.iter())
-            .map(|&t| if self.log_x { 10f64.powf(t) } else { t })
-            .collect();
-        for (t, text) in x_ticks.iter().zip(labels(&shown)) {
-            let x = px(*t);
+        for (t, text) in axis_ticks(x0, x1, self.log_x) {
+            let x = px(t);
             let _ = writeln!(
                 svg,
                 r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{text}</text>"##,
@@ -272,16 +277,8 @@ impl Chart {
                 TOP + plot_h + 18.0,
             );
         }
-        let y_ticks = if self.log_y {
-            log_ticks(y0, y1)
-        } else {
-            ticks(y0, y1)
-        };
-        let shown: Vec<f64> = (y_ticks.iter())
-            .map(|&t| if self.log_y { 10f64.powf(t) } else { t })
-            .collect();
-        for (t, text) in y_ticks.iter().zip(labels(&shown)) {
-            let y = py(*t);
+        for (t, text) in axis_ticks(y0, y1, self.log_y) {
+            let y = py(t);
             let _ = writeln!(
                 svg,
                 r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{text}</text>"##,
