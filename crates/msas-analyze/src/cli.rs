@@ -120,6 +120,10 @@ pub enum Command {
         /// array from one end), and report the accuracy with every sensor beside it.
         #[arg(long)]
         exclude_disturbed: bool,
+        /// Also write the signatures behind the figures (every run, sensor and 0.5 m) as the
+        /// table DIR/signatures/recording=NAME/part-0.parquet (or .csv).
+        #[arg(long, value_enum, value_name = "FORMAT")]
+        export: Option<FormatArg>,
         /// Output folder.
         #[arg(short, long, default_value = "localization")]
         output: PathBuf,
@@ -145,6 +149,11 @@ pub enum Command {
         /// Traction-current frequency, Hz [default: from the recording's array configuration].
         #[arg(long)]
         traction_hz: Option<f64>,
+        /// Also write the data behind the figures as tables in DIR (norm: 1 s norms; spectra:
+        /// before and after filtering; filtered: each transit's filtered axis, every sample),
+        /// Hive-partitioned like `export`.
+        #[arg(long, value_enum, value_name = "FORMAT")]
+        export: Option<FormatArg>,
         /// Output folder.
         #[arg(short, long, default_value = "neighbor-train")]
         output: PathBuf,
@@ -152,6 +161,51 @@ pub enum Command {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Recordings as tables for pandas, MATLAB, DuckDB or Spark (CONTRACT §10): magnetic,
+    /// imu, gnss_fix, gnss_velocity, nmea, diagnostics, log, can_raw, one file per table and
+    /// recording, Hive-partitioned: DIR/TABLE/recording=NAME/part-0.parquet (NAME the file
+    /// name without .mcap). Exporting a recording again replaces its files and keeps the
+    /// other recordings', so a fleet's exports are one dataset.
+    Export {
+        /// The recordings.
+        #[arg(required = true, num_args = 1..)]
+        recordings: Vec<PathBuf>,
+        /// File format.
+        #[arg(long, value_enum, default_value = "parquet")]
+        format: FormatArg,
+        /// Only the topics matching these patterns (*, ?, [..]; comma-separated or repeated),
+        /// e.g. '/msas/e0[1-3]/*,/gnss/*' [default: every topic].
+        #[arg(long, value_delimiter = ',', value_name = "GLOB")]
+        topics: Vec<String>,
+        /// Adds x_cal_ut, y_cal_ut, z_cal_ut, norm_cal_ut to the magnetic table.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// The dataset folder.
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+}
+
+/// Table file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// Apache Parquet (snappy).
+    Parquet,
+    /// CSV with a header line.
+    Csv,
+}
+
+impl FormatArg {
+    /// The table crate's format.
+    pub fn format(self) -> msas_table::Format {
+        match self {
+            FormatArg::Parquet => msas_table::Format::Parquet,
+            FormatArg::Csv => msas_table::Format::Csv,
+        }
+    }
 }
 
 pub fn parse_point(text: &str) -> Result<LatLon, String> {

@@ -1,6 +1,7 @@
 //! The analyses of MSAS recordings, one module tree per command: [`calibrate`] (thesis
-//! chapter 3), [`localize`] (the localization benchmark, chapter 4) and [`neighbor`] (the
-//! neighbouring-train analysis, chapter 5), on a shared [`core`]: the names of things, the
+//! chapter 3), [`localize`] (the localization benchmark, chapter 4), [`neighbor`] (the
+//! neighbouring-train analysis, chapter 5) and [`export`] (recordings as Parquet or CSV
+//! tables), on a shared [`core`]: the names of things, the
 //! one pass over a recording's samples, `calibration.json`, statistics, the transit
 //! detector, output folders and SVG charts.
 //!
@@ -18,6 +19,7 @@ pub mod calibrate;
 pub mod cli;
 pub mod core;
 mod error;
+pub mod export;
 pub mod localize;
 pub mod neighbor;
 

@@ -8,6 +8,7 @@ use msas_analyze::calibrate::fit::Method;
 use msas_analyze::calibrate::{self, CalibrateOptions};
 use msas_analyze::cli::{Cli, Command, MethodArg};
 use msas_analyze::core::kinds::Axis;
+use msas_analyze::export::{self, ExportOptions};
 use msas_analyze::localize::{self, Component, LocalizeOptions};
 use msas_analyze::neighbor::{self, NeighborOptions};
 
@@ -119,6 +120,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             positions,
             component,
             exclude_disturbed,
+            export,
             output,
             quiet,
         } => {
@@ -154,6 +156,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 positions,
                 component,
                 exclude_disturbed,
+                export: export.map(|f| f.format()),
                 output,
             };
             let report = with_bar(quiet, "reading", |p| localize::run(&options, p))?;
@@ -170,6 +173,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             calibration,
             axis,
             traction_hz,
+            export,
             output,
             quiet,
         } => {
@@ -184,6 +188,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 calibration,
                 axis,
                 traction_hz,
+                export: export.map(|f| f.format()),
                 output,
             };
             let report = with_bar(quiet, "reading", |p| {
@@ -194,6 +199,38 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!(
                 "wrote {} files into {}",
                 report.written.len(),
+                options.output.display()
+            );
+            Ok(())
+        }
+        Command::Export {
+            recordings,
+            format,
+            topics,
+            calibration,
+            output,
+            quiet,
+        } => {
+            let options = ExportOptions {
+                recordings,
+                format: format.format(),
+                topics,
+                calibration,
+                output,
+                messages_per_part: export::MESSAGES_PER_PART,
+            };
+            let started = std::time::Instant::now();
+            let report = with_bar(quiet, "exporting", |p| {
+                export::run(&options, &mut |n, total| p("", n, total))
+            })?;
+            warn_all(&report.warnings);
+            print!("{}", export::table(&report));
+            let elapsed_s = started.elapsed().as_secs_f64();
+            eprintln!(
+                "exported {} messages ({:.1} min recorded) in {elapsed_s:.1} s ({:.0}x real time) into {}",
+                report.messages,
+                report.recorded_s / 60.0,
+                report.recorded_s / elapsed_s.max(1e-9),
                 options.output.display()
             );
             Ok(())

@@ -78,6 +78,7 @@ fn options(d: &Drive, lengths: Vec<f64>) -> LocalizeOptions {
         positions: 100,
         component: Component::Norm,
         exclude_disturbed: false,
+        export: None,
         output: d.out.clone(),
     }
 }

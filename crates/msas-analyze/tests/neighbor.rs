@@ -23,6 +23,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
         calibration: None,
         axis: msas_analyze::core::kinds::Axis::X,
         traction_hz: None,
+        export: None,
         output: dir.path().join("results"),
     };
     let report = run(&options, &mut |_, _| {}).unwrap();

@@ -48,7 +48,7 @@ mod writer;
 
 pub use array::ArrayConfig;
 pub use error::{Error, Result};
-pub use reader::{Decoded, Messages, Recording, TopicInfo};
+pub use reader::{Decoded, Messages, RawMessage, RawMessages, Recording, TopicInfo};
 pub use recover::{partial_path, recover, RecoverReport};
 pub use sink::{MemoryReport, MemorySink, MessageSink};
 pub use writer::{ChannelId, RecordingWriter, WriterOptions};

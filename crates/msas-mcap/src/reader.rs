@@ -233,6 +233,28 @@ impl Recording {
         start_ns: u64,
         end_ns: u64,
     ) -> Result<Messages<T>> {
+        Ok(Messages {
+            path: self.path.clone(),
+            raw: self.raw_messages_between(topics, start_ns, end_ns)?,
+            done: false,
+            _message: PhantomData,
+        })
+    }
+
+    /// The messages of `topics` in log-time order, undecoded (the JSON bytes), for a reader
+    /// that decodes each topic as its own type.
+    pub fn raw_messages(&self, topics: &[&str]) -> Result<RawMessages> {
+        self.raw_messages_between(topics, 0, u64::MAX)
+    }
+
+    /// Like [`Recording::raw_messages`], only the messages with `start_ns <= log time <
+    /// end_ns`.
+    pub fn raw_messages_between(
+        &self,
+        topics: &[&str],
+        start_ns: u64,
+        end_ns: u64,
+    ) -> Result<RawMessages> {
         let mut options = IndexedReaderOptions::new()
             .include_topics(topics.iter().map(|t| t.to_string()))
             .with_order(mcap::sans_io::indexed_reader::ReadOrder::LogTime)
@@ -258,14 +280,15 @@ impl Recording {
             .iter()
             .map(|(&id, c)| (id, Arc::<str>::from(c.topic.as_str())))
             .collect();
-        Ok(Messages {
+        Ok(RawMessages {
             path: self.path.clone(),
             file,
             reader,
             buffer: Vec::new(),
             topics_by_channel,
             done: !any_channel,
-            _message: PhantomData,
+            message: Vec::new(),
+            header: (0, 0, 0),
         })
     }
 }
@@ -289,13 +312,108 @@ fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>> {
     Ok(reader.finish())
 }
 
-/// Iterator over decoded messages, see [`Recording::messages`].
-pub struct Messages<T> {
+/// One message as stored: its topic, times and JSON bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawMessage<'a> {
+    /// Topic it was read from.
+    pub topic: &'a Arc<str>,
+    /// Log time, ns.
+    pub log_time_ns: u64,
+    /// Publish time, ns.
+    pub publish_time_ns: u64,
+    /// The message's JSON.
+    pub data: &'a [u8],
+}
+
+/// Undecoded messages in log-time order, see [`Recording::raw_messages`]. Not an
+/// [`Iterator`]: each message borrows the chunk it was read from until the next call.
+pub struct RawMessages {
     path: PathBuf,
     file: File,
     reader: IndexedReader,
     buffer: Vec<u8>,
     topics_by_channel: BTreeMap<u16, Arc<str>>,
+    done: bool,
+    /// The last message: its JSON, and channel, log and publish time.
+    message: Vec<u8>,
+    header: (u16, u64, u64),
+}
+
+impl std::fmt::Debug for RawMessages {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RawMessages")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The topic of a channel the summary does not name.
+static NO_TOPIC: std::sync::LazyLock<Arc<str>> = std::sync::LazyLock::new(|| Arc::from(""));
+
+impl RawMessages {
+    /// The recording read.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The next message, `None` after the last one. After an error, `None` follows.
+    pub fn next_raw(&mut self) -> Result<Option<RawMessage<'_>>> {
+        if self.done {
+            return Ok(None);
+        }
+        loop {
+            let Some(event) = self.reader.next_event() else {
+                self.done = true;
+                return Ok(None);
+            };
+            let event = match event {
+                Ok(event) => event,
+                Err(e) => {
+                    self.done = true;
+                    return Err(Error::mcap(self.path.display().to_string(), e));
+                }
+            };
+            match event {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    self.buffer.resize(length, 0);
+                    let read = self
+                        .file
+                        .seek(SeekFrom::Start(offset))
+                        .and_then(|_| self.file.read_exact(&mut self.buffer));
+                    if let Err(e) = read {
+                        self.done = true;
+                        return Err(Error::io(&self.path, e));
+                    }
+                    if let Err(e) = self.reader.insert_chunk_record_data(offset, &self.buffer) {
+                        self.done = true;
+                        return Err(Error::mcap(self.path.display().to_string(), e));
+                    }
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    // Copied out of the chunk: the borrow checker cannot yet let a loop
+                    // return a borrow of the reader it polls (and a message is ~200 bytes).
+                    self.message.clear();
+                    self.message.extend_from_slice(data);
+                    self.header = (header.channel_id, header.log_time, header.publish_time);
+                    break;
+                }
+            }
+        }
+        let (channel, log_time_ns, publish_time_ns) = self.header;
+        Ok(Some(RawMessage {
+            topic: self.topics_by_channel.get(&channel).unwrap_or(&NO_TOPIC),
+            log_time_ns,
+            publish_time_ns,
+            data: &self.message,
+        }))
+    }
+}
+
+/// Iterator over decoded messages, see [`Recording::messages`].
+pub struct Messages<T> {
+    /// The recording, for error messages (the raw reader is borrowed while one is made).
+    path: PathBuf,
+    raw: RawMessages,
     done: bool,
     _message: PhantomData<T>,
 }
@@ -310,45 +428,25 @@ impl<T> std::fmt::Debug for Messages<T> {
 
 impl<T: DeserializeOwned> Messages<T> {
     fn next_inner(&mut self) -> Result<Option<Decoded<T>>> {
-        loop {
-            let Some(event) = self.reader.next_event() else {
-                return Ok(None);
-            };
-            let context = || format!("{}", self.path.display());
-            match event.map_err(|e| Error::mcap(context(), e))? {
-                IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    self.buffer.resize(length, 0);
-                    self.file
-                        .seek(SeekFrom::Start(offset))
-                        .and_then(|_| self.file.read_exact(&mut self.buffer))
-                        .map_err(|e| Error::io(&self.path, e))?;
-                    self.reader
-                        .insert_chunk_record_data(offset, &self.buffer)
-                        .map_err(|e| Error::mcap(context(), e))?;
-                }
-                IndexedReadEvent::Message { header, data } => {
-                    let topic = self
-                        .topics_by_channel
-                        .get(&header.channel_id)
-                        .cloned()
-                        .unwrap_or_else(|| Arc::from(""));
-                    let message = serde_json::from_slice(data).map_err(|source| Error::Json {
-                        context: format!(
-                            "{}: message on {topic} at {} ns",
-                            self.path.display(),
-                            header.log_time
-                        ),
-                        source,
-                    })?;
-                    return Ok(Some(Decoded {
-                        topic,
-                        log_time_ns: header.log_time,
-                        publish_time_ns: header.publish_time,
-                        message,
-                    }));
-                }
-            }
-        }
+        let path = &self.path;
+        let Some(m) = self.raw.next_raw()? else {
+            return Ok(None);
+        };
+        let message = serde_json::from_slice(m.data).map_err(|source| Error::Json {
+            context: format!(
+                "{}: message on {} at {} ns",
+                path.display(),
+                m.topic,
+                m.log_time_ns
+            ),
+            source,
+        })?;
+        Ok(Some(Decoded {
+            topic: m.topic.clone(),
+            log_time_ns: m.log_time_ns,
+            publish_time_ns: m.publish_time_ns,
+            message,
+        }))
     }
 }
 

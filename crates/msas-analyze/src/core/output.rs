@@ -44,6 +44,29 @@ impl OutputDir {
         Ok(())
     }
 
+    /// Writes a table of the data behind the figures, Hive-partitioned as `msas-analyze
+    /// export` writes recordings: `DIR/name/recording=NAME/part-0.EXT`, NAME the recording's
+    /// file name without `.mcap`. `rows` appends the rows.
+    pub(crate) fn table(
+        &mut self,
+        name: &str,
+        recording: &Path,
+        format: msas_table::Format,
+        columns: &[msas_table::Column],
+        rows: impl FnOnce(&mut msas_table::TableWriter) -> msas_table::Result<()>,
+    ) -> Result<()> {
+        let partition = crate::export::recording_name(recording)?;
+        let table_error = |e: msas_table::Error| Error::Data(e.to_string());
+        msas_table::clear_partition(&self.dir, name, &partition).map_err(table_error)?;
+        let mut writer =
+            msas_table::TableWriter::create(&self.dir, name, &partition, 0, format, columns)
+                .map_err(table_error)?;
+        rows(&mut writer).map_err(table_error)?;
+        let summary = writer.finish().map_err(table_error)?;
+        self.written.push(summary.path);
+        Ok(())
+    }
+
     /// Writes `report.html`: the settings, the summary table, the warnings, every figure
     /// written so far and links to every other file.
     pub(crate) fn report(
@@ -55,7 +78,8 @@ impl OutputDir {
     ) -> Result<()> {
         let files = (self.written.iter())
             .filter(|p| p.extension().is_none_or(|e| e != "svg"))
-            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .filter_map(|p| p.strip_prefix(&self.dir).ok())
+            .map(|p| p.to_string_lossy().replace('\\', "/"))
             .collect();
         let report = Report {
             title: title.to_owned(),

@@ -82,6 +82,8 @@ pub struct LocalizeOptions {
     /// Leave out the sensors and stretches a neighbouring train disturbs (and report the
     /// accuracy without doing so beside it).
     pub exclude_disturbed: bool,
+    /// Also write the data behind the figures as tables (the signatures), in this format.
+    pub export: Option<msas_table::Format>,
     /// Output folder.
     pub output: PathBuf,
 }
@@ -337,7 +339,7 @@ pub fn run(
         exclusion,
         written: Vec::new(),
     };
-    report.written = output::write_outputs(options, &report)?;
+    report.written = output::write_outputs(options, &report, &sig, &runs)?;
     Ok(report)
 }
 

@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use super::accuracy::{accuracy, headline_length};
-use super::runs::LatLon;
+use super::runs::{LatLon, Run};
+use super::signatures::Signatures;
 use super::{
     DisturbedRow, DisturbedStretch, Exclusion, LocalizeOptions, LocalizeReport, ResultRow,
     RunReport, MATCH_STEP_M, RESAMPLE_STEP_M,
@@ -52,8 +53,13 @@ struct Parameters {
 pub(super) fn write_outputs(
     options: &LocalizeOptions,
     report: &LocalizeReport,
+    signatures: &Signatures,
+    runs: &[Run],
 ) -> Result<Vec<PathBuf>> {
     let mut out = crate::core::output::OutputDir::create(&options.output)?;
+    if let Some(format) = options.export {
+        write_signatures(&mut out, options, format, signatures, runs)?;
+    }
     let file = FileOut {
         reference_run: report.reference_run,
         runs: report.runs.len(),
@@ -223,6 +229,47 @@ fn caption(name: &str) -> String {
         "Figure"
     };
     what.to_owned()
+}
+
+/// The `signatures` table (CONTRACT §10): every run's band-passed signature of every sensor
+/// on the matching grid, as the estimates matched it.
+fn write_signatures(
+    out: &mut crate::core::output::OutputDir,
+    options: &LocalizeOptions,
+    format: msas_table::Format,
+    signatures: &Signatures,
+    runs: &[Run],
+) -> Result<()> {
+    use msas_table::{Column, Kind, Value};
+    let columns = [
+        Column::new("run", Kind::U32),
+        Column::new("family", Kind::Str),
+        Column::new("element", Kind::U8),
+        Column::new("distance_m", Kind::F64),
+        Column::new("value_ut", Kind::F64),
+    ];
+    out.table(
+        "signatures",
+        &options.recording,
+        format,
+        &columns,
+        |table| {
+            for (r, run) in runs.iter().enumerate() {
+                for (i, sensor) in signatures.sensors.iter().enumerate() {
+                    for (k, v) in signatures.per_run[r][i].iter().enumerate() {
+                        table.append(&[
+                            Value::U32(run.number as u32),
+                            Value::Str(sensor.family.name()),
+                            Value::U8(sensor.element),
+                            Value::F64(k as f64 * MATCH_STEP_M),
+                            Value::F64(*v),
+                        ])?;
+                    }
+                }
+            }
+            Ok(())
+        },
+    )
 }
 
 /// The summary tables printed at the end: accuracy (%) by method and length, per family and

@@ -36,6 +36,9 @@ pub struct NeighborOptions {
     pub axis: Axis,
     /// Traction-current fundamental, Hz; from the recording's array configuration when `None`.
     pub traction_hz: Option<f64>,
+    /// Also write the data behind the figures as tables (norms, spectra, filtered
+    /// transits), in this format.
+    pub export: Option<msas_table::Format>,
     /// Output folder.
     pub output: PathBuf,
 }

@@ -46,6 +46,17 @@ pub(super) fn write_outputs(
     };
     let json = serde_json::to_string_pretty(&file).map_err(|e| Error::Data(e.to_string()))?;
     out.write("neighbor-train.json", &(json + "\n"))?;
+    if let Some(format) = options.export {
+        let data = FigureData {
+            sensors,
+            members,
+            kept,
+            stretches,
+            fs,
+            t0,
+        };
+        data.write(&mut out, &options.recording, format)?;
+    }
     let mut csv = String::from(
         "transit,start_unix_s,end_unix_s,nearest_element,side,element,peak_ut,normalized\n",
     );
@@ -217,6 +228,106 @@ pub(super) fn write_outputs(
         &report.warnings,
     )?;
     Ok(out.finish())
+}
+
+/// The data behind the figures, as tables (CONTRACT §10).
+struct FigureData<'a> {
+    sensors: &'a [SensorId],
+    members: &'a [usize],
+    kept: &'a [Kept],
+    stretches: &'a [(usize, Vec<Vec<f64>>)],
+    fs: f64,
+    t0: f64,
+}
+
+impl FigureData<'_> {
+    /// `norm` (Figure 5.2: every sensor's field norm, 1 s means), `spectra` (Figures 5.3 and
+    /// 5.4: every sensor's Welch spectrum of the axis before and after the filters) and
+    /// `filtered` (Figure 5.5: the filtered axis of the detection family during each transit,
+    /// every sample).
+    fn write(
+        &self,
+        out: &mut crate::core::output::OutputDir,
+        recording: &std::path::Path,
+        format: msas_table::Format,
+    ) -> Result<()> {
+        use msas_table::{Column, Kind, Value};
+        let sensor_columns = || {
+            vec![
+                Column::new("family", Kind::Str),
+                Column::new("element", Kind::U8),
+            ]
+        };
+        let mut columns = sensor_columns();
+        columns.extend([
+            Column::new("unix_s", Kind::F64),
+            Column::new("norm_ut", Kind::F64),
+            Column::new("samples", Kind::U32),
+        ]);
+        out.table("norm", recording, format, &columns, |table| {
+            for (sensor, kept) in self.sensors.iter().zip(self.kept) {
+                for (s, (sum, count)) in kept.norm_per_s.iter().enumerate() {
+                    if *count > 0 {
+                        table.append(&[
+                            Value::Str(sensor.family.name()),
+                            Value::U8(sensor.element),
+                            Value::F64(self.t0 + s as f64),
+                            Value::F64(sum / f64::from(*count)),
+                            Value::U32(*count),
+                        ])?;
+                    }
+                }
+            }
+            Ok(())
+        })?;
+        let mut columns = sensor_columns();
+        columns.extend([
+            Column::new("stage", Kind::Str),
+            Column::new("frequency_hz", Kind::F64),
+            Column::new("psd_ut2_per_hz", Kind::F64),
+        ]);
+        out.table("spectra", recording, format, &columns, |table| {
+            for (sensor, kept) in self.sensors.iter().zip(self.kept) {
+                for (stage, (f, psd)) in [
+                    ("before", &kept.raw_spectrum),
+                    ("after", &kept.filtered_spectrum),
+                ] {
+                    for (f, p) in f.iter().zip(psd) {
+                        table.append(&[
+                            Value::Str(sensor.family.name()),
+                            Value::U8(sensor.element),
+                            Value::Str(stage),
+                            Value::F64(*f),
+                            Value::F64(*p),
+                        ])?;
+                    }
+                }
+            }
+            Ok(())
+        })?;
+        let mut columns = vec![Column::new("transit", Kind::U32)];
+        columns.extend(sensor_columns());
+        columns.extend([
+            Column::new("unix_s", Kind::F64),
+            Column::new("filtered_ut", Kind::F64),
+        ]);
+        out.table("filtered", recording, format, &columns, |table| {
+            for (n, (start, filtered)) in self.stretches.iter().enumerate() {
+                for (&i, y) in self.members.iter().zip(filtered) {
+                    for (k, v) in y.iter().enumerate() {
+                        table.append(&[
+                            Value::U32(n as u32 + 1),
+                            Value::Str(self.sensors[i].family.name()),
+                            Value::U8(self.sensors[i].element),
+                            Value::F64(self.t0 + (start + k) as f64 / self.fs),
+                            Value::F64(*v),
+                        ])?;
+                    }
+                }
+            }
+            Ok(())
+        })
+    }
 }
 
 /// The summary printed at the end.

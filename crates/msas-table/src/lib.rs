@@ -1,0 +1,630 @@
+//! Tables of typed columns, written as Parquet or CSV, so that recordings and analysis results
+//! reach pandas, MATLAB, DuckDB and Spark without a line of our code on their side.
+//!
+//! A [`TableWriter`] writes one part of one table of one recording into a Hive-partitioned
+//! folder (CONTRACT §10): `ROOT/TABLE/recording=NAME/part-0.parquet` (or `.csv`; `part-1`, … for
+//! the next stretches of a recording written in parallel), so that the exports
+//! of a whole fleet read as one dataset with a `recording` column. Rows are appended one at a
+//! time, buffered in column arrays, and handed to the Arrow writers in batches of
+//! [`BATCH_ROWS`]: memory stays bounded by a batch and a Parquet row group, whatever the length
+//! of the table.
+//!
+//! ```
+//! use msas_table::{Column, Format, Kind, TableWriter, Value};
+//! # let dir = tempfile::tempdir()?;
+//! let columns = [Column::new("log_time_ns", Kind::I64), Column::new("x_ut", Kind::F64)];
+//! let mut table = TableWriter::create(dir.path(), "magnetic", "drive", 0, Format::Csv, &columns)?;
+//! table.append(&[Value::I64(1_565_000_000_000_000_000), Value::F64(21.5)])?;
+//! let summary = table.finish()?;
+//! assert_eq!(summary.rows, 1);
+//! let text = std::fs::read_to_string(dir.path().join("magnetic/recording=drive/part-0.csv"))?;
+//! assert_eq!(text, "log_time_ns,x_ut\n1565000000000000000,21.5\n");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+#![deny(missing_docs)]
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::builder::{
+    BooleanBuilder, Float64Builder, Int64Builder, StringBuilder, UInt16Builder, UInt32Builder,
+    UInt64Builder, UInt8Builder,
+};
+use arrow_array::{ArrayRef, RecordBatch};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+/// Rows buffered before they are handed to the file writer as one record batch.
+pub const BATCH_ROWS: usize = 65_536;
+
+/// Rows in one Parquet row group: readers can skip groups by their statistics, and the writer
+/// holds at most one group's encoded pages.
+pub const ROW_GROUP_ROWS: usize = 262_144;
+
+/// What can go wrong while writing a table.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file or folder could not be created or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The Arrow or Parquet writer refused a batch.
+    #[error("{path}: {message}")]
+    Writer {
+        /// The file.
+        path: PathBuf,
+        /// The writer's message.
+        message: String,
+    },
+    /// A row does not fit the table's columns (a bug in the caller).
+    #[error("table {table}: {message}")]
+    Row {
+        /// The table.
+        table: String,
+        /// What did not fit.
+        message: String,
+    },
+    /// A recording or table name that cannot be a folder name.
+    #[error("{0:?} cannot name a partition: it must be a file name without '/' or '='")]
+    Name(String),
+}
+
+/// Result with [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// The file format of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Format {
+    /// Apache Parquet, snappy-compressed (what MATLAB's `parquetread` reads too).
+    Parquet,
+    /// Comma-separated values with a header line; an empty field is a null.
+    Csv,
+}
+
+impl Format {
+    /// The file name extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Parquet => "parquet",
+            Format::Csv => "csv",
+        }
+    }
+
+    /// The format with that name (`parquet`, `csv`).
+    pub fn parse(name: &str) -> Option<Format> {
+        match name {
+            "parquet" => Some(Format::Parquet),
+            "csv" => Some(Format::Csv),
+            _ => None,
+        }
+    }
+}
+
+/// The type of a column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// Unsigned 8-bit integer.
+    U8,
+    /// Unsigned 16-bit integer.
+    U16,
+    /// Unsigned 32-bit integer.
+    U32,
+    /// Unsigned 64-bit integer.
+    U64,
+    /// Signed 64-bit integer (times in nanoseconds).
+    I64,
+    /// 64-bit float, every value present.
+    F64,
+    /// 64-bit float that may be null.
+    OptF64,
+    /// Boolean.
+    Bool,
+    /// UTF-8 text.
+    Str,
+}
+
+impl Kind {
+    fn data_type(self) -> DataType {
+        match self {
+            Kind::U8 => DataType::UInt8,
+            Kind::U16 => DataType::UInt16,
+            Kind::U32 => DataType::UInt32,
+            Kind::U64 => DataType::UInt64,
+            Kind::I64 => DataType::Int64,
+            Kind::F64 | Kind::OptF64 => DataType::Float64,
+            Kind::Bool => DataType::Boolean,
+            Kind::Str => DataType::Utf8,
+        }
+    }
+}
+
+/// One column: its name and type.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Column {
+    /// The name, with its unit (`x_ut`, `log_time_ns`).
+    pub name: String,
+    /// The type.
+    pub kind: Kind,
+}
+
+impl Column {
+    /// A column.
+    pub fn new(name: impl Into<String>, kind: Kind) -> Self {
+        Column {
+            name: name.into(),
+            kind,
+        }
+    }
+}
+
+/// One value of a row, matching its column's [`Kind`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Value<'a> {
+    /// For [`Kind::U8`].
+    U8(u8),
+    /// For [`Kind::U16`].
+    U16(u16),
+    /// For [`Kind::U32`].
+    U32(u32),
+    /// For [`Kind::U64`].
+    U64(u64),
+    /// For [`Kind::I64`].
+    I64(i64),
+    /// For [`Kind::F64`].
+    F64(f64),
+    /// For [`Kind::OptF64`].
+    OptF64(Option<f64>),
+    /// For [`Kind::Bool`].
+    Bool(bool),
+    /// For [`Kind::Str`].
+    Str(&'a str),
+}
+
+/// A column's values not yet written.
+#[derive(Debug)]
+enum Builder {
+    U8(UInt8Builder),
+    U16(UInt16Builder),
+    U32(UInt32Builder),
+    U64(UInt64Builder),
+    I64(Int64Builder),
+    F64(Float64Builder),
+    Bool(BooleanBuilder),
+    Str(StringBuilder),
+}
+
+impl Builder {
+    fn new(kind: Kind) -> Self {
+        match kind {
+            Kind::U8 => Builder::U8(UInt8Builder::with_capacity(BATCH_ROWS)),
+            Kind::U16 => Builder::U16(UInt16Builder::with_capacity(BATCH_ROWS)),
+            Kind::U32 => Builder::U32(UInt32Builder::with_capacity(BATCH_ROWS)),
+            Kind::U64 => Builder::U64(UInt64Builder::with_capacity(BATCH_ROWS)),
+            Kind::I64 => Builder::I64(Int64Builder::with_capacity(BATCH_ROWS)),
+            Kind::F64 | Kind::OptF64 => Builder::F64(Float64Builder::with_capacity(BATCH_ROWS)),
+            Kind::Bool => Builder::Bool(BooleanBuilder::with_capacity(BATCH_ROWS)),
+            Kind::Str => Builder::Str(StringBuilder::with_capacity(BATCH_ROWS, 16 * BATCH_ROWS)),
+        }
+    }
+
+    /// Appends `value`; false when it is of another type than the column.
+    fn push(&mut self, value: &Value<'_>, nullable: bool) -> bool {
+        match (self, value) {
+            (Builder::U8(b), Value::U8(v)) => b.append_value(*v),
+            (Builder::U16(b), Value::U16(v)) => b.append_value(*v),
+            (Builder::U32(b), Value::U32(v)) => b.append_value(*v),
+            (Builder::U64(b), Value::U64(v)) => b.append_value(*v),
+            (Builder::I64(b), Value::I64(v)) => b.append_value(*v),
+            (Builder::F64(b), Value::F64(v)) => b.append_value(*v),
+            (Builder::F64(b), Value::OptF64(v)) if nullable => b.append_option(*v),
+            (Builder::Bool(b), Value::Bool(v)) => b.append_value(*v),
+            (Builder::Str(b), Value::Str(v)) => b.append_value(v),
+            _ => return false,
+        }
+        true
+    }
+
+    fn finish(&mut self) -> ArrayRef {
+        match self {
+            Builder::U8(b) => Arc::new(b.finish()),
+            Builder::U16(b) => Arc::new(b.finish()),
+            Builder::U32(b) => Arc::new(b.finish()),
+            Builder::U64(b) => Arc::new(b.finish()),
+            Builder::I64(b) => Arc::new(b.finish()),
+            Builder::F64(b) => Arc::new(b.finish()),
+            Builder::Bool(b) => Arc::new(b.finish()),
+            Builder::Str(b) => Arc::new(b.finish()),
+        }
+    }
+}
+
+enum Sink {
+    Parquet(Box<ArrowWriter<BufWriter<File>>>),
+    Csv(Box<arrow_csv::Writer<BufWriter<File>>>),
+}
+
+impl std::fmt::Debug for Sink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Sink::Parquet(_) => "Sink::Parquet",
+            Sink::Csv(_) => "Sink::Csv",
+        })
+    }
+}
+
+/// What a finished table holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TableSummary {
+    /// The file written.
+    pub path: PathBuf,
+    /// Rows written.
+    pub rows: u64,
+}
+
+/// Writes one table of one recording (see the crate doc).
+#[derive(Debug)]
+pub struct TableWriter {
+    table: String,
+    path: PathBuf,
+    columns: Vec<Column>,
+    schema: SchemaRef,
+    builders: Vec<Builder>,
+    buffered: usize,
+    rows: u64,
+    sink: Sink,
+}
+
+/// The folder of one table's partition: `root/table/recording=name`.
+pub fn partition_dir(root: &Path, table: &str, recording: &str) -> Result<PathBuf> {
+    for name in [table, recording] {
+        if name.is_empty()
+            || name.contains(['/', '\\', '='])
+            || name == "."
+            || name == ".."
+            || name.chars().any(char::is_control)
+        {
+            return Err(Error::Name(name.to_owned()));
+        }
+    }
+    Ok(root.join(table).join(format!("recording={recording}")))
+}
+
+/// Removes the part files an earlier export of the same recording left in `root/table/`
+/// (the other recordings' partitions stay), before the parts of a new one are written.
+pub fn clear_partition(root: &Path, table: &str, recording: &str) -> Result<()> {
+    let dir = partition_dir(root, table, recording)?;
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| Error::Io { path, source }
+    };
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(&dir)(e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(io(&dir))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with("part-") && (name.ends_with(".parquet") || name.ends_with(".csv")) {
+            std::fs::remove_file(entry.path()).map_err(io(&entry.path()))?;
+        }
+    }
+    Ok(())
+}
+
+impl TableWriter {
+    /// Creates `root/table/recording=NAME/part-N.EXT` (and the folders). Parts are numbered
+    /// in time order; see [`clear_partition`] to drop an earlier export's parts first.
+    pub fn create(
+        root: &Path,
+        table: &str,
+        recording: &str,
+        part: usize,
+        format: Format,
+        columns: &[Column],
+    ) -> Result<Self> {
+        let dir = partition_dir(root, table, recording)?;
+        let io = |path: &Path| {
+            let path = path.to_owned();
+            move |source| Error::Io { path, source }
+        };
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let path = dir.join(format!("part-{part}.{}", format.extension()));
+        let schema: SchemaRef = Arc::new(Schema::new(
+            columns
+                .iter()
+                .map(|c| Field::new(&c.name, c.kind.data_type(), c.kind == Kind::OptF64))
+                .collect::<Vec<_>>(),
+        ));
+        let file = BufWriter::with_capacity(1 << 20, File::create(&path).map_err(io(&path))?);
+        let writer_error = |e: &dyn std::fmt::Display| Error::Writer {
+            path: path.clone(),
+            message: e.to_string(),
+        };
+        let sink = match format {
+            Format::Parquet => {
+                let properties = WriterProperties::builder()
+                    .set_compression(Compression::SNAPPY)
+                    .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
+                    .build();
+                let writer = ArrowWriter::try_new(file, schema.clone(), Some(properties))
+                    .map_err(|e| writer_error(&e))?;
+                Sink::Parquet(Box::new(writer))
+            }
+            Format::Csv => Sink::Csv(Box::new(
+                arrow_csv::WriterBuilder::new()
+                    .with_header(true)
+                    .build(file),
+            )),
+        };
+        Ok(TableWriter {
+            table: table.to_owned(),
+            path,
+            columns: columns.to_vec(),
+            schema,
+            builders: columns.iter().map(|c| Builder::new(c.kind)).collect(),
+            buffered: 0,
+            rows: 0,
+            sink,
+        })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Rows appended so far.
+    pub fn rows(&self) -> u64 {
+        self.rows + self.buffered as u64
+    }
+
+    /// Appends one row, a value per column in the columns' order.
+    pub fn append(&mut self, row: &[Value<'_>]) -> Result<()> {
+        if row.len() != self.columns.len() {
+            return Err(Error::Row {
+                table: self.table.clone(),
+                message: format!("{} values for {} columns", row.len(), self.columns.len()),
+            });
+        }
+        for (i, value) in row.iter().enumerate() {
+            let nullable = self.columns[i].kind == Kind::OptF64;
+            if !self.builders[i].push(value, nullable) {
+                // Keep the columns the same length: undo nothing, refuse the table.
+                return Err(Error::Row {
+                    table: self.table.clone(),
+                    message: format!(
+                        "{value:?} does not fit column {} ({:?})",
+                        self.columns[i].name, self.columns[i].kind
+                    ),
+                });
+            }
+        }
+        self.buffered += 1;
+        if self.buffered >= BATCH_ROWS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        if self.buffered == 0 {
+            return Ok(());
+        }
+        let arrays = self.builders.iter_mut().map(Builder::finish).collect();
+        let error = |e: &dyn std::fmt::Display| Error::Writer {
+            path: self.path.clone(),
+            message: e.to_string(),
+        };
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(|e| error(&e))?;
+        match &mut self.sink {
+            Sink::Parquet(w) => w.write(&batch).map_err(|e| error(&e))?,
+            Sink::Csv(w) => w.write(&batch).map_err(|e| error(&e))?,
+        }
+        self.rows += self.buffered as u64;
+        self.buffered = 0;
+        Ok(())
+    }
+
+    /// Writes what is buffered and closes the file (a Parquet file is readable only once its
+    /// footer is written). A table with no rows is a file with the header or schema only.
+    pub fn finish(mut self) -> Result<TableSummary> {
+        self.flush()?;
+        let path = self.path.clone();
+        let error = |e: &dyn std::fmt::Display| Error::Writer {
+            path: path.clone(),
+            message: e.to_string(),
+        };
+        match self.sink {
+            Sink::Parquet(w) => {
+                w.close().map_err(|e| error(&e))?;
+            }
+            Sink::Csv(w) => {
+                let mut file = w.into_inner();
+                if self.rows == 0 {
+                    // Arrow's CSV writer writes the header with the first batch only.
+                    let header: Vec<&str> = self.columns.iter().map(|c| c.name.as_str()).collect();
+                    writeln!(file, "{}", header.join(",")).map_err(|e| error(&e))?;
+                }
+                file.flush().map_err(|e| error(&e))?;
+            }
+        }
+        Ok(TableSummary {
+            path: self.path,
+            rows: self.rows,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn columns() -> Vec<Column> {
+        vec![
+            Column::new("log_time_ns", Kind::I64),
+            Column::new("element", Kind::U8),
+            Column::new("family", Kind::Str),
+            Column::new("x_ut", Kind::F64),
+            Column::new("course_deg", Kind::OptF64),
+        ]
+    }
+
+    fn write(format: Format, rows: usize) -> (tempfile::TempDir, TableSummary) {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let mut t = TableWriter::create(dir.path(), "magnetic", "drive", 0, format, &columns())
+            .expect("create");
+        for i in 0..rows {
+            t.append(&[
+                Value::I64(1_565_000_000_000_000_000 + i as i64 * 5_000_000),
+                Value::U8((i % 11 + 1) as u8),
+                Value::Str(if i % 2 == 0 { "pni" } else { "kmx, \"b\"" }),
+                Value::F64(0.1 * i as f64 - 3.0e-7),
+                Value::OptF64((i % 3 != 0).then_some(i as f64)),
+            ])
+            .expect("append");
+        }
+        let summary = t.finish().expect("finish");
+        (dir, summary)
+    }
+
+    #[test]
+    fn csv_quotes_text_with_commas_and_leaves_nulls_empty_and_floats_exact() {
+        let (_dir, summary) = write(Format::Csv, 4);
+        assert!(summary
+            .path
+            .ends_with("magnetic/recording=drive/part-0.csv"));
+        let text = std::fs::read_to_string(&summary.path).expect("read");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "log_time_ns,element,family,x_ut,course_deg");
+        assert_eq!(lines[1], "1565000000000000000,1,pni,-3e-7,");
+        assert_eq!(
+            lines[2],
+            format!(
+                "1565000000005000000,2,\"kmx, \"\"b\"\"\",{},1.0",
+                0.1 - 3.0e-7
+            )
+        );
+        // Every float reads back to the same bits.
+        let x: f64 = lines[3]
+            .split(',')
+            .nth(3)
+            .expect("x")
+            .parse()
+            .expect("float");
+        assert_eq!(x, 0.1 * 2.0 - 3.0e-7);
+    }
+
+    #[test]
+    fn parquet_holds_every_row_across_batches_and_row_groups() {
+        let rows = ROW_GROUP_ROWS + BATCH_ROWS + 7;
+        let (_dir, summary) = write(Format::Parquet, rows);
+        assert_eq!(summary.rows, rows as u64);
+        let file = File::open(&summary.path).expect("open");
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .expect("reader");
+        assert_eq!(reader.metadata().num_row_groups(), 2);
+        let mut seen = 0usize;
+        for batch in reader.build().expect("build") {
+            let batch = batch.expect("batch");
+            let x = batch
+                .column(3)
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .expect("f64");
+            for k in 0..batch.num_rows() {
+                assert_eq!(x.value(k), 0.1 * (seen + k) as f64 - 3.0e-7);
+            }
+            assert_eq!(
+                batch.column(4).null_count(),
+                (seen..seen + batch.num_rows())
+                    .filter(|i| i % 3 == 0)
+                    .count()
+            );
+            seen += batch.num_rows();
+        }
+        assert_eq!(seen, rows);
+    }
+
+    #[test]
+    fn an_empty_table_is_a_readable_file_with_its_header() {
+        let (_dir, csv) = write(Format::Csv, 0);
+        assert_eq!(
+            std::fs::read_to_string(&csv.path).expect("read"),
+            "log_time_ns,element,family,x_ut,course_deg\n"
+        );
+        let (_dir, pq) = write(Format::Parquet, 0);
+        let file = File::open(&pq.path).expect("open");
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .expect("reader");
+        assert_eq!(reader.schema().fields().len(), 5);
+    }
+
+    #[test]
+    fn a_row_that_does_not_fit_is_an_error_naming_the_column() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let mut t =
+            TableWriter::create(dir.path(), "t", "r", 0, Format::Csv, &columns()).expect("create");
+        let err = t
+            .append(&[
+                Value::F64(1.0),
+                Value::U8(1),
+                Value::Str("pni"),
+                Value::F64(0.0),
+                Value::OptF64(None),
+            ])
+            .expect_err("wrong type");
+        assert!(err.to_string().contains("log_time_ns"), "{err}");
+        let err = t.append(&[Value::U8(1)]).expect_err("too few");
+        assert!(err.to_string().contains("1 values for 5 columns"), "{err}");
+    }
+
+    #[test]
+    fn names_that_would_leave_the_partition_folder_are_refused() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        for bad in ["", "..", "a/b", "x=y"] {
+            assert!(matches!(
+                TableWriter::create(dir.path(), "magnetic", bad, 0, Format::Csv, &columns()),
+                Err(Error::Name(_))
+            ));
+        }
+    }
+
+    #[test]
+    fn a_second_export_of_a_recording_replaces_its_part_and_keeps_the_others() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        for (recording, format) in [
+            ("a", Format::Csv),
+            ("b", Format::Csv),
+            ("a", Format::Parquet),
+        ] {
+            clear_partition(dir.path(), "t", recording).expect("clear");
+            TableWriter::create(dir.path(), "t", recording, 0, format, &columns())
+                .expect("create")
+                .finish()
+                .expect("finish");
+        }
+        let files = |r: &str| {
+            let mut names: Vec<String> =
+                std::fs::read_dir(dir.path().join("t").join(format!("recording={r}")))
+                    .expect("dir")
+                    .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+                    .collect();
+            names.sort();
+            names
+        };
+        assert_eq!(files("a"), ["part-0.parquet"]);
+        assert_eq!(files("b"), ["part-0.csv"]);
+    }
+}
