@@ -304,6 +304,71 @@ pub fn localize() -> Result<()> {
     Ok(())
 }
 
+/// `cargo xtask bench export [--minutes N]`: a simulated drive of N minutes (60 by default,
+/// thesis Table 2.1 noise) recorded, then exported to Parquet and to CSV with the release
+/// binary: wall time, real-time factor and peak memory (which must not grow with the
+/// recording).
+pub fn export(args: &[&str]) -> Result<()> {
+    let minutes: u64 = match args {
+        [] => 60,
+        ["--minutes", n] => n.parse().context("--minutes takes a whole number")?,
+        other => bail!("bench export: unknown arguments {other:?}"),
+    };
+    crate::build_release()?;
+    let dir = root().join("target/bench/export");
+    std::fs::create_dir_all(&dir)?;
+    let capture = drive_capture(&dir, minutes)?;
+    let mcap = dir.join(format!("drive-{minutes}min.mcap"));
+    if !mcap.exists() {
+        eprintln!("recording {} ...", mcap.display());
+        cmd(
+            &crate::release_bin("msas-record").to_string_lossy(),
+            &[&capture.path.to_string_lossy(), "-o", &mcap.to_string_lossy(), "--quiet"],
+        )?;
+    }
+    let mcap_mb = std::fs::metadata(&mcap)?.len() as f64 / 1e6;
+    for format in ["parquet", "csv"] {
+        let out = dir.join(format!("out-{format}"));
+        let _ = std::fs::remove_dir_all(&out);
+        let started = Instant::now();
+        let child = Command::new(crate::release_bin("msas-analyze"))
+            .args(["export", "--format", format, "--quiet", "-o"])
+            .arg(&out)
+            .arg(&mcap)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()?;
+        let (ok, rss) = wait_with_peak_rss(child)?;
+        if !ok {
+            bail!("msas-analyze export --format {format} failed on {}", mcap.display());
+        }
+        let seconds = started.elapsed().as_secs_f64();
+        println!(
+            "msas-analyze export --format {format}, simulated drive {:.1} min ({mcap_mb:.0} MB MCAP): {seconds:.2} s, {:.0}x real time, {:.0} MB written, peak memory {:.0} MB",
+            capture.seconds / 60.0,
+            capture.seconds / seconds,
+            folder_bytes(&out)? as f64 / 1e6,
+            rss as f64 / 1e6
+        );
+    }
+    Ok(())
+}
+
+/// The bytes of every file under `dir`.
+fn folder_bytes(dir: &Path) -> Result<u64> {
+    let mut total = 0;
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        let meta = entry.metadata()?;
+        total += if meta.is_dir() {
+            folder_bytes(&entry.path())?
+        } else {
+            meta.len()
+        };
+    }
+    Ok(total)
+}
+
 /// Runs `msas-analyze localize` on `mcap` `times` times: the best wall time and the peak
 /// memory.
 fn time_localize(dir: &Path, mcap: &Path, extra: &[&str], times: usize) -> Result<(f64, u64)> {

@@ -27,6 +27,8 @@ cargo xtask <task>
   bench sim          time of simulating the default drive, station stay and calibration
   bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
   bench localize     time of the localization benchmark on the default 10-run drive
+  bench export [--minutes N]
+                     export of a simulated N-minute drive (60) to Parquet and CSV
   bench filter       zero-phase filtering of 66 × 25 min at 200 Hz, ours and scipy's
   completions        shell completions (bash, zsh, fish) of the three binaries into
                      target/completions/
@@ -66,6 +68,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "calibrate"] => bench::calibrate(),
         ["bench", "localize"] => bench::localize(),
         ["bench", "filter"] => bench::filter(),
+        ["bench", "export", rest @ ..] => bench::export(rest),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),
@@ -261,6 +264,8 @@ fn demo() -> Result<()> {
             &start,
             "--end",
             &end,
+            "--export",
+            "parquet",
             "-o",
             &localization.to_string_lossy(),
         ],
@@ -309,10 +314,25 @@ fn demo() -> Result<()> {
             &out_dir.join("station/station.mcap").to_string_lossy(),
             "--calibration",
             &calibration.to_string_lossy(),
+            "--export",
+            "parquet",
             "-o",
             &neighbor.to_string_lossy(),
         ],
     )?;
+    // Every simulated recording (the array the calibration is of) as one Parquet dataset,
+    // for pandas, MATLAB or DuckDB.
+    let dataset = out_dir.join("dataset");
+    let mut export_args = vec![
+        "export".to_owned(),
+        "--calibration".to_owned(),
+        calibration.to_string_lossy().into_owned(),
+        "-o".to_owned(),
+        dataset.to_string_lossy().into_owned(),
+    ];
+    export_args.extend(results.iter().skip(1).map(|(_, p)| p.to_string_lossy().into_owned()));
+    let export_refs: Vec<&str> = export_args.iter().map(String::as_str).collect();
+    cmd(&bin("msas-analyze").to_string_lossy(), &export_refs)?;
     println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");
     for (label, path) in &results {
         println!("  {label:<42} {}", path.display());
@@ -332,6 +352,10 @@ fn demo() -> Result<()> {
     println!(
         "The same with trains passing, disturbed sensors left out: {}",
         excluded.display()
+    );
+    println!(
+        "Every recording as Parquet tables (magnetic, imu, gnss_fix, …; one folder per recording): {}",
+        dataset.display()
     );
     println!(
         "Neighbouring trains at the station: {} (report.html, neighbor-train.json, CSV, SVG plots)",
