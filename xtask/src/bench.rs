@@ -323,7 +323,12 @@ pub fn export(args: &[&str]) -> Result<()> {
         eprintln!("recording {} ...", mcap.display());
         cmd(
             &crate::release_bin("msas-record").to_string_lossy(),
-            &[&capture.path.to_string_lossy(), "-o", &mcap.to_string_lossy(), "--quiet"],
+            &[
+                &capture.path.to_string_lossy(),
+                "-o",
+                &mcap.to_string_lossy(),
+                "--quiet",
+            ],
         )?;
     }
     let mcap_mb = std::fs::metadata(&mcap)?.len() as f64 / 1e6;
@@ -340,7 +345,10 @@ pub fn export(args: &[&str]) -> Result<()> {
             .spawn()?;
         let (ok, rss) = wait_with_peak_rss(child)?;
         if !ok {
-            bail!("msas-analyze export --format {format} failed on {}", mcap.display());
+            bail!(
+                "msas-analyze export --format {format} failed on {}",
+                mcap.display()
+            );
         }
         let seconds = started.elapsed().as_secs_f64();
         println!(

@@ -330,7 +330,12 @@ fn demo() -> Result<()> {
         "-o".to_owned(),
         dataset.to_string_lossy().into_owned(),
     ];
-    export_args.extend(results.iter().skip(1).map(|(_, p)| p.to_string_lossy().into_owned()));
+    export_args.extend(
+        results
+            .iter()
+            .skip(1)
+            .map(|(_, p)| p.to_string_lossy().into_owned()),
+    );
     let export_refs: Vec<&str> = export_args.iter().map(String::as_str).collect();
     cmd(&bin("msas-analyze").to_string_lossy(), &export_refs)?;
     println!("\nThe demo's recordings (open them in Foxglove: File > Open local file):");

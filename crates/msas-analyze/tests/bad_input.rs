@@ -101,6 +101,16 @@ fn commands(input: &Path, out: &Path) -> Vec<(&'static str, Vec<std::ffi::OsStri
                 os("--quiet"),
             ],
         ),
+        (
+            "export",
+            vec![
+                os("export"),
+                input.into(),
+                os("-o"),
+                out.into(),
+                os("--quiet"),
+            ],
+        ),
     ]
 }
 
