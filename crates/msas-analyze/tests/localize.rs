@@ -105,7 +105,17 @@ fn accuracy(
 
 #[test]
 fn time_to_space_places_every_sample_within_half_a_metre_of_the_truth() {
-    let d = drive(3, 150.0);
+    // The kind world: the GNSS speed exact but for its noise, so that what is measured is
+    // the conversion, not the receiver.
+    let d = drive_from(
+        DriveOptions {
+            runs: 3,
+            route_length_m: 150.0,
+            world: msas_sim::world::World::ideal(false),
+            ..DriveOptions::default()
+        },
+        |_, _| None,
+    );
     let track = Track::read(&d.mcap).unwrap();
     let (start, end) = endpoints(&d.truth);
     let runs = find_runs(&track, start, end, 10.0).unwrap();
@@ -141,36 +151,127 @@ fn time_to_space_places_every_sample_within_half_a_metre_of_the_truth() {
     }
 }
 
-/// The thesis's findings on the default scenario (10 runs of a 360 m route): multi-sensor L1
-/// mode at least 95 % within 2.5 m at 30 m, L1 better than cross-correlation, fusion better
-/// than a single sensor.
+/// A default drive (10 runs of the 360 m route in the default, thesis-difficulty world) with
+/// seed `seed`, recorded, and benchmarked as the thesis did: calibrated (with the simulator's
+/// true calibration), 25 and 30 m signatures, a 2.5 m threshold.
+fn thesis_drive(seed: u64, world: msas_sim::world::World) -> (Drive, LocalizeReport) {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Scenario::Drive(DriveOptions {
+        world,
+        ..DriveOptions::default()
+    });
+    let sim = SimOptions {
+        seed,
+        ..SimOptions::default()
+    };
+    let (written, truth) = simulate_to_dir(&scenario, &sim, dir.path()).unwrap();
+    let mcap = dir.path().join("drive.mcap");
+    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let sensors: serde_json::Map<String, serde_json::Value> = (truth.sensors.iter())
+        .map(|(k, s)| (k.clone(), serde_json::json!({"A": s.a, "b": s.b})))
+        .collect();
+    let calibration = dir.path().join("calibration.json");
+    std::fs::write(
+        &calibration,
+        serde_json::json!({ "sensors": sensors }).to_string(),
+    )
+    .unwrap();
+    let d = Drive {
+        out: dir.path().join("results"),
+        mcap,
+        truth,
+        _dir: dir,
+    };
+    let mut o = options(&d, vec![25.0, 30.0]);
+    o.thresholds_m = vec![2.5];
+    o.calibration = Some(calibration);
+    let report = run(&o, &mut |_, _, _| {}).unwrap();
+    (d, report)
+}
+
+/// Share of the estimates of a family, method and length within `within_m`.
+fn within(report: &LocalizeReport, family: &str, method: &str, length: f64, within_m: f64) -> f64 {
+    let errors: Vec<f64> = (report.estimates.iter())
+        .filter(|e| e.family.name() == family && e.method.name() == method && e.length_m == length)
+        .map(|e| e.error_m.abs())
+        .collect();
+    errors.iter().filter(|e| **e <= within_m).count() as f64 / errors.len() as f64
+}
+
+/// The thesis's regime (chapter 4, Figures 4.4-4.8), over three seeds of the default world:
+/// at 25 m and 2.5 m, PNI l1-single 0.74-0.86 and l1-mode 0.93-0.985; l1-mode at 30 m at least
+/// 0.98; the KMX below the PNI alone; single sensors about 90 % within 15 m; the best
+/// cross-correlation about half within 45 m. Fusion beats a single sensor and L1 beats
+/// cross-correlation in every one of them. The ideal world is kinder on the same seeds.
 #[test]
-fn the_default_drive_reproduces_the_thesis_findings() {
-    let d = drive(10, 360.0);
-    let report = run(&options(&d, vec![10.0, 25.0, 30.0]), &mut |_, _, _| {}).unwrap();
-    assert_eq!(report.runs.len(), 10);
-    for family in ["pni", "kmx"] {
-        let mode30 = accuracy(&report, family, "l1-mode", 30.0, 2.5);
-        assert!(mode30 >= 0.95, "{family} l1-mode at 30 m: {mode30}");
-        for l in [10.0, 25.0, 30.0] {
-            let single = accuracy(&report, family, "l1-single", l, 2.5);
-            let best_l1 = ["l1-median", "l1-mode", "l1-joint"]
-                .map(|m| accuracy(&report, family, m, l, 2.5))
-                .into_iter()
-                .fold(0.0, f64::max);
-            assert!(
-                best_l1 > single || best_l1 == 1.0,
-                "{family} {l} m: fusion {best_l1} vs single {single}"
-            );
-            for x in ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"] {
-                let xc = accuracy(&report, family, x, l, 2.5);
+fn the_default_world_lands_in_the_thesis_regime_over_three_seeds() {
+    let seeds = [1, 2, 3];
+    let reports: Vec<LocalizeReport> = std::thread::scope(|scope| {
+        let handles: Vec<_> = seeds
+            .iter()
+            .map(|&seed| scope.spawn(move || thesis_drive(seed, msas_sim::world::World::CAR).1))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mean = |f: &dyn Fn(&LocalizeReport) -> f64| {
+        reports.iter().map(f).sum::<f64>() / reports.len() as f64
+    };
+    let single = mean(&|r| accuracy(r, "pni", "l1-single", 25.0, 2.5));
+    let mode25 = mean(&|r| accuracy(r, "pni", "l1-mode", 25.0, 2.5));
+    let mode30 = mean(&|r| accuracy(r, "pni", "l1-mode", 30.0, 2.5));
+    let kmx_single = mean(&|r| accuracy(r, "kmx", "l1-single", 25.0, 2.5));
+    let single15 = mean(&|r| within(r, "pni", "l1-single", 25.0, 15.0));
+    let xcorr45 = mean(&|r| {
+        ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"]
+            .map(|m| within(r, "pni", m, 25.0, 45.0))
+            .into_iter()
+            .fold(0.0, f64::max)
+    });
+    let summary = format!(
+        "PNI l1-single {single:.3}, l1-mode {mode25:.3}, l1-mode 30 m {mode30:.3}, KMX l1-single {kmx_single:.3}, \
+         single within 15 m {single15:.3}, best xcorr within 45 m {xcorr45:.3}"
+    );
+    assert!((0.74..=0.86).contains(&single), "{summary}");
+    assert!((0.93..=0.985).contains(&mode25), "{summary}");
+    assert!(mode30 >= 0.98, "{summary}");
+    assert!(kmx_single < single, "{summary}");
+    assert!((0.78..=0.95).contains(&single15), "{summary}");
+    assert!((0.35..=0.65).contains(&xcorr45), "{summary}");
+    for report in &reports {
+        for family in ["pni", "kmx"] {
+            for l in [25.0, 30.0] {
+                let single = accuracy(report, family, "l1-single", l, 2.5);
+                let mode = accuracy(report, family, "l1-mode", l, 2.5);
                 assert!(
-                    accuracy(&report, family, "l1-mode", l, 2.5) > xc + 0.2,
-                    "{family} {l} m: l1-mode vs {x} {xc}"
+                    mode > single,
+                    "{family} {l} m: fusion {mode} vs single {single}"
                 );
+                for x in ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"] {
+                    let xc = accuracy(report, family, x, l, 2.5);
+                    assert!(
+                        mode > xc + 0.2,
+                        "{family} {l} m: l1-mode {mode} vs {x} {xc}"
+                    );
+                }
             }
         }
     }
+    // The ideal world on the first seed: the signature alone, nearly every estimate right.
+    let (_, ideal) = thesis_drive(1, msas_sim::world::World::ideal(false));
+    let ideal_single = accuracy(&ideal, "pni", "l1-single", 25.0, 2.5);
+    assert!(
+        ideal_single > 0.9 && ideal_single > single + 0.05,
+        "ideal {ideal_single} vs {summary}"
+    );
+    assert!(accuracy(&ideal, "pni", "l1-mode", 30.0, 2.5) >= 0.99);
+}
+
+/// The files say what the report says (on the default drive).
+#[test]
+fn the_result_files_say_what_the_report_says() {
+    let d = drive(10, 360.0);
+    let report = run(&options(&d, vec![10.0, 25.0, 30.0]), &mut |_, _, _| {}).unwrap();
+    assert_eq!(report.runs.len(), 10);
     // The files say what the report says: every accuracy in localization.csv is the share
     // of the rows of estimates.csv of its family, method and length within the threshold.
     let estimates = std::fs::read_to_string(d.out.join("estimates.csv")).unwrap();

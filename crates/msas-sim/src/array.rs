@@ -90,12 +90,24 @@ impl SimArray {
         specific_force_mps2: Vec3,
         rng: &mut ChaCha8Rng,
     ) -> Vec<ElementReading> {
+        self.read_each(field_body_ut, field_body_ut, specific_force_mps2, rng)
+    }
+
+    /// Like [`SimArray::read`], with the field each family's sensor sees given apart (what
+    /// one sensor adds of its own, its drift, comes on top of the element's field).
+    pub fn read_each(
+        &self,
+        pni_field_ut: &[Vec3],
+        kmx_field_ut: &[Vec3],
+        specific_force_mps2: Vec3,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<ElementReading> {
         self.elements
             .iter()
-            .zip(field_body_ut)
-            .map(|(e, &b)| {
-                let kmx = e.kmx.measure_counts(b, rng).map(|c| c as i16);
-                let pni = e.pni.measure_counts(b, rng);
+            .zip(pni_field_ut.iter().zip(kmx_field_ut))
+            .map(|(e, (&bp, &bk))| {
+                let kmx = e.kmx.measure_counts(bk, rng).map(|c| c as i16);
+                let pni = e.pni.measure_counts(bp, rng);
                 let xsens_accel = (self.imu_element == Some(e.element)).then(|| {
                     specific_force_mps2.map(|v| {
                         let z: f64 = rng.sample(StandardNormal);

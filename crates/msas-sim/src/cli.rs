@@ -58,6 +58,43 @@ pub enum Command {
         /// overtaken.
         #[arg(long, default_value_t = 0)]
         passing_trains: u32,
+        /// The kind world: runs within 0.15 m of each other, exact GNSS speed but for
+        /// 0.03 m/s noise, no interference, no traffic (the knobs below still apply).
+        #[arg(long)]
+        ideal: bool,
+        /// Spread (1 σ) of a run's lateral offset, m [default: 0.18 car, lane-keeping
+        /// studies' 0.15-0.35 m and thesis §4.2.1; 0.01 train, bound to its track].
+        #[arg(long, value_name = "M")]
+        lateral_spread_m: Option<f64>,
+        /// Spread (1 σ) of a run's GNSS speed scale error [default: 0.0015, 0.015 m/s at
+        /// 10 m/s, within the u-blox M8's 0.05 m/s velocity accuracy (datasheet)].
+        #[arg(long, value_name = "FRACTION")]
+        speed_scale_sigma: Option<f64>,
+        /// Lag of the GNSS speed behind the true speed, s [default: 0.2, the M8's navigation
+        /// filter at 1 Hz (assumed)].
+        #[arg(long, value_name = "S")]
+        speed_latency_s: Option<f64>,
+        /// Noise (1 σ) of the GNSS speed, m/s [default: 0.05, the M8's velocity accuracy
+        /// (datasheet)].
+        #[arg(long, value_name = "MPS")]
+        speed_noise_mps: Option<f64>,
+        /// RMS per axis of the environment's time-varying interference, µT, periods 0.3-20 s,
+        /// mostly common to the array [default: 0.08, urban magnetic noise (assumed)].
+        #[arg(long, value_name = "UT")]
+        interference_ut: Option<f64>,
+        /// Cars met in the other lane, per km driven [default: 8 car, a quiet road; thesis
+        /// §4.2.1 names passing vehicles; 0 train].
+        #[arg(long, value_name = "N")]
+        vehicles_per_km: Option<f64>,
+        /// RMS per axis of what each PNI alone sees, slowly varying (time constant 0.5 s: the
+        /// pole's vibration, the car's currents, flicker noise), µT [default: 0.2, fitted to
+        /// the thesis's single-sensor vs fused accuracy, §4.3].
+        #[arg(long, value_name = "UT")]
+        pni_drift_ut: Option<f64>,
+        /// The same for each KMX62, µT [default: 0.35, fitted so that the KMX falls below the
+        /// PNI as in thesis §4.3].
+        #[arg(long, value_name = "UT")]
+        kmx_drift_ut: Option<f64>,
     },
     /// The array still on a platform between two tracks (thesis chapter 5).
     Station {

@@ -14,6 +14,7 @@ use crate::geometry::{add, norm, scale, Origin, Rotation, Vec3};
 use crate::gnss::GnssFix;
 use crate::route::{default_paths, Path};
 use crate::truth::{DriveTruth, LatLon, PassingTruth, PathTruth, PpsTruth, RunTruth, SampleTruth};
+use crate::world::{Drift, Interference, Oncoming, World};
 use crate::Model;
 
 /// Kind of vehicle.
@@ -39,6 +40,9 @@ pub struct DriveOptions {
     /// Trains on a neighbouring track level with the vehicle during a run, one per run from
     /// run 2 on (spread over the runs when there are fewer): head-on and overtaken in turn.
     pub passing_trains: u32,
+    /// How hard the world is: run-to-run offsets, the GNSS speed's errors, interference,
+    /// traffic ([`World::CAR`] by default; [`World::ideal`] for the kind world).
+    pub world: World,
 }
 
 impl Default for DriveOptions {
@@ -49,6 +53,7 @@ impl Default for DriveOptions {
             vehicle: Vehicle::Car,
             fork: false,
             passing_trains: 0,
+            world: World::CAR,
         }
     }
 }
@@ -90,6 +95,8 @@ struct State {
     speed_mps: f64,
     accel_mps2: f64,
     run: u32,
+    /// The GNSS speed's scale during this passage (1 + its error).
+    speed_scale: f64,
 }
 
 /// The drive's model.
@@ -108,6 +115,10 @@ pub struct Drive {
     origin: Origin,
     start_utc_s: i64,
     sync_hz: f64,
+    world: World,
+    interference: Interference,
+    oncoming: Vec<Oncoming>,
+    drift: Option<Drift>,
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -260,19 +271,18 @@ impl Drive {
             speed_mps: 0.0,
             accel_mps2: 0.0,
             run: 0,
+            speed_scale: 1.0,
         };
+        let world = options.world;
         // Each run's lateral offset in the outbound lane, drawn ahead: the passage back ends
         // where the next run starts.
         let bases: Vec<f64> = (0..=options.runs)
-            .map(|_| match options.vehicle {
-                Vehicle::Car => (0.15 * normal(rng)).clamp(-0.4, 0.4),
-                Vehicle::Train => 0.0,
+            .map(|_| {
+                (world.lateral_spread_m * normal(rng))
+                    .clamp(-world.lateral_max_m, world.lateral_max_m)
             })
             .collect();
-        let jitter = match options.vehicle {
-            Vehicle::Car => 0.05,
-            Vehicle::Train => 0.0,
-        };
+        let jitter = world.weave_m;
         last.lateral_m = bases[0];
         pause(&mut states, 3.0, last);
         let smooth = |x: f64| {
@@ -293,6 +303,12 @@ impl Drive {
             let back_lane = RETURN_LANE_M + 0.2 * normal(rng);
             let turn = (l / 3.0).min(15.0);
             for back in [false, true] {
+                // Drawn only when asked for, so that the ideal world's draws stay the same.
+                let speed_scale = if world.speed_scale_sigma > 0.0 {
+                    1.0 + world.speed_scale_sigma * normal(rng)
+                } else {
+                    1.0
+                };
                 let cruise = rng.random_range(cruise_range.clone());
                 let wave = (rng.random_range(40.0..90.0), rng.random_range(0.0..6.3));
                 let lateral_at = |u: f64| {
@@ -319,6 +335,7 @@ impl Drive {
                         speed_mps: v,
                         accel_mps2: (v - v_prev) * hz,
                         run: if back { 0 } else { run },
+                        speed_scale,
                     };
                     states.push(last);
                     speed_sum += v;
@@ -360,7 +377,30 @@ impl Drive {
                 moment_am2: [150.0, 0.0, 100.0],
             },
         };
+        let interference = Interference::new(world.interference_ut, rng);
+        let mut oncoming = Vec::new();
+        // Poisson arrivals at the rate per km driven (no draw at all without traffic, so that
+        // the ideal world's draws stay the same).
+        for run in runs.iter().filter(|_| world.vehicles_per_km > 0.0) {
+            let (from, to) = (run.start_index as f64 / hz, run.end_index as f64 / hz);
+            let l = paths[run.path].length_m();
+            let mean_gap_s = (to - from) / (world.vehicles_per_km * l / 1000.0);
+            let mut t = from;
+            loop {
+                t += -mean_gap_s * (1.0 - rng.random_range(0.0..1.0f64)).ln();
+                if t >= to || t.is_nan() {
+                    break;
+                }
+                let own = states[(t * hz) as usize].speed_mps;
+                oncoming.push(Oncoming::random(t, own, RETURN_LANE_M, rng));
+            }
+        }
+        let drift = Drift::new(&world, array.elements.len(), hz, rng);
         let mut drive = Drive {
+            world,
+            drift,
+            interference,
+            oncoming,
             array,
             paths,
             dipoles,
@@ -634,8 +674,6 @@ pub const ORIGIN: Origin = Origin {
 const GNSS_POSITION_NOISE_M: f64 = 0.25;
 /// Largest position error per horizontal axis, m: the errors stay below 1 m (thesis §4.2.3).
 const GNSS_POSITION_MAX_M: f64 = 0.6;
-/// Speed noise of the receiver, m/s.
-const GNSS_SPEED_NOISE_MPS: f64 = 0.03;
 
 impl Model for Drive {
     fn samples(&self) -> u64 {
@@ -649,6 +687,12 @@ impl Model for Drive {
         let path = usize::from(st.path);
         let vehicle = self.vehicle_dipole;
         let earth = self.earth_ut;
+        let t_s = index as f64 / self.sync_hz;
+        let (common, gradient) = self.interference.at(t_s);
+        // The oncoming cars near enough to be felt.
+        let near: Vec<&Oncoming> = (self.oncoming.iter())
+            .filter(|o| (t_s - o.meet_s).abs() * o.closing_mps <= crate::world::ONCOMING_REACH_M)
+            .collect();
         let fields: Vec<Vec3> = self
             .array
             .elements
@@ -656,13 +700,18 @@ impl Model for Drive {
             .map(|e| {
                 let (p, _) = self.element_point(&st, e.lateral_m);
                 let world = add(earth, self.anomaly_ut(path, st.s_m, p));
-                add(
+                let mut b = add(
                     add(
                         body.to_body(world),
                         vehicle.field_ut([0.0, e.lateral_m, 0.0]),
                     ),
                     self.passing_ut(index, e.lateral_m),
-                )
+                );
+                b = add(b, add(common, scale(gradient, e.lateral_m)));
+                for o in &near {
+                    b = add(b, o.field_ut(t_s, e.lateral_m));
+                }
+                b
             })
             .collect();
         // Centripetal acceleration v²κ toward the inside of the bend (right positive).
@@ -682,7 +731,15 @@ impl Model for Drive {
             curvature_accel + vibration * normal(rng),
             -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
         ];
-        self.array.read(&fields, force, rng)
+        match self.drift.as_mut() {
+            None => self.array.read(&fields, force, rng),
+            Some(drift) => {
+                let own = drift.step();
+                let pni: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[0])).collect();
+                let kmx: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[1])).collect();
+                self.array.read_each(&pni, &kmx, force, rng)
+            }
+        }
     }
 
     fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {
@@ -694,7 +751,11 @@ impl Model for Drive {
         };
         let (east, north) = (p[0] + error(), p[1] + error());
         let (lat, lon) = self.origin.to_geodetic([east, north, 0.0]);
-        let speed = (st.speed_mps + GNSS_SPEED_NOISE_MPS * normal(rng)).max(0.0);
+        // The receiver states the speed of a moment ago, with its passage's scale error.
+        let lag = (self.world.speed_latency_s * self.sync_hz).round() as usize;
+        let then = &self.states[index.saturating_sub(lag)];
+        let speed =
+            (then.speed_mps * st.speed_scale + self.world.speed_noise_mps * normal(rng)).max(0.0);
         Some(GnssFix {
             utc_s: self.start_utc_s + second as i64,
             latitude_deg: lat,

@@ -32,6 +32,8 @@ pub fn committed() -> Vec<(&'static str, Scenario, SimOptions)> {
             Scenario::Drive(DriveOptions {
                 runs: 1,
                 route_length_m: 40.0,
+                // The committed drive is a fixture of the recorder: the kind world.
+                world: crate::world::World::ideal(false),
                 ..DriveOptions::default()
             }),
             SimOptions {

@@ -37,6 +37,7 @@ pub mod route;
 pub mod sensors;
 pub mod station;
 pub mod truth;
+pub mod world;
 
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};

@@ -11,6 +11,7 @@ use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
 use msas_sim::drive::{DriveOptions, Vehicle};
 use msas_sim::station::StationOptions;
+use msas_sim::world::World;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
 
 fn main() -> ExitCode {
@@ -37,20 +38,97 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             vehicle,
             fork,
             passing_trains,
+            ideal,
+            lateral_spread_m,
+            speed_scale_sigma,
+            speed_latency_s,
+            speed_noise_mps,
+            interference_ut,
+            vehicles_per_km,
+            pni_drift_ut,
+            kmx_drift_ut,
         } => {
             if !(20.0..=20_000.0).contains(length_m) {
                 anyhow::bail!("--length-m must be 20 to 20000 m, not {length_m}");
             }
+            let vehicle = match vehicle.as_str() {
+                "car" => Vehicle::Car,
+                "train" => Vehicle::Train,
+                other => anyhow::bail!("--vehicle must be car or train, not {other:?}"),
+            };
+            let train = vehicle == Vehicle::Train;
+            let mut world = if *ideal {
+                World::ideal(train)
+            } else {
+                World::default_for(train)
+            };
+            for (name, value, knob, max) in [
+                (
+                    "--lateral-spread-m",
+                    lateral_spread_m,
+                    &mut world.lateral_spread_m,
+                    2.0,
+                ),
+                (
+                    "--speed-scale-sigma",
+                    speed_scale_sigma,
+                    &mut world.speed_scale_sigma,
+                    0.2,
+                ),
+                (
+                    "--speed-latency-s",
+                    speed_latency_s,
+                    &mut world.speed_latency_s,
+                    5.0,
+                ),
+                (
+                    "--speed-noise-mps",
+                    speed_noise_mps,
+                    &mut world.speed_noise_mps,
+                    5.0,
+                ),
+                (
+                    "--interference-ut",
+                    interference_ut,
+                    &mut world.interference_ut,
+                    50.0,
+                ),
+                (
+                    "--vehicles-per-km",
+                    vehicles_per_km,
+                    &mut world.vehicles_per_km,
+                    1000.0,
+                ),
+                (
+                    "--pni-drift-ut",
+                    pni_drift_ut,
+                    &mut world.pni_drift_ut,
+                    50.0,
+                ),
+                (
+                    "--kmx-drift-ut",
+                    kmx_drift_ut,
+                    &mut world.kmx_drift_ut,
+                    50.0,
+                ),
+            ] {
+                if let Some(v) = value {
+                    if !(0.0..=max).contains(v) {
+                        anyhow::bail!("{name} must be between 0 and {max}, not {v}");
+                    }
+                    *knob = *v;
+                }
+            }
+            if lateral_spread_m.is_some() {
+                world.lateral_max_m = world.lateral_max_m.max(2.5 * world.lateral_spread_m);
+            }
             Scenario::Drive(DriveOptions {
                 runs: *runs,
                 route_length_m: *length_m,
-                vehicle: match vehicle.as_str() {
-                    "car" => Vehicle::Car,
-                    "train" => Vehicle::Train,
-                    other => anyhow::bail!("--vehicle must be car or train, not {other:?}"),
-                },
+                vehicle,
                 fork: *fork,
                 passing_trains: *passing_trains,
+                world,
             })
         }
         Command::Station { duration_s, trains } => Scenario::Station(StationOptions {

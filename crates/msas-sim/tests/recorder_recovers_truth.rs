@@ -183,12 +183,26 @@ fn with_every_fault_the_recorder_counts_what_the_simulator_did() {
 
 #[test]
 fn gnss_fixes_are_within_a_metre_of_the_truth_at_the_pps() {
+    gnss_against_truth(msas_sim::world::World::ideal(false), 0.15, 0.0..0.05);
+    // The default world's receiver lags, has a scale error and more noise: its speed is
+    // further from the truth, as a u-blox M8's is.
+    gnss_against_truth(msas_sim::world::World::CAR, 0.6, 0.06..0.25);
+}
+
+/// Simulates a short drive in `world` and records it: every fix within a metre of the
+/// truth, every speed within `max_speed_error_mps`, their RMS error within `rms_mps`.
+fn gnss_against_truth(
+    world: msas_sim::world::World,
+    max_speed_error_mps: f64,
+    rms_mps: std::ops::Range<f64>,
+) {
     use msas_mcap::messages::{GnssVelocity, LocationFix};
     let dir = tempfile::tempdir().unwrap();
     let (written, truth) = msas_sim::simulate_to_dir(
         &Scenario::Drive(DriveOptions {
             runs: 1,
             route_length_m: 60.0,
+            world,
             ..DriveOptions::default()
         }),
         &SimOptions::default(),
@@ -226,13 +240,20 @@ fn gnss_fixes_are_within_a_metre_of_the_truth_at_the_pps() {
         .map(|m| m.unwrap().message.speed_mps)
         .collect();
     assert_eq!(speeds.len(), pps.len(), "one velocity a second");
+    let mut squares = 0.0;
     for (v, truth) in speeds.iter().zip(&pps) {
         assert!(
-            (v - truth.speed_mps).abs() < 0.15,
+            (v - truth.speed_mps).abs() < max_speed_error_mps,
             "speed {v} vs {}",
             truth.speed_mps
         );
+        squares += (v - truth.speed_mps).powi(2);
     }
+    let rms = (squares / speeds.len() as f64).sqrt();
+    assert!(
+        rms_mps.contains(&rms),
+        "speed error RMS {rms} m/s, not in {rms_mps:?}"
+    );
 }
 
 /// The PNI µT of a small drive simulated and recorded with `array`, by (topic, log time).
