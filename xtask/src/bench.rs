@@ -362,6 +362,177 @@ pub fn export(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
+/// `cargo xtask bench thesis`: the localization benchmark of the default drive as the thesis
+/// ran it (calibrated, with the simulator's true calibration), on seeds 1-3 of the default
+/// world and of the ideal one, beside the thesis's figures: the table of the README.
+pub fn thesis() -> Result<()> {
+    crate::build_release()?;
+    let root_dir = root().join("target/bench/thesis");
+    // (label, thesis figure, family, method, length, within m)
+    let rows: [(&str, &str, &str, &str, f64, f64); 8] = [
+        (
+            "PNI l1-single, 25 m, within 2.5 m",
+            "just over 80 %",
+            "pni",
+            "l1-single",
+            25.0,
+            2.5,
+        ),
+        (
+            "PNI l1-mode, 25 m, within 2.5 m",
+            "96 %",
+            "pni",
+            "l1-mode",
+            25.0,
+            2.5,
+        ),
+        (
+            "PNI l1-mode, 30 m, within 2.5 m",
+            "≥ 98 %",
+            "pni",
+            "l1-mode",
+            30.0,
+            2.5,
+        ),
+        (
+            "KMX l1-single, 25 m, within 2.5 m",
+            "below PNI",
+            "kmx",
+            "l1-single",
+            25.0,
+            2.5,
+        ),
+        (
+            "KMX l1-mode, 25 m, within 2.5 m",
+            "",
+            "kmx",
+            "l1-mode",
+            25.0,
+            2.5,
+        ),
+        (
+            "PNI l1-single, 25 m, within 15 m",
+            "about 90 %",
+            "pni",
+            "l1-single",
+            25.0,
+            15.0,
+        ),
+        (
+            "PNI best xcorr, 25 m, within 45 m",
+            "about 50 %",
+            "pni",
+            "xcorr",
+            25.0,
+            45.0,
+        ),
+        (
+            "PNI l1-joint, 25 m, within 2.5 m",
+            "",
+            "pni",
+            "l1-joint",
+            25.0,
+            2.5,
+        ),
+    ];
+    let mut figures = vec![[Vec::new(), Vec::new()]; rows.len()];
+    for (w, world) in ["default", "ideal"].into_iter().enumerate() {
+        for seed in 1..=3u64 {
+            let dir = root_dir.join(format!("{world}-seed{seed}"));
+            let mut args = vec!["drive".to_owned(), "--seed".to_owned(), seed.to_string()];
+            if world == "ideal" {
+                args.push("--ideal".to_owned());
+            }
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let mcap = simulate_and_record(&args, &dir, "drive.mcap")?;
+            let truth: msas_sim::truth::Truth =
+                serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
+            let sensors: serde_json::Map<String, serde_json::Value> = (truth.sensors.iter())
+                .map(|(k, s)| (k.clone(), serde_json::json!({"A": s.a, "b": s.b})))
+                .collect();
+            let calibration = dir.join("calibration.json");
+            std::fs::write(
+                &calibration,
+                serde_json::json!({ "sensors": sensors }).to_string(),
+            )?;
+            let (start, end) = crate::route_endpoints(&dir.join("truth.json"))?;
+            let out = dir.join("results");
+            let status = Command::new(crate::release_bin("msas-analyze"))
+                .arg("localize")
+                .arg(&mcap)
+                .args([
+                    "--start",
+                    &start,
+                    "--end",
+                    &end,
+                    "--lengths",
+                    "25,30",
+                    "--quiet",
+                ])
+                .arg("--calibration")
+                .arg(&calibration)
+                .arg("-o")
+                .arg(&out)
+                .stdout(std::process::Stdio::null())
+                .status()?;
+            if !status.success() {
+                bail!("msas-analyze localize failed on {}", mcap.display());
+            }
+            let estimates = std::fs::read_to_string(out.join("estimates.csv"))?;
+            // family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence
+            let parsed: Vec<(&str, &str, f64, f64)> = estimates
+                .lines()
+                .skip(1)
+                .filter_map(|l| {
+                    let f: Vec<&str> = l.split(',').collect();
+                    Some((
+                        f[0],
+                        f[1],
+                        f[3].parse().ok()?,
+                        f[7].parse::<f64>().ok()?.abs(),
+                    ))
+                })
+                .collect();
+            for (i, &(_, _, family, method, length, within_m)) in rows.iter().enumerate() {
+                let share = |m: &str| {
+                    let errors: Vec<f64> = (parsed.iter())
+                        .filter(|e| e.0 == family && e.1 == m && e.2 == length)
+                        .map(|e| e.3)
+                        .collect();
+                    errors.iter().filter(|&&e| e <= within_m).count() as f64
+                        / errors.len().max(1) as f64
+                };
+                let value = if method == "xcorr" {
+                    ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"]
+                        .map(share)
+                        .into_iter()
+                        .fold(0.0, f64::max)
+                } else {
+                    share(method)
+                };
+                figures[i][w].push(value);
+            }
+        }
+    }
+    println!("| figure | thesis | default world (seeds 1, 2, 3) | ideal world (seeds 1, 2, 3) |");
+    println!("|---|---|---|---|");
+    let cell = |v: &[f64]| {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let each: Vec<String> = v.iter().map(|x| format!("{:.1}", 100.0 * x)).collect();
+        format!("**{:.1} %** ({})", 100.0 * mean, each.join(", "))
+    };
+    for (i, row) in rows.iter().enumerate() {
+        println!(
+            "| {} | {} | {} | {} |",
+            row.0,
+            row.1,
+            cell(&figures[i][0]),
+            cell(&figures[i][1])
+        );
+    }
+    Ok(())
+}
+
 /// The bytes of every file under `dir`.
 fn folder_bytes(dir: &Path) -> Result<u64> {
     let mut total = 0;

@@ -27,6 +27,8 @@ cargo xtask <task>
   bench sim          time of simulating the default drive, station stay and calibration
   bench calibrate    time of calibrating 22 sensors from a 5-minute calibration recording
   bench localize     time of the localization benchmark on the default 10-run drive
+  bench thesis       the localization benchmark of seeds 1-3 of the default and the
+                     ideal world beside the thesis's figures (the README's table)
   bench export [--minutes N]
                      export of a simulated N-minute drive (60) to Parquet and CSV
   bench filter       zero-phase filtering of 66 × 25 min at 200 Hz, ours and scipy's
@@ -69,6 +71,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "localize"] => bench::localize(),
         ["bench", "filter"] => bench::filter(),
         ["bench", "export", rest @ ..] => bench::export(rest),
+        ["bench", "thesis"] => bench::thesis(),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),
