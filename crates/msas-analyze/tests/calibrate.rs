@@ -18,14 +18,28 @@ struct Session {
     out: PathBuf,
 }
 
+/// A session in the linear world (uniform field, linear sensors without drift): what the fit
+/// must recover exactly.
 fn session(poses: usize) -> Session {
+    session_in(
+        CalibrationOptions {
+            poses,
+            still_s: 1.5,
+            turn_s: 0.5,
+            world: msas_sim::calibration::SessionWorld::IDEAL,
+        },
+        1,
+    )
+}
+
+fn session_in(scenario: CalibrationOptions, seed: u64) -> Session {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = Scenario::Calibration(CalibrationOptions {
-        poses,
-        still_s: 1.5,
-        turn_s: 0.5,
-    });
-    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let scenario = Scenario::Calibration(scenario);
+    let sim = SimOptions {
+        seed,
+        ..SimOptions::default()
+    };
+    let (written, truth) = simulate_to_dir(&scenario, &sim, dir.path()).unwrap();
     let mcap = dir.path().join("calibration.mcap");
     msas_record::convert_file(
         &written.capture,
@@ -164,6 +178,57 @@ fn the_ellipsoid_is_compared_with_the_reference_fit_on_the_same_data() {
 }
 
 #[track_caller]
+/// The thesis's session (chapter 3), over three seeds of the default session world (the
+/// site's gradient, the sensors' nonlinearity and drift): after calibration the largest norm
+/// error is of the order the thesis reports (PNI ±1.8 µT, KMX ±2.9 µT: bands 0.5-3 and 1-5 µT),
+/// the KMX's above the PNI's, and it falls with the number of poses (Table 3.1). The linear
+/// world on the same seed leaves almost nothing.
+#[test]
+fn the_default_session_leaves_the_thesis_residuals_over_three_seeds() {
+    for seed in [1, 2, 3] {
+        let s = session_in(CalibrationOptions::default(), seed);
+        let report = calibrate(&s, Some(&s.poses), Method::Reference);
+        let worst = |family: &str| {
+            (report.sensors.iter())
+                .filter(|r| r.id.key().ends_with(family))
+                .map(|r| r.norm_error_after_max_ut)
+                .fold(0.0, f64::max)
+        };
+        let (pni, kmx) = (worst("pni"), worst("kmx"));
+        assert!((0.5..=3.0).contains(&pni), "seed {seed}: PNI {pni} µT");
+        assert!((1.0..=5.0).contains(&kmx), "seed {seed}: KMX {kmx} µT");
+        assert!(kmx > pni, "seed {seed}: KMX {kmx} vs PNI {pni}");
+        let at = |poses: usize, family: &str| {
+            (report.poses_analysis.iter())
+                .find(|r| r.poses == poses)
+                .map(|r| r.max_error_ut[family])
+                .unwrap_or_else(|| panic!("no row for {poses} poses"))
+        };
+        for family in ["pni", "kmx"] {
+            assert!(
+                at(5, family) > at(11, family) && at(11, family) > at(42, family),
+                "seed {seed} {family}"
+            );
+        }
+    }
+    let ideal = session_in(
+        CalibrationOptions {
+            world: msas_sim::calibration::SessionWorld::IDEAL,
+            ..CalibrationOptions::default()
+        },
+        1,
+    );
+    let report = calibrate(&ideal, Some(&ideal.poses), Method::Reference);
+    for r in &report.sensors {
+        assert!(
+            r.norm_error_after_max_ut < 0.3,
+            "{} {}",
+            r.id.key(),
+            r.norm_error_after_max_ut
+        );
+    }
+}
+
 fn fails(s: &Session, poses_csv: &str, expect: &str) {
     let path = s.out.with_file_name("poses.csv");
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();

@@ -10,7 +10,7 @@ use crate::array::SimArray;
 use crate::capture::ElementReading;
 use crate::drive::{EARTH_FIELD_UT, ORIGIN, STANDARD_GRAVITY_MPS2};
 use crate::field::earth_field_ut;
-use crate::geometry::{Rotation, Vec3};
+use crate::geometry::{add, mat_vec, Mat3, Rotation, Vec3};
 use crate::gnss::GnssFix;
 use crate::truth::{CalibrationTruth, PoseTruth};
 use crate::Model;
@@ -24,6 +24,8 @@ pub struct CalibrationOptions {
     pub still_s: f64,
     /// Turning time between poses, s.
     pub turn_s: f64,
+    /// What a linear calibration cannot undo ([`SessionWorld::THESIS`] by default).
+    pub world: SessionWorld,
 }
 
 impl Default for CalibrationOptions {
@@ -32,8 +34,59 @@ impl Default for CalibrationOptions {
             poses: 42,
             still_s: 3.0,
             turn_s: 2.0,
+            world: SessionWorld::THESIS,
         }
     }
+}
+
+/// What makes a real calibration session worse than the linear model m_real = A·m + b: the
+/// reason the thesis's calibrated sensors still miss the reference norm by ±1.8 µT (PNI) and
+/// ±2.9 µT (KMX) (chapter 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionWorld {
+    /// The site's field gradient, µT per m (Frobenius norm of a random symmetric, traceless
+    /// tensor): the elements sit up to 1 m from the reference fluxgate at the pole's centre
+    /// and turn with it, so each sees another field than the reference reads. 1.2 µT/m (a
+    /// parking area or building yard; assumed, of the order of the thesis's residuals).
+    pub gradient_ut_per_m: f64,
+    /// Cubic nonlinearity of each axis at full Earth field (x' = x·(1 + k·(x/48 µT)²)), PNI
+    /// and KMX: 0.4 % and 3 % (1.4 µT), times 0.5-1.5 and a random sign per sensor axis
+    /// (within the datasheets' 0.5 % (RM3100) and ±1 % of the 1200 µT full scale (KMX62)).
+    pub nonlinearity: [f64; 2],
+    /// Offset drift during the session (temperature), µT per minute, PNI and KMX, in a random
+    /// direction per sensor: 0.05 and 0.6 (assumed).
+    pub drift_ut_per_min: [f64; 2],
+}
+
+impl SessionWorld {
+    /// The thesis's session.
+    pub const THESIS: SessionWorld = SessionWorld {
+        gradient_ut_per_m: 1.2,
+        nonlinearity: [0.004, 0.03],
+        drift_ut_per_min: [0.05, 0.6],
+    };
+
+    /// The linear world: a uniform field, linear sensors without drift.
+    pub const IDEAL: SessionWorld = SessionWorld {
+        gradient_ut_per_m: 0.0,
+        nonlinearity: [0.0; 2],
+        drift_ut_per_min: [0.0; 2],
+    };
+
+    fn is_ideal(&self) -> bool {
+        *self == SessionWorld::IDEAL
+    }
+}
+
+/// Per element: what the session world does to its two sensors.
+#[derive(Debug, Clone)]
+struct ElementErrors {
+    /// Position on the pole, body frame, m.
+    position_m: Vec3,
+    /// Per family (PNI, KMX): the nonlinearity of each axis.
+    cubic: [Vec3; 2],
+    /// Per family: the offset drift, µT per s.
+    drift_ut_per_s: [Vec3; 2],
 }
 
 /// Noise of the reference fluxgate (Wuntronic WFG-D-130, thesis Table 2.1), µT.
@@ -50,10 +103,21 @@ pub struct Calibration {
     turn_samples: u64,
     sync_hz: f64,
     start_utc_s: i64,
+    /// The site's gradient, world frame, µT per m; with the elements' errors, `None` in the
+    /// ideal world.
+    errors: Option<(Mat3, Vec<ElementErrors>)>,
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(StandardNormal)
+}
+
+fn sign(rng: &mut ChaCha8Rng) -> f64 {
+    if rng.random_range(0.0..1.0) < 0.5 {
+        -1.0
+    } else {
+        1.0
+    }
 }
 
 fn slerp(a: [f64; 4], b: [f64; 4], t: f64) -> [f64; 4] {
@@ -88,7 +152,46 @@ impl Calibration {
             poses.push(q.map(|v| v / n));
         }
         let hz = f64::from(sync_hz);
+        // Drawn after the poses, and only outside the ideal world, so that the ideal
+        // session's draws stay the same.
+        let world = options.world;
+        let errors = (!world.is_ideal()).then(|| {
+            // A symmetric tensor from its six upper entries, row by row.
+            let upper: [f64; 6] = std::array::from_fn(|_| normal(rng));
+            let mut g = [
+                [upper[0], upper[1], upper[2]],
+                [upper[1], upper[3], upper[4]],
+                [upper[2], upper[4], upper[5]],
+            ];
+            let trace = (g[0][0] + g[1][1] + g[2][2]) / 3.0;
+            for (i, row) in g.iter_mut().enumerate() {
+                row[i] -= trace;
+            }
+            let frobenius = g
+                .iter()
+                .flatten()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+                .max(1e-9);
+            let g = g.map(|row| row.map(|v| v * world.gradient_ut_per_m / frobenius));
+            let elements = (array.elements.iter())
+                .map(|e| ElementErrors {
+                    position_m: [0.0, e.lateral_m, 0.0],
+                    cubic: world
+                        .nonlinearity
+                        .map(|k| [(); 3].map(|_| k * rng.random_range(0.5..1.5) * sign(rng))),
+                    drift_ut_per_s: world.drift_ut_per_min.map(|d| {
+                        let u = [normal(rng), normal(rng), normal(rng)];
+                        let n = u.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-9);
+                        u.map(|v| v / n * d * rng.random_range(0.5..1.0) / 60.0)
+                    }),
+                })
+                .collect();
+            (g, elements)
+        });
         Calibration {
+            errors,
             array,
             earth_ut: earth_field_ut(EARTH_FIELD_UT, 64.0, 3.0),
             poses,
@@ -160,10 +263,31 @@ impl Model for Calibration {
     fn reading(&mut self, index: u64, rng: &mut ChaCha8Rng) -> Vec<ElementReading> {
         let attitude = self.attitude(index.min(self.poses.len() as u64 * self.period() - 1));
         let body = attitude.to_body(self.earth_ut);
-        let fields = vec![body; self.array.elements.len()];
         // Specific force: the reaction to gravity, up in the world.
         let force = attitude.to_body([0.0, 0.0, STANDARD_GRAVITY_MPS2]);
-        self.array.read(&fields, force, rng)
+        let Some((gradient, elements)) = &self.errors else {
+            let fields = vec![body; self.array.elements.len()];
+            return self.array.read(&fields, force, rng);
+        };
+        let t_s = index as f64 / self.sync_hz;
+        let mut pni = Vec::with_capacity(elements.len());
+        let mut kmx = Vec::with_capacity(elements.len());
+        for e in elements {
+            // The element turns with the pole about the reference at its centre.
+            let at = attitude.to_world(e.position_m);
+            let local = add(self.earth_ut, mat_vec(gradient, at));
+            let b = attitude.to_body(local);
+            let seen = |family: usize| -> Vec3 {
+                std::array::from_fn(|i| {
+                    let x = b[i];
+                    x * (1.0 + e.cubic[family][i] * (x / EARTH_FIELD_UT).powi(2))
+                        + e.drift_ut_per_s[family][i] * t_s
+                })
+            };
+            pni.push(seen(0));
+            kmx.push(seen(1));
+        }
+        self.array.read_each(&pni, &kmx, force, rng)
     }
 
     fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {

@@ -116,5 +116,16 @@ pub enum Command {
         /// Turning time between poses, s.
         #[arg(long, default_value_t = 2.0)]
         turn_s: f64,
+        /// The linear world: a uniform field, linear sensors without drift, so that a linear
+        /// calibration undoes everything.
+        #[arg(long)]
+        ideal: bool,
+        /// The site's field gradient, µT/m: the elements, up to 1 m from the reference
+        /// fluxgate, see another field than it [default: 1.2, a yard or parking area
+        /// (assumed); besides it the sensors' nonlinearity, 0.4 % PNI and 3 % KMX at 48 µT
+        /// (within the datasheets' 0.5 % and ±1 % FS), and offset drift, 0.05 and 0.6 µT/min
+        /// (assumed)].
+        #[arg(long, value_name = "UT_PER_M")]
+        gradient_ut_per_m: Option<f64>,
     },
 }

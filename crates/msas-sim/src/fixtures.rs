@@ -55,6 +55,8 @@ pub fn committed() -> Vec<(&'static str, Scenario, SimOptions)> {
                 poses: 8,
                 still_s: 1.0,
                 turn_s: 0.5,
+                // A fixture of the recorder and of the fit: the linear world.
+                world: crate::calibration::SessionWorld::IDEAL,
             }),
             options(13),
         ),

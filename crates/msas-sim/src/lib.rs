@@ -14,7 +14,7 @@
 //! use msas_sim::{simulate, Scenario, SimOptions};
 //! use msas_sim::calibration::CalibrationOptions;
 //!
-//! let scenario = Scenario::Calibration(CalibrationOptions { poses: 2, still_s: 1.0, turn_s: 1.0 });
+//! let scenario = Scenario::Calibration(CalibrationOptions { poses: 2, still_s: 1.0, turn_s: 1.0, ..Default::default() });
 //! let mut capture = Vec::new();
 //! let out = simulate(&scenario, &SimOptions::default(), &mut capture, &mut |_, _| {}).unwrap();
 //! assert_eq!(out.truth.samples, 800);

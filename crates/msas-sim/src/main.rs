@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 use clap::Parser as _;
 use msas_mcap::ArrayConfig;
-use msas_sim::calibration::CalibrationOptions;
+use msas_sim::calibration::{CalibrationOptions, SessionWorld};
 use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
 use msas_sim::drive::{DriveOptions, Vehicle};
@@ -139,14 +139,28 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             poses,
             still_s,
             turn_s,
+            ideal,
+            gradient_ut_per_m,
         } => {
             if *poses == 0 || *still_s <= 0.0 || *turn_s < 0.0 {
                 anyhow::bail!("calibration needs at least one pose and a positive still time");
+            }
+            let mut world = if *ideal {
+                SessionWorld::IDEAL
+            } else {
+                SessionWorld::THESIS
+            };
+            if let Some(g) = gradient_ut_per_m {
+                if !(0.0..=100.0).contains(g) {
+                    anyhow::bail!("--gradient-ut-per-m must be between 0 and 100, not {g}");
+                }
+                world.gradient_ut_per_m = *g;
             }
             Scenario::Calibration(CalibrationOptions {
                 poses: *poses,
                 still_s: *still_s,
                 turn_s: *turn_s,
+                world,
             })
         }
     };

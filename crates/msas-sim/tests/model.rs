@@ -110,6 +110,7 @@ fn sensor_noise_is_that_of_thesis_table_2_1() {
         poses: 2,
         still_s: 3.0,
         turn_s: 1.0,
+        world: msas_sim::calibration::SessionWorld::IDEAL,
     }));
     // The first still period: 600 samples of a constant field.
     for (family, want, scale) in [("pni", 0.020, 1.0 / 38.0), ("kmx", 0.500, 1200.0 / 32768.0)] {

@@ -138,6 +138,7 @@ fn a_station_stay_and_a_calibration_session_are_recovered() {
             poses: 3,
             still_s: 1.0,
             turn_s: 1.0,
+            ..CalibrationOptions::default()
         }),
         Faults::default(),
     );
