@@ -514,6 +514,45 @@ pub fn thesis() -> Result<()> {
             }
         }
     }
+    // The calibration session: the largest norm error after a 42-pose reference fit.
+    let mut residuals = [[Vec::new(), Vec::new()], [Vec::new(), Vec::new()]];
+    for (w, world) in ["default", "ideal"].into_iter().enumerate() {
+        for seed in 1..=3u64 {
+            let dir = root_dir.join(format!("calibration-{world}-seed{seed}"));
+            let mut args = vec![
+                "calibration".to_owned(),
+                "--seed".to_owned(),
+                seed.to_string(),
+            ];
+            if world == "ideal" {
+                args.push("--ideal".to_owned());
+            }
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let mcap = simulate_and_record(&args, &dir, "calibration.mcap")?;
+            let out = dir.join("results/calibration.json");
+            let status = Command::new(crate::release_bin("msas-analyze"))
+                .arg("calibrate")
+                .arg(&mcap)
+                .arg("--reference")
+                .arg(dir.join("poses.csv"))
+                .arg("-o")
+                .arg(&out)
+                .args(["--quiet", "--force"])
+                .stdout(std::process::Stdio::null())
+                .status()?;
+            if !status.success() {
+                bail!("msas-analyze calibrate failed on {}", mcap.display());
+            }
+            let csv = std::fs::read_to_string(dir.join("results/calibration.csv"))?;
+            for (f, family) in ["pni", "kmx"].into_iter().enumerate() {
+                let worst = (csv.lines().skip(1))
+                    .filter(|l| l.split(',').next().is_some_and(|k| k.ends_with(family)))
+                    .filter_map(|l| l.split(',').nth(5)?.parse::<f64>().ok())
+                    .fold(0.0, f64::max);
+                residuals[f][w].push(worst);
+            }
+        }
+    }
     println!("| figure | thesis | default world (seeds 1, 2, 3) | ideal world (seeds 1, 2, 3) |");
     println!("|---|---|---|---|");
     let cell = |v: &[f64]| {
@@ -528,6 +567,22 @@ pub fn thesis() -> Result<()> {
             row.1,
             cell(&figures[i][0]),
             cell(&figures[i][1])
+        );
+    }
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for (f, (label, thesis)) in [("PNI", "±1.8 µT"), ("KMX", "±2.9 µT")]
+        .into_iter()
+        .enumerate()
+    {
+        println!(
+            "| calibration, 42 poses: largest {label} norm error after | {thesis} | {} µT | {} µT |",
+            list(&residuals[f][0]),
+            list(&residuals[f][1])
         );
     }
     Ok(())
