@@ -31,6 +31,17 @@ CASES = [
     {"kind": "notch", "f0": 50.1, "q": 30.0},
 ]
 
+# cheb2ord: the lowest Chebyshev II order for pass and stop edges, and its natural
+# frequencies; the neighbouring-train chain's designs among them.
+ORDERS = [
+    {"band": "highpass", "wp": 1.0, "ws": 0.5, "gpass": 1.0, "gstop": 40.0},
+    {"band": "lowpass", "wp": 5.0, "ws": 7.0, "gpass": 1.0, "gstop": 40.0},
+    {"band": "lowpass", "wp": 20.0, "ws": 30.0, "gpass": 0.5, "gstop": 60.0},
+    {"band": "highpass", "wp": 2.5, "ws": 2.0, "gpass": 3.0, "gstop": 30.0},
+    {"band": "bandpass", "wp": [1.0, 5.0], "ws": [0.5, 7.0], "gpass": 1.0, "gstop": 40.0},
+    {"band": "bandpass", "wp": [10.0, 30.0], "ws": [8.0, 36.0], "gpass": 1.0, "gstop": 45.0},
+]
+
 
 def design(case):
     if case["kind"] == "notch":
@@ -50,12 +61,17 @@ def main(out):
     for case in CASES:
         sos = design(case)
         cases.append({**case, "sos": sos.tolist(), "filtfilt": signal.sosfiltfilt(sos, x).tolist()})
+    orders = []
+    for case in ORDERS:
+        order, wn = signal.cheb2ord(case["wp"], case["ws"], case["gpass"], case["gstop"], fs=FS)
+        sos = signal.cheby2(order, case["gstop"], wn, btype=case["band"], fs=FS, output="sos")
+        orders.append({**case, "order": int(order), "wn": np.atleast_1d(wn).tolist(), "sos": sos.tolist()})
     welch = []
     for nperseg in (256, 400):
         freqs, psd = signal.welch(x, fs=FS, nperseg=nperseg)
         welch.append({"nperseg": nperseg, "freqs": freqs.tolist(), "psd": psd.tolist()})
     with open(out, "w") as f:
-        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases, "welch": welch}, f)
+        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases, "orders": orders, "welch": welch}, f)
         f.write("\n")
 
 

@@ -23,6 +23,13 @@ def test_golden_file_is_current_scipy_output(tmp_path):
         }
         assert np.allclose(a["sos"], b["sos"], rtol=1e-12, atol=1e-15), a["kind"]
         assert np.allclose(a["filtfilt"], b["filtfilt"], rtol=1e-12, atol=1e-12), a["kind"]
+    assert len(ours["orders"]) == len(theirs["orders"])
+    for a, b in zip(ours["orders"], theirs["orders"]):
+        assert {k: v for k, v in a.items() if k not in ("sos", "wn")} == {
+            k: v for k, v in b.items() if k not in ("sos", "wn")
+        }
+        assert np.allclose(a["wn"], b["wn"], rtol=1e-12, atol=0)
+        assert np.allclose(a["sos"], b["sos"], rtol=1e-12, atol=1e-15), a["band"]
     for a, b in zip(ours["welch"], theirs["welch"]):
         assert a["nperseg"] == b["nperseg"]
         assert np.allclose(a["psd"], b["psd"], rtol=1e-12, atol=0)

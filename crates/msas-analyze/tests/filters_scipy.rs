@@ -2,7 +2,9 @@
 //! (`testdata/filters/golden.json`, written by `interop/make_filter_golden.py`).
 #![allow(clippy::unwrap_used)]
 
-use msas_analyze::filter::{butter, cheby2, notch, sosfiltfilt, welch, Band, Section};
+use msas_analyze::filter::{
+    butter, cheb2ord, cheby2, notch, sosfiltfilt, welch, Band, Edges, Section,
+};
 use serde_json::Value;
 
 fn golden() -> Value {
@@ -80,6 +82,64 @@ fn every_case_equals_scipy_to_1e_9() {
         assert_eq!(y.len(), theirs.len(), "{name}: filtfilt samples");
         for (i, (a, b)) in y.iter().zip(&theirs).enumerate() {
             close(*a, *b, scale, &format!("{name} filtfilt sample {i}"));
+        }
+    }
+}
+
+#[test]
+fn cheb2ord_finds_scipys_order_and_natural_frequencies_and_the_design_is_equal() {
+    let g = golden();
+    let fs = g["fs"].as_f64().unwrap();
+    for case in g["orders"].as_array().unwrap() {
+        let band = case["band"].as_str().unwrap();
+        let (wp, ws) = (&case["wp"], &case["ws"]);
+        let edges = match band {
+            "lowpass" => Edges::LowPass {
+                pass_hz: wp.as_f64().unwrap(),
+                stop_hz: ws.as_f64().unwrap(),
+            },
+            "highpass" => Edges::HighPass {
+                pass_hz: wp.as_f64().unwrap(),
+                stop_hz: ws.as_f64().unwrap(),
+            },
+            _ => {
+                let (p, s) = (floats(wp), floats(ws));
+                Edges::BandPass {
+                    pass_hz: (p[0], p[1]),
+                    stop_hz: (s[0], s[1]),
+                }
+            }
+        };
+        let name = format!("cheb2ord {band} {wp} {ws}");
+        let stop_db = case["gstop"].as_f64().unwrap();
+        let (order, designed) =
+            cheb2ord(edges, case["gpass"].as_f64().unwrap(), stop_db, fs).unwrap();
+        assert_eq!(
+            order as u64,
+            case["order"].as_u64().unwrap(),
+            "{name}: order"
+        );
+        let wn = floats(&case["wn"]);
+        let ours = match designed {
+            Band::LowPass(f) | Band::HighPass(f) => vec![f],
+            Band::BandPass(a, b) | Band::BandStop(a, b) => vec![a, b],
+        };
+        for (a, b) in ours.iter().zip(&wn) {
+            close(*a, *b, *b, &format!("{name}: natural frequency"));
+        }
+        let sos = cheby2(order, stop_db, designed, fs).unwrap();
+        let theirs: Vec<Vec<f64>> = case["sos"].as_array().unwrap().iter().map(floats).collect();
+        assert_eq!(sos.len(), theirs.len(), "{name}: sections");
+        for (i, (a, b)) in sos.iter().zip(&theirs).enumerate() {
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for k in 0..6 {
+                close(
+                    a[k],
+                    b[k],
+                    scale,
+                    &format!("{name} section {i} coefficient {k}"),
+                );
+            }
         }
     }
 }

@@ -754,6 +754,109 @@ impl StreamingWelch {
     }
 }
 
+/// The pass and stop edges of a filter whose order is to be found, Hz.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Edges {
+    /// Pass below `pass_hz`, stop above `stop_hz` (> `pass_hz`).
+    LowPass {
+        /// Pass-band edge.
+        pass_hz: f64,
+        /// Stop-band edge.
+        stop_hz: f64,
+    },
+    /// Pass above `pass_hz`, stop below `stop_hz` (< `pass_hz`).
+    HighPass {
+        /// Pass-band edge.
+        pass_hz: f64,
+        /// Stop-band edge.
+        stop_hz: f64,
+    },
+    /// Pass between `pass_hz`, stop outside `stop_hz` (which enclose it).
+    BandPass {
+        /// Pass-band edges.
+        pass_hz: (f64, f64),
+        /// Stop-band edges.
+        stop_hz: (f64, f64),
+    },
+}
+
+/// The lowest order of a Chebyshev type II filter that loses at most `pass_db` in the pass
+/// band and at least `stop_db` in the stop band, and the band to design it with (its natural
+/// frequencies), like `scipy.signal.cheb2ord(wp, ws, gpass, gstop, fs=fs)`: feed both to
+/// [`cheby2`] (`cheby2(order, stop_db, band, fs_hz)`).
+///
+/// ```
+/// use msas_dsp::{cheb2ord, Edges, Band};
+/// let (order, band) = cheb2ord(Edges::HighPass { pass_hz: 1.0, stop_hz: 0.5 }, 1.0, 40.0, 200.0).unwrap();
+/// assert_eq!(order, 5);
+/// let Band::HighPass(wn) = band else { panic!() };
+/// assert!(wn < 1.0 && wn > 0.5);
+/// ```
+pub fn cheb2ord(
+    edges: Edges,
+    pass_db: f64,
+    stop_db: f64,
+    fs_hz: f64,
+) -> Result<(usize, Band), FilterError> {
+    let nyquist_hz = fs_hz / 2.0;
+    let bad = FilterError::BadEdges { nyquist_hz };
+    if !(pass_db > 0.0 && stop_db > pass_db) {
+        return Err(FilterError::BadAttenuation);
+    }
+    let inside = |f: f64| f > 0.0 && f < nyquist_hz;
+    // Pre-warped edges, as the bilinear transform will see them.
+    let warp = |f: f64| (std::f64::consts::PI * f / fs_hz).tan();
+    let unwarp = |w: f64| w.atan() * fs_hz / std::f64::consts::PI;
+    let g_stop = 10f64.powf(0.1 * stop_db);
+    let g_pass = 10f64.powf(0.1 * pass_db);
+    let v_pass_stop = ((g_stop - 1.0) / (g_pass - 1.0)).sqrt().acosh();
+    let order_for = |nat: f64| (v_pass_stop / nat.acosh()).ceil().max(1.0) as usize;
+    // Where the prototype's response is -pass_db.
+    let new_freq = |order: usize| 1.0 / (v_pass_stop / order as f64).cosh();
+    match edges {
+        Edges::LowPass { pass_hz, stop_hz } => {
+            if !(inside(pass_hz) && inside(stop_hz) && pass_hz < stop_hz) {
+                return Err(bad);
+            }
+            let (passb, stopb) = (warp(pass_hz), warp(stop_hz));
+            let order = order_for(stopb / passb);
+            Ok((order, Band::LowPass(unwarp(passb / new_freq(order)))))
+        }
+        Edges::HighPass { pass_hz, stop_hz } => {
+            if !(inside(pass_hz) && inside(stop_hz) && stop_hz < pass_hz) {
+                return Err(bad);
+            }
+            let (passb, stopb) = (warp(pass_hz), warp(stop_hz));
+            let order = order_for(passb / stopb);
+            Ok((order, Band::HighPass(unwarp(passb * new_freq(order)))))
+        }
+        Edges::BandPass { pass_hz, stop_hz } => {
+            let ok = [pass_hz.0, pass_hz.1, stop_hz.0, stop_hz.1]
+                .into_iter()
+                .all(inside)
+                && stop_hz.0 < pass_hz.0
+                && pass_hz.0 < pass_hz.1
+                && pass_hz.1 < stop_hz.1;
+            if !ok {
+                return Err(bad);
+            }
+            let (p0, p1) = (warp(pass_hz.0), warp(pass_hz.1));
+            let nat = [warp(stop_hz.0), warp(stop_hz.1)]
+                .map(|s| ((s * s - p0 * p1) / (s * (p0 - p1))).abs())
+                .into_iter()
+                .fold(f64::INFINITY, f64::min);
+            let order = order_for(nat);
+            let w = new_freq(order);
+            let n0 = (p0 - p1) / (2.0 * w) + ((p1 - p0).powi(2) / (4.0 * w * w) + p1 * p0).sqrt();
+            let n1 = p0 * p1 / n0;
+            Ok((
+                order,
+                Band::BandPass(unwarp(n0.min(n1)), unwarp(n0.max(n1))),
+            ))
+        }
+    }
+}
+
 /// The thesis's chain for the neighbouring-train analysis (chapter 5) at `fs_hz`: Chebyshev
 /// II band-stops at every harmonic of the traction current below Nyquist (±1 Hz, order 4,
 /// 40 dB), a 1 Hz high-pass and a 5 Hz low-pass (order 4, 40 dB).
