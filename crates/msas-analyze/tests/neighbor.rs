@@ -14,6 +14,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
     let scenario = Scenario::Station(StationOptions {
         duration_s: 480,
         trains: 3,
+        ..StationOptions::default()
     });
     let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
     let mcap = dir.path().join("station.mcap");

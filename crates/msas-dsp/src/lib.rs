@@ -857,9 +857,20 @@ pub fn cheb2ord(
     }
 }
 
+/// The band the neighbouring-train chain passes, Hz (thesis §5.1: 1 to 5 Hz).
+pub const NEIGHBOR_PASS_HZ: (f64, f64) = (1.0, 5.0);
+/// Where its high- and low-pass reach their stop band, Hz: an octave below the pass band,
+/// 40 % above it.
+pub const NEIGHBOR_STOP_HZ: (f64, f64) = (0.5, 7.0);
+/// Largest loss in the pass band, dB.
+pub const NEIGHBOR_PASS_DB: f64 = 1.0;
+
 /// The thesis's chain for the neighbouring-train analysis (chapter 5) at `fs_hz`: Chebyshev
 /// II band-stops at every harmonic of the traction current below Nyquist (±1 Hz, order 4,
-/// 40 dB), a 1 Hz high-pass and a 5 Hz low-pass (order 4, 40 dB).
+/// 40 dB), then a high-pass and a low-pass (Chebyshev II, 40 dB) whose orders and natural
+/// frequencies [`cheb2ord`] finds so that [`NEIGHBOR_PASS_HZ`] passes with at most
+/// [`NEIGHBOR_PASS_DB`] of loss and [`NEIGHBOR_STOP_HZ`] is 40 dB down (at 200 Hz: orders 5
+/// and 7).
 pub fn neighbor_train_chain(fs_hz: f64, traction_hz: f64) -> Result<Vec<Section>, FilterError> {
     let mut sos = Vec::new();
     let mut h = 1.0;
@@ -870,8 +881,20 @@ pub fn neighbor_train_chain(fs_hz: f64, traction_hz: f64) -> Result<Vec<Section>
         }
         h += 1.0;
     }
-    sos.extend(cheby2(4, 40.0, Band::HighPass(1.0), fs_hz)?);
-    sos.extend(cheby2(4, 40.0, Band::LowPass(5.0), fs_hz)?);
+    let (pass, stop) = (NEIGHBOR_PASS_HZ, NEIGHBOR_STOP_HZ);
+    for edges in [
+        Edges::HighPass {
+            pass_hz: pass.0,
+            stop_hz: stop.0,
+        },
+        Edges::LowPass {
+            pass_hz: pass.1,
+            stop_hz: stop.1,
+        },
+    ] {
+        let (order, band) = cheb2ord(edges, NEIGHBOR_PASS_DB, 40.0, fs_hz)?;
+        sos.extend(cheby2(order, 40.0, band, fs_hz)?);
+    }
     Ok(sos)
 }
 

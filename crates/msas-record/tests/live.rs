@@ -194,6 +194,7 @@ fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
     let scenario = msas_sim::Scenario::Station(msas_sim::station::StationOptions {
         duration_s: 62,
         trains: 1,
+        ..Default::default()
     });
     let (written, truth) =
         msas_sim::simulate_to_dir(&scenario, &Default::default(), sim_dir.path()).unwrap();

@@ -46,6 +46,7 @@ pub fn committed() -> Vec<(&'static str, Scenario, SimOptions)> {
             Scenario::Station(StationOptions {
                 duration_s: 40,
                 trains: 1,
+                interference_ut: 0.0,
             }),
             options(12),
         ),

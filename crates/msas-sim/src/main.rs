@@ -131,9 +131,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 world,
             })
         }
-        Command::Station { duration_s, trains } => Scenario::Station(StationOptions {
+        Command::Station {
+            duration_s,
+            trains,
+            interference_ut,
+        } => Scenario::Station(StationOptions {
             duration_s: *duration_s,
             trains: *trains,
+            interference_ut: *interference_ut,
         }),
         Command::Calibration {
             poses,

@@ -26,6 +26,12 @@ pub struct StationOptions {
     pub duration_s: u64,
     /// Neighbouring trains passing.
     pub trains: usize,
+    /// RMS per axis of the environment's time-varying interference, µT (periods 0.3-20 s,
+    /// mostly common to the array; see [`crate::world::Interference`]): a station's stray
+    /// currents, signalling and distant traffic. 0 by default (the quiet platform); 0.07
+    /// brings the filtered noise floors near the thesis's (PNI 0.04 against its 0.05 µT,
+    /// §5.2), but the transits then start later than the noise-free truth says.
+    pub interference_ut: f64,
 }
 
 impl Default for StationOptions {
@@ -34,6 +40,7 @@ impl Default for StationOptions {
         StationOptions {
             duration_s: 25 * 60,
             trains: 4,
+            interference_ut: 0.0,
         }
     }
 }
@@ -159,6 +166,7 @@ impl Train {
 /// The station's model.
 #[derive(Debug)]
 pub struct Station {
+    interference: crate::world::Interference,
     array: SimArray,
     earth_ut: Vec3,
     static_dipoles: Vec<Dipole>,
@@ -254,7 +262,10 @@ impl Station {
             .iter()
             .map(|_| rng.random_range(-2.0f64..2.0).to_radians())
             .collect();
+        // Drawn last, and only when asked for, so that a quiet platform's draws stay the same.
+        let interference = crate::world::Interference::new(options.interference_ut, rng);
         Station {
+            interference,
             array,
             earth_ut: earth,
             static_dipoles,
@@ -276,6 +287,7 @@ impl Station {
     /// The platform-frame field at an element, µT, without the trains.
     fn background_ut(&self, t: f64, point: Vec3) -> Vec3 {
         let mut b = add(self.earth_ut, dipoles_field_ut(&self.static_dipoles, point));
+        b = add(b, self.interference.field_ut(t, point[1]));
         for c in &self.conductors {
             let i = c.current_a(t, self.traction_hz);
             let per_a = line_current_field_ut_per_a(c.y_m, c.z_m, point);
@@ -364,6 +376,11 @@ impl Station {
     pub fn truth(&self) -> StationTruth {
         let duration = self.samples as f64 / self.sync_hz;
         let start = self.start_utc_s as f64;
+        let noise_floor_ut = self.noise_floors();
+        // A stretch stands out where its RMS is twice the floor's: an amplitude of 2√2 times
+        // the floor's RMS.
+        let visible_ut =
+            2.0 * std::f64::consts::SQRT_2 * noise_floor_ut.get("pni").copied().unwrap_or(0.0);
         let transits = self
             .trains
             .iter()
@@ -403,8 +420,9 @@ impl Station {
                     }
                 }
                 // The transit is where that filtered disturbance at the nearest element is
-                // above 5 % of its largest value.
-                let threshold = 0.05 * band_peak[nearest_index];
+                // above 5 % of its largest value, or where that is higher, above what stands
+                // out of the PNI noise floor (the detector's rule: RMS twice the floor's).
+                let threshold = (0.05 * band_peak[nearest_index]).max(visible_ut);
                 let above: Vec<usize> = (0..nearest_band.len())
                     .filter(|&k| nearest_band[k].abs() >= threshold)
                     .collect();
@@ -435,7 +453,7 @@ impl Station {
             traction_hz: self.traction_hz,
             harmonics: HARMONICS.to_vec(),
             track_offset_m: TRACK_OFFSET_M,
-            noise_floor_ut: self.noise_floors(),
+            noise_floor_ut,
             transits,
             noise_ut: [
                 ("pni".to_owned(), crate::sensors::Family::Pni.noise_ut()),

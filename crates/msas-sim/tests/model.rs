@@ -146,6 +146,7 @@ fn traction_currents_dominate_y_and_z_and_trains_fade_across_the_array() {
     let (out, readings) = collect(Scenario::Station(StationOptions {
         duration_s: 120,
         trains: 2,
+        interference_ut: 0.0,
     }));
     // 10 s of element 11's PNI before the first train.
     let axis = |a: usize| -> Vec<f64> {

@@ -130,6 +130,7 @@ fn a_station_stay_and_a_calibration_session_are_recovered() {
         Scenario::Station(StationOptions {
             duration_s: 6,
             trains: 1,
+            ..StationOptions::default()
         }),
         Faults::default(),
     );
