@@ -29,6 +29,24 @@ fn close(ours: f64, theirs: f64, scale: f64, what: &str) {
     );
 }
 
+/// Our sections equal scipy's (`theirs`, a JSON array of rows) to 1e-9 of each row's largest.
+#[track_caller]
+fn same_sections(sos: &[Section], theirs: &Value, name: &str) {
+    let theirs: Vec<Vec<f64>> = theirs.as_array().unwrap().iter().map(floats).collect();
+    assert_eq!(sos.len(), theirs.len(), "{name}: sections");
+    for (i, (a, b)) in sos.iter().zip(&theirs).enumerate() {
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for k in 0..6 {
+            close(
+                a[k],
+                b[k],
+                scale,
+                &format!("{name} section {i} coefficient {k}"),
+            );
+        }
+    }
+}
+
 #[test]
 fn every_case_equals_scipy_to_1e_9() {
     let g = golden();
@@ -63,19 +81,7 @@ fn every_case_equals_scipy_to_1e_9() {
                 }
             }
         };
-        let theirs: Vec<Vec<f64>> = case["sos"].as_array().unwrap().iter().map(floats).collect();
-        assert_eq!(sos.len(), theirs.len(), "{name}: sections");
-        for (i, (a, b)) in sos.iter().zip(&theirs).enumerate() {
-            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for k in 0..6 {
-                close(
-                    a[k],
-                    b[k],
-                    scale,
-                    &format!("{name} section {i} coefficient {k}"),
-                );
-            }
-        }
+        same_sections(&sos, &case["sos"], &name);
         let y = sosfiltfilt(&sos, &x).unwrap();
         let theirs = floats(&case["filtfilt"]);
         let scale = theirs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -128,19 +134,7 @@ fn cheb2ord_finds_scipys_order_and_natural_frequencies_and_the_design_is_equal()
             close(*a, *b, *b, &format!("{name}: natural frequency"));
         }
         let sos = cheby2(order, stop_db, designed, fs).unwrap();
-        let theirs: Vec<Vec<f64>> = case["sos"].as_array().unwrap().iter().map(floats).collect();
-        assert_eq!(sos.len(), theirs.len(), "{name}: sections");
-        for (i, (a, b)) in sos.iter().zip(&theirs).enumerate() {
-            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for k in 0..6 {
-                close(
-                    a[k],
-                    b[k],
-                    scale,
-                    &format!("{name} section {i} coefficient {k}"),
-                );
-            }
-        }
+        same_sections(&sos, &case["sos"], &name);
     }
 }
 

@@ -286,17 +286,23 @@ pub struct TableWriter {
 
 /// The folder of one table's partition: `root/table/recording=name`.
 pub fn partition_dir(root: &Path, table: &str, recording: &str) -> Result<PathBuf> {
-    for name in [table, recording] {
-        if name.is_empty()
-            || name.contains(['/', '\\', '='])
-            || name == "."
-            || name == ".."
-            || name.chars().any(char::is_control)
-        {
-            return Err(Error::Name(name.to_owned()));
-        }
-    }
+    check_name(table)?;
+    check_name(recording)?;
     Ok(root.join(table).join(format!("recording={recording}")))
+}
+
+/// Whether `name` can name a table or a recording's partition: a file name without `/`, `\`,
+/// `=` or control characters, not `.` or `..`.
+pub fn check_name(name: &str) -> Result<()> {
+    if name.is_empty()
+        || name.contains(['/', '\\', '='])
+        || name == "."
+        || name == ".."
+        || name.chars().any(char::is_control)
+    {
+        return Err(Error::Name(name.to_owned()));
+    }
+    Ok(())
 }
 
 /// Removes the part files an earlier export of the same recording left in `root/table/`

@@ -79,8 +79,7 @@ pub fn recording_name(path: &Path) -> Result<String> {
         .map(|n| n.to_string_lossy().into_owned())
         .ok_or_else(|| Error::Input(format!("{}: not a file name", path.display())))?;
     let name = name.strip_suffix(".mcap").unwrap_or(&name).to_owned();
-    msas_table::partition_dir(Path::new(""), "t", &name)
-        .map_err(|e| Error::Input(e.to_string()))?;
+    msas_table::check_name(&name).map_err(|e| Error::Input(e.to_string()))?;
     Ok(name)
 }
 
