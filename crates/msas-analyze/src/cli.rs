@@ -100,12 +100,22 @@ pub enum Command {
         /// Error thresholds, m.
         #[arg(long, value_delimiter = ',', default_value = "2.5,4")]
         thresholds: Vec<f64>,
-        /// Spatial periods kept by the band-pass, m.
+        /// Spatial periods kept by the band-pass, m: the edges are where the gain is one half,
+        /// with raised-cosine transitions of ±10 % of each edge's frequency around them.
         #[arg(long, value_delimiter = ',', default_value = "5,25", num_args = 1)]
         band: Vec<f64>,
-        /// Estimates per non-reference run.
+        /// Estimates per non-reference run, the same positions for every length.
         #[arg(long, default_value_t = 100)]
         positions: usize,
+        /// Step of the matching grid, m (a multiple of the 0.1 m resampling step; 0.5 runs
+        /// about ten times faster).
+        #[arg(long, default_value_t = 0.1, value_name = "M")]
+        match_step: f64,
+        /// Signatures from the data up to each estimated point only, as a live system sees
+        /// them (the band-pass applied to what was recorded so far), instead of from the
+        /// whole run.
+        #[arg(long)]
+        causal: bool,
         /// What the signature is made of: the field norm, or one axis (x, y, z); the same
         /// option as neighbor-train's --axis (--component is the older name).
         #[arg(
@@ -120,7 +130,7 @@ pub enum Command {
         /// array from one end), and report the accuracy with every sensor beside it.
         #[arg(long)]
         exclude_disturbed: bool,
-        /// Also write the signatures behind the figures (every run, sensor and 0.5 m) as the
+        /// Also write the signatures behind the figures (every run, sensor and grid point) as the
         /// table DIR/signatures/recording=NAME/part-0.parquet (or .csv).
         #[arg(long, value_enum, value_name = "FORMAT")]
         export: Option<FormatArg>,

@@ -76,6 +76,8 @@ fn options(d: &Drive, lengths: Vec<f64>) -> LocalizeOptions {
         thresholds_m: vec![2.5, 4.0],
         band_m: (5.0, 25.0),
         positions: 100,
+        match_step_m: 0.1,
+        causal: false,
         component: Component::Norm,
         exclude_disturbed: false,
         export: None,

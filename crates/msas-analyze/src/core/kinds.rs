@@ -88,8 +88,10 @@ pub enum Method {
     L1Single,
     /// The median of the sensors' L1 estimates.
     L1Median,
-    /// The estimate most sensors' L1 estimates agree on.
+    /// The estimate most sensors' L1 estimates agree on (within the mode tolerance).
     L1Mode,
+    /// The grid value most sensors' L1 estimates fall on exactly.
+    L1ModeExact,
     /// The minimum of the sum of the sensors' L1 scores.
     L1Joint,
     /// The maximum of the sum of the sensors' cross-correlations.
@@ -108,10 +110,11 @@ pub enum Method {
 
 impl Method {
     /// Every method, in report order.
-    pub const ALL: [Method; 10] = [
+    pub const ALL: [Method; 11] = [
         Method::L1Single,
         Method::L1Median,
         Method::L1Mode,
+        Method::L1ModeExact,
         Method::L1Joint,
         Method::XcorrSum,
         Method::XcorrMax,
@@ -127,6 +130,7 @@ impl Method {
             Method::L1Single => "l1-single",
             Method::L1Median => "l1-median",
             Method::L1Mode => "l1-mode",
+            Method::L1ModeExact => "l1-mode-exact",
             Method::L1Joint => "l1-joint",
             Method::XcorrSum => "xcorr-sum",
             Method::XcorrMax => "xcorr-max",
@@ -151,7 +155,11 @@ impl Method {
     pub fn is_l1(self) -> bool {
         matches!(
             self,
-            Method::L1Single | Method::L1Median | Method::L1Mode | Method::L1Joint
+            Method::L1Single
+                | Method::L1Median
+                | Method::L1Mode
+                | Method::L1ModeExact
+                | Method::L1Joint
         )
     }
 }
@@ -267,6 +275,7 @@ mod tests {
                 "l1-single",
                 "l1-median",
                 "l1-mode",
+                "l1-mode-exact",
                 "l1-joint",
                 "xcorr-sum",
                 "xcorr-max",

@@ -5,17 +5,22 @@
 //! a worker that fails or panics is an error naming the family, never a missing table. A
 //! sensor without a usable signature in a run (see [`Signatures::usable`]) is left out of that
 //! run's estimates; one without one in the reference run is left out of every run's.
-//! Memory is bounded by the window being matched: the L1 scores come from [`L1Rows`], which
-//! keeps the whole table only when it is small, else the longest window's rows.
+//! Every length is matched at the same positions of a run (spread from the end of the
+//! longest window to the end of the run), so the lengths compare on the same places and
+//! one walk of a sensor's [`Scorer`] serves them all. The sensors are taken one after the
+//! other and the fused scores summed per position and length, so the memory is the
+//! positions × lengths × reference of the sums and one sensor's scorer, whatever the route.
 
 use std::collections::BTreeMap;
 
-use rustfft::FftPlanner;
-
-use super::matching::{argmax, argmin, confidence, mode, Correlator, L1Rows};
+use super::matching::{
+    argmax, argmin, confidence, exact_mode, mode, query_stats, window_stats, Scorer,
+    WindowScores,
+};
+use super::kernels;
 use super::runs::Run;
-use super::signatures::Signatures;
-use super::{Estimate, MATCH_STEP_M};
+use super::signatures::{causal_query, BandPass, Signatures};
+use super::Estimate;
 use crate::core::kinds::{Family, Method, SensorId};
 use crate::core::stats::median;
 use crate::error::{Error, Result};
@@ -45,6 +50,9 @@ pub struct Matching<'a> {
     pub exclusions: &'a BTreeMap<usize, Vec<BinRanges>>,
     /// Also return the estimates with every sensor (for `--exclude-disturbed`).
     pub keep_all_sensors: bool,
+    /// Each position's signature filtered from the data up to it only (`--causal`), with
+    /// this band.
+    pub causal: Option<(f64, f64)>,
 }
 
 /// Estimates of every run but the reference, with the exclusions applied, and (when asked)
@@ -124,11 +132,21 @@ fn worker(
     if members.is_empty() {
         return Ok((out, all_sensors));
     }
-    let mut planner = FftPlanner::new();
-    let mut correlators: Vec<Correlator> = members
+    let lens: Vec<usize> = m
+        .lengths_m
         .iter()
-        .map(|&i| Correlator::new(&sig.per_run[reference][i], &mut planner))
+        .map(|l| ((l / sig.step_m).round() as usize).max(1))
         .collect();
+    // The reference windows' statistics for the ZNCC, per member and length, once.
+    let stats: Vec<Vec<Vec<(f64, f64)>>> = members
+        .iter()
+        .map(|&i| {
+            lens.iter()
+                .map(|&len| window_stats(&sig.per_run[reference][i], len))
+                .collect()
+        })
+        .collect();
+    let mut filter = m.causal.map(|band| BandPass::new(super::RESAMPLE_STEP_M, band));
     for &r in part {
         let here: Vec<usize> = (0..members.len())
             .filter(|&k| sig.usable(r, members[k]))
@@ -136,44 +154,29 @@ fn worker(
         if here.is_empty() {
             continue;
         }
-        let excluded = m.exclusions.get(&r);
-        let longest = m
-            .lengths_m
-            .iter()
-            .map(|l| (l / MATCH_STEP_M).round() as usize)
-            .max()
-            .unwrap_or(1);
-        // One set of L1 rows per sensor for all lengths: the whole table when small, the
-        // window's rows otherwise.
-        let mut rows: Vec<L1Rows<'_>> = here
-            .iter()
-            .map(|&k| {
-                let i = members[k];
-                L1Rows::new(&sig.per_run[r][i], &sig.per_run[reference][i], longest)
-            })
-            .collect();
-        for &length_m in m.lengths_m {
-            let mut job = Job {
-                family,
-                members: &members,
-                here: &here,
-                sensors: m.sensors,
-                sig,
-                r,
-                run: &m.runs[r],
-                length_m,
-                positions: m.positions,
-                excluded: None,
-            };
-            let from = out.len();
-            estimate_run(&job, &mut correlators, &mut rows, &mut out);
-            if let Some(excluded) = excluded {
-                all_sensors.extend(out.drain(from..));
-                job.excluded = Some(excluded);
-                estimate_run(&job, &mut correlators, &mut rows, &mut out);
-            } else if m.keep_all_sensors {
-                all_sensors.extend_from_slice(&out[from..]);
-            }
+        let mut job = Job {
+            family,
+            members: &members,
+            here: &here,
+            sensors: m.sensors,
+            sig,
+            reference,
+            r,
+            run: &m.runs[r],
+            lengths_m: m.lengths_m,
+            lens: &lens,
+            stats: &stats,
+            positions: m.positions,
+            excluded: None,
+        };
+        let from = out.len();
+        estimate_run(&job, filter.as_mut(), &mut out);
+        if let Some(excluded) = m.exclusions.get(&r) {
+            all_sensors.extend(out.drain(from..));
+            job.excluded = Some(excluded);
+            estimate_run(&job, filter.as_mut(), &mut out);
+        } else if m.keep_all_sensors {
+            all_sensors.extend_from_slice(&out[from..]);
         }
     }
     Ok((out, all_sensors))
@@ -188,15 +191,20 @@ struct Job<'a> {
     here: &'a [usize],
     sensors: &'a [SensorId],
     sig: &'a Signatures,
+    reference: usize,
     r: usize,
     run: &'a Run,
-    length_m: f64,
+    lengths_m: &'a [f64],
+    /// The lengths in grid points.
+    lens: &'a [usize],
+    /// Per member, per length: the reference windows' mean and n·σ.
+    stats: &'a [Vec<Vec<(f64, f64)>>],
     positions: usize,
     /// Per sensor index: bin ranges of the run in which it is left out.
     excluded: Option<&'a Vec<BinRanges>>,
 }
 
-/// The scores of one position, summed or collected over the family's sensors.
+/// The scores of one position and length, summed or collected over the family's sensors.
 #[derive(Default)]
 struct Fusion {
     l1_sum: Vec<f64>,
@@ -206,48 +214,71 @@ struct Fusion {
     xc_each: Vec<f64>,
     zn_each: Vec<f64>,
     xc_best: Option<(f64, usize)>,
+    /// Scratch: one sensor's ZNCC.
+    z: Vec<f64>,
 }
 
-fn add(sum: &mut Vec<f64>, v: &[f64]) {
-    if sum.is_empty() {
-        sum.extend_from_slice(v);
-    } else {
-        for (s, x) in sum.iter_mut().zip(v) {
-            *s += x;
+/// One sensor's best windows at one position and length.
+struct Best {
+    l1: Option<usize>,
+    xcorr: Option<usize>,
+    zncc: Option<usize>,
+}
+
+/// Folds one sensor's scores at one position and length (windows of `len` points) into the
+/// family's sums, in one pass that also finds the sensor's own best windows (the first on
+/// ties, as [`argmin`] and [`argmax`]).
+fn fold(f: &mut Fusion, s: &WindowScores, len: usize, query: &[f64], stats: &[(f64, f64)]) -> Best {
+    let cols = s.l1.len();
+    let none = Best {
+        l1: None,
+        xcorr: None,
+        zncc: None,
+    };
+    if len == 0 || len > cols || len > query.len() || s.l1[len - 1].is_nan() {
+        return none;
+    }
+    for sum in [&mut f.l1_sum, &mut f.xc_sum, &mut f.zn_sum] {
+        if sum.is_empty() {
+            sum.resize(cols, f64::NAN);
+            sum[len - 1..].fill(0.0);
         }
     }
+    let (q_mean, q_std) = query_stats(query, len);
+    let q_inv = if q_std > 0.0 { 1.0 / q_std } else { 0.0 };
+    let offset = len as f64 * q_mean;
+    // First the sums (no branch: vector instructions), then the three best windows.
+    f.z.resize(cols, f64::NAN);
+    let input = kernels::FoldInput {
+        l1: &s.l1[len - 1..],
+        dot: &s.dot[len - 1..],
+        stats: &stats[len - 1..],
+        offset,
+        q_inv,
+    };
+    kernels::add_scores(
+        &input,
+        &mut f.l1_sum[len - 1..],
+        &mut f.xc_sum[len - 1..],
+        &mut f.zn_sum[len - 1..],
+        &mut f.z[len - 1..],
+    );
+    let l1_best = argmin(&s.l1[len - 1..]);
+    let xc_best = argmax(&s.dot[len - 1..]);
+    let zn_best = argmax(&f.z[len - 1..]);
+    let at = |j: Option<usize>| j.map(|j| j + len - 1);
+    Best {
+        l1: at(l1_best),
+        xcorr: at(xc_best),
+        zncc: at(zn_best),
+    }
 }
 
-fn estimate_run(
-    job: &Job<'_>,
-    correlators: &mut [Correlator],
-    rows: &mut [L1Rows<'_>],
-    out: &mut Vec<Estimate>,
-) {
-    let Job {
-        family,
-        members,
-        here,
-        sensors,
-        sig,
-        r,
-        run,
-        length_m,
-        positions,
-        excluded,
-    } = *job;
-    let len = (length_m / MATCH_STEP_M).round() as usize;
-    let n_run = here
-        .iter()
-        .map(|&k| sig.per_run[r][members[k]].len())
-        .min()
-        .unwrap_or(0);
-    if len == 0 || n_run < len {
-        return;
-    }
-    let (first, last) = (len - 1, n_run - 1);
-    let count = positions.max(1);
-    let ends: Vec<usize> = (0..count)
+/// The ends of the estimated windows: `count` points spread from the end of the longest
+/// window to the end of the run.
+fn position_ends(longest: usize, n_run: usize, count: usize) -> Vec<usize> {
+    let (first, last) = (longest - 1, n_run - 1);
+    (0..count)
         .map(|p| {
             if count == 1 {
                 last
@@ -255,13 +286,44 @@ fn estimate_run(
                 first + ((last - first) as f64 * p as f64 / (count - 1) as f64).round() as usize
             }
         })
-        .collect();
-    let exclusion = (2.5 / MATCH_STEP_M) as usize;
-    // Which of the sensors here take part in each position's estimate: all but those left
-    // out of a stretch the signature window touches (all, should that leave none).
-    let active: Vec<Vec<bool>> = ends
+        .collect()
+}
+
+/// Every estimate of one run, all lengths at the same positions.
+fn estimate_run(job: &Job<'_>, mut filter: Option<&mut BandPass>, out: &mut Vec<Estimate>) {
+    let Job {
+        family,
+        members,
+        here,
+        sensors,
+        sig,
+        reference,
+        r,
+        run,
+        lengths_m,
+        lens,
+        stats,
+        positions,
+        excluded,
+    } = *job;
+    let step = sig.step_m;
+    let longest = lens.iter().copied().max().unwrap_or(0);
+    let n_run = here
         .iter()
-        .map(|&end| {
+        .map(|&k| sig.per_run[r][members[k]].len())
+        .min()
+        .unwrap_or(0);
+    if longest == 0 || n_run < longest {
+        return;
+    }
+    let count = positions.max(1);
+    let ends = position_ends(longest, n_run, count);
+    let n_len = lens.len();
+    // Which of the sensors here take part in each estimate (position p, length k): all but
+    // those left out of a stretch the signature window touches (all, should that leave none).
+    let active: Vec<Vec<bool>> = (0..count * n_len)
+        .map(|pk| {
+            let (end, len) = (ends[pk / n_len], lens[pk % n_len]);
             let lo = end + 1 - len;
             let keep: Vec<bool> = here
                 .iter()
@@ -278,9 +340,14 @@ fn estimate_run(
             }
         })
         .collect();
-    let mut push = |method: Method, sensor: String, end: usize, estimate: usize, conf: f64| {
-        let true_m = end as f64 * MATCH_STEP_M;
-        let estimate_m = estimate as f64 * MATCH_STEP_M;
+    let exclusion = (2.5 / step).round() as usize;
+    let causal_span_m = filter.as_ref().map_or(0.0, |f| {
+        lengths_m.iter().copied().fold(0.0, f64::max) + 4.0 * f.long_m()
+    });
+    let mut push = |method: Method, sensor: String, pk: usize, estimate: usize, conf: f64| {
+        let (end, length_m) = (ends[pk / n_len], lengths_m[pk % n_len]);
+        let true_m = end as f64 * step;
+        let estimate_m = estimate as f64 * step;
         out.push(Estimate {
             family,
             method,
@@ -293,10 +360,22 @@ fn estimate_run(
             confidence: conf,
         });
     };
-    let mut l1 = Vec::new();
-    let mut xc = [Vec::new(), Vec::new()];
-    let mut zn = [Vec::new(), Vec::new()];
-    let grid = |m: f64| (m / MATCH_STEP_M).round() as usize;
+    // Each sensor's scorer lives through the run (the diagonal sums move forward with the
+    // positions); the sums of one position stay in cache while every sensor adds to them.
+    let mut scorers: Vec<Scorer<'_>> = here
+        .iter()
+        .map(|&k| {
+            let i = members[k];
+            let (x, y) = (&sig.per_run[r][i], &sig.per_run[reference][i]);
+            if filter.is_some() {
+                Scorer::for_queries(y, lens)
+            } else {
+                Scorer::for_run(x, y, lens, &ends)
+            }
+        })
+        .collect();
+    let mut scores = vec![WindowScores::default(); n_len];
+    let grid = |m: f64| (m / step).round() as usize;
     let agreement = |each: &[f64], m: f64| {
         each.iter()
             .filter(|e| (*e - m).abs() <= MODE_TOLERANCE_M)
@@ -305,6 +384,7 @@ fn estimate_run(
     };
     let by_median = |each: &[f64]| median(each).map(|m| (grid(m), agreement(each, m)));
     let by_mode = |each: &[f64]| mode(each, MODE_TOLERANCE_M).map(|(m, share)| (grid(m), share));
+    let by_exact_mode = |each: &[f64]| exact_mode(each, step).map(|(m, share)| (grid(m), share));
     let best = |scores: &[f64], lower_is_better: bool| {
         let j = if lower_is_better {
             argmin(scores)
@@ -313,64 +393,51 @@ fn estimate_run(
         };
         j.map(|j| (j, confidence(scores, j, exclusion, lower_is_better)))
     };
-    // Positions in order, two at a time (the correlations go in pairs), so that the L1 rows
-    // only move forward.
-    let order: Vec<usize> = (0..count).collect();
-    for pair in order.chunks(2) {
-        let mut fused: [Fusion; 2] = Default::default();
+    for (p, &end) in ends.iter().enumerate() {
+        let mut fused: Vec<Fusion> = (0..n_len).map(|_| Fusion::default()).collect();
         for (h, &k) in here.iter().enumerate() {
             let i = members[k];
-            for (slot, &p) in pair.iter().enumerate() {
-                if !active[p][h] {
-                    continue;
+            let seen;
+            let query: &[f64] = match filter.as_deref_mut() {
+                Some(f) => {
+                    seen = causal_query(sig, f, r, i, end, causal_span_m);
+                    &seen
                 }
-                rows[h].scores(ends[p], len, &mut l1);
-                add(&mut fused[slot].l1_sum, &l1);
-                if let Some(j) = argmin(&l1) {
-                    fused[slot].l1_each.push(j as f64 * MATCH_STEP_M);
-                    push(
-                        Method::L1Single,
-                        sensors[i].key(),
-                        ends[p],
-                        j,
-                        confidence(&l1, j, exclusion, true),
-                    );
-                }
-            }
-            let signal = &sig.per_run[r][i];
-            let q1 = &signal[ends[pair[0]] + 1 - len..=ends[pair[0]]];
-            let q2: &[f64] = match pair.get(1) {
-                Some(&p2) => &signal[ends[p2] + 1 - len..=ends[p2]],
-                None => &[],
+                None => &sig.per_run[r][i][..=end],
             };
-            let ([x1, x2], [z1, z2]) = (&mut xc, &mut zn);
-            correlators[k].scores_pair(q1, q2, x1, z1, x2, z2);
-            for (slot, &p) in pair.iter().enumerate() {
-                if !active[p][h] {
+            scorers[h].scores(end, query, &mut scores);
+            for (kl, s) in scores.iter().enumerate() {
+                let pk = p * n_len + kl;
+                if !active[pk][h] {
                     continue;
                 }
-                let (x, z, f) = (&xc[slot], &zn[slot], &mut fused[slot]);
-                add(&mut f.xc_sum, x);
-                add(&mut f.zn_sum, z);
-                if let Some(j) = argmax(x) {
-                    f.xc_each.push(j as f64 * MATCH_STEP_M);
-                    if f.xc_best.is_none_or(|(v, _)| x[j] > v) {
-                        f.xc_best = Some((x[j], j));
+                let f = &mut fused[kl];
+                let best = fold(f, s, lens[kl], query, &stats[k][kl]);
+                if let Some(j) = best.l1 {
+                    f.l1_each.push(j as f64 * step);
+                    let conf = confidence(&s.l1, j, exclusion, true);
+                    push(Method::L1Single, sensors[i].key(), pk, j, conf);
+                }
+                if let Some(j) = best.xcorr {
+                    f.xc_each.push(j as f64 * step);
+                    if f.xc_best.is_none_or(|(v, _)| s.dot[j] > v) {
+                        f.xc_best = Some((s.dot[j], j));
                     }
                 }
-                if let Some(j) = argmax(z) {
-                    f.zn_each.push(j as f64 * MATCH_STEP_M);
+                if let Some(j) = best.zncc {
+                    f.zn_each.push(j as f64 * step);
                 }
             }
         }
-        for (slot, &p) in pair.iter().enumerate() {
-            let f = &fused[slot];
+        for (kl, f) in fused.iter().enumerate() {
+            let pk = p * n_len + kl;
             let strongest = f
                 .xc_best
-                .map(|(_, j)| (j, agreement(&f.xc_each, j as f64 * MATCH_STEP_M)));
+                .map(|(_, j)| (j, agreement(&f.xc_each, j as f64 * step)));
             for (method, estimate) in [
                 (Method::L1Median, by_median(&f.l1_each)),
                 (Method::L1Mode, by_mode(&f.l1_each)),
+                (Method::L1ModeExact, by_exact_mode(&f.l1_each)),
                 (Method::L1Joint, best(&f.l1_sum, true)),
                 (Method::XcorrSum, best(&f.xc_sum, false)),
                 (Method::XcorrMax, strongest),
@@ -380,7 +447,7 @@ fn estimate_run(
                 (Method::ZnccMode, by_mode(&f.zn_each)),
             ] {
                 if let Some((estimate, conf)) = estimate {
-                    push(method, String::new(), ends[p], estimate, conf);
+                    push(method, String::new(), pk, estimate, conf);
                 }
             }
         }

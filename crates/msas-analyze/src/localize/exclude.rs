@@ -21,7 +21,7 @@ use super::accuracy::accuracy_rows;
 use super::estimate::BinRanges;
 use super::runs::Run;
 use super::signatures::Signatures;
-use super::{DisturbedRow, DisturbedStretch, Estimate, MATCH_STEP_M};
+use super::{DisturbedRow, DisturbedStretch, Estimate};
 use crate::core::kinds::{Family, SensorId};
 use crate::core::stats::{median, moving_rms};
 use crate::core::transit::{self, THRESHOLDS};
@@ -182,7 +182,7 @@ pub fn find(
                 .map(|&i| median_map(&sig.per_run, i, r))
                 .collect();
             let map: Vec<&[f64]> = map.iter().map(Vec::as_slice).collect();
-            let found = detect(&query, &map, MATCH_STEP_M);
+            let found = detect(&query, &map, sig.step_m);
             if found.is_empty() {
                 continue;
             }
@@ -196,8 +196,8 @@ pub fn find(
                 stretches.push(DisturbedStretch {
                     family,
                     run: runs[r].number,
-                    from_m: s.from_bin as f64 * MATCH_STEP_M,
-                    to_m: s.to_bin as f64 * MATCH_STEP_M,
+                    from_m: s.from_bin as f64 * sig.step_m,
+                    to_m: s.to_bin as f64 * sig.step_m,
                     nearest_element: sensors[members[s.nearest]].element,
                     side: transit::side(s.nearest, members.len()),
                     dropped: s

@@ -19,6 +19,7 @@ use crate::error::{Error, Result};
 pub mod accuracy;
 pub mod estimate;
 pub mod exclude;
+mod kernels;
 pub mod matching;
 pub mod output;
 mod plots;
@@ -82,6 +83,11 @@ pub struct LocalizeOptions {
     /// Leave out the sensors and stretches a neighbouring train disturbs (and report the
     /// accuracy without doing so beside it).
     pub exclude_disturbed: bool,
+    /// Step of the matching grid, m: a whole number of [`RESAMPLE_STEP_M`].
+    pub match_step_m: f64,
+    /// Each position's signature from the data up to that point only (what a live system
+    /// sees), instead of from the whole run.
+    pub causal: bool,
     /// Also write the data behind the figures as tables (the signatures), in this format.
     pub export: Option<msas_table::Format>,
     /// Output folder.
@@ -90,9 +96,8 @@ pub struct LocalizeOptions {
 
 /// Resampling step of the signatures, m (thesis §2.3.3).
 pub const RESAMPLE_STEP_M: f64 = 0.1;
-/// Step of the matching grid, m: the band-passed signatures hold no period under 5 m, so
-/// every fifth 0.1 m sample carries all of them.
-pub const MATCH_STEP_M: f64 = 0.5;
+/// Step of the matching grid by default, m: the resampling step, as the thesis matches.
+pub const MATCH_STEP_M: f64 = RESAMPLE_STEP_M;
 
 /// One accuracy figure.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -226,7 +231,8 @@ pub fn run(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(&str, u64, u64),
 ) -> Result<LocalizeReport> {
-    check_band(options.band_m, f64::INFINITY)?;
+    check_step(options.match_step_m)?;
+    check_band(options.band_m, options.match_step_m, f64::INFINITY)?;
     let recording = open_recording(&options.recording)?;
     let track = Track::read(&options.recording)?;
     let runs = find_runs(&track, options.start, options.end, options.radius_m)?;
@@ -247,7 +253,7 @@ pub fn run(
         .iter()
         .map(|r| r.length_m)
         .fold(f64::INFINITY, f64::min);
-    check_band(options.band_m, shortest)?;
+    check_band(options.band_m, options.match_step_m, shortest)?;
     let mut sensors = require_magnetometers(&recording, &options.recording)?;
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
     sensors.sort_by_key(|s| (s.family, s.element));
@@ -275,7 +281,7 @@ pub fn run(
         .iter()
         .copied()
         .filter(|&l| {
-            let ok = l + MATCH_STEP_M <= shortest;
+            let ok = l + options.match_step_m <= shortest;
             if !ok {
                 warnings.push(format!(
                     "signature length {l} m skipped: longer than the shortest run ({shortest:.1} m)"
@@ -305,6 +311,7 @@ pub fn run(
         positions: options.positions,
         exclusions: &exclusions,
         keep_all_sensors: options.exclude_disturbed,
+        causal: options.causal.then_some(options.band_m),
     };
     let (estimates, all_sensors) = estimate::estimate_all(&matching, &mut |done, parts| {
         progress("matching", done, parts)
@@ -343,18 +350,31 @@ pub fn run(
     Ok(report)
 }
 
-/// The band must hold periods the signature grid can carry (at least twice the matching
-/// step, the grid's Nyquist period) and that fit the shortest run.
-fn check_band((short_m, long_m): (f64, f64), shortest_run_m: f64) -> Result<()> {
-    let finest = 2.0 * MATCH_STEP_M;
+/// The matching grid must be a whole number of resampling steps, at most 1 m (the band's
+/// shortest periods must still fit it).
+fn check_step(step_m: f64) -> Result<()> {
+    let steps = step_m / RESAMPLE_STEP_M;
+    if !(steps.is_finite() && steps >= 0.999 && (steps - steps.round()).abs() < 1e-6 && step_m <= 1.0)
+    {
+        return Err(Error::Input(format!(
+            "--match-step {step_m}: give a multiple of the {RESAMPLE_STEP_M} m resampling step, at most 1 m"
+        )));
+    }
+    Ok(())
+}
+
+/// The band must hold periods the signature grid can carry (its upper transition below the
+/// grid's Nyquist period, twice the step) and that fit the shortest run.
+fn check_band((short_m, long_m): (f64, f64), step_m: f64, shortest_run_m: f64) -> Result<()> {
+    let finest = 2.0 * step_m * (1.0 + signatures::EDGE_SHARE);
     if !(short_m.is_finite() && long_m.is_finite()) || short_m >= long_m {
         return Err(Error::Input(format!(
             "--band {short_m},{long_m}: give the shortest and the longest period kept, shortest first"
         )));
     }
-    if short_m < finest {
+    if short_m < finest - 1e-9 {
         return Err(Error::Input(format!(
-            "--band {short_m},{long_m}: periods under {finest} m (twice the {MATCH_STEP_M} m matching step) cannot be matched"
+            "--band {short_m},{long_m}: periods under {finest:.2} m cannot be matched on the {step_m} m grid (its filter edge must stay below twice the step)"
         )));
     }
     if long_m > shortest_run_m {

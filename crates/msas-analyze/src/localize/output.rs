@@ -11,7 +11,7 @@ use super::runs::{LatLon, Run};
 use super::signatures::Signatures;
 use super::{
     DisturbedRow, DisturbedStretch, Exclusion, LocalizeOptions, LocalizeReport, ResultRow,
-    RunReport, MATCH_STEP_M, RESAMPLE_STEP_M,
+    RunReport, RESAMPLE_STEP_M,
 };
 use crate::core::kinds::{Family, Method};
 use crate::error::{Error, Result};
@@ -46,6 +46,7 @@ struct Parameters {
     positions: usize,
     resample_step_m: f64,
     match_step_m: f64,
+    causal: bool,
     component: String,
     calibration: Option<String>,
 }
@@ -73,7 +74,8 @@ pub(super) fn write_outputs(
             band_m: [options.band_m.0, options.band_m.1],
             positions: options.positions,
             resample_step_m: RESAMPLE_STEP_M,
-            match_step_m: MATCH_STEP_M,
+            match_step_m: signatures.step_m,
+            causal: options.causal,
             component: options.component.name().to_owned(),
             calibration: options
                 .calibration
@@ -261,7 +263,7 @@ fn write_signatures(
                             Value::U32(run.number as u32),
                             Value::Str(sensor.family.name()),
                             Value::U8(sensor.element),
-                            Value::F64(k as f64 * MATCH_STEP_M),
+                            Value::F64(k as f64 * signatures.step_m),
                             Value::F64(*v),
                         ])?;
                     }

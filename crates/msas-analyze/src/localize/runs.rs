@@ -63,19 +63,26 @@ impl Track {
         let middle = first + (last - first) / 2;
         let read_span = |from: u64, to: u64| -> Result<(Timed<LatLon>, Timed<f64>)> {
             let recording = Recording::open(path)?;
-            let mut fixes = Vec::new();
-            for m in recording.messages_between::<LocationFix>(&[GNSS_FIX], from, to)? {
-                let m = m?;
-                let p = LatLon {
-                    lat: m.message.latitude,
-                    lon: m.message.longitude,
+            // One pass over both topics: the chunks are decompressed once.
+            let (mut fixes, mut speeds) = (Vec::new(), Vec::new());
+            let mut messages = recording.raw_messages_between(&[GNSS_FIX, GNSS_VELOCITY], from, to)?;
+            while let Some(m) = messages.next_raw()? {
+                let bad = |e: serde_json::Error| {
+                    Error::Data(format!("{}: a {} message is not valid: {e}", path.display(), m.topic))
                 };
-                fixes.push((m.log_time_ns, p));
-            }
-            let mut speeds = Vec::new();
-            for m in recording.messages_between::<GnssVelocity>(&[GNSS_VELOCITY], from, to)? {
-                let m = m?;
-                speeds.push((m.log_time_ns, m.message.speed_mps));
+                if &**m.topic == GNSS_FIX {
+                    let fix: LocationFix = serde_json::from_slice(m.data).map_err(bad)?;
+                    fixes.push((
+                        m.log_time_ns,
+                        LatLon {
+                            lat: fix.latitude,
+                            lon: fix.longitude,
+                        },
+                    ));
+                } else {
+                    let v: GnssVelocity = serde_json::from_slice(m.data).map_err(bad)?;
+                    speeds.push((m.log_time_ns, v.speed_mps));
+                }
             }
             Ok((fixes, speeds))
         };

@@ -5,7 +5,7 @@ use msas_mcap::Recording;
 use rustfft::{num_complex::Complex, FftPlanner};
 
 use super::runs::{Run, Track};
-use super::{Component, LocalizeOptions, MATCH_STEP_M, RESAMPLE_STEP_M};
+use super::{Component, LocalizeOptions, RESAMPLE_STEP_M};
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
 use crate::core::samples::{for_each_sample, in_two_threads, Pass};
@@ -63,52 +63,99 @@ impl Binner {
     }
 }
 
-/// Keeps spatial periods between `short_m` and `long_m`: linear trend removed, mirrored at
-/// both ends by `long_m`, zero-phase FFT filter with raised-cosine edges (20 % of each band
-/// edge), cropped back.
-pub fn band_pass(signal: &[f64], step_m: f64, short_m: f64, long_m: f64) -> Vec<f64> {
-    let n = signal.len();
-    if n < 4 {
-        return vec![0.0; n];
-    }
-    // Remove the straight line through the ends' means, so the mirror joins smoothly.
-    let k = (n / 10).max(1);
-    let head = signal[..k].iter().sum::<f64>() / k as f64;
-    let tail = signal[n - k..].iter().sum::<f64>() / k as f64;
-    let slope = (tail - head) / (n - k) as f64;
-    let detrended: Vec<f64> = signal
-        .iter()
-        .enumerate()
-        .map(|(i, v)| v - head - slope * (i as f64 - (k as f64 - 1.0) / 2.0))
-        .collect();
-    let pad = ((long_m / step_m) as usize).min(n - 1);
-    let mut padded: Vec<f64> = Vec::with_capacity(n + 2 * pad);
-    padded.extend(detrended[1..=pad].iter().rev());
-    padded.extend(&detrended);
-    padded.extend(detrended[n - 1 - pad..n - 1].iter().rev());
-    let m = padded.len();
-    let mut data: Vec<Complex<f64>> = padded.iter().map(|&v| Complex::new(v, 0.0)).collect();
-    let mut planner = FftPlanner::new();
-    planner.plan_fft_forward(m).process(&mut data);
-    let (f_lo, f_hi) = (1.0 / long_m, 1.0 / short_m);
-    for (i, c) in data.iter_mut().enumerate() {
-        let f = i.min(m - i) as f64 / (m as f64 * step_m);
-        *c *= band_weight(f, f_lo, f_hi);
-    }
-    planner.plan_fft_inverse(m).process(&mut data);
-    data[pad..pad + n].iter().map(|c| c.re / m as f64).collect()
+/// Half-width of each band edge's raised-cosine transition, as a share of the edge's spatial
+/// frequency.
+pub const EDGE_SHARE: f64 = 0.1;
+
+/// The spatial band-pass of the signatures: keeps the periods between `short_m` and `long_m`.
+///
+/// A zero-phase FFT filter: the linear trend through the ends' means removed, the signal
+/// mirrored at both ends (by the longest period the filter passes), and the spectrum weighted
+/// by [`BandPass::response`]: 1 inside the band, 0 outside, with raised-cosine transitions of
+/// ±[`EDGE_SHARE`] of each edge's frequency centred on the edge, so that a period of exactly
+/// `short_m` or `long_m` keeps half its amplitude (the −6 dB convention of windowed FIR
+/// designs such as scipy's `firwin`). For 5–25 m: all of 5.6–22.7 m, none of < 4.5 m or
+/// > 27.8 m. The planner is kept, so filtering many stretches of a run plans each size once.
+pub struct BandPass {
+    step_m: f64,
+    short_m: f64,
+    long_m: f64,
+    planner: FftPlanner<f64>,
 }
 
-fn band_weight(f: f64, lo: f64, hi: f64) -> f64 {
-    let raised = |x: f64| 0.5 - 0.5 * (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos();
-    if f < lo * 0.8 || f > hi * 1.2 {
-        0.0
-    } else if f < lo {
-        raised((f - lo * 0.8) / (lo * 0.2))
-    } else if f > hi {
-        raised((hi * 1.2 - f) / (hi * 0.2))
-    } else {
-        1.0
+impl std::fmt::Debug for BandPass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BandPass")
+            .field("step_m", &self.step_m)
+            .field("short_m", &self.short_m)
+            .field("long_m", &self.long_m)
+            .finish_non_exhaustive()
+    }
+}
+
+impl BandPass {
+    /// A band-pass of signals sampled every `step_m`, keeping periods `short_m` to `long_m`.
+    pub fn new(step_m: f64, (short_m, long_m): (f64, f64)) -> Self {
+        BandPass {
+            step_m,
+            short_m,
+            long_m,
+            planner: FftPlanner::new(),
+        }
+    }
+
+    /// The longest period of the band, m.
+    pub fn long_m(&self) -> f64 {
+        self.long_m
+    }
+
+    /// The gain at a spatial period, m.
+    pub fn response(&self, period_m: f64) -> f64 {
+        let f = 1.0 / period_m;
+        let (lo, hi) = (1.0 / self.long_m, 1.0 / self.short_m);
+        let ramp = |x: f64| 0.5 - 0.5 * (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos();
+        let rise = ramp((f - lo * (1.0 - EDGE_SHARE)) / (2.0 * EDGE_SHARE * lo));
+        let fall = ramp((hi * (1.0 + EDGE_SHARE) - f) / (2.0 * EDGE_SHARE * hi));
+        rise.min(fall)
+    }
+
+    /// The filtered signal, as long as `signal`.
+    pub fn apply(&mut self, signal: &[f64]) -> Vec<f64> {
+        let n = signal.len();
+        if n < 4 {
+            return vec![0.0; n];
+        }
+        // Remove the straight line through the ends' means, so the mirror joins smoothly.
+        let k = (n / 10).max(1);
+        let head = signal[..k].iter().sum::<f64>() / k as f64;
+        let tail = signal[n - k..].iter().sum::<f64>() / k as f64;
+        let slope = (tail - head) / (n - k) as f64;
+        let detrended: Vec<f64> = signal
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v - head - slope * (i as f64 - (k as f64 - 1.0) / 2.0))
+            .collect();
+        let longest_passed_m = self.long_m / (1.0 - EDGE_SHARE);
+        let pad = ((longest_passed_m / self.step_m).ceil() as usize).min(n - 1);
+        let mut data: Vec<Complex<f64>> = Vec::with_capacity(n + 2 * pad);
+        let real = detrended[1..=pad]
+            .iter()
+            .rev()
+            .chain(&detrended)
+            .chain(detrended[n - 1 - pad..n - 1].iter().rev());
+        data.extend(real.map(|&v| Complex::new(v, 0.0)));
+        let m = data.len();
+        self.planner.plan_fft_forward(m).process(&mut data);
+        for (i, c) in data.iter_mut().enumerate() {
+            let cycles_per_m = i.min(m - i) as f64 / (m as f64 * self.step_m);
+            *c *= if cycles_per_m > 0.0 {
+                self.response(1.0 / cycles_per_m)
+            } else {
+                0.0
+            };
+        }
+        self.planner.plan_fft_inverse(m).process(&mut data);
+        data[pad..pad + n].iter().map(|c| c.re / m as f64).collect()
     }
 }
 
@@ -132,21 +179,44 @@ mod tests {
     }
 
     #[test]
-    fn the_band_pass_keeps_10_m_waves_and_removes_1_m_and_100_m_ones() {
+    fn the_band_edges_are_the_periods_asked_for() {
         let step = 0.1;
-        let n = 3600;
+        let n = 12_000;
         let wave = |period: f64| -> Vec<f64> {
             (0..n)
                 .map(|i| (std::f64::consts::TAU * i as f64 * step / period).sin())
                 .collect()
         };
-        let rms = |v: &[f64]| {
-            (v[400..n - 400].iter().map(|x| x * x).sum::<f64>() / (n - 800) as f64).sqrt()
+        // Amplitude kept, measured on a sine 300 m away from the ends of a 1.2 km signal (the
+        // ends' mirror joins have a kink whose ringing reaches about 1/(transition width)).
+        let kept = |period: f64| {
+            let out = BandPass::new(step, (5.0, 25.0)).apply(&wave(period));
+            let rms = (out[3000..n - 3000].iter().map(|x| x * x).sum::<f64>()
+                / (n - 6000) as f64)
+                .sqrt();
+            rms / 0.5f64.sqrt()
         };
-        let keep = band_pass(&wave(10.0), step, 5.0, 25.0);
-        assert!((rms(&keep) - 0.5f64.sqrt()).abs() < 0.02, "{}", rms(&keep));
-        assert!(rms(&band_pass(&wave(1.0), step, 5.0, 25.0)) < 0.01);
-        assert!(rms(&band_pass(&wave(100.0), step, 5.0, 25.0)) < 0.05);
+        for (period, gain) in [
+            (10.0, 1.0),
+            (5.6, 1.0),
+            (22.6, 1.0),
+            (5.0, 0.5),
+            (25.0, 0.5),
+            (4.0, 0.0),
+            (33.0, 0.0),
+            (1.0, 0.0),
+            (100.0, 0.0),
+        ] {
+            let got = kept(period);
+            assert!((got - gain).abs() < 0.03, "{period} m: gain {got}, want {gain}");
+        }
+        let filter = BandPass::new(step, (5.0, 25.0));
+        assert!((filter.response(5.0) - 0.5).abs() < 1e-12);
+        assert!((filter.response(25.0) - 0.5).abs() < 1e-12);
+        // The transitions end 10 % of the edge frequency beyond each edge.
+        for (period, gain) in [(4.54, 0.0), (5.56, 1.0), (22.7, 1.0), (27.8, 0.0)] {
+            assert!((filter.response(period) - gain).abs() < 1e-3, "{period}");
+        }
     }
 }
 
@@ -160,8 +230,13 @@ pub const WARN_COVERAGE: f64 = 0.99;
 /// The band-passed signatures of every run and sensor on the matching grid.
 #[derive(Debug, Clone)]
 pub struct Signatures {
+    /// Step of the matching grid, m.
+    pub step_m: f64,
     /// Per run, per sensor (same order as `sensors`); empty when the sensor sent nothing.
     pub per_run: Vec<Vec<Vec<f64>>>,
+    /// With `--causal`: per run, per sensor, the resampled field before the band-pass, every
+    /// [`RESAMPLE_STEP_M`], from which each position filters the data it has seen.
+    pub unfiltered: Option<Vec<Vec<Vec<f64>>>>,
     /// Per run, per sensor: the share of the run's samples it delivered.
     pub coverage: Vec<Vec<f64>>,
     /// The sensors.
@@ -203,6 +278,39 @@ impl Signatures {
     }
 }
 
+/// Resampled points per matching-grid point (the grid step is a whole number of 0.1 m).
+pub fn decimation(match_step_m: f64) -> usize {
+    ((match_step_m / RESAMPLE_STEP_M).round() as usize).max(1)
+}
+
+/// What a live system has seen of sensor `i` in run `r` when it reaches grid point `end`:
+/// the band-pass of the resampled field up to that point only (the last `span_m` of it, a
+/// few of the longest periods more than the longest signature, beyond which the filter
+/// forgets), on the matching grid, its last value at `end`.
+pub fn causal_query(
+    sig: &Signatures,
+    filter: &mut BandPass,
+    r: usize,
+    i: usize,
+    end: usize,
+    span_m: f64,
+) -> Vec<f64> {
+    let Some(raw) = sig.unfiltered.as_ref().map(|u| &u[r][i]) else {
+        return Vec::new();
+    };
+    let decimate = decimation(sig.step_m);
+    let last = end * decimate;
+    if last >= raw.len() {
+        return Vec::new();
+    }
+    let span = (span_m / RESAMPLE_STEP_M).round() as usize;
+    let seen = &raw[(last + 1).saturating_sub(span)..=last];
+    let filtered = filter.apply(seen);
+    let mut query: Vec<f64> = filtered.iter().rev().step_by(decimate).copied().collect();
+    query.reverse();
+    query
+}
+
 /// Reads the samples of every run and turns them into signatures: time to distance by the
 /// GNSS speed, 0.1 m bins, band-pass, matching grid.
 pub fn signatures(
@@ -220,7 +328,10 @@ pub fn signatures(
         .sample_period_ns();
     let recording = &*recording;
     let mut per_run = Vec::new();
+    let mut unfiltered = Vec::new();
     let mut coverage = Vec::new();
+    let mut filter = BandPass::new(RESAMPLE_STEP_M, options.band_m);
+    let decimate = decimation(options.match_step_m);
     let mut read = 0u64;
     for run in runs {
         let d0 = track.distance_at(run.start_ns);
@@ -250,28 +361,31 @@ pub fn signatures(
                 bins[i].add(track.distance_at(t) - d0, value);
             },
         )?;
-        let decimate = (MATCH_STEP_M / RESAMPLE_STEP_M).round() as usize;
-        let signatures = bins
+        let resampled: Vec<Vec<f64>> = bins
             .into_iter()
-            .map(|b| match b.finish() {
-                Some(resampled) => {
-                    let filtered = band_pass(
-                        &resampled,
-                        RESAMPLE_STEP_M,
-                        options.band_m.0,
-                        options.band_m.1,
-                    );
-                    filtered.iter().step_by(decimate).copied().collect()
+            .map(|b| b.finish().unwrap_or_default())
+            .collect();
+        let signatures = resampled
+            .iter()
+            .map(|r| {
+                if r.is_empty() {
+                    Vec::new()
+                } else {
+                    filter.apply(r).into_iter().step_by(decimate).collect()
                 }
-                None => Vec::new(),
             })
             .collect();
         per_run.push(signatures);
+        if options.causal {
+            unfiltered.push(resampled);
+        }
         coverage.push((0..sensors.len()).map(|i| seen.share(i)).collect());
     }
     progress(read);
     Ok(Signatures {
+        step_m: decimate as f64 * RESAMPLE_STEP_M,
         per_run,
+        unfiltered: options.causal.then_some(unfiltered),
         coverage,
         sensors: sensors.to_vec(),
     })
@@ -304,5 +418,8 @@ pub fn parallel_signatures(
     )?;
     a.per_run.extend(b.per_run);
     a.coverage.extend(b.coverage);
+    if let (Some(first), Some(second)) = (&mut a.unfiltered, b.unfiltered) {
+        first.extend(second);
+    }
     Ok(a)
 }
