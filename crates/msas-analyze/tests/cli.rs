@@ -161,28 +161,41 @@ fn nonsense_parameters_are_one_line_naming_the_value() {
     let drive = recorded("drive", dir.path());
     let station = recorded("station", dir.path());
     let out = dir.path().join("out");
-    let localize = |band: &str| {
-        analyze(&[
+    let localize = |extra: &[&str]| {
+        let mut a: Vec<&std::ffi::OsStr> = vec![
             "localize".as_ref(),
             drive.as_os_str(),
             "--start".as_ref(),
             "48.0867,11.28".as_ref(),
             "--end".as_ref(),
             "48.086762571400016,11.280529550416508".as_ref(),
-            "--band".as_ref(),
-            band.as_ref(),
             "-o".as_ref(),
             out.as_os_str(),
             "-q".as_ref(),
-        ])
+        ];
+        a.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
+        analyze(&a)
     };
-    let (ok, _, stderr) = localize("0.5,25");
-    assert!(!ok, "{stderr}");
-    assert_eq!(stderr.lines().count(), 1, "{stderr}");
-    assert!(
-        stderr.contains("--band 0.5,25: periods under 1 m"),
-        "{stderr}"
-    );
+    // The band's upper transition (10 % beyond 1/SHORT) must stay below the grid's Nyquist.
+    for (extra, says) in [
+        (
+            &["--band", "0.2,25"][..],
+            "--band 0.2,25: periods under 0.22 m cannot be matched on the 0.1 m grid",
+        ),
+        (
+            &["--band", "0.5,25", "--match-step", "0.5"][..],
+            "--band 0.5,25: periods under 1.10 m cannot be matched on the 0.5 m grid",
+        ),
+        (
+            &["--match-step", "0.25"][..],
+            "--match-step 0.25: give a multiple of the 0.1 m resampling step",
+        ),
+    ] {
+        let (ok, _, stderr) = localize(extra);
+        assert!(!ok, "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(says), "{stderr}");
+    }
     let neighbor = |recording: &std::path::Path, extra: &[&str]| {
         let mut a: Vec<&std::ffi::OsStr> = vec![
             "neighbor-train".as_ref(),

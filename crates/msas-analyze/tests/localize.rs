@@ -184,11 +184,18 @@ fn thesis_drive(seed: u64, world: msas_sim::world::World) -> (Drive, LocalizeRep
         truth,
         _dir: dir,
     };
-    let mut o = options(&d, vec![25.0, 30.0]);
-    o.thresholds_m = vec![2.5];
-    o.calibration = Some(calibration);
+    let o = thesis_options(&d);
     let report = run(&o, &mut |_, _, _| {}).unwrap();
     (d, report)
+}
+
+/// The thesis benchmark's options on a drive of [`thesis_drive`]: 25 and 30 m, 2.5 m, the
+/// simulator's true calibration.
+fn thesis_options(d: &Drive) -> LocalizeOptions {
+    let mut o = options(d, vec![25.0, 30.0]);
+    o.thresholds_m = vec![2.5];
+    o.calibration = Some(d.out.with_file_name("calibration.json"));
+    o
 }
 
 /// Share of the estimates of a family, method and length within `within_m`.
@@ -208,12 +215,12 @@ fn within(report: &LocalizeReport, family: &str, method: &str, length: f64, with
 #[test]
 fn the_default_world_lands_in_the_thesis_regime_over_three_seeds() {
     let seeds = [1, 2, 3];
-    let reports: Vec<LocalizeReport> = std::thread::scope(|scope| {
+    let (drives, reports): (Vec<Drive>, Vec<LocalizeReport>) = std::thread::scope(|scope| {
         let handles: Vec<_> = seeds
             .iter()
-            .map(|&seed| scope.spawn(move || thesis_drive(seed, msas_sim::world::World::CAR).1))
+            .map(|&seed| scope.spawn(move || thesis_drive(seed, msas_sim::world::World::CAR)))
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
+        handles.into_iter().map(|h| h.join().unwrap()).unzip()
     });
     let mean = |f: &dyn Fn(&LocalizeReport) -> f64| {
         reports.iter().map(f).sum::<f64>() / reports.len() as f64
@@ -239,6 +246,7 @@ fn the_default_world_lands_in_the_thesis_regime_over_three_seeds() {
     assert!(kmx_single < single, "{summary}");
     assert!((0.78..=0.95).contains(&single15), "{summary}");
     assert!((0.35..=0.65).contains(&xcorr45), "{summary}");
+    eprintln!("{summary}");
     for report in &reports {
         for family in ["pni", "kmx"] {
             for l in [25.0, 30.0] {
@@ -247,6 +255,13 @@ fn the_default_world_lands_in_the_thesis_regime_over_three_seeds() {
                 assert!(
                     mode > single,
                     "{family} {l} m: fusion {mode} vs single {single}"
+                );
+                // The exact mode needs the sensors on one 0.1 m cell: it agrees less often
+                // than the 1 m tolerance, yet more than a single sensor alone.
+                let exact = accuracy(report, family, "l1-mode-exact", l, 2.5);
+                assert!(
+                    exact <= mode + 0.01 && exact > single,
+                    "{family} {l} m: exact mode {exact}, mode {mode}, single {single}"
                 );
                 for x in ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"] {
                     let xc = accuracy(report, family, x, l, 2.5);
@@ -258,6 +273,20 @@ fn the_default_world_lands_in_the_thesis_regime_over_three_seeds() {
             }
         }
     }
+    // What a live system sees (--causal, the band-pass of the data up to each point): the
+    // filter's end effect costs single sensors, the fusion still holds.
+    let mut live = thesis_options(&drives[0]);
+    live.causal = true;
+    let causal = run(&live, &mut |_, _, _| {}).unwrap();
+    let (c_single, c_mode30) = (
+        accuracy(&causal, "pni", "l1-single", 25.0, 2.5),
+        accuracy(&causal, "pni", "l1-mode", 30.0, 2.5),
+    );
+    let single_1 = accuracy(&reports[0], "pni", "l1-single", 25.0, 2.5);
+    assert!(
+        c_single < single_1 && c_single > 0.6 && c_mode30 >= 0.95,
+        "causal l1-single {c_single} (whole run {single_1}), l1-mode 30 m {c_mode30}"
+    );
     // The ideal world on the first seed: the signature alone, nearly every estimate right.
     let (_, ideal) = thesis_drive(1, msas_sim::world::World::ideal(false));
     let ideal_single = accuracy(&ideal, "pni", "l1-single", 25.0, 2.5);
@@ -307,7 +336,7 @@ fn the_result_files_say_what_the_report_says() {
     }
     assert_eq!(
         checked,
-        2 * 10 * 3 * 2,
+        2 * 11 * 3 * 2,
         "families × methods × lengths × thresholds"
     );
     // report.html shows every figure inline and links every result file, all of which exist.
@@ -408,9 +437,17 @@ fn bad_inputs_give_the_documented_errors() {
     fails(
         LocalizeOptions {
             band_m: (0.8, 25.0),
+            match_step_m: 0.5,
             ..options(&d, vec![10.0])
         },
-        "--band 0.8,25: periods under 1 m (twice the 0.5 m matching step) cannot be matched",
+        "--band 0.8,25: periods under 1.10 m cannot be matched on the 0.5 m grid",
+    );
+    fails(
+        LocalizeOptions {
+            match_step_m: 0.15,
+            ..options(&d, vec![10.0])
+        },
+        "--match-step 0.15: give a multiple of the 0.1 m resampling step",
     );
     let report = run(&options(&d, vec![10.0, 100.0]), &mut |_, _, _| {}).unwrap();
     assert!(

@@ -13,11 +13,10 @@
 
 use std::collections::BTreeMap;
 
-use super::matching::{
-    argmax, argmin, confidence, exact_mode, mode, query_stats, window_stats, Scorer,
-    WindowScores,
-};
 use super::kernels;
+use super::matching::{
+    argmax, argmin, confidence, exact_mode, mode, query_stats, window_stats, Scorer, WindowScores,
+};
 use super::runs::Run;
 use super::signatures::{causal_query, BandPass, Signatures};
 use super::Estimate;
@@ -138,7 +137,7 @@ fn worker(
         .map(|l| ((l / sig.step_m).round() as usize).max(1))
         .collect();
     // The reference windows' statistics for the ZNCC, per member and length, once.
-    let stats: Vec<Vec<Vec<(f64, f64)>>> = members
+    let stats: Vec<Vec<Vec<(f32, f32)>>> = members
         .iter()
         .map(|&i| {
             lens.iter()
@@ -146,7 +145,9 @@ fn worker(
                 .collect()
         })
         .collect();
-    let mut filter = m.causal.map(|band| BandPass::new(super::RESAMPLE_STEP_M, band));
+    let mut filter = m
+        .causal
+        .map(|band| BandPass::new(super::RESAMPLE_STEP_M, band));
     for &r in part {
         let here: Vec<usize> = (0..members.len())
             .filter(|&k| sig.usable(r, members[k]))
@@ -198,7 +199,7 @@ struct Job<'a> {
     /// The lengths in grid points.
     lens: &'a [usize],
     /// Per member, per length: the reference windows' mean and n·σ.
-    stats: &'a [Vec<Vec<(f64, f64)>>],
+    stats: &'a [Vec<Vec<(f32, f32)>>],
     positions: usize,
     /// Per sensor index: bin ranges of the run in which it is left out.
     excluded: Option<&'a Vec<BinRanges>>,
@@ -207,15 +208,33 @@ struct Job<'a> {
 /// The scores of one position and length, summed or collected over the family's sensors.
 #[derive(Default)]
 struct Fusion {
-    l1_sum: Vec<f64>,
-    xc_sum: Vec<f64>,
-    zn_sum: Vec<f64>,
+    l1_sum: Vec<f32>,
+    xc_sum: Vec<f32>,
+    zn_sum: Vec<f32>,
     l1_each: Vec<f64>,
     xc_each: Vec<f64>,
     zn_each: Vec<f64>,
-    xc_best: Option<(f64, usize)>,
+    xc_best: Option<(f32, usize)>,
     /// Scratch: one sensor's ZNCC.
-    z: Vec<f64>,
+    z: Vec<f32>,
+}
+
+impl Fusion {
+    /// Empty for the next position, keeping the buffers.
+    fn clear(&mut self) {
+        for v in [
+            &mut self.l1_sum,
+            &mut self.xc_sum,
+            &mut self.zn_sum,
+            &mut self.z,
+        ] {
+            v.clear();
+        }
+        for v in [&mut self.l1_each, &mut self.xc_each, &mut self.zn_each] {
+            v.clear();
+        }
+        self.xc_best = None;
+    }
 }
 
 /// One sensor's best windows at one position and length.
@@ -228,7 +247,7 @@ struct Best {
 /// Folds one sensor's scores at one position and length (windows of `len` points) into the
 /// family's sums, in one pass that also finds the sensor's own best windows (the first on
 /// ties, as [`argmin`] and [`argmax`]).
-fn fold(f: &mut Fusion, s: &WindowScores, len: usize, query: &[f64], stats: &[(f64, f64)]) -> Best {
+fn fold(f: &mut Fusion, s: &WindowScores, len: usize, query: &[f64], stats: &[(f32, f32)]) -> Best {
     let cols = s.l1.len();
     let none = Best {
         l1: None,
@@ -240,15 +259,19 @@ fn fold(f: &mut Fusion, s: &WindowScores, len: usize, query: &[f64], stats: &[(f
     }
     for sum in [&mut f.l1_sum, &mut f.xc_sum, &mut f.zn_sum] {
         if sum.is_empty() {
-            sum.resize(cols, f64::NAN);
+            sum.resize(cols, f32::NAN);
             sum[len - 1..].fill(0.0);
         }
     }
     let (q_mean, q_std) = query_stats(query, len);
-    let q_inv = if q_std > 0.0 { 1.0 / q_std } else { 0.0 };
-    let offset = len as f64 * q_mean;
+    let q_inv = if q_std > 0.0 {
+        (1.0 / q_std) as f32
+    } else {
+        0.0
+    };
+    let offset = (len as f64 * q_mean) as f32;
     // First the sums (no branch: vector instructions), then the three best windows.
-    f.z.resize(cols, f64::NAN);
+    f.z.resize(cols, f32::NAN);
     let input = kernels::FoldInput {
         l1: &s.l1[len - 1..],
         dot: &s.dot[len - 1..],
@@ -385,7 +408,7 @@ fn estimate_run(job: &Job<'_>, mut filter: Option<&mut BandPass>, out: &mut Vec<
     let by_median = |each: &[f64]| median(each).map(|m| (grid(m), agreement(each, m)));
     let by_mode = |each: &[f64]| mode(each, MODE_TOLERANCE_M).map(|(m, share)| (grid(m), share));
     let by_exact_mode = |each: &[f64]| exact_mode(each, step).map(|(m, share)| (grid(m), share));
-    let best = |scores: &[f64], lower_is_better: bool| {
+    let best = |scores: &[f32], lower_is_better: bool| {
         let j = if lower_is_better {
             argmin(scores)
         } else {
@@ -393,8 +416,9 @@ fn estimate_run(job: &Job<'_>, mut filter: Option<&mut BandPass>, out: &mut Vec<
         };
         j.map(|j| (j, confidence(scores, j, exclusion, lower_is_better)))
     };
+    let mut fused: Vec<Fusion> = (0..n_len).map(|_| Fusion::default()).collect();
     for (p, &end) in ends.iter().enumerate() {
-        let mut fused: Vec<Fusion> = (0..n_len).map(|_| Fusion::default()).collect();
+        fused.iter_mut().for_each(Fusion::clear);
         for (h, &k) in here.iter().enumerate() {
             let i = members[k];
             let seen;

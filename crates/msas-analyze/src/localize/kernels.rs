@@ -1,5 +1,5 @@
 //! The inner loops of the matching, each a plain loop the compiler turns into vector
-//! instructions, compiled twice: for any x86-64 (SSE2) and for AVX2, chosen when called by
+//! instructions (single precision: twice the numbers per instruction), compiled twice: for any x86-64 (SSE2) and for AVX2, chosen when called by
 //! what the processor has. Both are the same Rust code, so both give the same numbers (no
 //! fused multiply-add is enabled, and the loops are not reassociated).
 
@@ -67,19 +67,10 @@ kernel! {
 }
 
 kernel! {
-    /// `out[j] = end[j] − start[j]`, widened.
-    pub fn difference(end: &[f32], start: &[f32], out: &mut [f64]) {
+    /// `out[j] = end[j] − start[j]`.
+    pub fn difference(end: &[f32], start: &[f32], out: &mut [f32]) {
         for ((o, &e), &s) in out.iter_mut().zip(end).zip(start) {
-            *o = f64::from(e - s);
-        }
-    }
-}
-
-kernel! {
-    /// `out[j] = v[j]`, widened.
-    pub fn widen(v: &[f32], out: &mut [f64]) {
-        for (o, &e) in out.iter_mut().zip(v) {
-            *o = f64::from(e);
+            *o = e - s;
         }
     }
 }
@@ -97,15 +88,15 @@ kernel! {
 /// One sensor's scores at one position and length, and where they go.
 pub struct FoldInput<'a> {
     /// L1 scores.
-    pub l1: &'a [f64],
+    pub l1: &'a [f32],
     /// Raw correlations.
-    pub dot: &'a [f64],
+    pub dot: &'a [f32],
     /// Reference windows' mean and 1/(n·σ).
-    pub stats: &'a [(f64, f64)],
+    pub stats: &'a [(f32, f32)],
     /// n × the query's mean.
-    pub offset: f64,
+    pub offset: f32,
     /// 1 / the query's σ (0 for a flat query).
-    pub q_inv: f64,
+    pub q_inv: f32,
 }
 
 kernel! {
@@ -113,10 +104,10 @@ kernel! {
     /// into `z`.
     pub fn add_scores(
         input: &FoldInput<'_>,
-        l1_sum: &mut [f64],
-        xc_sum: &mut [f64],
-        zn_sum: &mut [f64],
-        z: &mut [f64],
+        l1_sum: &mut [f32],
+        xc_sum: &mut [f32],
+        zn_sum: &mut [f32],
+        z: &mut [f32],
     ) {
         let rows = input
             .l1
@@ -138,13 +129,13 @@ kernel! {
 
 /// Lanes of the best-score searches: independent running bests, which the compiler keeps
 /// in vector registers (a single running best would be one long chain of comparisons).
-const LANES: usize = 8;
+const LANES: usize = 16;
 
 /// The first index of the best value: the best value in one pass of per-lane bests (`pick`
 /// returns the better of two, NaN never), then the first block holding it, then its place
 /// in the block. `worst` is a value every real score beats; all worst or NaN: `None`.
 #[inline(always)]
-fn first_best(v: &[f64], worst: f64, pick: impl Fn(f64, f64) -> f64) -> Option<usize> {
+fn first_best(v: &[f32], worst: f32, pick: impl Fn(f32, f32) -> f32) -> Option<usize> {
     let mut lanes = [worst; LANES];
     let chunks = v.chunks_exact(LANES);
     let tail = chunks.remainder();
@@ -153,10 +144,7 @@ fn first_best(v: &[f64], worst: f64, pick: impl Fn(f64, f64) -> f64) -> Option<u
             lanes[l] = pick(chunk[l], lanes[l]);
         }
     }
-    let best = tail
-        .iter()
-        .chain(&lanes)
-        .fold(worst, |b, &x| pick(x, b));
+    let best = tail.iter().chain(&lanes).fold(worst, |b, &x| pick(x, b));
     if best == worst || best.is_nan() {
         return None;
     }
@@ -171,15 +159,15 @@ fn first_best(v: &[f64], worst: f64, pick: impl Fn(f64, f64) -> f64) -> Option<u
 
 kernel! {
     /// Index of the smallest score (the first on ties; NaN and +∞ skipped).
-    pub fn argmin(scores: &[f64]) -> Option<usize> {
-        first_best(scores, f64::INFINITY, |x, b| if x < b { x } else { b })
+    pub fn argmin(scores: &[f32]) -> Option<usize> {
+        first_best(scores, f32::INFINITY, |x, b| if x < b { x } else { b })
     }
 }
 
 kernel! {
     /// Index of the largest score (the first on ties; NaN and −∞ skipped).
-    pub fn argmax(scores: &[f64]) -> Option<usize> {
-        first_best(scores, f64::NEG_INFINITY, |x, b| if x > b { x } else { b })
+    pub fn argmax(scores: &[f32]) -> Option<usize> {
+        first_best(scores, f32::NEG_INFINITY, |x, b| if x > b { x } else { b })
     }
 }
 
@@ -190,17 +178,19 @@ mod tests {
     #[test]
     fn the_best_is_the_first_of_equals_and_never_nan() {
         let mut v = vec![5.0; 37];
-        v[3] = f64::NAN;
+        v[3] = f32::NAN;
         v[20] = 1.0;
         v[33] = 1.0;
         assert_eq!(argmin(&v), Some(20));
         v[30] = 9.0;
         v[35] = 9.0;
         assert_eq!(argmax(&v), Some(30));
-        assert_eq!(argmin(&[f64::NAN, f64::NAN]), None);
+        assert_eq!(argmin(&[f32::NAN, f32::NAN]), None);
         assert_eq!(argmax(&[]), None);
         // Ties across lanes: the earliest index wins.
-        let w: Vec<f64> = (0..40).map(|i| if i % 9 == 4 { -1.0 } else { 0.0 }).collect();
+        let w: Vec<f32> = (0..40)
+            .map(|i| if i % 9 == 4 { -1.0 } else { 0.0 })
+            .collect();
         assert_eq!(argmin(&w), Some(4));
     }
 }

@@ -8,19 +8,20 @@
 use super::kernels;
 use crate::core::stats::median;
 
-/// The scores of one run window against every reference window of the same length.
+/// The scores of one run window against every reference window of the same length, in
+/// single precision (good to 1e-5 of a score, far below what tells two windows apart).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct WindowScores {
     /// Σ |q − y| (eq. 4.3).
-    pub l1: Vec<f64>,
+    pub l1: Vec<f32>,
     /// Σ q·y (eq. 4.1).
-    pub dot: Vec<f64>,
+    pub dot: Vec<f32>,
 }
 
 impl WindowScores {
     fn invalidate(&mut self) {
-        self.l1.fill(f64::NAN);
-        self.dot.fill(f64::NAN);
+        self.l1.fill(f32::NAN);
+        self.dot.fill(f32::NAN);
     }
 }
 
@@ -141,8 +142,8 @@ impl<'a> Scorer<'a> {
             for v in [&mut o.l1, &mut o.dot] {
                 // Only the ends no window of this length has stay NaN; the rest is written.
                 let head = (len.max(1) - 1).min(cols);
-                v.resize(cols, f64::NAN);
-                v[..head].fill(f64::NAN);
+                v.resize(cols, f32::NAN);
+                v[..head].fill(f32::NAN);
             }
         }
         match &mut self.walk {
@@ -169,7 +170,11 @@ impl Table {
     fn advance_to(&mut self, i: usize, lens: &[usize]) {
         let needed = lens.iter().filter(|&&l| i >= l).map(|&l| i - l);
         let missing: Vec<usize> = needed
-            .filter(|r| self.stored.binary_search_by_key(r, |(row, _)| *row).is_err())
+            .filter(|r| {
+                self.stored
+                    .binary_search_by_key(r, |(row, _)| *row)
+                    .is_err()
+            })
             .collect();
         if self.next > i || missing.iter().any(|&r| r < self.next) {
             // Not planned: walk again from the start, keeping what this window needs too.
@@ -257,10 +262,10 @@ impl Table {
             (&current.l1, before.map(|b| &b.l1), &mut out.l1),
             (&current.dot, before.map(|b| &b.dot), &mut out.dot),
         ] {
-            o[len - 1] = f64::from(end[len - 1]);
+            o[len - 1] = end[len - 1];
             match start {
                 Some(s) => kernels::difference(&end[len..], s, &mut o[len..]),
-                None => kernels::widen(&end[len..], &mut o[len..]),
+                None => o[len..].copy_from_slice(&end[len..]),
             }
         }
     }
@@ -298,15 +303,18 @@ fn suffix_scores(
             kernels::suffix_step(xv, y, &mut l1[t..], &mut dot[t..]);
             t += 1;
         }
-        out[k].l1[len - 1..].copy_from_slice(&l1[len - 1..]);
-        out[k].dot[len - 1..].copy_from_slice(&dot[len - 1..]);
+        for (sums, o) in [(&*l1, &mut out[k].l1), (&*dot, &mut out[k].dot)] {
+            for (o, &v) in o[len - 1..].iter_mut().zip(&sums[len - 1..]) {
+                *o = v as f32;
+            }
+        }
     }
 }
 
 /// Mean and 1/(n·σ) of every window of `len` points of `y`, indexed by the window's end
 /// (NaN before `len − 1`; 0 for a flat window): what the zero-normalised correlation needs.
-pub fn window_stats(y: &[f64], len: usize) -> Vec<(f64, f64)> {
-    let mut out = vec![(f64::NAN, f64::NAN); y.len()];
+pub fn window_stats(y: &[f64], len: usize) -> Vec<(f32, f32)> {
+    let mut out = vec![(f32::NAN, f32::NAN); y.len()];
     if len == 0 || len > y.len() {
         return out;
     }
@@ -326,7 +334,8 @@ pub fn window_stats(y: &[f64], len: usize) -> Vec<(f64, f64)> {
         );
         let mean = s / n;
         let n_std = n * (s2 / n - mean * mean).max(0.0).sqrt();
-        *o = (mean, if n_std > 0.0 { 1.0 / n_std } else { 0.0 });
+        let inverse = if n_std > 0.0 { 1.0 / n_std } else { 0.0 };
+        *o = (mean as f32, inverse as f32);
     }
     out
 }
@@ -343,18 +352,18 @@ pub fn query_stats(query: &[f64], len: usize) -> (f64, f64) {
 /// The zero-normalised correlation of one score from its raw correlation `dot`, the query's
 /// mean and σ over the window's `n` points, and the reference window's mean and 1/(n·σ)
 /// ([`window_stats`]): 0 where either window is flat.
-pub fn zncc_of(dot: f64, n: f64, (q_mean, q_std): (f64, f64), (y_mean, y_inv): (f64, f64)) -> f64 {
+pub fn zncc_of(dot: f32, n: f64, (q_mean, q_std): (f64, f64), (y_mean, y_inv): (f32, f32)) -> f32 {
     if q_std > 0.0 {
-        (dot - n * q_mean * y_mean) * y_inv / q_std
+        ((f64::from(dot) - n * q_mean * f64::from(y_mean)) * f64::from(y_inv) / q_std) as f32
     } else {
         0.0
     }
 }
 
 /// [`zncc_of`] for every reference window of `len` points (the query's last `len`).
-pub fn zncc(query: &[f64], dot: &[f64], stats: &[(f64, f64)], len: usize, out: &mut Vec<f64>) {
+pub fn zncc(query: &[f64], dot: &[f32], stats: &[(f32, f32)], len: usize, out: &mut Vec<f32>) {
     out.clear();
-    out.resize(dot.len(), f64::NAN);
+    out.resize(dot.len(), f32::NAN);
     if len == 0 || query.len() < len {
         return;
     }
@@ -393,19 +402,19 @@ pub use super::kernels::{argmax, argmin};
 
 /// How far the best score stands out from the best one at least `exclusion` indices away:
 /// 0 (a tie) to 1 (nothing else comes close). `lower_is_better` for L1.
-pub fn confidence(scores: &[f64], best: usize, exclusion: usize, lower_is_better: bool) -> f64 {
-    let b = scores[best];
+pub fn confidence(scores: &[f32], best: usize, exclusion: usize, lower_is_better: bool) -> f64 {
+    let b = f64::from(scores[best]);
     let (lo, hi) = (
         best.saturating_sub(exclusion),
         (best + exclusion + 1).min(scores.len()),
     );
-    let outer = |slice: &[f64]| {
+    let outer = |slice: &[f32]| {
         let best = if lower_is_better {
             argmin(slice)
         } else {
             argmax(slice)
         };
-        best.map(|j| slice[j])
+        best.map(|j| f64::from(slice[j]))
     };
     let second = match (outer(&scores[..lo]), outer(&scores[hi..])) {
         (Some(a), Some(b)) if lower_is_better => Some(a.min(b)),
@@ -483,15 +492,20 @@ mod tests {
         (0..n).map(|_| rng.random_range(-3.0..3.0)).collect()
     }
 
-    fn assert_same(fast: &[f64], brute: &[f64]) {
+    fn assert_same(fast: &[f32], brute: &[f64]) {
         assert_eq!(fast.len(), brute.len());
-        // The diagonal sums are single precision: good to 1e-5 of the run's sums.
-        for (a, b) in fast.iter().zip(brute) {
+        // Single precision: good to 1e-5 of the run's sums.
+        for (&a, b) in fast.iter().zip(brute) {
+            let a = f64::from(a);
             assert!(
                 (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-3,
                 "{a} {b}"
             );
         }
+    }
+
+    fn narrow(v: &[f64]) -> Vec<f32> {
+        v.iter().map(|&x| x as f32).collect()
     }
 
     /// Both ways of scoring give the definitions' numbers, for every length at once.
@@ -507,7 +521,7 @@ mod tests {
                     vec![f64::NAN; y.len()]
                 };
                 assert_same(&o.dot, &dot);
-                assert_eq!(argmin(&o.l1), argmin(&l1_brute(x, y, end, len)));
+                assert_eq!(argmin(&o.l1), argmin(&narrow(&l1_brute(x, y, end, len))));
             }
         }
     }
@@ -540,17 +554,17 @@ mod tests {
         let mut out = vec![WindowScores::default(); 2];
         scorer.scores(9999, &q, &mut out);
         assert_eq!(argmin(&out[0].l1), Some(139));
-        assert!(out[0].l1[139].abs() < 1e-12);
+        assert!(out[0].l1[139].abs() < 1e-5);
         assert_same(&out[1].dot, &xcorr_brute(&q[90..], &y));
         let mut z = Vec::new();
         zncc(&q, &out[0].dot, &window_stats(&y, 40), 40, &mut z);
         assert_eq!(argmax(&z), Some(139));
-        assert!((z[139] - 1.0).abs() < 1e-9);
+        assert!((z[139] - 1.0).abs() < 1e-5);
         // A scaled, shifted copy correlates perfectly too.
         let q2: Vec<f64> = q.iter().map(|v| 2.0 * v + 5.0).collect();
         scorer.scores(0, &q2, &mut out);
         zncc(&q2, &out[0].dot, &window_stats(&y, 40), 40, &mut z);
-        assert!((z[139] - 1.0).abs() < 1e-9);
+        assert!((z[139] - 1.0).abs() < 1e-5);
         // Shorter than a window: NaN, no panic.
         scorer.scores(0, &q[..20], &mut out);
         assert!(out[0].l1.iter().all(|v| v.is_nan()));
@@ -569,9 +583,12 @@ mod tests {
         let near = [10.1, 10.2, 10.3, 50.0, 50.0];
         assert_eq!(mode(&near, 1.0).map(|m| m.1), Some(0.6));
         assert_eq!(exact_mode(&near, 0.1), Some((50.0, 0.4)));
-        assert_eq!(exact_mode(&[30.0, 20.0, 40.0], 0.1), Some((20.0, 1.0 / 3.0)));
+        assert_eq!(
+            exact_mode(&[30.0, 20.0, 40.0], 0.1),
+            Some((20.0, 1.0 / 3.0))
+        );
         assert_eq!(exact_mode(&[], 0.1), None);
-        let scores = [5.0, 1.0, 4.0, 4.0, 2.0];
+        let scores = [5.0f32, 1.0, 4.0, 4.0, 2.0];
         assert_eq!(argmin(&scores), Some(1));
         assert!((confidence(&scores, 1, 1, true) - 0.5).abs() < 1e-12);
     }

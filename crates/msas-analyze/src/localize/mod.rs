@@ -354,7 +354,10 @@ pub fn run(
 /// shortest periods must still fit it).
 fn check_step(step_m: f64) -> Result<()> {
     let steps = step_m / RESAMPLE_STEP_M;
-    if !(steps.is_finite() && steps >= 0.999 && (steps - steps.round()).abs() < 1e-6 && step_m <= 1.0)
+    if !(steps.is_finite()
+        && steps >= 0.999
+        && (steps - steps.round()).abs() < 1e-6
+        && step_m <= 1.0)
     {
         return Err(Error::Input(format!(
             "--match-step {step_m}: give a multiple of the {RESAMPLE_STEP_M} m resampling step, at most 1 m"

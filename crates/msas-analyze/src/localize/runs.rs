@@ -65,10 +65,15 @@ impl Track {
             let recording = Recording::open(path)?;
             // One pass over both topics: the chunks are decompressed once.
             let (mut fixes, mut speeds) = (Vec::new(), Vec::new());
-            let mut messages = recording.raw_messages_between(&[GNSS_FIX, GNSS_VELOCITY], from, to)?;
+            let mut messages =
+                recording.raw_messages_between(&[GNSS_FIX, GNSS_VELOCITY], from, to)?;
             while let Some(m) = messages.next_raw()? {
                 let bad = |e: serde_json::Error| {
-                    Error::Data(format!("{}: a {} message is not valid: {e}", path.display(), m.topic))
+                    Error::Data(format!(
+                        "{}: a {} message is not valid: {e}",
+                        path.display(),
+                        m.topic
+                    ))
                 };
                 if &**m.topic == GNSS_FIX {
                     let fix: LocationFix = serde_json::from_slice(m.data).map_err(bad)?;

@@ -191,9 +191,8 @@ mod tests {
         // ends' mirror joins have a kink whose ringing reaches about 1/(transition width)).
         let kept = |period: f64| {
             let out = BandPass::new(step, (5.0, 25.0)).apply(&wave(period));
-            let rms = (out[3000..n - 3000].iter().map(|x| x * x).sum::<f64>()
-                / (n - 6000) as f64)
-                .sqrt();
+            let rms =
+                (out[3000..n - 3000].iter().map(|x| x * x).sum::<f64>() / (n - 6000) as f64).sqrt();
             rms / 0.5f64.sqrt()
         };
         for (period, gain) in [
@@ -208,7 +207,10 @@ mod tests {
             (100.0, 0.0),
         ] {
             let got = kept(period);
-            assert!((got - gain).abs() < 0.03, "{period} m: gain {got}, want {gain}");
+            assert!(
+                (got - gain).abs() < 0.03,
+                "{period} m: gain {got}, want {gain}"
+            );
         }
         let filter = BandPass::new(step, (5.0, 25.0));
         assert!((filter.response(5.0) - 0.5).abs() < 1e-12);
