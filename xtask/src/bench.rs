@@ -267,7 +267,7 @@ pub fn calibrate() -> Result<()> {
     Ok(())
 }
 
-/// `cargo xtask bench localize`: the whole benchmark (10 methods × 10 lengths × 2 families)
+/// `cargo xtask bench localize`: the whole benchmark (11 methods × 10 lengths × 2 families)
 /// on the default 10-run drive, with the release binary.
 /// `cargo xtask bench localize`: the benchmark on the default drive (10 runs × 360 m), and
 /// on a 10 km route (2 runs, 25 m signatures, 20 positions a run), whose memory must stay
@@ -278,7 +278,12 @@ pub fn localize() -> Result<()> {
     let mcap = simulate_and_record(&["drive"], &dir, "drive.mcap")?;
     let (best, peak) = time_localize(&dir, &mcap, &[], 3)?;
     println!(
-        "msas-analyze localize, default drive (10 runs × 360 m, 10 methods × 10 lengths × 2 families): {best:.2} s (best of 3), peak memory {:.0} MB",
+        "msas-analyze localize, default drive (10 runs × 360 m, 11 methods × 10 lengths × 2 families, 0.1 m grid): {best:.2} s (best of 3), peak memory {:.0} MB",
+        peak as f64 / 1e6
+    );
+    let (best, peak) = time_localize(&dir, &mcap, &["--causal"], 1)?;
+    println!(
+        "msas-analyze localize --causal, default drive (each position filters its own data): {best:.2} s, peak memory {:.0} MB",
         peak as f64 / 1e6
     );
     let long = root().join("target/bench/localize-10km");
@@ -298,7 +303,7 @@ pub fn localize() -> Result<()> {
         1,
     )?;
     println!(
-        "msas-analyze localize, 10 km route (2 runs, 25 m, 20 positions, 10 methods × 2 families): {best:.2} s, peak memory {:.0} MB",
+        "msas-analyze localize, 10 km route (2 runs, 25 m, 20 positions, 11 methods × 2 families, 0.1 m grid): {best:.2} s, peak memory {:.0} MB",
         peak as f64 / 1e6
     );
     Ok(())
@@ -369,7 +374,7 @@ pub fn thesis() -> Result<()> {
     crate::build_release()?;
     let root_dir = root().join("target/bench/thesis");
     // (label, thesis figure, family, method, length, within m)
-    let rows: [(&str, &str, &str, &str, f64, f64); 8] = [
+    let rows: [(&str, &str, &str, &str, f64, f64); 9] = [
         (
             "PNI l1-single, 25 m, within 2.5 m",
             "just over 80 %",
@@ -383,6 +388,14 @@ pub fn thesis() -> Result<()> {
             "96 %",
             "pni",
             "l1-mode",
+            25.0,
+            2.5,
+        ),
+        (
+            "PNI l1-mode-exact, 25 m, within 2.5 m",
+            "",
+            "pni",
+            "l1-mode-exact",
             25.0,
             2.5,
         ),
@@ -435,8 +448,9 @@ pub fn thesis() -> Result<()> {
             2.5,
         ),
     ];
-    let mut figures = vec![[Vec::new(), Vec::new()]; rows.len()];
-    for (w, world) in ["default", "ideal"].into_iter().enumerate() {
+    // Columns: the default world, the same drives matched causally, the ideal world.
+    let mut figures = vec![[Vec::new(), Vec::new(), Vec::new()]; rows.len()];
+    for world in ["default", "ideal"] {
         for seed in 1..=3u64 {
             let dir = root_dir.join(format!("{world}-seed{seed}"));
             let mut args = vec!["drive".to_owned(), "--seed".to_owned(), seed.to_string()];
@@ -456,61 +470,41 @@ pub fn thesis() -> Result<()> {
                 serde_json::json!({ "sensors": sensors }).to_string(),
             )?;
             let (start, end) = crate::route_endpoints(&dir.join("truth.json"))?;
-            let out = dir.join("results");
-            let status = Command::new(crate::release_bin("msas-analyze"))
-                .arg("localize")
-                .arg(&mcap)
-                .args([
-                    "--start",
-                    &start,
-                    "--end",
-                    &end,
-                    "--lengths",
-                    "25,30",
-                    "--quiet",
-                ])
-                .arg("--calibration")
-                .arg(&calibration)
-                .arg("-o")
-                .arg(&out)
-                .stdout(std::process::Stdio::null())
-                .status()?;
-            if !status.success() {
-                bail!("msas-analyze localize failed on {}", mcap.display());
-            }
-            let estimates = std::fs::read_to_string(out.join("estimates.csv"))?;
-            // family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence
-            let parsed: Vec<(&str, &str, f64, f64)> = estimates
-                .lines()
-                .skip(1)
-                .filter_map(|l| {
-                    let f: Vec<&str> = l.split(',').collect();
-                    Some((
-                        f[0],
-                        f[1],
-                        f[3].parse().ok()?,
-                        f[7].parse::<f64>().ok()?.abs(),
-                    ))
-                })
-                .collect();
-            for (i, &(_, _, family, method, length, within_m)) in rows.iter().enumerate() {
-                let share = |m: &str| {
-                    let errors: Vec<f64> = (parsed.iter())
-                        .filter(|e| e.0 == family && e.1 == m && e.2 == length)
-                        .map(|e| e.3)
-                        .collect();
-                    errors.iter().filter(|&&e| e <= within_m).count() as f64
-                        / errors.len().max(1) as f64
-                };
-                let value = if method == "xcorr" {
-                    ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"]
-                        .map(share)
-                        .into_iter()
-                        .fold(0.0, f64::max)
-                } else {
-                    share(method)
-                };
-                figures[i][w].push(value);
+            let variants: &[(usize, bool)] = if world == "ideal" {
+                &[(2, false)]
+            } else {
+                &[(0, false), (1, true)]
+            };
+            for &(column, causal) in variants {
+                let out = dir.join(if causal { "results-causal" } else { "results" });
+                let mut command = Command::new(crate::release_bin("msas-analyze"));
+                command
+                    .arg("localize")
+                    .arg(&mcap)
+                    .args([
+                        "--start",
+                        &start,
+                        "--end",
+                        &end,
+                        "--lengths",
+                        "25,30",
+                        "--quiet",
+                    ])
+                    .arg("--calibration")
+                    .arg(&calibration)
+                    .arg("-o")
+                    .arg(&out)
+                    .stdout(std::process::Stdio::null());
+                if causal {
+                    command.arg("--causal");
+                }
+                if !command.status()?.success() {
+                    bail!("msas-analyze localize failed on {}", mcap.display());
+                }
+                let estimates = std::fs::read_to_string(out.join("estimates.csv"))?;
+                for (i, value) in shares(&estimates, &rows).into_iter().enumerate() {
+                    figures[i][column].push(value);
+                }
             }
         }
     }
@@ -553,8 +547,10 @@ pub fn thesis() -> Result<()> {
             }
         }
     }
-    println!("| figure | thesis | default world (seeds 1, 2, 3) | ideal world (seeds 1, 2, 3) |");
-    println!("|---|---|---|---|");
+    println!(
+        "| figure | thesis | default world (seeds 1, 2, 3) | default world, `--causal` | ideal world (seeds 1, 2, 3) |"
+    );
+    println!("|---|---|---|---|---|");
     let cell = |v: &[f64]| {
         let mean = v.iter().sum::<f64>() / v.len() as f64;
         let each: Vec<String> = v.iter().map(|x| format!("{:.1}", 100.0 * x)).collect();
@@ -562,11 +558,12 @@ pub fn thesis() -> Result<()> {
     };
     for (i, row) in rows.iter().enumerate() {
         println!(
-            "| {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} |",
             row.0,
             row.1,
             cell(&figures[i][0]),
-            cell(&figures[i][1])
+            cell(&figures[i][1]),
+            cell(&figures[i][2])
         );
     }
     let list = |v: &[f64]| {
@@ -580,12 +577,52 @@ pub fn thesis() -> Result<()> {
         .enumerate()
     {
         println!(
-            "| calibration, 42 poses: largest {label} norm error after | {thesis} | {} µT | {} µT |",
+            "| calibration, 42 poses: largest {label} norm error after | {thesis} | {} µT | | {} µT |",
             list(&residuals[f][0]),
             list(&residuals[f][1])
         );
     }
     Ok(())
+}
+
+/// Per row of the thesis table (label, thesis, family, method, length, within m), the share
+/// of the estimates in `estimates.csv` within the row's distance ("xcorr": the best of the
+/// four cross-correlation methods).
+fn shares(estimates: &str, rows: &[(&str, &str, &str, &str, f64, f64)]) -> Vec<f64> {
+    // family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence
+    let parsed: Vec<(&str, &str, f64, f64)> = estimates
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((
+                *f.first()?,
+                *f.get(1)?,
+                f.get(3)?.parse().ok()?,
+                f.get(7)?.parse::<f64>().ok()?.abs(),
+            ))
+        })
+        .collect();
+    rows.iter()
+        .map(|&(_, _, family, method, length, within_m)| {
+            let share = |m: &str| {
+                let errors: Vec<f64> = (parsed.iter())
+                    .filter(|e| e.0 == family && e.1 == m && e.2 == length)
+                    .map(|e| e.3)
+                    .collect();
+                errors.iter().filter(|&&e| e <= within_m).count() as f64
+                    / errors.len().max(1) as f64
+            };
+            if method == "xcorr" {
+                ["xcorr-sum", "xcorr-max", "xcorr-median", "xcorr-mode"]
+                    .map(share)
+                    .into_iter()
+                    .fold(0.0, f64::max)
+            } else {
+                share(method)
+            }
+        })
+        .collect()
 }
 
 /// The bytes of every file under `dir`.

@@ -107,8 +107,8 @@ pub enum Command {
         /// Estimates per non-reference run, the same positions for every length.
         #[arg(long, default_value_t = 100)]
         positions: usize,
-        /// Step of the matching grid, m (a multiple of the 0.1 m resampling step; 0.5 runs
-        /// about ten times faster).
+        /// Step of the matching grid, m (a multiple of the 0.1 m resampling step; 0.5 takes
+        /// about 60 % of the time).
         #[arg(long, default_value_t = 0.1, value_name = "M")]
         match_step: f64,
         /// Signatures from the data up to each estimated point only, as a live system sees
