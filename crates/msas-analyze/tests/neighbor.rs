@@ -7,6 +7,8 @@ use msas_analyze::neighbor::{run, NeighborOptions};
 use msas_sim::station::StationOptions;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
 
+/// On a quiet platform (no environment interference) the decay across the array is the
+/// noise-free truth's to 0.1.
 #[test]
 fn transits_decay_and_noise_floors_match_the_truth() {
     let dir = tempfile::tempdir().unwrap();
@@ -14,7 +16,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
     let scenario = Scenario::Station(StationOptions {
         duration_s: 480,
         trains: 3,
-        ..StationOptions::default()
+        interference_ut: 0.0,
     });
     let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
     let mcap = dir.path().join("station.mcap");
@@ -108,4 +110,58 @@ fn transits_decay_and_noise_floors_match_the_truth() {
         assert!(!json["transits"][0][key].is_null(), "{key}");
     }
     assert!(json["noise_floor_ut"]["pni"].as_f64().unwrap() > 0.0);
+}
+
+/// The default platform has the thesis's noise (§5.2: PNI floor 0.05 µT): every transit is
+/// still found, within 2.5 s of the noise-free truth (the noise lengthens or shortens the
+/// weak ends), on its side, with the far end of the array at 10-40 % of the near end, and
+/// the floors are the truth's.
+#[test]
+fn on_the_thesis_noisy_platform_every_transit_is_found() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Scenario::Station(StationOptions {
+        duration_s: 600,
+        ..StationOptions::default()
+    });
+    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
+    let mcap = dir.path().join("station.mcap");
+    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let options = NeighborOptions {
+        recording: mcap,
+        calibration: None,
+        axis: msas_analyze::core::kinds::Axis::X,
+        traction_hz: None,
+        export: None,
+        output: dir.path().join("results"),
+    };
+    let report = run(&options, &mut |_, _| {}).unwrap();
+    let station = truth.station.unwrap();
+    assert_eq!(report.transits.len(), station.transits.len());
+    for (found, want) in report.transits.iter().zip(&station.transits) {
+        for (got, expect) in [
+            (found.start_unix_s, want.start_unix_s),
+            (found.end_unix_s, want.end_unix_s),
+        ] {
+            assert!((got - expect).abs() <= 2.5, "{got} vs {expect}");
+        }
+        assert_eq!(found.side.name(), want.side);
+        let far = if want.side == "right" {
+            found.normalized[0]
+        } else {
+            found.normalized[10]
+        };
+        assert!((0.1..0.4).contains(&far), "far/near {far}");
+    }
+    let pni = (report.noise_floor_ut.iter())
+        .find(|(family, _)| *family == "pni")
+        .map(|(_, floor)| *floor)
+        .unwrap();
+    assert!((0.04..=0.06).contains(&pni), "PNI floor {pni}");
+    for (family, floor) in &report.noise_floor_ut {
+        let expect = station.noise_floor_ut[*family];
+        assert!(
+            (floor / expect - 1.0).abs() <= 0.25,
+            "{family} floor {floor} vs {expect}"
+        );
+    }
 }

@@ -105,10 +105,10 @@ pub enum Command {
         #[arg(long, default_value_t = 4)]
         trains: usize,
         /// RMS per axis of the environment's time-varying interference, µT (periods 0.3-20 s,
-        /// mostly common to the array: stray currents, signalling, traffic) [default: 0, a
-        /// quiet platform; 0.07 brings the filtered noise floors near the thesis's, PNI 0.04
-        /// against 0.05 µT].
-        #[arg(long, default_value_t = 0.0, value_name = "UT")]
+        /// mostly common to the array: stray currents, signalling, traffic) [default: 0.09,
+        /// fitted so that the filtered PNI floor is the thesis's 0.05 µT (§5.2); 0 is a quiet
+        /// platform].
+        #[arg(long, default_value_t = 0.09, value_name = "UT")]
         interference_ut: f64,
     },
     /// Still poses in an undisturbed field with a reference fluxgate (thesis chapter 3).

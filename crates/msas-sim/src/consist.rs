@@ -1,7 +1,12 @@
-//! A train's magnetic signature as another vehicle sees it: the wheelsets (magnetised steel
-//! near the rails) and the on-board equipment (traction converters, auxiliaries), a dipole
-//! whose moment varies at a few hertz, the pattern the thesis sees synchronised across the
-//! array after filtering (chapter 5). Shared by the station scenario, where trains pass the
+//! A train's magnetic signature as another vehicle sees it, from physical sources only: the
+//! wheelsets (magnetised steel near the rails), whose remanent magnetisation is not uniform
+//! round the wheel and so turns with it, at the wheel's rotation rate v/(πD) (1–2.5 Hz at a
+//! platform's 3–7 m/s); and the on-board traction equipment, a dipole whose moment
+//! alternates at the traction motors' supply frequency, proportional to the speed (pole pairs ×
+//! gear ratio / (πD) per metre: 10–30 Hz at those speeds, above the analysis's 1–5 Hz band
+//! once moving). Both follow the distance the train has travelled, so a standing train is
+//! still. The pattern in the band is the thesis's (chapter 5): synchronised across the array,
+//! fading toward its far end. Shared by the station scenario, where trains pass the
 //! platform, and the drive, where a train on the neighbouring track meets the vehicle.
 
 use rand::RngExt as _;
@@ -16,23 +21,29 @@ const WHEELSET_HEIGHT_M: f64 = 0.45;
 const EQUIPMENT_HEIGHT_M: f64 = 1.0;
 /// Wheelsets further along the track than this are left out of the field, m.
 const WHEELSET_WINDOW_M: f64 = 40.0;
+/// Wheel radius, m (a 0.92 m wheel, new).
+const WHEEL_RADIUS_M: f64 = 0.46;
 
-/// The on-board source.
+/// The on-board source: the traction equipment.
 #[derive(Debug, Clone)]
 pub(crate) struct Onboard {
     /// Distance behind the front, m.
     pub offset_m: f64,
     moment_am2: Vec3,
-    /// (frequency Hz, relative amplitude, phase); amplitudes sum to 1.
-    tones: Vec<(f64, f64, f64)>,
+    /// Supply cycles of the traction motors per metre travelled: pole pairs × gear ratio /
+    /// (π × wheel diameter).
+    cycles_per_m: f64,
+    /// Share of the moment that alternates (the rest is the equipment's steel, static).
+    alternating: f64,
+    phase: f64,
 }
 
 impl Onboard {
-    /// A random source: 150–300 A·m² along the track, three tones between 1.8 and 3.5 Hz.
+    /// A random source: 150–300 A·m² along the track, two pole pairs and a gear ratio of
+    /// 4.5–7 on 0.92 m wheels (3.1–4.8 supply cycles per metre), 30–70 % of it alternating.
     pub fn random(rng: &mut ChaCha8Rng) -> Self {
-        let amps: Vec<f64> = (0..3).map(|_| rng.random_range(0.3..1.0)).collect();
-        let total: f64 = amps.iter().sum();
         let m = rng.random_range(150.0..300.0);
+        let gear_ratio = rng.random_range(4.5..7.0);
         Onboard {
             offset_m: rng.random_range(8.0..20.0),
             moment_am2: [
@@ -40,24 +51,44 @@ impl Onboard {
                 m * rng.random_range(-0.3..0.3),
                 m * rng.random_range(-0.3..0.3),
             ],
-            tones: amps
-                .iter()
-                .map(|a| {
-                    (
-                        rng.random_range(1.8..3.5),
-                        a / total,
-                        rng.random_range(0.0..std::f64::consts::TAU),
-                    )
-                })
-                .collect(),
+            cycles_per_m: 2.0 * gear_ratio / (std::f64::consts::PI * 2.0 * WHEEL_RADIUS_M),
+            alternating: rng.random_range(0.3..0.7),
+            phase: rng.random_range(0.0..std::f64::consts::TAU),
         }
     }
 
-    fn modulation(&self, t: f64) -> f64 {
-        self.tones
-            .iter()
-            .map(|&(f, a, phase)| a * (std::f64::consts::TAU * f * t + phase).sin())
-            .sum()
+    /// The moment's scale after `travelled_m`.
+    fn modulation(&self, travelled_m: f64) -> f64 {
+        let supply = (std::f64::consts::TAU * self.cycles_per_m * travelled_m + self.phase).sin();
+        (1.0 - self.alternating) + self.alternating * supply
+    }
+}
+
+/// The turning part of a wheelset's magnetisation: its moment, A·m², and angle at rest.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Remanence {
+    moment_am2: f64,
+    phase: f64,
+}
+
+impl Remanence {
+    /// 10–40 % of the wheelset's static moment, at a random angle.
+    pub fn random(static_am2: Vec3, rng: &mut ChaCha8Rng) -> Self {
+        let m = (static_am2[0].powi(2) + static_am2[1].powi(2) + static_am2[2].powi(2)).sqrt();
+        Remanence {
+            moment_am2: m * rng.random_range(0.1..0.4),
+            phase: rng.random_range(0.0..std::f64::consts::TAU),
+        }
+    }
+
+    /// The moment after `travelled_m` (it turns in the wheel's plane, X and Z), A·m².
+    fn moment_am2(self, travelled_m: f64) -> Vec3 {
+        let angle = travelled_m / WHEEL_RADIUS_M + self.phase;
+        [
+            self.moment_am2 * angle.cos(),
+            0.0,
+            self.moment_am2 * angle.sin(),
+        ]
     }
 }
 
@@ -90,6 +121,8 @@ pub(crate) fn random_wheelsets(rng: &mut ChaCha8Rng) -> Vec<(f64, Vec3)> {
 pub(crate) struct Consist {
     /// Wheelset offsets behind the front, m, with their dipole moments.
     pub wheelsets: Vec<(f64, Vec3)>,
+    /// The turning part of each wheelset's magnetisation, in the same order.
+    pub remanence: Vec<Remanence>,
     pub onboard: Onboard,
 }
 
@@ -104,9 +137,25 @@ pub(crate) struct Placement {
     pub track_y_m: f64,
     /// Height of the rails, m.
     pub rail_z_m: f64,
+    /// Distance the train has travelled (its odometer), m.
+    pub travelled_m: f64,
 }
 
 impl Consist {
+    /// A consist of these wheelsets and on-board equipment, each wheelset's turning
+    /// remanence drawn.
+    pub fn new(wheelsets: Vec<(f64, Vec3)>, onboard: Onboard, rng: &mut ChaCha8Rng) -> Self {
+        let remanence = wheelsets
+            .iter()
+            .map(|&(_, m)| Remanence::random(m, rng))
+            .collect();
+        Consist {
+            wheelsets,
+            remanence,
+            onboard,
+        }
+    }
+
     /// Positions of the wheelsets along the track.
     pub fn wheelset_x_m(&self, at: Placement) -> impl Iterator<Item = f64> + '_ {
         self.wheelsets
@@ -140,20 +189,21 @@ impl Consist {
         let dipoles: Vec<Dipole> = self
             .wheelsets
             .iter()
-            .filter_map(|&(offset, moment)| {
+            .zip(&self.remanence)
+            .filter_map(|(&(offset, moment), &turning)| {
                 let x = at.front_m - at.direction * offset;
-                ((x - point[0]).abs() < WHEELSET_WINDOW_M).then_some(Dipole {
+                ((x - point[0]).abs() < WHEELSET_WINDOW_M).then(|| Dipole {
                     position_m: [x, at.track_y_m, at.rail_z_m + WHEELSET_HEIGHT_M],
-                    moment_am2: moment,
+                    moment_am2: add(moment, turning.moment_am2(at.travelled_m)),
                 })
             })
             .collect();
         dipoles_field_ut(&dipoles, point)
     }
 
-    /// The whole field at time `t` (the modulation's clock), µT.
-    pub fn field_ut(&self, at: Placement, t: f64, point: Vec3) -> Vec3 {
-        let m = self.onboard.modulation(t);
+    /// The whole field, µT.
+    pub fn field_ut(&self, at: Placement, point: Vec3) -> Vec3 {
+        let m = self.onboard.modulation(at.travelled_m);
         let onboard = self.onboard_envelope_ut(at, point).map(|v| v * m);
         add(self.wheelsets_ut(at, point), onboard)
     }

@@ -454,10 +454,8 @@ impl Drive {
                         ],
                     ));
                 }
-                let consist = Consist {
-                    wheelsets,
-                    onboard: Onboard::random(rng),
-                };
+                let onboard = Onboard::random(rng);
+                let consist = Consist::new(wheelsets, onboard, rng);
                 let mut passing = Passing {
                     run: run.run,
                     meet_index,
@@ -502,22 +500,20 @@ impl Drive {
             direction: passing.direction,
             track_y_m: NEIGHBOUR_TRACK_M,
             rail_z_m: -SENSOR_HEIGHT_M,
+            travelled_m: passing.speed_mps * index as f64 / self.sync_hz,
         }
     }
 
     /// The passing trains' field at element `lateral_m`, body axes (FRD), µT.
     fn passing_ut(&self, index: u64, lateral_m: f64) -> Vec3 {
         let index = index as usize;
-        let t = index as f64 / self.sync_hz;
         let point = [0.0, lateral_m, 0.0];
         self.passing
             .iter()
             .filter(|p| (p.from_index..=p.to_index).contains(&index))
             .fold([0.0; 3], |acc, p| {
                 // The track frame has Z up; the body's Z points down.
-                let b = p
-                    .consist
-                    .field_ut(self.passing_placement(p, index), t, point);
+                let b = p.consist.field_ut(self.passing_placement(p, index), point);
                 add(acc, [b[0], b[1], -b[2]])
             })
     }

@@ -28,9 +28,9 @@ pub struct StationOptions {
     pub trains: usize,
     /// RMS per axis of the environment's time-varying interference, µT (periods 0.3-20 s,
     /// mostly common to the array; see [`crate::world::Interference`]): a station's stray
-    /// currents, signalling and distant traffic. 0 by default (the quiet platform); 0.07
-    /// brings the filtered noise floors near the thesis's (PNI 0.04 against its 0.05 µT,
-    /// §5.2), but the transits then start later than the noise-free truth says.
+    /// currents, signalling and distant traffic. 0.09 by default, fitted so that the filtered
+    /// PNI floor is the thesis's 0.05 µT (§5.2); the KMX floor, its own noise's, stays near
+    /// 0.11 µT where the thesis found 0.2. 0 is the quiet platform.
     pub interference_ut: f64,
 }
 
@@ -40,7 +40,7 @@ impl Default for StationOptions {
         StationOptions {
             duration_s: 25 * 60,
             trains: 4,
-            interference_ut: 0.0,
+            interference_ut: 0.09,
         }
     }
 }
@@ -53,6 +53,8 @@ const RAIL_LEVEL_M: f64 = -0.76;
 const CATENARY_HEIGHT_M: f64 = 5.5;
 /// Along-track distance from the array within which a transit counts as under way, m.
 const TRANSIT_REACH_M: f64 = 10.0;
+/// Where a train's front is when it starts, before the array, m.
+const APPROACH_M: f64 = 80.0;
 /// Harmonics of the traction current present in the field.
 const HARMONICS: [u32; 4] = [1, 2, 3, 4];
 
@@ -107,13 +109,17 @@ struct Train {
 impl Train {
     /// Front position along the track at time t (the array is at 0).
     fn front_m(&self, t: f64) -> f64 {
-        let approach = 80.0;
+        self.direction * (self.travelled_m(t) - APPROACH_M)
+    }
+
+    /// Distance travelled since `start_s`, m.
+    fn travelled_m(&self, t: f64) -> f64 {
         let dt = t - self.start_s;
-        let travelled = match self.stop {
+        match self.stop {
             None => self.speed_mps * dt.max(0.0),
             Some((stop_at, stop_s)) => {
                 // Constant speed to the stop point, stand, then go on.
-                let d_stop = stop_at + approach;
+                let d_stop = stop_at + APPROACH_M;
                 let t_stop = d_stop / self.speed_mps;
                 if dt < t_stop {
                     self.speed_mps * dt.max(0.0)
@@ -123,8 +129,7 @@ impl Train {
                     d_stop + self.speed_mps * (dt - t_stop - stop_s)
                 }
             }
-        };
-        self.direction * (travelled - approach)
+        }
     }
 
     fn placement(&self, t: f64) -> Placement {
@@ -133,11 +138,12 @@ impl Train {
             direction: self.direction,
             track_y_m: self.side * TRACK_OFFSET_M,
             rail_z_m: RAIL_LEVEL_M,
+            travelled_m: self.travelled_m(t),
         }
     }
 
     fn field_ut(&self, t: f64, point: Vec3) -> Vec3 {
-        self.consist.field_ut(self.placement(t), t, point)
+        self.consist.field_ut(self.placement(t), point)
     }
 
     /// Time span during which some wheelset is within reach of the array.
@@ -250,9 +256,9 @@ impl Station {
                     speed_mps: rng.random_range(3.0..7.0),
                     stop: stops.then(|| (rng.random_range(5.0..20.0), rng.random_range(5.0..15.0))),
                     direction: if rng.random_bool(0.5) { 1.0 } else { -1.0 },
-                    consist: Consist {
-                        wheelsets,
-                        onboard: Onboard::random(rng),
+                    consist: {
+                        let onboard = Onboard::random(rng);
+                        Consist::new(wheelsets, onboard, rng)
                     },
                 }
             })

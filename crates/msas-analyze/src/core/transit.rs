@@ -17,6 +17,10 @@ use super::stats::{correlation, median};
 pub struct Thresholds {
     /// A stretch begins where some sensor's ratio exceeds this.
     pub enter: f64,
+    /// A quieter piece within the merge distance of a stretch joins it where its ratio
+    /// exceeds this (a train that stops in front of the array is silent in the band while it
+    /// stands, and leaves more weakly than it came).
+    pub join: f64,
     /// …and lasts while the largest ratio stays above this.
     pub leave: f64,
     /// Median |correlation| with the most disturbed sensor, at least.
@@ -26,6 +30,7 @@ pub struct Thresholds {
 /// The thresholds both analyses use.
 pub const THRESHOLDS: Thresholds = Thresholds {
     enter: 8.0,
+    join: 4.0,
     leave: 2.0,
     min_coherence: 0.5,
 };
@@ -39,28 +44,52 @@ pub fn largest(ratio: &[Vec<f64>]) -> Vec<f64> {
 }
 
 /// The stretches (first and last grid point, inclusive) where `largest` rises above
-/// `t.enter`, each extended while above `t.leave` but not into the first or last `guard`
-/// points, merged when at most `merge` points apart.
+/// `t.enter`, each extended while above `t.leave` (across dips below it of at most `bridge`
+/// points: a passing train's field has zero crossings and beats, which noise can push under
+/// the threshold) but not into the first or last `guard` points, merged when at most `merge`
+/// points apart.
 pub fn stretches(
     largest: &[f64],
     t: &Thresholds,
     merge: usize,
     guard: usize,
+    bridge: usize,
 ) -> Vec<(usize, usize)> {
     let n = largest.len();
+    let end = n.saturating_sub(guard);
+    // The first (last) point of the run above `leave` around `a` (`b`), across dips of at
+    // most `bridge` points.
+    let back = |mut a: usize| loop {
+        let reach = a.saturating_sub(bridge + 1).max(guard);
+        match (reach..a).rev().find(|&k| largest[k] > t.leave) {
+            Some(k) => a = k,
+            None => return a,
+        }
+    };
+    let forth = |mut b: usize| loop {
+        let reach = (b + bridge + 2).min(end);
+        match (b + 1..reach).find(|&k| largest[k] > t.leave) {
+            Some(k) => b = k,
+            None => return b,
+        }
+    };
     let mut out: Vec<(usize, usize)> = Vec::new();
     let mut i = guard;
-    while i + guard < n {
+    while i < end {
         if largest[i] <= t.enter {
             i += 1;
             continue;
         }
-        let (mut a, mut b) = (i, i);
-        while a > guard && largest[a - 1] > t.leave {
-            a -= 1;
+        let (mut a, mut b) = (back(i), forth(i));
+        // Quieter pieces within `merge` join, before and after.
+        while let Some(k) = (a.saturating_sub(merge).max(guard)..a).find(|&k| largest[k] > t.join) {
+            a = back(k);
         }
-        while b + 1 + guard < n && largest[b + 1] > t.leave {
-            b += 1;
+        while let Some(k) = (b + 1..(b + merge + 1).min(end))
+            .rev()
+            .find(|&k| largest[k] > t.join)
+        {
+            b = forth(k);
         }
         match out.last_mut() {
             Some(last) if a <= last.1 + merge => last.1 = last.1.max(b),
@@ -108,12 +137,29 @@ mod tests {
     fn a_stretch_spans_from_where_it_rises_above_leave_to_where_it_falls_back() {
         //            0    1    2    3    4     5    6    7    8    9   10   11
         let ratio = [1.0, 1.0, 3.0, 5.0, 20.0, 9.0, 3.0, 1.0, 1.0, 9.5, 1.0, 1.0];
-        assert_eq!(stretches(&ratio, &THRESHOLDS, 0, 0), vec![(2, 6), (9, 9)]);
+        assert_eq!(
+            stretches(&ratio, &THRESHOLDS, 0, 0, 0),
+            vec![(2, 6), (9, 9)]
+        );
         // Closer than the merge distance: one stretch.
-        assert_eq!(stretches(&ratio, &THRESHOLDS, 3, 0), vec![(2, 9)]);
+        assert_eq!(stretches(&ratio, &THRESHOLDS, 3, 0, 0), vec![(2, 9)]);
         // Inside the guard: nothing.
-        assert_eq!(stretches(&ratio, &THRESHOLDS, 0, 3), vec![(3, 6)]);
-        assert!(stretches(&[7.9; 20], &THRESHOLDS, 0, 0).is_empty());
+        assert_eq!(stretches(&ratio, &THRESHOLDS, 0, 3, 0), vec![(3, 6)]);
+        assert!(stretches(&[7.9; 20], &THRESHOLDS, 0, 0, 0).is_empty());
+        // A dip of one point under `leave` ends the stretch, unless bridged.
+        let dipped = [1.0, 3.0, 1.5, 3.0, 20.0, 3.0, 1.9, 1.9, 3.0, 1.0];
+        assert_eq!(stretches(&dipped, &THRESHOLDS, 0, 0, 0), vec![(3, 5)]);
+        assert_eq!(stretches(&dipped, &THRESHOLDS, 0, 0, 1), vec![(1, 5)]);
+        assert_eq!(stretches(&dipped, &THRESHOLDS, 0, 0, 2), vec![(1, 8)]);
+        // A quieter piece (above `join`, never `enter`) within the merge distance joins.
+        let stop = [
+            1.0, 5.0, 3.0, 1.0, 1.0, 20.0, 3.0, 1.0, 1.0, 1.0, 4.5, 1.0, 1.0,
+        ];
+        assert_eq!(stretches(&stop, &THRESHOLDS, 0, 0, 0), vec![(5, 6)]);
+        assert_eq!(stretches(&stop, &THRESHOLDS, 4, 0, 0), vec![(1, 10)]);
+        // Noise that never reaches `join` does not.
+        let noise = [1.0, 3.5, 1.0, 20.0, 1.0, 3.9, 1.0];
+        assert_eq!(stretches(&noise, &THRESHOLDS, 3, 0, 0), vec![(3, 3)]);
     }
 
     #[test]

@@ -103,7 +103,7 @@ pub fn detect(query: &[&[f64]], reference: &[&[f64]], step_m: f64) -> Vec<Stretc
         (MERGE_M / step_m).round() as usize,
         (MIN_M / step_m).round() as usize,
     );
-    let windows = transit::stretches(&transit::largest(&ratio), &THRESHOLDS, merge, 0);
+    let windows = transit::stretches(&transit::largest(&ratio), &THRESHOLDS, merge, 0, 0);
     let excess = |r: f64| (r * r - 1.0).max(0.0).sqrt();
     let edge = (sensors / 4).max(1);
     let signals: Vec<&[f64]> = residual.iter().map(Vec::as_slice).collect();

@@ -184,9 +184,16 @@ pub fn run(
         .map(|(r, f)| r.iter().map(|v| v / f).collect())
         .collect();
     // A transit starts where some element's disturbance rises 8 times above its floor, and
-    // extends while it stays above twice the floor (then trimmed, below).
-    let (min_len, merge_gap) = (10usize, 200usize);
-    let mut windows = transit::stretches(&transit::largest(&ratio), &THRESHOLDS, merge_gap, settle);
+    // extends while it stays above twice the floor, across dips of up to 1 s (then trimmed,
+    // below).
+    let (min_len, merge_gap, bridge) = (10usize, 200usize, (6.0 * fs) as usize / step);
+    let mut windows = transit::stretches(
+        &transit::largest(&ratio),
+        &THRESHOLDS,
+        merge_gap,
+        settle,
+        bridge,
+    );
     // Each stretch ends where the element that stands out most (the nearest) falls below 5 %
     // of its largest disturbance in the stretch (in amplitude: 5 %·√2 of the RMS ratio).
     for w in windows.iter_mut() {
