@@ -9,7 +9,8 @@ import pytest
 ROOT = pathlib.Path(os.environ.get("MSAS_ROOT", pathlib.Path(__file__).resolve().parent.parent))
 RECORD = os.environ.get("MSAS_RECORD", str(ROOT / "target" / "debug" / "msas-record"))
 NODE_DIR = pathlib.Path(os.environ.get("MSAS_NODE_DIR", ROOT / "target" / "interop" / "node"))
-SAMPLE = ROOT / "testdata" / "sample-drive.txt"
+# The test pattern: every value of every field exercised (the sample drive is testdata/sample-drive.txt).
+PATTERN = ROOT / "testdata" / "pattern-capture.txt"
 
 
 def record(capture: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
@@ -41,14 +42,14 @@ def corrupted(capture: bytes) -> bytes:
 
 @pytest.fixture(scope="session")
 def sample_recording(tmp_path_factory) -> pathlib.Path:
-    return record(SAMPLE, tmp_path_factory.mktemp("sample") / "sample.mcap")
+    return record(PATTERN, tmp_path_factory.mktemp("sample") / "sample.mcap")
 
 
 @pytest.fixture(scope="session")
 def faulty_recording(tmp_path_factory) -> pathlib.Path:
     d = tmp_path_factory.mktemp("faulty")
     capture = d / "faulty.txt"
-    capture.write_bytes(corrupted(SAMPLE.read_bytes()))
+    capture.write_bytes(corrupted(PATTERN.read_bytes()))
     return record(capture, d / "faulty.mcap")
 
 

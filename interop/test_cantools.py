@@ -7,7 +7,7 @@ import struct
 import cantools
 from mcap.reader import make_reader
 
-from conftest import ROOT, SAMPLE
+from conftest import ROOT, PATTERN
 
 DB = cantools.database.load_file(str(ROOT / "schemas" / "msas.dbc"))
 
@@ -20,7 +20,7 @@ def decode_capture():
     """Every frame of the sample capture decoded by cantools: per (element, message) the
     decoded signals in capture order."""
     frames = collections.defaultdict(list)
-    for raw in SAMPLE.read_bytes().replace(b"\n", b"\r").split(b"\r"):
+    for raw in PATTERN.read_bytes().replace(b"\n", b"\r").split(b"\r"):
         line = raw.decode("ascii")
         if not line.startswith("t"):
             continue

@@ -17,7 +17,7 @@ import pytest
 import scipy.signal
 from mcap.reader import make_reader
 
-from conftest import ROOT, SAMPLE, record
+from conftest import ROOT, PATTERN, record
 
 ANALYZE = os.environ.get("MSAS_ANALYZE", str(ROOT / "target" / "debug" / "msas-analyze"))
 SIM = os.environ.get("MSAS_SIM", str(ROOT / "target" / "debug" / "msas-sim"))
@@ -34,7 +34,7 @@ def mcap_messages(path):
 def fleet(tmp_path_factory):
     d = tmp_path_factory.mktemp("fleet")
     drive = record(ROOT / "testdata" / "sim" / "drive" / "capture.txt", d / "drive.mcap")
-    sample = record(SAMPLE, d / "sample.mcap")
+    sample = record(PATTERN, d / "sample.mcap")
     for fmt in ("parquet", "csv"):
         subprocess.run([ANALYZE, "export", str(drive), str(sample), "--format", fmt,
                         "-o", str(d / fmt), "-q"], check=True, capture_output=True)

@@ -15,9 +15,9 @@ import tty
 import pytest
 from mcap.reader import make_reader
 
-from conftest import RECORD, SAMPLE
+from conftest import RECORD, PATTERN
 
-CAPTURE = SAMPLE.read_bytes()
+CAPTURE = PATTERN.read_bytes()
 
 
 def play(master: int, data: bytes, seconds: float, stop: threading.Event) -> None:

@@ -176,15 +176,25 @@ fn codegen(check: bool) -> Result<()> {
     write_or_check(&root().join("schemas/msas.dbc"), dbc.as_bytes(), check)
 }
 
-/// The committed sample capture: five seconds of the test pattern from the default array.
-pub fn sample_capture() -> Vec<u8> {
+/// The committed test pattern: five seconds of sawtooth values from the default array, every
+/// value of every field exercised (a fixture of the decoders, not a drive).
+pub fn pattern_capture() -> Vec<u8> {
     msas_wire::testing::capture_bytes(&msas_wire::testing::Pattern::default())
 }
 
 fn testdata(check: bool) -> Result<()> {
     write_or_check(
+        &root().join("testdata/pattern-capture.txt"),
+        &pattern_capture(),
+        check,
+    )?;
+    // The sample a newcomer opens first: a short simulated drive.
+    let (scenario, options) = msas_sim::fixtures::sample();
+    let scratch = root().join("target/testdata-sim/sample");
+    let (written, _) = msas_sim::simulate_to_dir(&scenario, &options, &scratch)?;
+    write_or_check(
         &root().join("testdata/sample-drive.txt"),
-        &sample_capture(),
+        &std::fs::read(&written.capture)?,
         check,
     )?;
     for (name, scenario, options) in msas_sim::fixtures::committed() {

@@ -298,15 +298,7 @@ fn coplanar_attitudes_and_a_sensor_without_data_are_errors() {
             };
             for k in 0..400u64 {
                 let t = (t0 + pose * 2) * 1_000_000_000 + k * 5_000_000;
-                let m = MagneticField {
-                    timestamp: Timestamp::from_ns(t),
-                    element: 1,
-                    counter: k as u16,
-                    x: field[0],
-                    y: field[1],
-                    z: field[2],
-                    raw: [0; 3],
-                };
+                let m = MagneticField::new(Timestamp::from_ns(t), 1, k as u16, field, [0; 3]);
                 w.write(e1, t, t, &m).unwrap();
                 if !silent_second || pose == 0 && k < 10 {
                     w.write(

@@ -17,10 +17,9 @@
 //! let dir = tempfile::tempdir()?;
 //! let path = dir.path().join("one.mcap");
 //! let topic = sensor_topic(3, SensorKind::Pni);
-//! let sample = MagneticField {
-//!     timestamp: Timestamp::from_ns(1_000_005_000_000),
-//!     element: 3, counter: 1, x: 20.0, y: -1.5, z: 43.25, raw: [760, -57, 1643],
-//! };
+//! let sample = MagneticField::new(
+//!     Timestamp::from_ns(1_000_005_000_000), 3, 1, [20.0, -1.5, 43.25], [760, -57, 1643],
+//! );
 //! let mut writer = RecordingWriter::new(std::fs::File::create(&path)?, "doc", WriterOptions::default())?;
 //! let channel = writer.channel(&topic, schemas::MAGNETIC_FIELD)?;
 //! writer.write(channel, sample.timestamp.as_ns(), sample.timestamp.as_ns(), &sample)?;

@@ -52,7 +52,9 @@ pub struct Vector3 {
 }
 
 /// One magnetometer sample, `msas.MagneticField` (topics `/msas/eNN/pni`, `/msas/eNN/kmx`).
+/// Recordings written before `norm` existed still read: their norm is computed from the axes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "MagneticFieldFile")]
 pub struct MagneticField {
     /// Sample time.
     pub timestamp: Timestamp,
@@ -66,11 +68,56 @@ pub struct MagneticField {
     pub y: f64,
     /// Z axis, µT.
     pub z: f64,
+    /// |B| = √(x² + y² + z²), µT (what a plot of the field shows first).
+    pub norm: f64,
     /// X, Y, Z in counts.
     pub raw: [i32; 3],
 }
 
+/// [`MagneticField`] as a file holds it: `norm` may be missing (older recordings).
+#[derive(Deserialize)]
+struct MagneticFieldFile {
+    timestamp: Timestamp,
+    element: u8,
+    counter: u16,
+    x: f64,
+    y: f64,
+    z: f64,
+    norm: Option<f64>,
+    raw: [i32; 3],
+}
+
+impl From<MagneticFieldFile> for MagneticField {
+    fn from(f: MagneticFieldFile) -> Self {
+        let mut m = MagneticField::new(f.timestamp, f.element, f.counter, [f.x, f.y, f.z], f.raw);
+        if let Some(norm) = f.norm {
+            m.norm = norm;
+        }
+        m
+    }
+}
+
 impl MagneticField {
+    /// A sample of the field `[x, y, z]`, µT, with its norm.
+    pub fn new(
+        timestamp: Timestamp,
+        element: u8,
+        counter: u16,
+        [x, y, z]: [f64; 3],
+        raw: [i32; 3],
+    ) -> Self {
+        MagneticField {
+            timestamp,
+            element,
+            counter,
+            x,
+            y,
+            z,
+            norm: (x * x + y * y + z * z).sqrt(),
+            raw,
+        }
+    }
+
     /// The field as a vector, µT.
     pub fn field_ut(&self) -> [f64; 3] {
         [self.x, self.y, self.z]

@@ -40,20 +40,20 @@ fn t() -> Timestamp {
 
 #[test]
 fn magnetic_field() {
-    let m = MagneticField {
-        timestamp: t(),
-        element: 11,
-        counter: 199,
-        x: 20.5,
-        y: -3.25,
-        z: -44.0,
-        raw: [779, -124, -1672],
-    };
+    let m = MagneticField::new(t(), 11, 199, [20.5, -3.25, -44.0], [779, -124, -1672]);
     let v = accepts(schemas::MAGNETIC_FIELD, &m);
     assert_eq!(
         v["timestamp"],
         json!({"sec": 1_565_006_400u64, "nsec": 5_000_000})
     );
+    // The norm is written, √(20.5² + 3.25² + 44²) µT.
+    let norm = v["norm"].as_f64().unwrap();
+    assert!((norm - 48.649_897_224_97).abs() < 1e-9, "{norm}");
+    // A message of a recording made before `norm` existed reads, its norm from the axes.
+    let mut old = v.clone();
+    old.as_object_mut().unwrap().remove("norm");
+    let read: MagneticField = serde_json::from_value(old).unwrap();
+    assert_eq!(read, m);
     let mut bad = v.clone();
     bad["raw"] = json!([1, 2]);
     rejects(schemas::MAGNETIC_FIELD, bad);

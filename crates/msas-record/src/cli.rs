@@ -99,6 +99,15 @@ pub struct LiveArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// What a recording holds: its time span and time base, each sensor's samples and
+    /// losses, how much of it GNSS covers, and the recorder's final counts.
+    Info {
+        /// The recording.
+        recording: PathBuf,
+        /// Print it as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Rebuild a valid MCAP file from one cut short (recorder killed, power lost): every
     /// complete chunk is kept, which loses at most the last second of a live recording.
     Recover {

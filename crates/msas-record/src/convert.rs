@@ -613,15 +613,13 @@ impl<S: MessageSink> Converter<S> {
                 Slot::Kmx(element, at, counter, raw) => {
                     let t = start_ns + at * self.period_ns;
                     let s = scales.kmx_mag_ut_per_count;
-                    let m = MagneticField {
-                        timestamp: Timestamp::from_ns(t),
+                    let m = MagneticField::new(
+                        Timestamp::from_ns(t),
                         element,
                         counter,
-                        x: f64::from(raw[0]) * s,
-                        y: f64::from(raw[1]) * s,
-                        z: f64::from(raw[2]) * s,
-                        raw: raw.map(i32::from),
-                    };
+                        raw.map(|v| f64::from(v) * s),
+                        raw.map(i32::from),
+                    );
                     self.write_sensor(element, SensorKind::Kmx, (t, at), &m)?;
                 }
                 Slot::KmxAcc(element, at, counter, raw) => {
@@ -645,15 +643,13 @@ impl<S: MessageSink> Converter<S> {
                 } => {
                     let t = start_ns + at * self.period_ns;
                     let s = scales.pni_mag_ut_per_count;
-                    let m = MagneticField {
-                        timestamp: Timestamp::from_ns(t),
+                    let m = MagneticField::new(
+                        Timestamp::from_ns(t),
                         element,
                         counter,
-                        x: f64::from(x) * s,
-                        y: f64::from(y) * s,
-                        z: f64::from(z) * s,
-                        raw: [x, y, z],
-                    };
+                        [f64::from(x) * s, f64::from(y) * s, f64::from(z) * s],
+                        [x, y, z],
+                    );
                     self.write_sensor(element, SensorKind::Pni, (t, at), &m)?;
                 }
                 Slot::Pni { .. } => self.counters.incomplete_samples += 1,

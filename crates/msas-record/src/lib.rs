@@ -42,6 +42,7 @@ pub mod cli;
 pub mod command;
 pub mod convert;
 pub mod gnss;
+pub mod info;
 pub mod line;
 pub mod live;
 pub mod loss;

@@ -34,6 +34,16 @@ fn main() -> ExitCode {
 fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     match &cli.command {
         Some(Command::Recover { broken, output }) => return recover(broken, output, cli.quiet),
+        Some(Command::Info { recording, json }) => {
+            let info = msas_record::info::info(recording)
+                .with_context(|| format!("cannot read {}", recording.display()))?;
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&info)?);
+            } else {
+                print!("{}", info.table());
+            }
+            return Ok(ExitCode::SUCCESS);
+        }
         Some(Command::Blink {
             target,
             state,

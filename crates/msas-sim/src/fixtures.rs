@@ -63,3 +63,20 @@ pub fn committed() -> Vec<(&'static str, Scenario, SimOptions)> {
         ),
     ]
 }
+
+/// The sample capture a newcomer opens first, `testdata/sample-drive.txt`: one run of a 20 m
+/// route by car through the default, thesis-difficulty world, with the whole 11-element array
+/// (the stops at both ends included).
+pub fn sample() -> (Scenario, SimOptions) {
+    (
+        Scenario::Drive(DriveOptions {
+            runs: 1,
+            route_length_m: 20.0,
+            ..DriveOptions::default()
+        }),
+        SimOptions {
+            seed: 7,
+            ..SimOptions::default()
+        },
+    )
+}

@@ -1,0 +1,224 @@
+//! `msas-record info REC.mcap`: what a user checks first after a day on the train, from a
+//! recording alone: its time span and time base, each sensor's sample count and losses, how
+//! much of it GNSS covers, and the recorder's final counts (the `msas.recording` metadata).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use msas_mcap::messages::LocationFix;
+use msas_mcap::metadata::{RecordingInfo, TimeBase, RECORDING_METADATA};
+use msas_mcap::topics::{parse_sensor_topic, sensor_key, GNSS_FIX, GNSS_VELOCITY};
+use msas_mcap::Recording;
+use serde::Serialize;
+
+use crate::report::format_time;
+
+/// One sensor's samples.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SensorCount {
+    /// `e01/pni`, `e06/imu`, ….
+    pub sensor: String,
+    /// Its topic.
+    pub topic: String,
+    /// Samples in the file.
+    pub samples: u64,
+    /// Samples the recorder counted lost (a frame missing, a counter skipped).
+    pub lost: u64,
+    /// lost / (samples + lost).
+    pub lost_share: f64,
+}
+
+/// How much of the recording GNSS covers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GnssCoverage {
+    /// `/gnss/fix` messages.
+    pub fixes: u64,
+    /// `/gnss/velocity` messages.
+    pub velocities: u64,
+    /// Share of the recording's whole seconds with at least one fix.
+    pub covered_share: f64,
+    /// The longest stretch without a fix, s (from the start, between fixes, or to the end).
+    pub longest_gap_s: f64,
+}
+
+/// What `info` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Info {
+    /// The recording.
+    pub path: String,
+    /// First and last log time, ns.
+    pub first_log_time_ns: Option<u64>,
+    /// Last log time, ns.
+    pub last_log_time_ns: Option<u64>,
+    /// last − first, s.
+    pub duration_s: f64,
+    /// `utc` or `relative` (from the recorder's metadata; `unknown` without it).
+    pub time_base: String,
+    /// Where the recording came from (capture file or port).
+    pub source: String,
+    /// `msas-record <version>`.
+    pub recorder_version: String,
+    /// Per sensor, in topic order.
+    pub sensors: Vec<SensorCount>,
+    /// GNSS.
+    pub gnss: GnssCoverage,
+    /// Messages per topic, every topic.
+    pub topics: BTreeMap<String, u64>,
+    /// The recorder's final counts (`frames_decoded`, `lines_rejected`, `samples_lost`, …).
+    pub counts: BTreeMap<String, u64>,
+}
+
+/// Reads what [`Info`] reports from a recording: the summary section and the metadata, and
+/// one pass over the GNSS fixes.
+pub fn info(path: &Path) -> Result<Info, msas_mcap::Error> {
+    let mut recording = Recording::open(path)?;
+    let meta = recording
+        .metadata(RECORDING_METADATA)?
+        .and_then(|entries| RecordingInfo::from_entries(&entries));
+    let counts = meta.as_ref().map(|m| m.counts.clone()).unwrap_or_default();
+    let span = recording.time_span_ns();
+    let topics: BTreeMap<String, u64> = recording
+        .topics()
+        .into_iter()
+        .map(|t| (t.topic, t.message_count))
+        .collect();
+    let sensors = topics
+        .iter()
+        .filter_map(|(topic, &samples)| {
+            let (element, kind) = parse_sensor_topic(topic)?;
+            let sensor = sensor_key(element, kind);
+            let lost = counts
+                .get(&format!("samples_lost.{sensor}"))
+                .copied()
+                .unwrap_or(0);
+            let all = samples + lost;
+            Some(SensorCount {
+                sensor,
+                topic: topic.clone(),
+                samples,
+                lost,
+                lost_share: if all > 0 {
+                    lost as f64 / all as f64
+                } else {
+                    0.0
+                },
+            })
+        })
+        .collect();
+    let gnss = gnss_coverage(&recording, span, &topics)?;
+    Ok(Info {
+        path: path.display().to_string(),
+        first_log_time_ns: span.map(|s| s.0),
+        last_log_time_ns: span.map(|s| s.1),
+        duration_s: span.map_or(0.0, |(a, b)| (b - a) as f64 / 1e9),
+        time_base: meta
+            .as_ref()
+            .map_or("unknown", |m| m.time_base.as_str())
+            .to_owned(),
+        source: meta.as_ref().map(|m| m.source.clone()).unwrap_or_default(),
+        recorder_version: meta
+            .as_ref()
+            .map(|m| m.recorder_version.clone())
+            .unwrap_or_default(),
+        sensors,
+        gnss,
+        topics,
+        counts,
+    })
+}
+
+fn gnss_coverage(
+    recording: &Recording,
+    span: Option<(u64, u64)>,
+    topics: &BTreeMap<String, u64>,
+) -> Result<GnssCoverage, msas_mcap::Error> {
+    let fixes = topics.get(GNSS_FIX).copied().unwrap_or(0);
+    let velocities = topics.get(GNSS_VELOCITY).copied().unwrap_or(0);
+    let Some((first, last)) = span else {
+        return Ok(GnssCoverage {
+            fixes,
+            velocities,
+            covered_share: 0.0,
+            longest_gap_s: 0.0,
+        });
+    };
+    let seconds = ((last - first) / 1_000_000_000 + 1) as usize;
+    let mut covered = vec![false; seconds];
+    let (mut previous, mut longest) = (first, 0u64);
+    if fixes > 0 {
+        for m in recording.messages::<LocationFix>(&[GNSS_FIX])? {
+            let t = m?.log_time_ns;
+            if let Some(c) = covered.get_mut(((t.saturating_sub(first)) / 1_000_000_000) as usize) {
+                *c = true;
+            }
+            longest = longest.max(t.saturating_sub(previous));
+            previous = t;
+        }
+    }
+    longest = longest.max(last.saturating_sub(previous));
+    Ok(GnssCoverage {
+        fixes,
+        velocities,
+        covered_share: covered.iter().filter(|&&c| c).count() as f64 / seconds as f64,
+        longest_gap_s: longest as f64 / 1e9,
+    })
+}
+
+impl Info {
+    /// The report for the terminal.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(out, "{}", self.path);
+        let base = TimeBase::parse(&self.time_base).unwrap_or(TimeBase::Relative);
+        let when = |ns: Option<u64>| ns.map_or_else(|| "-".to_owned(), |t| format_time(t, base));
+        let _ = writeln!(
+            out,
+            "  time        {} to {} ({:.1} s, time base {})",
+            when(self.first_log_time_ns),
+            when(self.last_log_time_ns),
+            self.duration_s,
+            self.time_base
+        );
+        if !self.source.is_empty() {
+            let _ = writeln!(
+                out,
+                "  source      {} ({})",
+                self.source, self.recorder_version
+            );
+        }
+        let _ = writeln!(
+            out,
+            "  GNSS        {} fixes, {} velocities; {:.1} % of the seconds with a fix, longest gap {:.1} s",
+            self.gnss.fixes,
+            self.gnss.velocities,
+            100.0 * self.gnss.covered_share,
+            self.gnss.longest_gap_s
+        );
+        let _ = writeln!(
+            out,
+            "\n  {:<12} {:>10} {:>8} {:>8}",
+            "sensor", "samples", "lost", "lost %"
+        );
+        for s in &self.sensors {
+            let _ = writeln!(
+                out,
+                "  {:<12} {:>10} {:>8} {:>8.3}",
+                s.sensor,
+                s.samples,
+                s.lost,
+                100.0 * s.lost_share
+            );
+        }
+        if !self.counts.is_empty() {
+            let _ = writeln!(out, "\n  recorder's final counts");
+            for (key, n) in &self.counts {
+                if key.starts_with("samples_lost.") || key.ends_with("log_time_ns") {
+                    continue;
+                }
+                let _ = writeln!(out, "  {key:<28} {n:>12}");
+            }
+        }
+        out
+    }
+}
