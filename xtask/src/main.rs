@@ -4,6 +4,7 @@ mod bench;
 mod docs;
 mod fuzz;
 mod interop;
+mod layout;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
@@ -16,7 +17,8 @@ cargo xtask <task>
   ci                 everything CI runs: fmt --check, clippy -D warnings, the tests,
                      the generated-file checks, the interoperability tests and 30 s of
                      each fuzz target
-  codegen [--check]  write schemas/msas.dbc from the default array (--check: fail if stale)
+  codegen [--check]  write schemas/msas.dbc and foxglove/msas.layout.json from the default
+                     array (--check: fail if stale)
   testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
   interop            interoperability tests against the official tools (Python mcap reader,
                      cantools, jsonschema, Foxglove's published schemas), in target/interop
@@ -173,7 +175,14 @@ fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {
 fn codegen(check: bool) -> Result<()> {
     let array = msas_mcap::ArrayConfig::default();
     let dbc = msas_wire::dbc::generate(array.elements, array.imu_element, &array.scales);
-    write_or_check(&root().join("schemas/msas.dbc"), dbc.as_bytes(), check)
+    write_or_check(&root().join("schemas/msas.dbc"), dbc.as_bytes(), check)?;
+    let layout = layout::layout(array.elements, array.imu_element);
+    let text = serde_json::to_string_pretty(&layout)? + "\n";
+    write_or_check(
+        &root().join("foxglove/msas.layout.json"),
+        text.as_bytes(),
+        check,
+    )
 }
 
 /// The committed test pattern: five seconds of sawtooth values from the default array, every
