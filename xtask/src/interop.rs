@@ -13,23 +13,32 @@ fn up_to_date(stamp: &Path, pins: &str) -> bool {
     std::fs::read_to_string(stamp).is_ok_and(|s| s == pins)
 }
 
-/// Debian's Chromium, for the report tests: installed with apt-get when missing (CI and the
-/// development machines run as root).
-fn ensure_chromium() -> Result<()> {
-    let found = Command::new("sh")
-        .args(["-c", "command -v chromium"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if found {
+/// The Debian packages the tests use, installed with apt-get when a command is missing (CI
+/// and the development machines run as root): Chromium for the report tests, `ss`
+/// (iproute2) for the live view's listening socket.
+fn ensure_packages() -> Result<()> {
+    let missing: Vec<&str> = [("chromium", "chromium"), ("ss", "iproute2")]
+        .into_iter()
+        .filter(|(command, _)| {
+            !Command::new("sh")
+                .args(["-c", &format!("command -v {command}")])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .map(|(_, package)| package)
+        .collect();
+    if missing.is_empty() {
         return Ok(());
     }
     cmd("apt-get", &["update", "-qq"])?;
-    cmd("apt-get", &["install", "-y", "-qq", "chromium"])
+    let mut args = vec!["install", "-y", "-qq"];
+    args.extend(missing);
+    cmd("apt-get", &args)
 }
 
 pub fn run() -> Result<()> {
     let root = root();
-    ensure_chromium()?;
+    ensure_packages()?;
     let work = root.join("target/interop");
     let venv = work.join("venv");
     let node = work.join("node");
@@ -55,7 +64,11 @@ pub fn run() -> Result<()> {
     }
 
     let package = std::fs::read_to_string(root.join("interop/package.json"))?;
-    for script in ["read_mcap.mjs", "export_foxglove_schemas.mjs"] {
+    for script in [
+        "read_mcap.mjs",
+        "export_foxglove_schemas.mjs",
+        "foxglove_live_client.mjs",
+    ] {
         std::fs::copy(root.join("interop").join(script), node.join(script))?;
     }
     if !up_to_date(&work.join("node.stamp"), &package) || !node.join("node_modules").exists() {

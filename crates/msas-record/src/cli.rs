@@ -85,6 +85,17 @@ pub struct LiveArgs {
         value_name = "SECONDS"
     )]
     pub gnss_wait: f64,
+    /// Live: serve the recording to Foxglove while it is written, over the Foxglove WebSocket
+    /// protocol on ADDR:PORT (the loopback address unless another is given); a viewer that
+    /// cannot keep up loses messages, the file none.
+    #[arg(
+        long,
+        value_name = "ADDR:PORT",
+        num_args = 0..=1,
+        default_missing_value = "127.0.0.1:8765",
+        requires = "port"
+    )]
+    pub foxglove: Option<String>,
     /// Live: finish and stop when the disk has less than this many MiB free.
     #[arg(long, default_value_t = 64, value_name = "MIB")]
     pub min_free_mib: u64,

@@ -49,6 +49,7 @@ pub mod loss;
 pub mod report;
 pub mod split;
 pub mod time;
+pub mod view;
 
 use std::fs::File;
 use std::io::Read;
@@ -124,6 +125,9 @@ pub enum Error {
         /// What went wrong.
         reason: String,
     },
+    /// The live view cannot be served (the address is taken, say).
+    #[error("{0}")]
+    LiveView(String),
 }
 
 /// Checks, before any work, that `output` can name a file to be written: not a directory

@@ -30,6 +30,7 @@ use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
 use crate::report::Report;
 use crate::split::{create_part, part_due, publish_part, sync_part, Parts, Split};
+use crate::view::{LiveView, TeeSink};
 use crate::Error;
 use msas_mcap::partial_path;
 
@@ -69,6 +70,8 @@ pub struct LiveOptions {
     pub source: String,
     /// MCAP writer tuning.
     pub writer: WriterOptions,
+    /// Serve the recording live to Foxglove on this host and port (CONTRACT §9).
+    pub foxglove: Option<(String, u16)>,
 }
 
 /// Why a live recording ended.
@@ -136,6 +139,8 @@ pub struct Status {
     pub bytes_dropped: u64,
     /// Waiting for the first GNSS time.
     pub waiting_for_gnss: bool,
+    /// The live view: its address, viewers connected, messages viewers did not get.
+    pub live_view: Option<(String, usize, u64)>,
     /// New warnings since the last snapshot.
     pub warnings: Vec<String>,
 }
@@ -435,6 +440,16 @@ pub fn record_live(
     status: &mut dyn FnMut(Status),
 ) -> Result<LiveReport, Error> {
     crate::check_output_path(&options.output)?;
+    let view = match &options.foxglove {
+        Some((host, port)) => Some(LiveView::start(host, *port).map_err(Error::LiveView)?),
+        None => None,
+    };
+    if let Some(view) = &view {
+        (status)(Status {
+            live_view: Some((view.address().to_owned(), 0, 0)),
+            ..Status::default()
+        });
+    }
     let dropped = Arc::new(AtomicU64::new(0));
     let received = Arc::new(AtomicU64::new(0));
     let (queue, reader) = spawn_reader(port, stop.clone(), dropped.clone(), received.clone())
@@ -472,6 +487,7 @@ pub fn record_live(
             .filter(|p| !p.as_os_str().is_empty())
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         let status_cell = status_cell.clone();
+        let view_for_status = view.clone();
         move || {
             if duration.is_some_and(|d| started.elapsed() >= d) {
                 stop.store(true, Ordering::Relaxed);
@@ -499,6 +515,9 @@ pub fn record_live(
                 .sum();
             s.bytes_dropped = dropped.load(Ordering::Relaxed);
             s.waiting_for_gnss = *waiting.borrow();
+            s.live_view = view_for_status
+                .as_ref()
+                .map(|v| (v.address().to_owned(), v.clients(), v.dropped()));
             if let Some(w) = watch.borrow_mut().dropped(s.bytes_dropped) {
                 s.warnings.push(w);
             }
@@ -537,8 +556,14 @@ pub fn record_live(
     files_so_far
         .borrow_mut()
         .push(partial_path(parts.current()));
+    let part = |path: &Path| -> Result<_, Error> {
+        Ok(TeeSink::new(
+            create_part(path, options.writer)?,
+            view.clone(),
+        ))
+    };
     let mut converter = Converter::new(
-        create_part(parts.current(), options.writer)?,
+        part(parts.current())?,
         ConvertOptions {
             array: options.array.clone(),
             source: options.source.clone(),
@@ -574,8 +599,7 @@ pub fn record_live(
             converter.push(classified)?;
             if converter.epochs_flushed() != epochs && part_due(&mut parts, &mut converter)? {
                 let (done, number) = parts.advance()?;
-                let (sink, _) =
-                    converter.rollover(create_part(parts.current(), options.writer)?, number)?;
+                let (sink, _) = converter.rollover(part(parts.current())?, number)?;
                 sync_part(sink, &done)?;
                 publish_part(&done)?;
                 let mut files = files_so_far.borrow_mut();

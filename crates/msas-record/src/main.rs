@@ -182,6 +182,12 @@ fn status_line(s: &Status) -> String {
             String::new()
         }
     );
+    if let Some((_, viewers, dropped)) = &s.live_view {
+        text.push_str(&format!(" | viewers {viewers}"));
+        if *dropped > 0 {
+            text.push_str(&format!(" ({dropped} messages not shown)"));
+        }
+    }
     text.push_str("\n  frames/s:");
     if s.frames_per_s.is_empty() {
         text.push_str(" none yet");
@@ -217,7 +223,14 @@ fn record_live(
         }
         other => other.map(Duration::from_secs_f64),
     };
+    let foxglove = match &cli.live.foxglove {
+        Some(text) => Some(msas_record::view::parse_address(text).with_context(|| {
+            format!("--foxglove {text:?}: give ADDR:PORT, such as 127.0.0.1:8765")
+        })?),
+        None => None,
+    };
     let options = LiveOptions {
+        foxglove,
         array: array.unwrap_or_default(),
         output: output.clone(),
         raw_capture,
@@ -252,7 +265,18 @@ fn record_live(
         );
     }
     let started = Instant::now();
+    let (mut announced, quiet) = (false, cli.quiet);
     let result = live::record_live(Box::new(port), &options, stop, &mut |s: Status| {
+        if let (Some((address, _, _)), false) = (&s.live_view, announced) {
+            announced = true;
+            if !quiet {
+                bar.suspend(|| {
+                    eprintln!(
+                        "live view on ws://{address} (Foxglove: Open connection, Foxglove WebSocket)"
+                    )
+                });
+            }
+        }
         for w in &s.warnings {
             bar.println(format!("warning: {w}"));
         }

@@ -2,6 +2,8 @@
 //! input, and no output file left behind by a failed conversion.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::process::Command;
 
 use msas_wire::testing::{capture_bytes, Pattern};
@@ -167,4 +169,50 @@ fn a_directory_as_output_is_refused_before_converting_and_leaves_nothing() {
         out_dir.as_os_str(),
     ]);
     assert!(!ok && stderr.contains("is a directory"), "{stderr}");
+}
+
+#[test]
+fn a_bad_live_view_address_is_one_line_before_the_port_is_opened() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("live.mcap");
+    let (ok, stderr) = record(&[
+        "--port".as_ref(),
+        "/dev/this-port-does-not-exist".as_ref(),
+        "--foxglove".as_ref(),
+        "nowhere".as_ref(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("--foxglove \"nowhere\": give ADDR:PORT"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_live_view_address_already_taken_is_one_line_and_leaves_no_file() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let (_master, _slave, path) = common::serial_pty();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("live.mcap");
+    let address = format!("127.0.0.1:{port}");
+    let (ok, stderr) = record(&[
+        "--port".as_ref(),
+        path.as_os_str(),
+        "--foxglove".as_ref(),
+        address.as_ref(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains(&format!("cannot serve the live view on {address}")),
+        "{stderr}"
+    );
+    assert!(!out.exists());
 }

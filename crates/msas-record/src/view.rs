@@ -1,0 +1,259 @@
+//! The live view: a recording served while it is written over the Foxglove WebSocket protocol
+//! (CONTRACT §9), with Foxglove's own SDK (the `foxglove` crate's server), the same topics and
+//! JSON schemas as the file.
+//!
+//! The recorder never waits for a viewer. [`TeeSink`] writes every message into the file
+//! first; only when some viewer is subscribed to the topic it serialises the message again and
+//! offers it to a bounded queue, dropping (and counting) it when the queue is full. A
+//! forwarder thread hands the queue to the SDK, whose per-client queues drop the oldest
+//! messages of a client that does not keep up. The file loses nothing either way.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use foxglove::{
+    Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
+};
+use msas_mcap::schemas::{SchemaDef, SCHEMA_ENCODING};
+use msas_mcap::{ChannelId, MessageSink};
+use serde::Serialize;
+
+/// Messages waiting for the forwarder, at most (about 1 s of the array at full rate).
+const QUEUE: usize = 16_384;
+/// Messages the SDK keeps per client before it drops that client's oldest.
+const CLIENT_BACKLOG: usize = 16_384;
+
+/// What a message on its way to the viewers is.
+type Item = (Arc<RawChannel>, u64, Vec<u8>);
+
+/// A running live view.
+pub struct LiveView {
+    context: Arc<Context>,
+    server: Option<WebSocketServerHandle>,
+    queue: Option<SyncSender<Item>>,
+    forwarder: Option<JoinHandle<()>>,
+    dropped: Arc<AtomicU64>,
+    channels: Mutex<BTreeMap<String, Arc<RawChannel>>>,
+    address: String,
+}
+
+impl std::fmt::Debug for LiveView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveView")
+            .field("address", &self.address)
+            .finish_non_exhaustive()
+    }
+}
+
+/// `HOST:PORT` split, the host without IPv6 brackets.
+pub fn parse_address(text: &str) -> Option<(String, u16)> {
+    let (host, port) = text.rsplit_once(':')?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    if host.is_empty() {
+        return None;
+    }
+    Some((host.to_owned(), port.parse().ok()?))
+}
+
+impl LiveView {
+    /// Starts the server on `host:port` (port 0: any free port).
+    pub fn start(host: &str, port: u16) -> Result<Arc<Self>, String> {
+        let context = Context::new();
+        let server = WebSocketServer::new()
+            .name(format!("msas-record {}", env!("CARGO_PKG_VERSION")))
+            .context(&context)
+            .bind(host, port)
+            .message_backlog_size(CLIENT_BACKLOG)
+            .start_blocking()
+            .map_err(|e| format!("cannot serve the live view on {host}:{port}: {e}"))?;
+        let address = if host.contains(':') {
+            format!("[{host}]:{}", server.port())
+        } else {
+            format!("{host}:{}", server.port())
+        };
+        let (queue, receiver) = sync_channel::<Item>(QUEUE);
+        let forwarder = std::thread::Builder::new()
+            .name("live-view".to_owned())
+            .spawn(move || {
+                for (channel, log_time_ns, bytes) in receiver {
+                    channel.log_with_meta(&bytes, PartialMetadata::with_log_time(log_time_ns));
+                }
+            })
+            .map_err(|e| format!("cannot start the live view's thread: {e}"))?;
+        Ok(Arc::new(LiveView {
+            context,
+            server: Some(server),
+            queue: Some(queue),
+            forwarder: Some(forwarder),
+            dropped: Arc::new(AtomicU64::new(0)),
+            channels: Mutex::new(BTreeMap::new()),
+            address,
+        }))
+    }
+
+    /// Where it listens, `HOST:PORT`.
+    pub fn address(&self) -> &str {
+        &self.address
+    }
+
+    /// Messages a viewer did not get because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Viewers connected.
+    pub fn clients(&self) -> usize {
+        self.server
+            .as_ref()
+            .map_or(0, WebSocketServerHandle::client_count)
+    }
+
+    /// The channel of `topic`, advertised on first use with the file's schema.
+    fn channel(&self, topic: &str, schema: SchemaDef) -> Option<Arc<RawChannel>> {
+        let mut channels = self.channels.lock().ok()?;
+        if let Some(c) = channels.get(topic) {
+            return Some(c.clone());
+        }
+        let channel = self
+            .context
+            .channel_builder(topic)
+            .message_encoding("json")
+            .schema(Schema::new(
+                schema.name,
+                SCHEMA_ENCODING,
+                schema.json.as_bytes().to_vec(),
+            ))
+            .build_raw()
+            .ok()?;
+        channels.insert(topic.to_owned(), channel.clone());
+        Some(channel)
+    }
+
+    /// Offers one message to the viewers subscribed to its channel, never waiting.
+    fn offer<T: Serialize>(&self, channel: &Arc<RawChannel>, log_time_ns: u64, message: &T) {
+        if !channel.has_sinks() {
+            return;
+        }
+        let Some(queue) = &self.queue else { return };
+        let Ok(bytes) = serde_json::to_vec(message) else {
+            return;
+        };
+        match queue.try_send((channel.clone(), log_time_ns, bytes)) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+impl Drop for LiveView {
+    fn drop(&mut self) {
+        self.queue = None;
+        if let Some(f) = self.forwarder.take() {
+            let _ = f.join();
+        }
+        if let Some(server) = self.server.take() {
+            drop(server.stop());
+        }
+    }
+}
+
+/// A sink that writes into `inner` and offers every message to a live view.
+#[derive(Debug)]
+pub struct TeeSink<S> {
+    inner: S,
+    view: Option<Arc<LiveView>>,
+    /// Per channel of `inner` (by index): the view's channel.
+    live: Vec<Option<Arc<RawChannel>>>,
+}
+
+impl<S> TeeSink<S> {
+    /// `inner`, and the view when there is one.
+    pub fn new(inner: S, view: Option<Arc<LiveView>>) -> Self {
+        TeeSink {
+            inner,
+            view,
+            live: Vec::new(),
+        }
+    }
+}
+
+impl<S: MessageSink> MessageSink for TeeSink<S> {
+    type Finished = S::Finished;
+
+    fn channel(&mut self, topic: &str, schema: SchemaDef) -> msas_mcap::Result<ChannelId> {
+        let id = self.inner.channel(topic, schema)?;
+        if let Some(view) = &self.view {
+            let index = usize::from(id.index());
+            if self.live.len() <= index {
+                self.live.resize(index + 1, None);
+            }
+            if self.live[index].is_none() {
+                self.live[index] = view.channel(topic, schema);
+            }
+        }
+        Ok(id)
+    }
+
+    fn write<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &T,
+    ) -> msas_mcap::Result<()> {
+        self.inner
+            .write(channel, log_time_ns, publish_time_ns, message)?;
+        if let (Some(view), Some(Some(live))) =
+            (&self.view, self.live.get(usize::from(channel.index())))
+        {
+            view.offer(live, log_time_ns, message);
+        }
+        Ok(())
+    }
+
+    fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> msas_mcap::Result<()> {
+        self.inner.metadata(name, entries)
+    }
+
+    fn flush_chunk(&mut self) -> msas_mcap::Result<()> {
+        self.inner.flush_chunk()
+    }
+
+    fn size_so_far(&mut self) -> msas_mcap::Result<u64> {
+        self.inner.size_so_far()
+    }
+
+    fn message_counts(&self) -> BTreeMap<String, u64> {
+        self.inner.message_counts()
+    }
+
+    fn time_span_ns(&self) -> Option<(u64, u64)> {
+        self.inner.time_span_ns()
+    }
+
+    fn finish(self) -> msas_mcap::Result<Self::Finished> {
+        self.inner.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_split_into_host_and_port() {
+        assert_eq!(
+            parse_address("127.0.0.1:8765"),
+            Some(("127.0.0.1".to_owned(), 8765))
+        );
+        assert_eq!(parse_address("[::1]:0"), Some(("::1".to_owned(), 0)));
+        assert_eq!(parse_address("8765"), None);
+        assert_eq!(parse_address(":8765"), None);
+        assert_eq!(parse_address("host:port"), None);
+    }
+}

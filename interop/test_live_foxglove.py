@@ -1,0 +1,144 @@
+"""The live view (CONTRACT §9): a live recording from a pseudo-terminal at the array's full
+rate with --foxglove, watched by Foxglove's own WebSocket client (@foxglove/ws-protocol):
+the advertised schemas are the file's, messages arrive with the values the file holds within
+1.2 s of the recorder receiving them (the recorder stamps a sample when its 1 s epoch, RST to
+RST, closes: up to one epoch, then well under 0.1 s to the viewer), a client that stops
+reading costs the file nothing, and the server listens on the loopback address only."""
+
+import json
+import os
+import pathlib
+import pty
+import signal
+import socket
+import subprocess
+import threading
+import time
+import tty
+
+from mcap.reader import make_reader
+
+from conftest import NODE_DIR, RECORD, ROOT
+
+SAMPLE = ROOT / "testdata" / "sample-drive.txt"
+TOPICS = ["/msas/e06/pni", "/gnss/fix"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def play(master: int, data: bytes, seconds: float) -> None:
+    """Writes the capture to the pty master at its real rate."""
+    os.set_blocking(master, False)
+    start = time.monotonic()
+    sent = 0
+    while sent < len(data):
+        due = min(len(data), int((time.monotonic() - start) / seconds * len(data)) + 1)
+        try:
+            sent += os.write(master, data[sent:due])
+        except BlockingIOError:
+            pass
+        except OSError:
+            return
+        time.sleep(0.005)
+
+
+def wait_listening(port: int, timeout: float = 20.0) -> None:
+    until = time.monotonic() + timeout
+    while time.monotonic() < until:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"nothing listens on 127.0.0.1:{port}")
+
+
+def client(port: int, seconds: float, mode: str, topics: list) -> subprocess.Popen:
+    return subprocess.Popen(
+        ["node", str(NODE_DIR / "foxglove_live_client.mjs"), f"ws://127.0.0.1:{port}",
+         ",".join(topics), str(seconds), mode],
+        cwd=NODE_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+
+
+def file_messages(path: pathlib.Path):
+    """Per topic: schema (name, encoding, text) and {log time: (publish time, message)}."""
+    schemas, messages = {}, {t: {} for t in TOPICS}
+    with open(path, "rb") as f:
+        for schema, channel, m in make_reader(f).iter_messages(topics=TOPICS):
+            schemas[channel.topic] = (schema.name, schema.encoding, schema.data.decode())
+            messages[channel.topic][m.log_time] = (m.publish_time, json.loads(m.data))
+    return schemas, messages
+
+
+def test_foxglove_sees_the_recording_live_and_the_file_loses_nothing(tmp_path):
+    data = SAMPLE.read_bytes()
+    seconds = 25.0  # the sample is 25 s of the array
+    port = free_port()
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    out = tmp_path / "live.mcap"
+    recorder = subprocess.Popen(
+        [RECORD, "--port", os.ttyname(slave), "-o", str(out), "--gnss-wait", "5",
+         "--no-raw-capture", "--foxglove", f"127.0.0.1:{port}"],
+        stderr=subprocess.PIPE,
+    )
+    os.close(slave)
+    try:
+        wait_listening(port)
+        # Listening on the loopback address only.
+        listening = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
+        sockets = [line.split()[3] for line in listening.splitlines() if line.split()[3].endswith(f":{port}")]
+        assert sockets == [f"127.0.0.1:{port}"], listening
+        player = threading.Thread(target=play, args=(master, data, seconds))
+        player.start()
+        time.sleep(2.0)
+        # One client subscribes to everything (9 000 messages/s) and stops reading: its
+        # queue overflows many times over within the 12 s.
+        stalled = client(port, 12.0, "stall", ["*"])
+        reading = client(port, 12.0, "read", TOPICS)
+        reply, errors = reading.communicate(timeout=60)
+        assert reading.returncode == 0 and reply, errors.decode()
+        got = json.loads(reply)
+        stalled.communicate(timeout=60)
+        player.join()
+        time.sleep(1.0)
+        recorder.send_signal(signal.SIGINT)
+        _, stderr = recorder.communicate(timeout=60)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        os.close(master)
+    stderr = stderr.decode()
+    assert recorder.returncode == 0, stderr
+    assert f"live view on ws://127.0.0.1:{port}" in stderr, stderr
+    assert got["protocol"] == "foxglove.sdk.v1"
+
+    schemas, messages = file_messages(out)
+    # The file lost nothing: every sample of the capture, though one client stopped reading.
+    assert len(messages["/msas/e06/pni"]) == 5000, len(messages["/msas/e06/pni"])
+    assert "samples lost                             0" in stderr, stderr
+
+    # The advertised schemas are the file's.
+    advertised = {c["topic"]: c for c in got["channels"]}
+    for topic in TOPICS:
+        c = advertised[topic]
+        assert (c["schemaName"], c["schemaEncoding"], c["schema"]) == schemas[topic], topic
+        assert c["encoding"] == "json"
+
+    # What the client received is what the file holds, and arrived within one epoch and a
+    # little of the recorder receiving its first line (the file's publish time).
+    seen = {t: 0 for t in TOPICS}
+    late = []
+    for m in got["messages"]:
+        publish, message = messages[m["topic"]][int(m["log_time_ns"])]
+        assert m["message"] == message, m
+        seen[m["topic"]] += 1
+        late.append((int(m["received_unix_ns"]) - publish) / 1e9)
+    assert seen["/msas/e06/pni"] > 1500, seen
+    assert seen["/gnss/fix"] >= 5, seen
+    assert max(late) < 1.2, f"latest {max(late):.3f} s"
+    print(f"live view: {len(late)} messages, latency median {sorted(late)[len(late) // 2]:.3f} s, max {max(late):.3f} s")
