@@ -176,7 +176,10 @@ def test_the_figure_data_redo_the_figures(tmp_path):
                     "--export", "csv", "-o", str(tmp_path / "loc"), "-q"], check=True, capture_output=True)
     sig = pd.read_csv(next((tmp_path / "loc" / "signatures").glob("recording=drive/part-0.csv")))
     assert set(sig.run) == {1, 2} and set(sig.family) == {"pni", "kmx"}
-    assert np.allclose(np.diff(sig[(sig.run == 1) & (sig.element == 1) & (sig.family == "pni")].distance_m), 0.5)
+    # On the matching grid the benchmark used (localization.json says which).
+    step = json.loads((tmp_path / "loc" / "localization.json").read_text())["parameters"]["match_step_m"]
+    assert step == 0.1
+    assert np.allclose(np.diff(sig[(sig.run == 1) & (sig.element == 1) & (sig.family == "pni")].distance_m), step)
     pni = sig[sig.family == "pni"]
     one = pni[pni.run == 1].pivot(index="distance_m", columns="element", values="value_ut")
     two = pni[pni.run == 2].pivot(index="distance_m", columns="element", values="value_ut")
