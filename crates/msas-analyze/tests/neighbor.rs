@@ -7,17 +7,17 @@ use msas_analyze::neighbor::{run, NeighborOptions};
 use msas_sim::station::StationOptions;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
 
-/// On a quiet platform (no environment interference) the decay across the array is the
-/// noise-free truth's to 0.1.
-#[test]
-fn transits_decay_and_noise_floors_match_the_truth() {
+/// A simulated stay, recorded and analysed: the folder, the options, the report and the truth.
+fn analysed(
+    stay: StationOptions,
+) -> (
+    tempfile::TempDir,
+    NeighborOptions,
+    msas_analyze::neighbor::NeighborReport,
+    msas_sim::truth::StationTruth,
+) {
     let dir = tempfile::tempdir().unwrap();
-    // Three trains: two passing on the right, the third stopping on the left.
-    let scenario = Scenario::Station(StationOptions {
-        duration_s: 480,
-        trains: 3,
-        interference_ut: 0.0,
-    });
+    let scenario = Scenario::Station(stay);
     let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
     let mcap = dir.path().join("station.mcap");
     msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
@@ -30,7 +30,19 @@ fn transits_decay_and_noise_floors_match_the_truth() {
         output: dir.path().join("results"),
     };
     let report = run(&options, &mut |_, _| {}).unwrap();
-    let station = truth.station.unwrap();
+    (dir, options, report, truth.station.unwrap())
+}
+
+/// On a quiet platform (no environment interference) the decay across the array is the
+/// noise-free truth's to 0.1.
+#[test]
+fn transits_decay_and_noise_floors_match_the_truth() {
+    // Three trains: two passing on the right, the third stopping on the left.
+    let (_dir, options, report, station) = analysed(StationOptions {
+        duration_s: 480,
+        trains: 3,
+        interference_ut: 0.0,
+    });
     assert_eq!(
         report.transits.len(),
         station.transits.len(),
@@ -118,24 +130,10 @@ fn transits_decay_and_noise_floors_match_the_truth() {
 /// the floors are the truth's.
 #[test]
 fn on_the_thesis_noisy_platform_every_transit_is_found() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = Scenario::Station(StationOptions {
+    let (_dir, _, report, station) = analysed(StationOptions {
         duration_s: 600,
         ..StationOptions::default()
     });
-    let (written, truth) = simulate_to_dir(&scenario, &SimOptions::default(), dir.path()).unwrap();
-    let mcap = dir.path().join("station.mcap");
-    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
-    let options = NeighborOptions {
-        recording: mcap,
-        calibration: None,
-        axis: msas_analyze::core::kinds::Axis::X,
-        traction_hz: None,
-        export: None,
-        output: dir.path().join("results"),
-    };
-    let report = run(&options, &mut |_, _| {}).unwrap();
-    let station = truth.station.unwrap();
     assert_eq!(report.transits.len(), station.transits.len());
     for (found, want) in report.transits.iter().zip(&station.transits) {
         for (got, expect) in [
