@@ -171,6 +171,61 @@ pub enum Command {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// The magnetic map of a track network (CONTRACT §8): every survey recording placed on
+    /// the tracks of tracks.geojson by map matching its GNSS fixes over the track graph, and
+    /// per track every sensor's field norm against along_m (0.25 m cells), averaged over the
+    /// runs, with their run-to-run spread. Writes MAPDIR/map.json and MAPDIR/track-NNN.f32.
+    Map {
+        /// The survey recordings.
+        #[arg(required = true, num_args = 1..)]
+        recordings: Vec<PathBuf>,
+        /// The network: GeoJSON LineStrings with properties.id.
+        #[arg(long, value_name = "tracks.geojson")]
+        tracks: PathBuf,
+        /// Calibration to apply on load.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// The map folder.
+        #[arg(short, long, value_name = "MAPDIR")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Track the train on a map (CONTRACT §8): a particle filter over track, position and
+    /// speed, with the IMU, the magnetic signatures and GNSS where used; causal. Writes
+    /// DIR/track.csv (every 0.1 s), DIR/track.json, DIR/track.mcap (/msas/localization,
+    /// /msas/track), DIR/probabilities.csv and the plots.
+    Track {
+        /// The recording.
+        recording: PathBuf,
+        /// The map folder (msas-analyze map).
+        #[arg(long, value_name = "MAPDIR")]
+        map: PathBuf,
+        /// Calibration to apply on load.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// GNSS: all (where the recording has it) or none (a cold start, GNSS only to
+        /// measure the error against).
+        #[arg(long, default_value = "all", value_name = "all|none")]
+        gnss: String,
+        /// Withhold the GNSS of Unix seconds START-END from the filter (repeatable); the
+        /// error against it is in track.json.
+        #[arg(long, value_name = "START_S,END_S")]
+        gnss_outage: Vec<String>,
+        /// Particles.
+        #[arg(long, default_value_t = 1500)]
+        particles: usize,
+        /// Seed of the filter's random numbers.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(short, long, default_value = "track")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Recordings as tables for pandas, MATLAB, DuckDB or Spark (CONTRACT §10): magnetic,
     /// imu, gnss_fix, gnss_velocity, nmea, diagnostics, log, can_raw, one file per table and
     /// recording, Hive-partitioned: DIR/TABLE/recording=NAME/part-0.parquet (NAME the file

@@ -22,6 +22,7 @@ mod error;
 pub mod export;
 pub mod localize;
 pub mod neighbor;
+pub mod network;
 
 pub use error::{Error, Result};
 /// The filters, from `msas-dsp`.

@@ -11,6 +11,9 @@ use msas_analyze::core::kinds::Axis;
 use msas_analyze::export::{self, ExportOptions};
 use msas_analyze::localize::{self, Component, LocalizeOptions};
 use msas_analyze::neighbor::{self, NeighborOptions};
+use msas_analyze::network::map::{self, MapOptions};
+use msas_analyze::network::track::{self, GnssUse, TrackOptions};
+use msas_analyze::network::{self, output};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -204,6 +207,94 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 "wrote {} files into {}",
                 report.written.len(),
                 options.output.display()
+            );
+            Ok(())
+        }
+        Command::Map {
+            recordings,
+            tracks,
+            calibration,
+            output,
+            quiet,
+        } => {
+            let options = MapOptions {
+                recordings,
+                tracks,
+                calibration,
+                output,
+            };
+            let started = std::time::Instant::now();
+            let progress = bar(quiet);
+            progress.set_prefix("mapping");
+            progress.set_length(options.recordings.len() as u64);
+            let summary = map::build_map(&options, &|n, _| progress.set_position(n as u64));
+            progress.finish_and_clear();
+            let summary = summary?;
+            warn_all(&summary.warnings);
+            print!("{}", network::map_table(&summary.file));
+            eprintln!(
+                "map of {} tracks from {} runs in {:.1} s: {}",
+                summary.file.tracks.len(),
+                summary.file.runs.len(),
+                started.elapsed().as_secs_f64(),
+                options.output.display()
+            );
+            Ok(())
+        }
+        Command::Track {
+            recording,
+            map,
+            calibration,
+            gnss,
+            gnss_outage,
+            particles,
+            seed,
+            output,
+            quiet,
+        } => {
+            let gnss = match gnss.as_str() {
+                "all" => GnssUse::All,
+                "none" => GnssUse::None,
+                other => anyhow::bail!("--gnss must be all or none, not {other:?}"),
+            };
+            let mut outages = Vec::new();
+            for o in &gnss_outage {
+                let pair = o
+                    .split_once(',')
+                    .and_then(|(a, b)| {
+                        Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?))
+                    })
+                    .filter(|(a, b)| a.is_finite() && b.is_finite() && a < b);
+                match pair {
+                    Some(p) => outages.push(p),
+                    None => anyhow::bail!("--gnss-outage must be START_S,END_S (Unix seconds, start before end), not {o:?}"),
+                }
+            }
+            if !(10..=100_000).contains(&particles) {
+                anyhow::bail!("--particles must be 10 to 100000, not {particles}");
+            }
+            let options = TrackOptions {
+                calibration,
+                gnss,
+                outages,
+                particles,
+                seed,
+                ..TrackOptions::new(recording, map)
+            };
+            let started = std::time::Instant::now();
+            let (map, tracked) = with_bar(quiet, "tracking", |p| {
+                track::track(&options, &mut |share| p("", (share * 1000.0) as u64, 1000))
+            })?;
+            let (summary, files) =
+                output::write_outputs(&options, &map.file.network, &tracked, &output)?;
+            print!("{}", network::track_table(&summary));
+            let elapsed = started.elapsed().as_secs_f64();
+            eprintln!(
+                "tracked {:.1} min in {elapsed:.1} s ({:.0}x real time); wrote {} files into {}",
+                tracked.span_s / 60.0,
+                tracked.span_s / elapsed.max(1e-9),
+                files.len() + 1,
+                output.display()
             );
             Ok(())
         }

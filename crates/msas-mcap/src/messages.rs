@@ -183,6 +183,21 @@ pub struct LocationFix {
     pub position_covariance_type: u8,
 }
 
+/// The tracker's estimate, `msas.TrackEstimate` (topic `/msas/track`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackEstimate {
+    /// Time of the estimate.
+    pub timestamp: Timestamp,
+    /// The track, empty while the filter cannot yet tell.
+    pub track_id: String,
+    /// Along the (most probable) track, m.
+    pub along_m: f64,
+    /// Speed, m/s.
+    pub speed_mps: f64,
+    /// 1-σ along-track uncertainty, m.
+    pub sigma_m: f64,
+}
+
 /// GNSS speed and course over ground, `msas.GnssVelocity` (topic `/gnss/velocity`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GnssVelocity {

@@ -74,8 +74,14 @@ schema!(
     "foxglove.Log"
 );
 
+schema!(
+    /// The tracker's estimate.
+    TRACK_ESTIMATE,
+    "msas.TrackEstimate"
+);
+
 /// Every schema this crate knows.
-pub const ALL: [SchemaDef; 9] = [
+pub const ALL: [SchemaDef; 10] = [
     MAGNETIC_FIELD,
     ACCELERATION,
     IMU,
@@ -85,6 +91,7 @@ pub const ALL: [SchemaDef; 9] = [
     RECORDER_DIAGNOSTICS,
     LOCATION_FIX,
     LOG,
+    TRACK_ESTIMATE,
 ];
 
 /// The JSON Schema of the array configuration file (`--array`).

@@ -12,6 +12,10 @@ pub const CAN_RAW: &str = "/msas/can/raw";
 pub const DIAGNOSTICS: &str = "/msas/diagnostics";
 /// Human-readable warnings, `foxglove.Log`.
 pub const LOG: &str = "/msas/log";
+/// The tracker's position estimate (`foxglove.LocationFix`, written by `msas-analyze track`).
+pub const LOCALIZATION: &str = "/msas/localization";
+/// The tracker's track estimate (`msas.TrackEstimate`).
+pub const TRACK: &str = "/msas/track";
 
 /// The per-element sensor streams of the array.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -111,6 +111,40 @@ pub enum Command {
         #[arg(long, default_value_t = 0.09, value_name = "UT")]
         interference_ut: f64,
     },
+    /// A railway network: tracks A and B side by side, a crossover X from A to B inside a
+    /// tunnel without GNSS; survey runs (survey-grade GNSS) over every route and test runs
+    /// (an ordinary receiver) through the tunnel. Writes DIR/tracks.geojson,
+    /// DIR/network.json and one folder per run (DIR/survey-NN/, DIR/test-NN/: capture.txt,
+    /// truth.json with the track and along_m every 0.1 s).
+    Network {
+        /// Length of tracks A and B, m.
+        #[arg(long, default_value_t = 2500.0)]
+        length_m: f64,
+        /// Distance between the centre lines of A and B, m.
+        #[arg(long, default_value_t = 4.0)]
+        spacing_m: f64,
+        /// Where the crossover leaves A, m along A.
+        #[arg(long, default_value_t = 1200.0)]
+        switch_m: f64,
+        /// Length of the crossover, m.
+        #[arg(long, default_value_t = 40.0)]
+        crossover_m: f64,
+        /// The tunnel (no GNSS), from and to in m along A.
+        #[arg(long, default_value = "600,1900", value_name = "FROM,TO")]
+        tunnel_m: String,
+        /// Survey runs per route (A, B and A-X-B).
+        #[arg(long, default_value_t = 2)]
+        survey_runs: u32,
+        /// Test runs, in turn A-X-B, A, A-X-B, B.
+        #[arg(long, default_value_t = 4)]
+        test_runs: u32,
+        /// Range of the cruising speed, m/s.
+        #[arg(long, default_value = "12,20", value_name = "LOW,HIGH")]
+        speed_mps: String,
+        /// The kind world: no interference, no sensor drift, exact GNSS speed but for noise.
+        #[arg(long)]
+        ideal: bool,
+    },
     /// Still poses in an undisturbed field with a reference fluxgate (thesis chapter 3).
     Calibration {
         /// Number of poses.

@@ -59,7 +59,7 @@ impl Default for DriveOptions {
 }
 
 /// Height of the sensors above the road, m.
-const SENSOR_HEIGHT_M: f64 = 0.35;
+pub(crate) const SENSOR_HEIGHT_M: f64 = 0.35;
 /// Dipoles further along the path than this are left out of a sample's field, m.
 const WINDOW_M: f64 = 30.0;
 /// Lateral offset of the lane driven back in, m (left of the outbound lane).
@@ -121,21 +121,21 @@ pub struct Drive {
     drift: Option<Drift>,
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
+pub(crate) fn normal(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(StandardNormal)
 }
 
 /// Kinds of buried object.
-struct ObjectClass {
-    lateral_max_m: f64,
-    depth_m: (f64, f64),
-    median_moment_am2: f64,
-    per_m: f64,
+pub(crate) struct ObjectClass {
+    pub(crate) lateral_max_m: f64,
+    pub(crate) depth_m: (f64, f64),
+    pub(crate) median_moment_am2: f64,
+    pub(crate) per_m: f64,
 }
 
 /// Many small shallow objects (rebar, manhole covers, pipes) and a few large deep ones, so
 /// that each sensor sees a few µT with spatial periods from a few metres to tens of metres.
-const OBJECTS: [ObjectClass; 2] = [
+pub(crate) const OBJECTS: [ObjectClass; 2] = [
     ObjectClass {
         lateral_max_m: 6.0,
         depth_m: (0.4, 1.5),
@@ -150,20 +150,23 @@ const OBJECTS: [ObjectClass; 2] = [
     },
 ];
 
-fn unit(v: Vec3) -> Vec3 {
+pub(crate) fn unit(v: Vec3) -> Vec3 {
     scale(v, 1.0 / norm(v).max(1e-12))
 }
 
-fn one_object(
+/// One object of `class` near `path`, from arc length `from_m` on, scattered across a strip
+/// `centre_m` to the right of the path.
+pub(crate) fn one_object(
     path: &Path,
     from_m: f64,
+    centre_m: f64,
     class: &ObjectClass,
     earth: Vec3,
     rng: &mut ChaCha8Rng,
 ) -> Dipole {
     let length = path.length_m();
     let s = rng.random_range(from_m - 20.0..length + 20.0);
-    let lateral = rng.random_range(-class.lateral_max_m..class.lateral_max_m);
+    let lateral = centre_m + rng.random_range(-class.lateral_max_m..class.lateral_max_m);
     let depth = rng.random_range(class.depth_m.0..class.depth_m.1);
     let clamped = s.clamp(0.0, length);
     let mut position = path.offset_point(clamped, lateral, -depth);
@@ -187,7 +190,7 @@ fn scatter(path: &Path, from_m: f64, earth: Vec3, rng: &mut ChaCha8Rng) -> Vec<D
     let mut out = Vec::new();
     for class in &OBJECTS {
         for _ in 0..(span * class.per_m).round() as usize {
-            out.push(one_object(path, from_m, class, earth, rng));
+            out.push(one_object(path, from_m, 0.0, class, earth, rng));
         }
     }
     out

@@ -33,6 +33,7 @@ pub mod field;
 pub mod fixtures;
 pub mod geometry;
 pub mod gnss;
+pub mod network;
 pub mod route;
 pub mod sensors;
 pub mod station;
@@ -143,6 +144,7 @@ pub fn simulate(
             drive: None,
             station: None,
             calibration: None,
+            network: None,
         };
         match scenario {
             Scenario::Drive(o) => {
@@ -180,6 +182,23 @@ pub fn simulate(
         }
     };
     let samples = model.samples();
+    let faults = write_capture(model.as_mut(), options, capture, &mut rng, observer)?;
+    truth.samples = samples;
+    truth.faults = faults;
+    Ok(Output { truth, poses_csv })
+}
+
+/// Runs a model sample by sample into the controller's byte stream, with the faults of
+/// `options`; `observer` sees every sample's readings as they are sent (before any fault).
+pub(crate) fn write_capture(
+    model: &mut dyn Model,
+    options: &SimOptions,
+    capture: impl Write,
+    rng: &mut ChaCha8Rng,
+    observer: &mut dyn FnMut(u64, &[ElementReading]),
+) -> io::Result<capture::FaultTruth> {
+    let sync_hz = options.array.sync_hz;
+    let samples = model.samples();
     let seconds = samples / u64::from(sync_hz.max(1));
     let mut missed = Vec::new();
     while missed.len() < options.faults.missed_rst && seconds > 3 {
@@ -191,19 +210,17 @@ pub fn simulate(
     missed.sort_unstable();
     let mut writer = CaptureWriter::new(capture, options.faults.clone(), sync_hz, missed);
     for index in 0..samples {
-        let readings = model.reading(index, &mut rng);
+        let readings = model.reading(index, rng);
         observer(index, &readings);
-        let m = &model;
-        writer.write_sample(&readings, &mut rng, &mut |second, rng| {
+        let m = &*model;
+        writer.write_sample(&readings, rng, &mut |second, rng| {
             m.fix(second, rng)
                 .map(|f| gnss::sentences(&f))
                 .unwrap_or_default()
         })?;
     }
     let (_, faults) = writer.finish()?;
-    truth.samples = samples;
-    truth.faults = faults;
-    Ok(Output { truth, poses_csv })
+    Ok(faults)
 }
 
 /// The files a simulation writes into its output folder.

@@ -10,6 +10,7 @@ use msas_sim::calibration::{CalibrationOptions, SessionWorld};
 use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
 use msas_sim::drive::{DriveOptions, Vehicle};
+use msas_sim::network::{simulate_network, NetworkOptions};
 use msas_sim::station::StationOptions;
 use msas_sim::world::World;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
@@ -140,6 +141,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             trains: *trains,
             interference_ut: *interference_ut,
         }),
+        Command::Network { .. } => return run_network(cli, faults, array),
         Command::Calibration {
             poses,
             still_s,
@@ -212,6 +214,94 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             p.end.lat,
             p.end.lon,
             d.runs.len()
+        );
+    }
+    Ok(())
+}
+
+/// Parses `A,B` into two numbers.
+fn pair(name: &str, text: &str) -> anyhow::Result<(f64, f64)> {
+    let parsed = text
+        .split_once(',')
+        .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)));
+    parsed.ok_or_else(|| anyhow::anyhow!("{name} must be two numbers A,B, not {text:?}"))
+}
+
+fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<()> {
+    let Command::Network {
+        length_m,
+        spacing_m,
+        switch_m,
+        crossover_m,
+        tunnel_m,
+        survey_runs,
+        test_runs,
+        speed_mps,
+        ideal,
+    } = &cli.scenario
+    else {
+        anyhow::bail!("not the network scenario");
+    };
+    let options = NetworkOptions {
+        length_m: *length_m,
+        spacing_m: *spacing_m,
+        switch_m: *switch_m,
+        crossover_m: *crossover_m,
+        tunnel_m: pair("--tunnel-m", tunnel_m)?,
+        survey_runs: *survey_runs,
+        test_runs: *test_runs,
+        speed_mps: pair("--speed-mps", speed_mps)?,
+        world: if *ideal {
+            World::ideal(true)
+        } else {
+            World::TRAIN
+        },
+    };
+    options.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sim = SimOptions {
+        seed: cli.seed,
+        faults,
+        array,
+        ..SimOptions::default()
+    };
+    let not_empty = std::fs::read_dir(&cli.output).is_ok_and(|mut d| d.next().is_some());
+    if not_empty && !cli.force {
+        anyhow::bail!(
+            "the output folder {} is not empty: give another -o, or --force to replace its files",
+            cli.output.display()
+        );
+    }
+    let started = Instant::now();
+    let quiet = cli.quiet;
+    let written = simulate_network(&options, &sim, &cli.output, &mut |i, n| {
+        if !quiet && i < n {
+            eprintln!(
+                "simulating network run {} of {n} (seed {}) ...",
+                i + 1,
+                sim.seed
+            );
+        }
+    })
+    .with_context(|| format!("cannot write into {}", cli.output.display()))?;
+    if quiet {
+        return Ok(());
+    }
+    let seconds = written.samples as f64 * sim.array.sample_period_ns() as f64 / 1e9;
+    eprintln!(
+        "{:.0} s of capture in {} runs in {:.2} s",
+        seconds,
+        written.runs.len(),
+        started.elapsed().as_secs_f64()
+    );
+    eprintln!("  tracks:  {}", written.tracks.display());
+    for (run, folder) in written.info.runs.iter().zip(&written.runs) {
+        eprintln!(
+            "  {:<10} {:<6} {:<6} {:>5.1} m/s  {}",
+            run.name,
+            run.kind,
+            run.route,
+            run.cruise_mps,
+            folder.join("capture.txt").display()
         );
     }
     Ok(())

@@ -43,7 +43,12 @@ fn catmull_rom(p: &[[f64; 2]], samples_per_segment: usize) -> Vec<[f64; 2]> {
 impl Path {
     /// A smooth path through control points (east, north in metres), cut at `length_m`.
     pub fn through(control: &[[f64; 2]], length_m: f64) -> Self {
-        let dense = catmull_rom(control, 400);
+        Path::resampled(&catmull_rom(control, 400), length_m)
+    }
+
+    /// The polyline `dense` (points much closer than [`STEP_M`]) resampled by arc length,
+    /// cut at `length_m`.
+    pub fn resampled(dense: &[[f64; 2]], length_m: f64) -> Self {
         let mut points = vec![dense[0]];
         let mut travelled = 0.0;
         let mut next = STEP_M;
@@ -82,6 +87,18 @@ impl Path {
         let (sh, ch) = heading.sin_cos();
         // Right of a heading ψ is (cos ψ, −sin ψ).
         [p[0] + lateral_m * ch, p[1] - lateral_m * sh, height_m]
+    }
+
+    /// The path `lateral_m` to the right of this one (a parallel track), resampled by its own
+    /// arc length.
+    pub fn parallel(&self, lateral_m: f64) -> Path {
+        let dense: Vec<[f64; 2]> = (0..=self.points.len().saturating_sub(1) * 4)
+            .map(|k| {
+                let p = self.offset_point(k as f64 * STEP_M / 4.0, lateral_m, 0.0);
+                [p[0], p[1]]
+            })
+            .collect();
+        Path::resampled(&dense, f64::INFINITY)
     }
 
     /// The sampled points.

@@ -37,6 +37,9 @@ pub struct Truth {
     /// Calibration scenario.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationTruth>,
+    /// Network scenario: the train's track and place.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<crate::network::NetworkTruth>,
 }
 
 /// A point on the Earth.

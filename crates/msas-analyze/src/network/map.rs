@@ -1,0 +1,520 @@
+//! The magnetic map of a track network (`msas-analyze map`, CONTRACT §8): every survey
+//! recording placed on the network from its GNSS ([`super::placement`]), and per track the
+//! field norm of every sensor against `along_m` in cells of [`CELL_M`], averaged over all the
+//! runs over it, with the run-to-run spread of its fine structure (the norm minus its 25 m
+//! moving mean) as the map's uncertainty.
+//!
+//! A run against a track's direction sees the track mirrored across the array: its element
+//! at lateral `y` is mapped as the element at `−y` (skipped when the array has none there).
+//!
+//! `MAPDIR/map.json` names the tracks, the cell, the sensors and the runs, and holds the
+//! network's geometry; `MAPDIR/track-NNN.f32` holds track NNN's cells: per cell and sensor
+//! (in `map.json`'s order) the mean norm and its spread, µT, little-endian `f32`, NaN where no
+//! run passed.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use serde::{Deserialize, Serialize};
+
+use super::placement::{Motion, Timeline};
+use super::Network;
+use crate::core::calfile::CalibrationFile;
+use crate::core::kinds::SensorId;
+use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
+use crate::error::{Error, Result};
+
+/// Spacing of the map's cells along a track, m.
+pub const CELL_M: f64 = 0.25;
+/// Length of the moving mean that the spread is taken around, m.
+const DETAIL_M: f64 = 25.0;
+/// Gaps in a run's cells up to this long are interpolated, m.
+const FILL_M: f64 = 2.0;
+/// The map-matching's GNSS position noise, m (1 σ).
+pub const GNSS_SIGMA_M: f64 = 1.0;
+/// The format written into `map.json`.
+pub const FORMAT: &str = "msas-map 1";
+
+/// One run in `map.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapRun {
+    /// The recording.
+    pub recording: String,
+    /// GNSS fixes, and how many were matched onto a track.
+    pub fixes: usize,
+    /// Matched fixes.
+    pub matched_fixes: usize,
+    /// Samples placed on the network (all sensors).
+    pub samples_placed: u64,
+    /// The tracks it covered, with the metres it covered of each.
+    pub tracks: Vec<(String, f64)>,
+}
+
+/// One track in `map.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapTrack {
+    /// The track ID.
+    pub id: String,
+    /// Its length, m.
+    pub length_m: f64,
+    /// Cells.
+    pub cells: usize,
+    /// Its file in MAPDIR.
+    pub file: String,
+    /// Runs that passed over it.
+    pub runs: usize,
+    /// Share of its cells with data in every sensor, 0-1.
+    pub covered: f64,
+}
+
+/// `map.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapFile {
+    /// [`FORMAT`].
+    pub format: String,
+    /// Cell spacing, m.
+    pub spacing_m: f64,
+    /// The sensors, `eNN/pni` …, in the order of the cells' values.
+    pub sensors: Vec<String>,
+    /// Lateral position of each sensor's element, m (right positive).
+    pub lateral_m: Vec<f64>,
+    /// The tracks.
+    pub tracks: Vec<MapTrack>,
+    /// The runs used.
+    pub runs: Vec<MapRun>,
+    /// The calibration applied, if any.
+    pub calibration: Option<String>,
+    /// The network (origin, tracks' geometry, switches).
+    pub network: Network,
+}
+
+/// A loaded map.
+#[derive(Debug, Clone)]
+pub struct Map {
+    /// `map.json`.
+    pub file: MapFile,
+    /// Per track: cells × sensors mean norms, µT (NaN where none).
+    pub mean: Vec<Vec<f32>>,
+    /// The same layout: the run-to-run spread, µT.
+    pub spread: Vec<Vec<f32>>,
+}
+
+impl Map {
+    /// Loads `MAPDIR`.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let json_path = dir.join("map.json");
+        let text = std::fs::read_to_string(&json_path).map_err(|e| Error::io(&json_path, e))?;
+        let mut file: MapFile = serde_json::from_str(&text).map_err(|e| {
+            Error::Input(format!(
+                "{}: not a map of msas-analyze map: {e}",
+                json_path.display()
+            ))
+        })?;
+        if file.format != FORMAT {
+            return Err(Error::Input(format!(
+                "{}: format {:?}, this version reads {FORMAT:?}",
+                json_path.display(),
+                file.format
+            )));
+        }
+        file.network.index();
+        let sensors = file.sensors.len();
+        let (mut mean, mut spread) = (Vec::new(), Vec::new());
+        for t in &file.tracks {
+            let path = dir.join(&t.file);
+            let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+            if bytes.len() != t.cells * sensors * 2 * 4 {
+                return Err(Error::Input(format!(
+                    "{}: {} bytes, {} cells of {sensors} sensors need {}",
+                    path.display(),
+                    bytes.len(),
+                    t.cells,
+                    t.cells * sensors * 8
+                )));
+            }
+            let values: Vec<f32> = bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            let (m, s): (Vec<f32>, Vec<f32>) = values
+                .chunks_exact(2)
+                .map(|pair| (pair[0], pair[1]))
+                .unzip();
+            mean.push(m);
+            spread.push(s);
+        }
+        Ok(Map { file, mean, spread })
+    }
+}
+
+/// What `map` is asked.
+#[derive(Debug, Clone)]
+pub struct MapOptions {
+    /// The survey recordings.
+    pub recordings: Vec<PathBuf>,
+    /// `tracks.geojson`.
+    pub tracks: PathBuf,
+    /// Calibration to apply.
+    pub calibration: Option<PathBuf>,
+    /// Output folder.
+    pub output: PathBuf,
+}
+
+/// What `map` did.
+#[derive(Debug, Clone)]
+pub struct MapSummary {
+    /// `map.json`.
+    pub file: MapFile,
+    /// Warnings (a recording that matched nothing, a track no run covered).
+    pub warnings: Vec<String>,
+}
+
+/// One run's cells on one track: sum and count per cell and sensor.
+struct RunCells {
+    sum: Vec<f64>,
+    count: Vec<u32>,
+}
+
+/// The map's accumulators for one track.
+struct TrackSums {
+    /// Σ of the runs' cell means.
+    mean: Vec<f64>,
+    /// Σ and Σ² of the runs' fine structure.
+    detail: Vec<f64>,
+    detail2: Vec<f64>,
+    /// Runs per cell and sensor.
+    runs: Vec<u16>,
+    runs_over: usize,
+}
+
+/// Element mirrored across the array for each sensor (same family), if the array has it.
+fn mirrors(sensors: &[SensorId], lateral: &[f64]) -> Vec<Option<usize>> {
+    (0..sensors.len())
+        .map(|i| {
+            (0..sensors.len()).find(|&j| {
+                sensors[j].family == sensors[i].family && (lateral[j] + lateral[i]).abs() < 0.02
+            })
+        })
+        .collect()
+}
+
+/// The sensors' lateral positions from the recording's array configuration (the default
+/// array's when it has none).
+pub(crate) fn lateral_positions(
+    recording: &mut msas_mcap::Recording,
+    sensors: &[SensorId],
+) -> Result<Vec<f64>> {
+    let config = recording.array_config()?.unwrap_or_default();
+    Ok(sensors
+        .iter()
+        .map(|s| config.lateral_position_m(s.element).unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// Builds the map; `progress(recordings done, of)`.
+pub fn build_map(
+    options: &MapOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<MapSummary> {
+    let text =
+        std::fs::read_to_string(&options.tracks).map_err(|e| Error::io(&options.tracks, e))?;
+    let network = Network::from_geojson(&text, &options.tracks.display().to_string())?;
+    if options.recordings.is_empty() {
+        return Err(Error::Input("no survey recordings given".to_owned()));
+    }
+    // The sensors and array of the first recording fix the map's layout.
+    let mut first = open_recording(&options.recordings[0])?;
+    let sensors = require_magnetometers(&first, &options.recordings[0])?;
+    let lateral = lateral_positions(&mut first, &sensors)?;
+    drop(first);
+    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
+    let mirror = mirrors(&sensors, &lateral);
+    let n_sensors = sensors.len();
+    let cells: Vec<usize> = network
+        .tracks
+        .iter()
+        .map(|t| (t.length_m() / CELL_M).floor() as usize + 1)
+        .collect();
+    let sums = Mutex::new(
+        cells
+            .iter()
+            .map(|&c| TrackSums {
+                mean: vec![0.0; c * n_sensors],
+                detail: vec![0.0; c * n_sensors],
+                detail2: vec![0.0; c * n_sensors],
+                runs: vec![0; c * n_sensors],
+                runs_over: 0,
+            })
+            .collect::<Vec<_>>(),
+    );
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let total = options.recordings.len();
+    let runs: Mutex<Vec<(usize, MapRun)>> = Mutex::new(Vec::new());
+    let work = || -> Result<()> {
+        loop {
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            let Some(path) = options.recordings.get(k) else {
+                return Ok(());
+            };
+            let recording = open_recording(path)?;
+            let here = require_magnetometers(&recording, path)?;
+            let index: Vec<Option<usize>> = here
+                .iter()
+                .map(|s| sensors.iter().position(|t| t == s))
+                .collect();
+            let motion = Motion::read(&recording)?;
+            let timeline = Timeline::new(&network, &motion, GNSS_SIGMA_M);
+            let mut run: Vec<RunCells> = cells
+                .iter()
+                .map(|&c| RunCells {
+                    sum: vec![0.0; c * n_sensors],
+                    count: vec![0; c * n_sensors],
+                })
+                .collect();
+            let mut placed = 0u64;
+            let pass = Pass {
+                sensors: &here,
+                window_ns: None,
+                calibration: calibration.as_ref(),
+                // The coverage is not asked for.
+                period_ns: 0,
+            };
+            for_each_sample(&recording, &pass, &mut |_| {}, &mut |i, t, b| {
+                let (Some(sensor), Some(at)) = (index[i], timeline.at(t)) else {
+                    return;
+                };
+                let sensor = if at.dir > 0.0 {
+                    Some(sensor)
+                } else {
+                    mirror[sensor]
+                };
+                let Some(sensor) = sensor else { return };
+                let cell = (at.along_m / CELL_M).round() as usize;
+                let track = &mut run[at.track];
+                if cell * n_sensors >= track.sum.len() {
+                    return;
+                }
+                let slot = cell * n_sensors + sensor;
+                track.sum[slot] += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+                track.count[slot] += 1;
+                placed += 1;
+            })?;
+            let mut covered = Vec::new();
+            {
+                let mut sums = sums
+                    .lock()
+                    .map_err(|_| Error::Data("a map thread failed".into()))?;
+                for (t, (cells_run, acc)) in run.iter().zip(sums.iter_mut()).enumerate() {
+                    let n_cells = cells[t];
+                    let mut any = 0usize;
+                    for s in 0..n_sensors {
+                        let profile: Vec<f64> = (0..n_cells)
+                            .map(|c| {
+                                let slot = c * n_sensors + s;
+                                if cells_run.count[slot] > 0 {
+                                    cells_run.sum[slot] / f64::from(cells_run.count[slot])
+                                } else {
+                                    f64::NAN
+                                }
+                            })
+                            .collect();
+                        let profile = fill_gaps(&profile, (FILL_M / CELL_M) as usize);
+                        let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
+                        let mut with = 0;
+                        for c in 0..n_cells {
+                            if profile[c].is_finite() && detail[c].is_finite() {
+                                let slot = c * n_sensors + s;
+                                acc.mean[slot] += profile[c];
+                                acc.detail[slot] += detail[c];
+                                acc.detail2[slot] += detail[c] * detail[c];
+                                acc.runs[slot] += 1;
+                                with += 1;
+                            }
+                        }
+                        any = any.max(with);
+                    }
+                    if any > 0 {
+                        acc.runs_over += 1;
+                        covered.push((network.tracks[t].id.clone(), any as f64 * CELL_M));
+                    }
+                }
+            }
+            let matched = timeline.matched.len();
+            runs.lock()
+                .map_err(|_| Error::Data("a map thread failed".into()))?
+                .push((
+                    k,
+                    MapRun {
+                        recording: path.display().to_string(),
+                        fixes: motion.fixes.len(),
+                        matched_fixes: matched,
+                        samples_placed: placed,
+                        tracks: covered,
+                    },
+                ));
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+        }
+    };
+    let (a, b) = std::thread::scope(|scope| {
+        let other = scope.spawn(work);
+        let a = work();
+        let b = other
+            .join()
+            .unwrap_or_else(|_| Err(Error::Data("a map thread panicked".to_owned())));
+        (a, b)
+    });
+    a?;
+    b?;
+    let sums = sums
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let mut runs = runs
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    runs.sort_by_key(|(k, _)| *k);
+    let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
+    std::fs::create_dir_all(&options.output).map_err(|e| Error::io(&options.output, e))?;
+    let mut warnings = Vec::new();
+    for r in &runs {
+        if r.matched_fixes == 0 {
+            warnings.push(format!(
+                "{}: none of its {} GNSS fixes lies within {} m of a track: not in the map",
+                r.recording,
+                r.fixes,
+                super::placement::CANDIDATE_M
+            ));
+        }
+    }
+    let mut tracks = Vec::new();
+    for (t, acc) in sums.iter().enumerate() {
+        let id = &network.tracks[t].id;
+        let n_cells = cells[t];
+        let mut bytes = Vec::with_capacity(n_cells * n_sensors * 8);
+        let mut full = 0usize;
+        for c in 0..n_cells {
+            let mut all = true;
+            for s in 0..n_sensors {
+                let slot = c * n_sensors + s;
+                let n = f64::from(acc.runs[slot]);
+                let (mean, spread) = if n > 0.0 {
+                    let m = acc.detail[slot] / n;
+                    let var = (acc.detail2[slot] / n - m * m).max(0.0) * n / (n - 1.0).max(1.0);
+                    (
+                        acc.mean[slot] / n,
+                        if n >= 2.0 { var.sqrt() } else { f64::NAN },
+                    )
+                } else {
+                    all = false;
+                    (f64::NAN, f64::NAN)
+                };
+                bytes.extend_from_slice(&(mean as f32).to_le_bytes());
+                bytes.extend_from_slice(&(spread as f32).to_le_bytes());
+            }
+            if all {
+                full += 1;
+            }
+        }
+        let file = format!("track-{t:03}.f32");
+        let path = options.output.join(&file);
+        std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
+        if acc.runs_over == 0 {
+            warnings.push(format!(
+                "track {id}: no run passed over it; it has no signature"
+            ));
+        }
+        tracks.push(MapTrack {
+            id: id.clone(),
+            length_m: network.tracks[t].length_m(),
+            cells: n_cells,
+            file,
+            runs: acc.runs_over,
+            covered: full as f64 / n_cells.max(1) as f64,
+        });
+    }
+    let file = MapFile {
+        format: FORMAT.to_owned(),
+        spacing_m: CELL_M,
+        sensors: sensors.iter().map(|s| s.key()).collect(),
+        lateral_m: lateral,
+        tracks,
+        runs,
+        calibration: options
+            .calibration
+            .as_ref()
+            .map(|p| p.display().to_string()),
+        network,
+    };
+    let json = serde_json::to_string(&file).map_err(|e| Error::Data(e.to_string()))?;
+    let path = options.output.join("map.json");
+    std::fs::write(&path, json + "\n").map_err(|e| Error::io(&path, e))?;
+    Ok(MapSummary { file, warnings })
+}
+
+/// Gaps of NaN up to `max` cells long between two values, linearly interpolated.
+fn fill_gaps(profile: &[f64], max: usize) -> Vec<f64> {
+    let mut out = profile.to_vec();
+    let mut last: Option<usize> = None;
+    for i in 0..out.len() {
+        if !out[i].is_finite() {
+            continue;
+        }
+        if let Some(l) = last {
+            let gap = i - l - 1;
+            if gap > 0 && gap <= max {
+                for k in l + 1..i {
+                    let f = (k - l) as f64 / (i - l) as f64;
+                    out[k] = out[l] + f * (out[i] - out[l]);
+                }
+            }
+        }
+        last = Some(i);
+    }
+    out
+}
+
+/// The profile minus its centred moving mean over `width` cells (NaN where the window is not
+/// full of values).
+fn detail(profile: &[f64], width: usize) -> Vec<f64> {
+    let half = width / 2;
+    let n = profile.len();
+    let mut prefix = vec![0.0; n + 1];
+    let mut valid = vec![0usize; n + 1];
+    for i in 0..n {
+        let ok = profile[i].is_finite();
+        prefix[i + 1] = prefix[i] + if ok { profile[i] } else { 0.0 };
+        valid[i + 1] = valid[i] + usize::from(ok);
+    }
+    (0..n)
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(half), (i + half + 1).min(n));
+            let count = valid[hi] - valid[lo];
+            if !profile[i].is_finite() || count < (hi - lo) {
+                return f64::NAN;
+            }
+            profile[i] - (prefix[hi] - prefix[lo]) / count as f64
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_gaps_are_filled_and_long_ones_kept() {
+        let nan = f64::NAN;
+        let out = fill_gaps(&[1.0, nan, 3.0, nan, nan, nan, 7.0], 2);
+        assert_eq!(out[1], 2.0);
+        assert!(out[3].is_nan() && out[5].is_nan());
+    }
+
+    #[test]
+    fn the_detail_of_a_ramp_is_zero() {
+        let ramp: Vec<f64> = (0..50).map(|i| 0.5 * i as f64).collect();
+        let d = detail(&ramp, 11);
+        assert!(d[..5].iter().all(|x| x.is_nan()));
+        assert!(d[5..45].iter().all(|x| x.abs() < 1e-9), "{d:?}");
+    }
+}

@@ -1,0 +1,566 @@
+//! A track network (CONTRACT §8): lines from GeoJSON in a local plane, the switches where a
+//! line's end touches another line, distances over the track graph, and the map matching of
+//! GNSS fixes onto it ([`placement`]). [`map`] builds the magnetic map of a network from
+//! survey recordings; [`track`] localizes a train on it.
+
+pub mod map;
+pub mod output;
+pub mod placement;
+pub mod track;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::localize::runs::LatLon;
+
+/// A line's end lies this close to another line to join it, m (CONTRACT §8).
+pub const JOIN_M: f64 = 1.0;
+
+/// One track: a polyline in the local plane, by arc length.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackLine {
+    /// The track ID (`properties.id`).
+    pub id: String,
+    /// Points east, north, m.
+    pub points: Vec<[f64; 2]>,
+    /// Arc length at every point, m.
+    pub along_m: Vec<f64>,
+}
+
+/// Where a point lies relative to a track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    /// Arc length of the nearest point, m.
+    pub along_m: f64,
+    /// Distance from the line, m.
+    pub distance_m: f64,
+}
+
+impl TrackLine {
+    /// A track from its points (east, north); repeated points are dropped.
+    pub fn new(id: String, points: Vec<[f64; 2]>) -> Self {
+        let mut kept: Vec<[f64; 2]> = Vec::with_capacity(points.len());
+        for p in points {
+            if kept.last().is_none_or(|q| dist(*q, p) > 1e-6) {
+                kept.push(p);
+            }
+        }
+        let mut along_m = Vec::with_capacity(kept.len());
+        let mut s = 0.0;
+        for (i, p) in kept.iter().enumerate() {
+            if i > 0 {
+                s += dist(kept[i - 1], *p);
+            }
+            along_m.push(s);
+        }
+        TrackLine {
+            id,
+            points: kept,
+            along_m,
+        }
+    }
+
+    /// Length, m.
+    pub fn length_m(&self) -> f64 {
+        self.along_m.last().copied().unwrap_or(0.0)
+    }
+
+    /// The segment that holds arc length `s` (clamped to the line).
+    fn segment(&self, s_m: f64) -> usize {
+        let i = self.along_m.partition_point(|&a| a <= s_m);
+        i.clamp(1, self.points.len().max(2) - 1) - 1
+    }
+
+    /// The point at arc length `s` (clamped to the line).
+    pub fn point(&self, s_m: f64) -> [f64; 2] {
+        if self.points.len() < 2 {
+            return self.points.first().copied().unwrap_or([0.0, 0.0]);
+        }
+        let i = self.segment(s_m);
+        let (a, b) = (self.points[i], self.points[i + 1]);
+        let len = (self.along_m[i + 1] - self.along_m[i]).max(1e-9);
+        let f = ((s_m - self.along_m[i]) / len).clamp(0.0, 1.0);
+        [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+    }
+
+    /// The unit tangent at arc length `s`, in the direction of increasing `along_m`.
+    pub fn tangent(&self, s_m: f64) -> [f64; 2] {
+        if self.points.len() < 2 {
+            return [1.0, 0.0];
+        }
+        let i = self.segment(s_m);
+        let (a, b) = (self.points[i], self.points[i + 1]);
+        let len = dist(a, b).max(1e-9);
+        [(b[0] - a[0]) / len, (b[1] - a[1]) / len]
+    }
+
+    /// The nearest point of the line to `p`.
+    pub fn project(&self, p: [f64; 2]) -> Projection {
+        let mut best = Projection {
+            along_m: 0.0,
+            distance_m: f64::INFINITY,
+        };
+        for i in 0..self.points.len().saturating_sub(1) {
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
+            let f = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0);
+            let q = [a[0] + f * d[0], a[1] + f * d[1]];
+            let distance_m = dist(p, q);
+            if distance_m < best.distance_m {
+                best = Projection {
+                    along_m: self.along_m[i] + f * (self.along_m[i + 1] - self.along_m[i]),
+                    distance_m,
+                };
+            }
+        }
+        if self.points.len() == 1 {
+            best.distance_m = dist(p, self.points[0]);
+        }
+        best
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// A switch: the same place on two tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Junction {
+    /// One track and the place on it, m.
+    pub a: (usize, f64),
+    /// The other, m.
+    pub b: (usize, f64),
+}
+
+/// A place on the network: track index and arc length.
+pub type Place = (usize, f64);
+
+/// The network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Network {
+    /// The local plane's origin.
+    pub origin: [f64; 2],
+    /// The tracks.
+    pub tracks: Vec<TrackLine>,
+    /// The switches.
+    pub junctions: Vec<Junction>,
+    /// Shortest distances over the graph between junction ends: node `2k` is `junctions[k].a`,
+    /// `2k + 1` is `.b` (the same place, distance 0), m.
+    #[serde(skip)]
+    node_distance_m: Vec<Vec<f64>>,
+    /// The next node on a shortest route from node `u` to node `v`.
+    #[serde(skip)]
+    node_next: Vec<Vec<usize>>,
+}
+
+impl Network {
+    /// Reads a GeoJSON `FeatureCollection` of `LineString` features with `properties.id`.
+    pub fn from_geojson(text: &str, source: &str) -> Result<Self> {
+        let bad = |what: String| Error::Input(format!("{source}: {what}"));
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let features = value
+            .get("features")
+            .and_then(|f| f.as_array())
+            .ok_or_else(|| bad("not a GeoJSON FeatureCollection (no \"features\")".to_owned()))?;
+        let mut lines: Vec<(String, Vec<LatLon>)> = Vec::new();
+        for (i, f) in features.iter().enumerate() {
+            let geometry = f.get("geometry");
+            let kind = geometry
+                .and_then(|g| g.get("type"))
+                .and_then(|t| t.as_str());
+            if kind != Some("LineString") {
+                return Err(bad(format!(
+                    "feature {i} is not a LineString (its geometry type is {})",
+                    kind.unwrap_or("missing")
+                )));
+            }
+            let id = f
+                .get("properties")
+                .and_then(|p| p.get("id"))
+                .and_then(|id| {
+                    id.as_str()
+                        .map(str::to_owned)
+                        .or_else(|| Some(id.to_string()))
+                })
+                .filter(|id| !id.is_empty() && id != "null")
+                .ok_or_else(|| bad(format!("feature {i} has no properties.id")))?;
+            if lines.iter().any(|(other, _)| *other == id) {
+                return Err(bad(format!("track ID {id:?} is given twice")));
+            }
+            let coordinates = geometry
+                .and_then(|g| g.get("coordinates"))
+                .and_then(|c| c.as_array())
+                .ok_or_else(|| bad(format!("track {id:?} has no coordinates")))?;
+            let mut points = Vec::with_capacity(coordinates.len());
+            for c in coordinates {
+                let lon = c.get(0).and_then(|v| v.as_f64());
+                let lat = c.get(1).and_then(|v| v.as_f64());
+                match (lat, lon) {
+                    (Some(lat), Some(lon))
+                        if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) =>
+                    {
+                        points.push(LatLon { lat, lon });
+                    }
+                    _ => {
+                        return Err(bad(format!(
+                            "track {id:?} has a coordinate that is not [lon, lat]: {c}"
+                        )))
+                    }
+                }
+            }
+            if points.len() < 2 {
+                return Err(bad(format!("track {id:?} has fewer than two coordinates")));
+            }
+            lines.push((id, points));
+        }
+        if lines.is_empty() {
+            return Err(bad("holds no tracks".to_owned()));
+        }
+        let origin = lines[0].1[0];
+        let tracks = lines
+            .into_iter()
+            .map(|(id, points)| {
+                TrackLine::new(id, points.iter().map(|p| p.enu_from(origin)).collect())
+            })
+            .collect();
+        let network = Network::from_tracks([origin.lat, origin.lon], tracks);
+        let short: Vec<&str> = network
+            .tracks
+            .iter()
+            .filter(|t| t.length_m() < 1.0)
+            .map(|t| t.id.as_str())
+            .collect();
+        if !short.is_empty() {
+            return Err(bad(format!(
+                "tracks shorter than 1 m: {}",
+                short.join(", ")
+            )));
+        }
+        Ok(network)
+    }
+
+    /// A network of tracks in the plane of `origin` (lat, lon); the switches are found.
+    pub fn from_tracks(origin: [f64; 2], tracks: Vec<TrackLine>) -> Self {
+        let mut junctions = Vec::new();
+        for (i, t) in tracks.iter().enumerate() {
+            for end in [0.0, t.length_m()] {
+                let p = t.point(end);
+                for (j, u) in tracks.iter().enumerate() {
+                    if i == j {
+                        continue;
+                    }
+                    let q = u.project(p);
+                    if q.distance_m > JOIN_M {
+                        continue;
+                    }
+                    // Two ends that meet are one switch, not two.
+                    let seen = junctions.iter().any(|k: &Junction| {
+                        k.a.0 == j && k.b.0 == i && (k.a.1 - q.along_m).abs() < 2.0 * JOIN_M
+                    });
+                    if !seen {
+                        junctions.push(Junction {
+                            a: (i, end),
+                            b: (j, q.along_m),
+                        });
+                    }
+                }
+            }
+        }
+        let mut network = Network {
+            origin,
+            tracks,
+            junctions,
+            node_distance_m: Vec::new(),
+            node_next: Vec::new(),
+        };
+        network.index();
+        network
+    }
+
+    /// Computes the distances between junction ends (Floyd–Warshall over a few nodes).
+    pub fn index(&mut self) {
+        let nodes: Vec<Place> = self.junctions.iter().flat_map(|j| [j.a, j.b]).collect();
+        let n = nodes.len();
+        let mut d = vec![vec![f64::INFINITY; n]; n];
+        let mut next: Vec<Vec<usize>> = (0..n).map(|_| (0..n).collect()).collect();
+        for (u, pu) in nodes.iter().enumerate() {
+            for (v, pv) in nodes.iter().enumerate() {
+                if u == v || u / 2 == v / 2 {
+                    d[u][v] = 0.0;
+                } else if pu.0 == pv.0 {
+                    d[u][v] = (pu.1 - pv.1).abs();
+                }
+            }
+        }
+        for k in 0..n {
+            for u in 0..n {
+                for v in 0..n {
+                    let via = d[u][k] + d[k][v];
+                    if via < d[u][v] {
+                        d[u][v] = via;
+                        next[u][v] = next[u][k];
+                    }
+                }
+            }
+        }
+        self.node_distance_m = d;
+        self.node_next = next;
+    }
+
+    fn nodes(&self) -> impl Iterator<Item = (usize, Place)> + '_ {
+        self.junctions.iter().flat_map(|j| [j.a, j.b]).enumerate()
+    }
+
+    /// Shortest distance over the track graph between two places, m (infinite when no
+    /// track joins them).
+    pub fn route_distance_m(&self, p: Place, q: Place) -> f64 {
+        let mut best = if p.0 == q.0 {
+            (p.1 - q.1).abs()
+        } else {
+            f64::INFINITY
+        };
+        for (u, pu) in self.nodes().filter(|(_, n)| n.0 == p.0) {
+            for (v, pv) in self.nodes().filter(|(_, n)| n.0 == q.0) {
+                let d = (p.1 - pu.1).abs() + self.node_distance_m[u][v] + (q.1 - pv.1).abs();
+                best = best.min(d);
+            }
+        }
+        best
+    }
+
+    /// The stretches of track of the shortest route from `p` to `q`, in order: (track, from,
+    /// to) with `from > to` where the route runs against `along_m`. Empty when none joins
+    /// them.
+    pub fn route(&self, p: Place, q: Place) -> Vec<(usize, f64, f64)> {
+        let mut best = if p.0 == q.0 {
+            ((p.1 - q.1).abs(), None)
+        } else {
+            (f64::INFINITY, None)
+        };
+        for (u, pu) in self.nodes().filter(|(_, n)| n.0 == p.0) {
+            for (v, pv) in self.nodes().filter(|(_, n)| n.0 == q.0) {
+                let d = (p.1 - pu.1).abs() + self.node_distance_m[u][v] + (q.1 - pv.1).abs();
+                if d < best.0 - 1e-9 {
+                    best = (d, Some((u, v)));
+                }
+            }
+        }
+        if !best.0.is_finite() {
+            return Vec::new();
+        }
+        let Some((u, v)) = best.1 else {
+            return vec![(p.0, p.1, q.1)];
+        };
+        let nodes: Vec<Place> = self.nodes().map(|(_, n)| n).collect();
+        let mut path = vec![u];
+        while let Some(&last) = path.last() {
+            if last == v || path.len() > nodes.len() {
+                break;
+            }
+            path.push(self.node_next[last][v]);
+        }
+        let mut legs = vec![(p.0, p.1, nodes[u].1)];
+        for w in path.windows(2) {
+            let (a, b) = (nodes[w[0]], nodes[w[1]]);
+            if w[0] / 2 != w[1] / 2 {
+                legs.push((a.0, a.1, b.1));
+            }
+        }
+        legs.push((q.0, nodes[v].1, q.1));
+        legs.retain(|l| (l.1 - l.2).abs() > 1e-9);
+        if legs.is_empty() {
+            legs.push((q.0, q.1, q.1));
+        }
+        legs
+    }
+
+    /// The index of a track ID.
+    pub fn track_index(&self, id: &str) -> Option<usize> {
+        self.tracks.iter().position(|t| t.id == id)
+    }
+
+    /// The local-plane position of a fix.
+    pub fn to_plane(&self, fix: LatLon) -> [f64; 2] {
+        fix.enu_from(LatLon {
+            lat: self.origin[0],
+            lon: self.origin[1],
+        })
+    }
+
+    /// Latitude and longitude of a place on the network.
+    pub fn to_geodetic(&self, place: Place) -> LatLon {
+        let p = self.tracks[place.0].point(place.1);
+        const R: f64 = 6_378_137.0;
+        let lat0 = self.origin[0];
+        LatLon {
+            lat: lat0 + (p[1] / R).to_degrees(),
+            lon: self.origin[1] + (p[0] / (R * lat0.to_radians().cos())).to_degrees(),
+        }
+    }
+
+    /// The places the train may continue on when it reaches arc length `at` of `track`
+    /// moving with `dir` (+1 along `along_m`, −1 against it): every track joined there whose
+    /// direction continues the motion (within 30°), with its direction, and the track itself
+    /// when it goes on. Each is (track, along, dir).
+    pub fn continuations(&self, track: usize, at_m: f64, dir: f64) -> Vec<(usize, f64, f64)> {
+        let t = &self.tracks[track];
+        let heading = t.tangent(at_m).map(|c| c * dir);
+        let mut out = Vec::new();
+        let inside = at_m > 1e-6 && at_m < t.length_m() - 1e-6;
+        let going_on = (dir > 0.0 && at_m < t.length_m() - 1e-6) || (dir < 0.0 && at_m > 1e-6);
+        if going_on || inside {
+            out.push((track, at_m, dir));
+        }
+        for j in &self.junctions {
+            for (here, there) in [(j.a, j.b), (j.b, j.a)] {
+                if here.0 != track || (here.1 - at_m).abs() > 0.5 {
+                    continue;
+                }
+                let u = &self.tracks[there.0];
+                let tangent = u.tangent(there.1);
+                let cos = tangent[0] * heading[0] + tangent[1] * heading[1];
+                for (d, c) in [(1.0, cos), (-1.0, -cos)] {
+                    let room = if d > 0.0 {
+                        there.1 < u.length_m() - 1e-6
+                    } else {
+                        there.1 > 1e-6
+                    };
+                    if c > 0.866 && room && !out.iter().any(|o| o.0 == there.0) {
+                        out.push((there.0, there.1, d));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Junction places on `track` strictly between arc lengths `a` and `b` (either order),
+    /// in the order met going from `a` to `b`.
+    pub fn junctions_between(&self, track: usize, a: f64, b: f64) -> Vec<f64> {
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        let mut out: Vec<f64> = self
+            .junctions
+            .iter()
+            .flat_map(|j| [j.a, j.b])
+            .filter(|p| p.0 == track && p.1 > lo && p.1 <= hi)
+            .map(|p| p.1)
+            .collect();
+        out.sort_by(f64::total_cmp);
+        out.dedup_by(|x, y| (*x - *y).abs() < 0.5);
+        if a > b {
+            out.reverse();
+        }
+        out
+    }
+}
+
+/// The summary table of a map.
+pub fn map_table(file: &map::MapFile) -> String {
+    let mut out = String::from("track     length_m  runs  covered\n");
+    for t in &file.tracks {
+        out += &format!(
+            "{:<8} {:>9.1} {:>5} {:>7.1} %\n",
+            t.id,
+            t.length_m,
+            t.runs,
+            100.0 * t.covered
+        );
+    }
+    out
+}
+
+/// The summary table of a tracking.
+pub fn track_table(s: &output::TrackSummary) -> String {
+    let mut out = format!(
+        "rows {}  span {:.1} s  track named {:.1} %  global searches {}\n",
+        s.rows,
+        s.span_s,
+        100.0 * s.named_share,
+        s.searches
+    );
+    if let Some(a) = &s.against_gnss {
+        out += &format!(
+            "against withheld GNSS ({} fixes): RMSE {:.2} m  p95 {:.2} m  max {:.2} m  track agrees {:.1} %\n",
+            a.fixes,
+            a.rmse_m,
+            a.p95_m,
+            a.max_m,
+            100.0 * a.track_agreement
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A, B 4 m to its right (south), X from A at 100 m to B at 140 m.
+    fn two_tracks() -> Network {
+        let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [300.0, 0.0]]);
+        let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [300.0, -4.0]]);
+        let x = TrackLine::new("X".into(), vec![[100.0, 0.0], [120.0, -2.0], [140.0, -4.0]]);
+        Network::from_tracks([48.0, 11.0], vec![a, b, x])
+    }
+
+    #[test]
+    fn the_ends_of_a_crossover_are_its_two_switches() {
+        let n = two_tracks();
+        assert_eq!(n.junctions.len(), 2, "{:?}", n.junctions);
+        assert!(n
+            .junctions
+            .iter()
+            .any(|j| j.a.0 == 2 && j.b.0 == 0 && (j.b.1 - 100.0).abs() < 1e-6));
+        assert!(n
+            .junctions
+            .iter()
+            .any(|j| j.a.0 == 2 && j.b.0 == 1 && (j.b.1 - 140.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn distances_run_over_the_graph() {
+        let n = two_tracks();
+        let x = n.tracks[2].length_m();
+        assert!((n.route_distance_m((0, 50.0), (0, 80.0)) - 30.0).abs() < 1e-9);
+        let across = n.route_distance_m((0, 90.0), (1, 150.0));
+        assert!((across - (10.0 + x + 10.0)).abs() < 1e-6, "{across}");
+        let legs = n.route((0, 90.0), (1, 150.0));
+        assert_eq!(legs.iter().map(|l| l.0).collect::<Vec<_>>(), vec![0, 2, 1]);
+        assert!((legs[1].2 - x).abs() < 1e-6 && (legs[2].1 - 140.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_switch_offers_only_the_tracks_that_continue_the_motion() {
+        let n = two_tracks();
+        let ahead = n.continuations(0, 100.0, 1.0);
+        assert_eq!(ahead.len(), 2, "{ahead:?}");
+        assert!(ahead.contains(&(2, 0.0, 1.0)));
+        // Coming back along A the crossover's start is behind the train: no turn into it.
+        assert_eq!(n.continuations(0, 100.0, -1.0), vec![(0, 100.0, -1.0)]);
+        // At the end of X the train can only go on along B.
+        let x = n.tracks[2].length_m();
+        assert_eq!(n.continuations(2, x, 1.0), vec![(1, 140.0, 1.0)]);
+    }
+
+    #[test]
+    fn bad_geojson_is_one_clear_error() {
+        for (text, says) in [
+            ("{", "not JSON"),
+            ("{\"type\":\"FeatureCollection\",\"features\":[]}", "no tracks"),
+            (
+                "{\"features\":[{\"geometry\":{\"type\":\"Point\",\"coordinates\":[1,2]},\"properties\":{\"id\":\"A\"}}]}",
+                "not a LineString",
+            ),
+            (
+                "{\"features\":[{\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[1,2],[1,2.001]]},\"properties\":{}}]}",
+                "no properties.id",
+            ),
+        ] {
+            let e = Network::from_geojson(text, "t.geojson").unwrap_err().to_string();
+            assert!(e.contains(says) && e.starts_with("t.geojson"), "{e}");
+        }
+    }
+}

@@ -1,0 +1,326 @@
+//! What `track` writes (CONTRACT §8): `track.csv`, `track.json` (settings, and the error
+//! against the GNSS withheld from the filter), `track.mcap` (`/msas/localization`,
+//! `/msas/track`), `probabilities.csv` and the plots.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
+use msas_mcap::{schemas, topics, RecordingWriter, WriterOptions};
+use serde::Serialize;
+
+use super::placement::match_fixes;
+use super::track::{GnssUse, Row, TrackOptions, Tracked};
+use super::Network;
+use crate::core::output::OutputDir;
+use crate::core::plot::{Chart, Style};
+use crate::error::{Error, Result};
+
+/// The error of the estimate against fixes the filter did not see.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Against {
+    /// Fixes compared (map-matched onto a track).
+    pub fixes: usize,
+    /// Along-track RMSE, m (the distance between the two places when their tracks differ).
+    pub rmse_m: f64,
+    /// 95th percentile, m.
+    pub p95_m: f64,
+    /// Largest, m.
+    pub max_m: f64,
+    /// Share of the compared rows whose track agrees with the fix's map-matched track.
+    pub track_agreement: f64,
+}
+
+/// `track.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackSummary {
+    /// The recording.
+    pub recording: String,
+    /// MAPDIR.
+    pub map: String,
+    /// `all` or `none`.
+    pub gnss: GnssUse,
+    /// Outages asked for, Unix s.
+    pub gnss_outages: Vec<(f64, f64)>,
+    /// The calibration applied.
+    pub calibration: Option<String>,
+    /// Particles.
+    pub particles: usize,
+    /// The filter's seed.
+    pub seed: u64,
+    /// Rows written.
+    pub rows: usize,
+    /// Seconds of recording tracked.
+    pub span_s: f64,
+    /// Global searches (cold start, recovery).
+    pub searches: usize,
+    /// Share of rows with a track named.
+    pub named_share: f64,
+    /// Against the withheld GNSS, when some was withheld.
+    pub against_gnss: Option<Against>,
+}
+
+/// Compares rows with fixes: each fix map-matched, the row nearest in time.
+pub fn against(
+    network: &Network,
+    rows: &[Row],
+    fixes: &[(f64, crate::localize::runs::LatLon)],
+) -> Option<Against> {
+    if rows.is_empty() || fixes.is_empty() {
+        return None;
+    }
+    let plane: Vec<(u64, [f64; 2])> = fixes
+        .iter()
+        .map(|(t, f)| ((t * 1e9) as u64, network.to_plane(*f)))
+        .collect();
+    let matched = match_fixes(network, &plane, super::map::GNSS_SIGMA_M);
+    let mut errors = Vec::new();
+    let mut agree = 0usize;
+    for ((t, _), place) in fixes.iter().zip(matched) {
+        let Some(place) = place else { continue };
+        let i = rows.partition_point(|r| r.unix_time_s < *t);
+        let near = [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| rows.get(k))
+            .min_by(|a, b| {
+                (a.unix_time_s - t)
+                    .abs()
+                    .total_cmp(&(b.unix_time_s - t).abs())
+            });
+        let Some(row) = near else { continue };
+        if (row.unix_time_s - t).abs() > 0.2 {
+            continue;
+        }
+        let error = if row.best_track == place.0 {
+            agree += usize::from(row.track_id.is_some());
+            (row.along_m - place.1).abs()
+        } else {
+            let a = network.tracks[row.best_track].point(row.along_m);
+            let b = network.tracks[place.0].point(place.1);
+            super::dist(a, b)
+        };
+        errors.push(error);
+    }
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len();
+    let rmse_m = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    let max_m = errors.iter().copied().fold(0.0, f64::max);
+    errors.sort_by(f64::total_cmp);
+    let p95_m = errors[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    Some(Against {
+        fixes: n,
+        rmse_m,
+        p95_m,
+        max_m,
+        track_agreement: agree as f64 / n as f64,
+    })
+}
+
+/// Writes every output into `dir`; returns the summary and the files.
+pub fn write_outputs(
+    options: &TrackOptions,
+    network: &Network,
+    tracked: &Tracked,
+    dir: &Path,
+) -> Result<(TrackSummary, Vec<std::path::PathBuf>)> {
+    let mut out = OutputDir::create(dir)?;
+    let mut csv =
+        String::from("unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used\n");
+    let mut probabilities = String::from("unix_time_s");
+    for t in &network.tracks {
+        let _ = write!(probabilities, ",{}", t.id);
+    }
+    probabilities.push('\n');
+    for r in &tracked.rows {
+        let _ = writeln!(
+            csv,
+            "{:.3},{},{:.3},{:.8},{:.8},{:.3},{:.3},{}",
+            r.unix_time_s,
+            r.track_id.as_deref().unwrap_or(""),
+            r.along_m,
+            r.lat,
+            r.lon,
+            r.speed_mps,
+            r.sigma_m,
+            r.gnss_used
+        );
+        let _ = write!(probabilities, "{:.3}", r.unix_time_s);
+        for p in &r.probability {
+            let _ = write!(probabilities, ",{p:.4}");
+        }
+        probabilities.push('\n');
+    }
+    out.write("track.csv", &csv)?;
+    out.write("probabilities.csv", &probabilities)?;
+    let against_gnss = against(network, &tracked.rows, &tracked.withheld);
+    let named = tracked.rows.iter().filter(|r| r.track_id.is_some()).count();
+    let summary = TrackSummary {
+        recording: options.recording.display().to_string(),
+        map: options.map.display().to_string(),
+        gnss: options.gnss,
+        gnss_outages: options.outages.clone(),
+        calibration: options
+            .calibration
+            .as_ref()
+            .map(|p| p.display().to_string()),
+        particles: options.particles,
+        seed: options.seed,
+        rows: tracked.rows.len(),
+        span_s: tracked.span_s,
+        searches: tracked.searches,
+        named_share: named as f64 / tracked.rows.len().max(1) as f64,
+        against_gnss: against_gnss.clone(),
+    };
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::Data(e.to_string()))?;
+    out.write("track.json", &(json + "\n"))?;
+    write_mcap(&dir.join("track.mcap"), &tracked.rows)?;
+    // Plots: σ and speed along the recording, the track probabilities.
+    let t0 = tracked.rows.first().map_or(0.0, |r| r.unix_time_s);
+    let sigma = Chart::new(
+        "Along-track uncertainty",
+        "time since start, s",
+        "sigma_m, m",
+    )
+    .with(
+        "1-σ",
+        tracked
+            .rows
+            .iter()
+            .map(|r| (r.unix_time_s - t0, r.sigma_m))
+            .collect(),
+        Style::Line,
+    );
+    out.figure(
+        "sigma.svg",
+        &sigma.to_svg(),
+        "The filter's 1-σ along-track uncertainty",
+    )?;
+    let mut prob = Chart::new("Track probabilities", "time since start, s", "probability");
+    for (k, t) in network.tracks.iter().enumerate() {
+        prob = prob.with(
+            t.id.clone(),
+            tracked
+                .rows
+                .iter()
+                .map(|r| (r.unix_time_s - t0, r.probability[k]))
+                .collect(),
+            Style::Line,
+        );
+    }
+    prob.y_range = Some((0.0, 1.0));
+    out.figure(
+        "probabilities.svg",
+        &prob.to_svg(),
+        "The probability of every track",
+    )?;
+    if !tracked.withheld.is_empty() {
+        let errors = errors_over_time(network, &tracked.rows, &tracked.withheld);
+        let chart = Chart::new(
+            "Error against the withheld GNSS",
+            "time since start, s",
+            "error, m",
+        )
+        .with(
+            "|estimate − GNSS|",
+            errors.iter().map(|(t, e)| (t - t0, *e)).collect(),
+            Style::Line,
+        )
+        .with(
+            "2σ",
+            errors
+                .iter()
+                .filter_map(|(t, _)| {
+                    let i = tracked.rows.partition_point(|r| r.unix_time_s < *t);
+                    tracked.rows.get(i).map(|r| (t - t0, 2.0 * r.sigma_m))
+                })
+                .collect(),
+            Style::Dashed,
+        );
+        out.figure(
+            "error.svg",
+            &chart.to_svg(),
+            "Along-track error against the GNSS withheld from the filter",
+        )?;
+    }
+    let files = out.finish();
+    Ok((summary, files))
+}
+
+/// The error at each withheld fix: (Unix s, m).
+pub fn errors_over_time(
+    network: &Network,
+    rows: &[Row],
+    fixes: &[(f64, crate::localize::runs::LatLon)],
+) -> Vec<(f64, f64)> {
+    let plane: Vec<(u64, [f64; 2])> = fixes
+        .iter()
+        .map(|(t, f)| ((t * 1e9) as u64, network.to_plane(*f)))
+        .collect();
+    let matched = match_fixes(network, &plane, super::map::GNSS_SIGMA_M);
+    fixes
+        .iter()
+        .zip(matched)
+        .filter_map(|((t, _), place)| {
+            let place = place?;
+            let i = rows.partition_point(|r| r.unix_time_s < *t);
+            let row = rows.get(i).filter(|r| (r.unix_time_s - t).abs() < 0.2)?;
+            let a = network.tracks[row.best_track].point(row.along_m);
+            let b = network.tracks[place.0].point(place.1);
+            Some((
+                *t,
+                if row.best_track == place.0 {
+                    (row.along_m - place.1).abs()
+                } else {
+                    super::dist(a, b)
+                },
+            ))
+        })
+        .collect()
+}
+
+fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
+    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+    let mut w = RecordingWriter::new(
+        std::io::BufWriter::new(file),
+        concat!("msas-analyze ", env!("CARGO_PKG_VERSION")),
+        WriterOptions::default(),
+    )?;
+    let fix = w.channel(topics::LOCALIZATION, schemas::LOCATION_FIX)?;
+    let estimate = w.channel(topics::TRACK, schemas::TRACK_ESTIMATE)?;
+    for r in rows {
+        let t_ns = (r.unix_time_s * 1e9).round() as u64;
+        let timestamp = Timestamp::from_ns(t_ns);
+        let var = r.sigma_m * r.sigma_m;
+        w.write(
+            fix,
+            t_ns,
+            t_ns,
+            &LocationFix {
+                timestamp,
+                frame_id: "msas".to_owned(),
+                latitude: r.lat,
+                longitude: r.lon,
+                altitude: 0.0,
+                position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+                position_covariance_type: covariance_type::APPROXIMATED,
+            },
+        )?;
+        w.write(
+            estimate,
+            t_ns,
+            t_ns,
+            &TrackEstimate {
+                timestamp,
+                track_id: r.track_id.clone().unwrap_or_default(),
+                along_m: r.along_m,
+                speed_mps: r.speed_mps,
+                sigma_m: r.sigma_m,
+            },
+        )?;
+    }
+    w.finish()?;
+    Ok(())
+}

@@ -1,0 +1,409 @@
+//! Where a recording's train was on the network, from its GNSS: the fixes map-matched onto the
+//! track graph by a hidden Markov model over candidate track positions (Newson & Krumm 2009:
+//! the emission a Gaussian of the distance to the track, the transition an exponential of how
+//! much the route distance over the graph differs from the straight distance between fixes),
+//! then every moment between two matched fixes placed on the route that joins them, by the
+//! distance travelled (GNSS speed, or across a long gap such as a tunnel the IMU's speed pinned
+//! to the GNSS speeds at both ends).
+
+use msas_mcap::messages::{GnssVelocity, Imu, LocationFix};
+use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
+use msas_mcap::Recording;
+
+use super::{Network, Place};
+use crate::error::{Error, Result};
+use crate::localize::runs::LatLon;
+
+/// Fixes farther than this from every track match nothing, m.
+pub const CANDIDATE_M: f64 = 20.0;
+/// Gaps between fixes longer than this are bridged with the IMU's speed, s.
+const LONG_GAP_S: f64 = 3.0;
+/// Step of a [`Timeline`], ns.
+pub const TIMELINE_STEP_NS: u64 = 10_000_000;
+
+/// What a recording says about the train's motion: GNSS fixes and speeds, the IMU's
+/// along-track specific force.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Motion {
+    /// Fix times, ns, and positions.
+    pub fixes: Vec<(u64, LatLon)>,
+    /// GNSS speed over ground: times, ns, and m/s.
+    pub speeds: Vec<(u64, f64)>,
+    /// The IMU's forward specific force: times, ns, and m/s² (empty without an IMU).
+    pub accel: Vec<(u64, f64)>,
+}
+
+impl Motion {
+    /// Reads `/gnss/fix`, `/gnss/velocity` and the IMU element's `imu` topic in one pass.
+    pub fn read(recording: &Recording) -> Result<Self> {
+        let imu_topics: Vec<String> = recording
+            .elements(SensorKind::Imu)
+            .into_iter()
+            .take(1)
+            .map(|e| sensor_topic(e, SensorKind::Imu))
+            .collect();
+        let mut topics = vec![GNSS_FIX, GNSS_VELOCITY];
+        topics.extend(imu_topics.iter().map(String::as_str));
+        let mut out = Motion::default();
+        let mut messages = recording.raw_messages(&topics)?;
+        let path = recording.path().to_path_buf();
+        while let Some(m) = messages.next_raw()? {
+            let bad = |e: serde_json::Error| {
+                Error::Data(format!(
+                    "{}: a {} message is not valid: {e}",
+                    path.display(),
+                    m.topic
+                ))
+            };
+            match &**m.topic {
+                GNSS_FIX => {
+                    let f: LocationFix = serde_json::from_slice(m.data).map_err(bad)?;
+                    out.fixes.push((
+                        m.log_time_ns,
+                        LatLon {
+                            lat: f.latitude,
+                            lon: f.longitude,
+                        },
+                    ));
+                }
+                GNSS_VELOCITY => {
+                    let v: GnssVelocity = serde_json::from_slice(m.data).map_err(bad)?;
+                    out.speeds.push((m.log_time_ns, v.speed_mps));
+                }
+                _ => {
+                    let imu: Imu = serde_json::from_slice(m.data).map_err(bad)?;
+                    out.accel.push((m.log_time_ns, imu.accel.x));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// GNSS speed at `t`, linearly interpolated (the nearest outside the fixes).
+    pub fn speed_at(&self, t_ns: u64) -> Option<f64> {
+        interpolate(&self.speeds, t_ns)
+    }
+}
+
+fn interpolate(series: &[(u64, f64)], t_ns: u64) -> Option<f64> {
+    let i = series.partition_point(|(t, _)| *t <= t_ns);
+    match (i.checked_sub(1).map(|k| series[k]), series.get(i)) {
+        (Some(a), Some(b)) if b.0 > a.0 => {
+            let f = (t_ns - a.0) as f64 / (b.0 - a.0) as f64;
+            Some(a.1 + f * (b.1 - a.1))
+        }
+        (Some(a), _) => Some(a.1),
+        (None, Some(b)) => Some(b.1),
+        (None, None) => None,
+    }
+}
+
+/// The map matching of fixes: the most likely place of each (None where no track is near
+/// or the fix cannot be joined to its neighbours), Viterbi over candidates on every track.
+pub fn match_fixes(
+    network: &Network,
+    fixes: &[(u64, [f64; 2])],
+    sigma_m: f64,
+) -> Vec<Option<Place>> {
+    let mut out = vec![None; fixes.len()];
+    // Per fix: candidates (place, log emission).
+    let candidates: Vec<Vec<(Place, f64)>> = fixes
+        .iter()
+        .map(|(_, p)| {
+            network
+                .tracks
+                .iter()
+                .enumerate()
+                .filter_map(|(i, t)| {
+                    let q = t.project(*p);
+                    (q.distance_m < CANDIDATE_M)
+                        .then(|| ((i, q.along_m), -0.5 * (q.distance_m / sigma_m).powi(2)))
+                })
+                .collect()
+        })
+        .collect();
+    // Chains of fixes that can be joined; each is decoded on its own.
+    let mut start = 0;
+    while start < fixes.len() {
+        if candidates[start].is_empty() {
+            start += 1;
+            continue;
+        }
+        let mut score: Vec<f64> = candidates[start].iter().map(|c| c.1).collect();
+        let mut back: Vec<Vec<usize>> = vec![vec![0; score.len()]];
+        let mut k = start;
+        while k + 1 < fixes.len() && !candidates[k + 1].is_empty() {
+            let (t0, p0) = fixes[k];
+            let (t1, p1) = fixes[k + 1];
+            let straight = super::dist(p0, p1);
+            let dt_s = (t1.saturating_sub(t0)) as f64 / 1e9;
+            let beta = 2.0 + 0.5 * dt_s;
+            let mut next = Vec::with_capacity(candidates[k + 1].len());
+            let mut from = Vec::with_capacity(candidates[k + 1].len());
+            for (q, emission) in &candidates[k + 1] {
+                let mut best = (f64::NEG_INFINITY, 0);
+                for (j, (p, _)) in candidates[k].iter().enumerate() {
+                    let route = network.route_distance_m(*p, *q);
+                    if !route.is_finite() {
+                        continue;
+                    }
+                    let s = score[j] - (route - straight).abs() / beta;
+                    if s > best.0 {
+                        best = (s, j);
+                    }
+                }
+                next.push(best.0 + emission);
+                from.push(best.1);
+            }
+            if next.iter().all(|s| !s.is_finite()) {
+                break;
+            }
+            score = next;
+            back.push(from);
+            k += 1;
+        }
+        let mut j = (0..score.len())
+            .max_by(|&a, &b| score[a].total_cmp(&score[b]))
+            .unwrap_or(0);
+        for step in (0..back.len()).rev() {
+            let fix = start + step;
+            out[fix] = Some(candidates[fix][j].0);
+            j = back[step][j];
+        }
+        start = k + 1;
+    }
+    out
+}
+
+/// A place and the direction of motion (+1 along `along_m`, −1 against it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placed {
+    /// Track index.
+    pub track: usize,
+    /// Arc length, m.
+    pub along_m: f64,
+    /// +1 or −1.
+    pub dir: f64,
+}
+
+/// Every [`TIMELINE_STEP_NS`] from the first to the last matched fix: where the train was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Timeline {
+    /// Time of the first entry, ns.
+    pub start_ns: u64,
+    /// The entries (None where the fixes around could not be joined).
+    pub places: Vec<Option<Placed>>,
+    /// The matched fixes: time, place.
+    pub matched: Vec<(u64, Place)>,
+}
+
+impl Timeline {
+    /// Places the train at every step between matched fixes.
+    pub fn new(network: &Network, motion: &Motion, sigma_m: f64) -> Self {
+        let plane: Vec<(u64, [f64; 2])> = motion
+            .fixes
+            .iter()
+            .map(|(t, f)| (*t, network.to_plane(*f)))
+            .collect();
+        let places = match_fixes(network, &plane, sigma_m);
+        let matched: Vec<(u64, Place)> = plane
+            .iter()
+            .zip(&places)
+            .filter_map(|((t, _), p)| p.map(|p| (*t, p)))
+            .collect();
+        let Some((&(first, _), &(last, _))) = matched.first().zip(matched.last()) else {
+            return Timeline {
+                start_ns: 0,
+                places: Vec::new(),
+                matched,
+            };
+        };
+        let steps = ((last - first) / TIMELINE_STEP_NS + 1) as usize;
+        let mut out = vec![None; steps];
+        // The IMU's velocity change since the start, at every step.
+        let speed_change = integrate_accel(&motion.accel, first, steps);
+        for w in matched.windows(2) {
+            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+            let legs = network.route(p0, p1);
+            if legs.is_empty() {
+                continue;
+            }
+            let total: f64 = legs.iter().map(|l| (l.2 - l.1).abs()).sum();
+            let (i0, i1) = (
+                ((t0 - first) / TIMELINE_STEP_NS) as usize,
+                (((t1 - first) / TIMELINE_STEP_NS) as usize).min(steps - 1),
+            );
+            // Distance travelled at each step since t0, by the speed.
+            let dt_s = TIMELINE_STEP_NS as f64 / 1e9;
+            let gap_s = (t1 - t0) as f64 / 1e9;
+            let v0 = motion.speed_at(t0).unwrap_or(0.0);
+            let v1 = motion.speed_at(t1).unwrap_or(0.0);
+            let imu = gap_s > LONG_GAP_S && !motion.accel.is_empty();
+            let mut travelled = Vec::with_capacity(i1 - i0 + 1);
+            let mut c = 0.0;
+            for i in i0..=i1 {
+                travelled.push(c);
+                let t = first + i as u64 * TIMELINE_STEP_NS;
+                let v = if imu {
+                    // The IMU's speed from v0, its drift removed so that it ends at v1.
+                    let f = (i - i0) as f64 / (i1 - i0).max(1) as f64;
+                    let raw_end = v0 + speed_change[i1] - speed_change[i0];
+                    v0 + speed_change[i] - speed_change[i0] - f * (raw_end - v1)
+                } else {
+                    motion.speed_at(t).unwrap_or(0.0)
+                };
+                c += v.max(0.0) * dt_s;
+            }
+            let end = travelled.last().copied().unwrap_or(0.0);
+            for (k, i) in (i0..=i1).enumerate() {
+                let f = if end > 1e-6 {
+                    travelled[k] / end
+                } else {
+                    (i - i0) as f64 / (i1 - i0).max(1) as f64
+                };
+                out[i] = Some(walk(&legs, f * total));
+            }
+        }
+        Timeline {
+            start_ns: first,
+            places: out,
+            matched,
+        }
+    }
+
+    /// Where the train was at `t` (the nearest step).
+    pub fn at(&self, t_ns: u64) -> Option<Placed> {
+        let i = t_ns.checked_sub(self.start_ns)? as f64 / TIMELINE_STEP_NS as f64;
+        let k = i.floor() as usize;
+        let a = (*self.places.get(k)?)?;
+        match self.places.get(k + 1).copied().flatten() {
+            Some(b) if b.track == a.track => {
+                let f = i - k as f64;
+                Some(Placed {
+                    along_m: a.along_m + f * (b.along_m - a.along_m),
+                    ..a
+                })
+            }
+            _ => Some(a),
+        }
+    }
+}
+
+/// The place `d` metres along a route of legs.
+fn walk(legs: &[(usize, f64, f64)], d: f64) -> Placed {
+    let mut rest = d;
+    for (i, &(track, from, to)) in legs.iter().enumerate() {
+        let len = (to - from).abs();
+        let dir = if to >= from { 1.0 } else { -1.0 };
+        if rest <= len || i + 1 == legs.len() {
+            return Placed {
+                track,
+                along_m: from + dir * rest.min(len),
+                dir,
+            };
+        }
+        rest -= len;
+    }
+    Placed {
+        track: 0,
+        along_m: 0.0,
+        dir: 1.0,
+    }
+}
+
+/// The integral of the forward specific force at `steps` steps from `first`, m/s.
+fn integrate_accel(accel: &[(u64, f64)], first: u64, steps: usize) -> Vec<f64> {
+    let mut out = vec![0.0; steps];
+    let mut k = accel.partition_point(|(t, _)| *t < first);
+    let mut v = 0.0;
+    let mut last_t = first;
+    for (i, slot) in out.iter_mut().enumerate() {
+        let t = first + i as u64 * TIMELINE_STEP_NS;
+        while k < accel.len() && accel[k].0 <= t {
+            v += accel[k].1 * (accel[k].0.saturating_sub(last_t)) as f64 / 1e9;
+            last_t = accel[k].0;
+            k += 1;
+        }
+        *slot = v;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::TrackLine;
+
+    fn two_tracks() -> Network {
+        let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [300.0, 0.0]]);
+        let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [300.0, -4.0]]);
+        let x = TrackLine::new("X".into(), vec![[100.0, 0.0], [120.0, -2.0], [140.0, -4.0]]);
+        Network::from_tracks([48.0, 11.0], vec![a, b, x])
+    }
+
+    #[test]
+    fn a_run_over_the_crossover_is_matched_to_a_then_x_then_b() {
+        let n = two_tracks();
+        // 10 m/s: A up to 100 m, the crossover, B; fixes 1.8 m off toward the other track
+        // near the switch, where a nearest-track rule would jump.
+        let mut fixes = Vec::new();
+        for k in 0..25 {
+            let e = 10.0 * k as f64;
+            let north = if e < 100.0 {
+                0.0
+            } else if e < 140.0 {
+                -(e - 100.0) / 10.0
+            } else {
+                -4.0
+            };
+            let bias = if (60.0..100.0).contains(&e) {
+                -1.8
+            } else {
+                0.0
+            };
+            fixes.push((k as u64 * 1_000_000_000, [e, north + bias]));
+        }
+        let m = match_fixes(&n, &fixes, 1.0);
+        for (k, place) in m.iter().enumerate() {
+            let e = 10.0 * k as f64;
+            let track = place.map(|p| p.0);
+            match e {
+                e if e < 100.0 => assert_eq!(track, Some(0), "fix {k}: {m:?}"),
+                // The ends of X lie on two tracks at once.
+                100.0 | 140.0 => assert!(track.is_some(), "fix {k}: {m:?}"),
+                e if e < 140.0 => assert_eq!(track, Some(2), "fix {k}: {m:?}"),
+                _ => assert_eq!(track, Some(1), "fix {k}: {m:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_tunnel_between_fixes_is_bridged_on_the_route_by_the_imu() {
+        let n = two_tracks();
+        // 10 m/s on A from 0 to 80 m (fixes), then 12 s without GNSS, then B from 200 m.
+        let mut motion = Motion::default();
+        for k in 0..=8u64 {
+            let t = k * 1_000_000_000;
+            motion.fixes.push((t, n.to_geodetic((0, 10.0 * k as f64))));
+            motion.speeds.push((t, 10.0));
+        }
+        for k in 20..=25u64 {
+            let t = k * 1_000_000_000;
+            let along = 80.0 + 10.0 * (k - 8) as f64 - n.tracks[2].length_m() + 40.0;
+            motion.fixes.push((t, n.to_geodetic((1, along))));
+            motion.speeds.push((t, 10.0));
+        }
+        // The IMU reads 0.05 m/s² too much: its drift is taken out.
+        for k in 0..=25_00u64 {
+            motion.accel.push((k * 10_000_000, 0.05));
+        }
+        let timeline = Timeline::new(&n, &motion, 1.0);
+        let mid = timeline.at(12_000_000_000).unwrap();
+        // 40 m after 80 m on A at 12 s: 20 m past the switch at 100 m, on X.
+        assert_eq!(mid.track, 2, "{mid:?}");
+        assert!((mid.along_m - 20.0).abs() < 0.5, "{mid:?}");
+        let later = timeline.at(18_000_000_000).unwrap();
+        assert_eq!(later.track, 1);
+        assert_eq!(later.dir, 1.0);
+    }
+}

@@ -1,0 +1,973 @@
+//! The tracker (`msas-analyze track`, CONTRACT §8): a particle filter over (track, along-track
+//! position, direction, speed) on a magnetic map, causal throughout.
+//!
+//! * **Motion**: every 50 ms each particle's speed follows the IMU's forward specific force
+//!   (its bias estimated against the GNSS speed while there is one) with a random walk of
+//!   [`ACCEL_NOISE_MPS2`]; its position follows its speed; at a switch it takes one of the
+//!   tracks that continue its motion, at random, so that every branch keeps particles.
+//! * **Magnetic measurement**: the field norm of every sensor over the last [`WINDOW_M`]
+//!   (50 ms bins), placed by each particle on its own track behind it (its speed now, the
+//!   IMU's speed changes back in time), compared with the map with the thesis's L1 distance
+//!   after removing each sensor's mean (offsets and slow drift do not count); the fused mean
+//!   residual `R` becomes a likelihood `exp(−λ (R − R_min) / R_ref)`, `R_ref` the running
+//!   level of the best residual (a Laplace likelihood whose scale the data set), every
+//!   [`UPDATE_M`] of travel.
+//! * **GNSS** where present and used: position (σ [`GNSS_SIGMA_M`]) and speed (σ 0.2 m/s).
+//! * **Resampling** per hypothesis (track and direction): each keeps at least a twentieth of
+//!   the particles while its weight is above 10⁻⁴, so that a parallel track stays alive until
+//!   the signatures decide.
+//! * **Cold start** (and recovery when lost): a global search of the window over every track,
+//!   direction, position (1 m) and speed (2-40 m/s, 5 % steps), whose best candidates are
+//!   injected as particles (sensor-resetting localization, Lenser & Veloso 2000).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
+use rand::{RngExt as _, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use super::map::Map;
+use super::Network;
+use crate::core::calfile::CalibrationFile;
+use crate::core::kinds::SensorId;
+use crate::core::samples::open_recording;
+use crate::error::{Error, Result};
+use crate::localize::runs::LatLon;
+
+/// Length of the magnetic window, m.
+pub const WINDOW_M: f64 = 30.0;
+/// Travel between two magnetic updates, m.
+pub const UPDATE_M: f64 = 2.0;
+/// A bin of samples, ns (10 samples at 200 Hz).
+const BIN_NS: u64 = 50_000_000;
+/// Bins kept (12 s).
+const MAX_BINS: usize = 240;
+/// Bins of a window at most (evenly thinned).
+const MAX_WINDOW_BINS: usize = 48;
+/// Random walk of the speed, m/s² (1 σ).
+pub const ACCEL_NOISE_MPS2: f64 = 0.08;
+/// GNSS position noise, m (1 σ).
+pub const GNSS_SIGMA_M: f64 = 1.5;
+/// GNSS speed noise, m/s.
+const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
+/// Weight of one magnetic update.
+const LAMBDA: f64 = 3.0;
+/// A hypothesis' share of the particles while it is alive.
+const MIN_SHARE: f64 = 0.05;
+/// Below this weight a hypothesis dies.
+const ALIVE: f64 = 1e-4;
+/// A track is named once its probability is this high.
+pub const NAMED: f64 = 0.8;
+/// Rows every this many ns (0.1 s).
+pub const ROW_NS: u64 = 100_000_000;
+
+/// How GNSS is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GnssUse {
+    /// Where the recording has it (but in the outages).
+    All,
+    /// Not at all.
+    None,
+}
+
+/// What `track` is asked.
+#[derive(Debug, Clone)]
+pub struct TrackOptions {
+    /// The recording.
+    pub recording: PathBuf,
+    /// MAPDIR.
+    pub map: PathBuf,
+    /// Calibration to apply.
+    pub calibration: Option<PathBuf>,
+    /// How GNSS is used.
+    pub gnss: GnssUse,
+    /// GNSS withheld in these spans, Unix s.
+    pub outages: Vec<(f64, f64)>,
+    /// Particles.
+    pub particles: usize,
+    /// Seed of the filter's random numbers.
+    pub seed: u64,
+    /// Track from this time only, Unix s (a cold start there).
+    pub start_unix_s: Option<f64>,
+    /// Up to this time, Unix s.
+    pub end_unix_s: Option<f64>,
+}
+
+impl TrackOptions {
+    /// The defaults for a recording and a map.
+    pub fn new(recording: PathBuf, map: PathBuf) -> Self {
+        TrackOptions {
+            recording,
+            map,
+            calibration: None,
+            gnss: GnssUse::All,
+            outages: Vec::new(),
+            particles: 1500,
+            seed: 1,
+            start_unix_s: None,
+            end_unix_s: None,
+        }
+    }
+
+    fn withheld(&self, t_s: f64) -> bool {
+        self.gnss == GnssUse::None || self.outages.iter().any(|&(a, b)| (a..=b).contains(&t_s))
+    }
+}
+
+/// One row of `track.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// Time, Unix s.
+    pub unix_time_s: f64,
+    /// Track, when the filter can tell.
+    pub track_id: Option<String>,
+    /// Along that track (the most probable one), m.
+    pub along_m: f64,
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+    /// Speed, m/s.
+    pub speed_mps: f64,
+    /// 1-σ along-track uncertainty, m.
+    pub sigma_m: f64,
+    /// Whether a GNSS fix was used in the last 1.5 s.
+    pub gnss_used: bool,
+    /// Probability of every track (in the map's order).
+    pub probability: Vec<f64>,
+    /// The most probable track's index.
+    pub best_track: usize,
+}
+
+/// What the tracker produced.
+#[derive(Debug, Clone)]
+pub struct Tracked {
+    /// The rows.
+    pub rows: Vec<Row>,
+    /// The GNSS fixes withheld from the filter: time, Unix s, and position.
+    pub withheld: Vec<(f64, LatLon)>,
+    /// Samples read.
+    pub samples: u64,
+    /// Seconds of recording tracked.
+    pub span_s: f64,
+    /// Global searches run.
+    pub searches: usize,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hist {
+    track: usize,
+    /// Where it left that track, m.
+    at_m: f64,
+    dir: f64,
+    /// Where it entered the current one, m.
+    entered_m: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Particle {
+    track: usize,
+    along_m: f64,
+    dir: f64,
+    speed_mps: f64,
+    log_w: f64,
+    hist: Option<Hist>,
+}
+
+/// A bin of samples: mid time, the IMU's velocity change so far, per sensor mean norm.
+#[derive(Debug, Clone)]
+struct Bin {
+    t_s: f64,
+    u_mps: f64,
+    norm: Vec<f32>,
+}
+
+/// The bins of a window and where each lies behind the newest (for a speed `v`: `v·tau − a`).
+struct Window {
+    /// Per bin, per map sensor: measured norm minus nothing (means removed per particle).
+    forward: Vec<Vec<f32>>,
+    backward: Vec<Vec<f32>>,
+    tau_s: Vec<f64>,
+    a_m: Vec<f64>,
+}
+
+struct Filter<'a> {
+    map: &'a Map,
+    network: &'a Network,
+    particles: Vec<Particle>,
+    target: usize,
+    rng: ChaCha8Rng,
+    /// Per junction node and direction (+1, −1): the continuations.
+    continuations: HashMap<(usize, i64, bool), Vec<(usize, f64, f64)>>,
+    r_ref: Option<f64>,
+    sensors: usize,
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+impl<'a> Filter<'a> {
+    fn new(map: &'a Map, target: usize, seed: u64) -> Self {
+        let network = &map.file.network;
+        let mut continuations = HashMap::new();
+        for j in &network.junctions {
+            for p in [j.a, j.b] {
+                for dir in [1.0, -1.0] {
+                    continuations.insert(
+                        (p.0, (p.1 * 1000.0).round() as i64, dir > 0.0),
+                        network.continuations(p.0, p.1, dir),
+                    );
+                }
+            }
+        }
+        Filter {
+            map,
+            network,
+            particles: Vec::new(),
+            target,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            continuations,
+            r_ref: None,
+            sensors: map.file.sensors.len(),
+        }
+    }
+
+    fn step(&mut self, accel_mps2: f64, dt_s: f64) {
+        let sd = ACCEL_NOISE_MPS2 * dt_s.sqrt();
+        for k in 0..self.particles.len() {
+            let noise = normal(&mut self.rng);
+            let p = &mut self.particles[k];
+            p.speed_mps = (p.speed_mps + accel_mps2 * dt_s + sd * noise).max(0.0);
+            let from = p.along_m;
+            let to = from + p.dir * p.speed_mps * dt_s;
+            let mut moved = *p;
+            moved.along_m = to;
+            for a in self.network.junctions_between(p.track, from, to) {
+                let key = (p.track, (a * 1000.0).round() as i64, p.dir > 0.0);
+                let options = self.continuations.get(&key).cloned().unwrap_or_default();
+                if options.is_empty() {
+                    continue;
+                }
+                let pick = options[self.rng.random_range(0..options.len())];
+                if pick.0 != p.track {
+                    let rest = (to - a).abs();
+                    moved = Particle {
+                        track: pick.0,
+                        along_m: pick.1 + pick.2 * rest,
+                        dir: pick.2,
+                        hist: Some(Hist {
+                            track: p.track,
+                            at_m: a,
+                            dir: p.dir,
+                            entered_m: pick.1,
+                        }),
+                        ..*p
+                    };
+                    break;
+                }
+            }
+            let length = self.network.tracks[moved.track].length_m();
+            if moved.along_m < 0.0 || moved.along_m > length {
+                moved.along_m = moved.along_m.clamp(0.0, length);
+                moved.speed_mps = 0.0;
+            }
+            *p = moved;
+        }
+    }
+
+    /// The map cell row at `x` on the particle's track or, behind where it entered, on the
+    /// track it came from.
+    fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
+        let (track, along) = match p.hist {
+            Some(h) if p.dir * (x - h.entered_m) < 0.0 => {
+                (h.track, h.at_m - h.dir * (p.dir * (h.entered_m - x)))
+            }
+            _ => (p.track, x),
+        };
+        let cells = &self.map.mean[track];
+        let cell = (along / self.map.file.spacing_m).round();
+        if cell < 0.0 {
+            return None;
+        }
+        let cell = cell as usize;
+        cells.get(cell * self.sensors..(cell + 1) * self.sensors)
+    }
+
+    /// The fused mean residual of a particle against the window (None without enough data).
+    fn residual(&self, p: &Particle, w: &Window, speed_mps: f64) -> Option<f64> {
+        let s = self.sensors;
+        let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
+        let mut rows: Vec<&[f32]> = Vec::with_capacity(w.tau_s.len());
+        let mut which = Vec::with_capacity(w.tau_s.len());
+        for j in 0..w.tau_s.len() {
+            let back = speed_mps * w.tau_s[j] - w.a_m[j];
+            if let Some(r) = self.row(p, p.along_m - p.dir * back) {
+                rows.push(r);
+                which.push(j);
+            }
+        }
+        if rows.len() * 2 < w.tau_s.len() {
+            return None;
+        }
+        let mut sum_m = vec![0.0f32; s];
+        let mut sum_map = vec![0.0f32; s];
+        let mut n = vec![0u32; s];
+        for (r, &j) in rows.iter().zip(&which) {
+            let m = &meas[j];
+            for k in 0..s {
+                let (a, b) = (m[k], r[k]);
+                if a.is_finite() && b.is_finite() {
+                    sum_m[k] += a;
+                    sum_map[k] += b;
+                    n[k] += 1;
+                }
+            }
+        }
+        let mut offset = vec![0.0f32; s];
+        for k in 0..s {
+            if n[k] > 0 {
+                offset[k] = (sum_m[k] - sum_map[k]) / n[k] as f32;
+            }
+        }
+        let mut total = 0.0f64;
+        let mut count = 0u64;
+        for (r, &j) in rows.iter().zip(&which) {
+            let m = &meas[j];
+            let mut acc = 0.0f32;
+            let mut c = 0u32;
+            for k in 0..s {
+                let d = m[k] - r[k] - offset[k];
+                if d.is_finite() {
+                    acc += d.abs();
+                    c += 1;
+                }
+            }
+            total += f64::from(acc);
+            count += u64::from(c);
+        }
+        (count as usize * 2 >= w.tau_s.len() * s).then(|| total / count as f64)
+    }
+
+    fn magnetic_update(&mut self, w: &Window) {
+        let residuals: Vec<Option<f64>> = {
+            let this = &*self;
+            let work = |ps: &[Particle]| -> Vec<Option<f64>> {
+                ps.iter()
+                    .map(|p| this.residual(p, w, p.speed_mps))
+                    .collect()
+            };
+            let (a, b) = self.particles.split_at(self.particles.len() / 2);
+            std::thread::scope(|scope| {
+                let h = scope.spawn(|| work(b));
+                let mut out = work(a);
+                out.extend(h.join().unwrap_or_default());
+                out
+            })
+        };
+        if residuals.len() != self.particles.len() {
+            return;
+        }
+        let best = residuals
+            .iter()
+            .flatten()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        if !best.is_finite() {
+            return;
+        }
+        let r_ref = match self.r_ref {
+            Some(r) => 0.95 * r + 0.05 * best,
+            None => best,
+        };
+        self.r_ref = Some(r_ref);
+        for (p, r) in self.particles.iter_mut().zip(&residuals) {
+            let r = r.unwrap_or(best + r_ref);
+            p.log_w -= LAMBDA * (r - best) / r_ref.max(1e-6);
+        }
+        self.normalise();
+    }
+
+    fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>) {
+        for p in &mut self.particles {
+            let q = self.network.tracks[p.track].point(p.along_m);
+            let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
+            p.log_w -= (0.5 * d2 / (GNSS_SIGMA_M * GNSS_SIGMA_M)).min(12.5);
+            if let Some(v) = speed {
+                let dv = p.speed_mps - v;
+                p.log_w -=
+                    (0.5 * dv * dv / (GNSS_SPEED_SIGMA_MPS * GNSS_SPEED_SIGMA_MPS)).min(12.5);
+            }
+        }
+        self.normalise();
+    }
+
+    fn normalise(&mut self) {
+        let max = self
+            .particles
+            .iter()
+            .map(|p| p.log_w)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
+            return;
+        }
+        let sum: f64 = self.particles.iter().map(|p| (p.log_w - max).exp()).sum();
+        let shift = max + sum.ln();
+        for p in &mut self.particles {
+            p.log_w -= shift;
+        }
+    }
+
+    fn ess(&self) -> f64 {
+        let s2: f64 = self.particles.iter().map(|p| (2.0 * p.log_w).exp()).sum();
+        1.0 / s2.max(1e-300)
+    }
+
+    /// Resampling per hypothesis (track, direction).
+    fn resample(&mut self) {
+        let mut groups: HashMap<(usize, bool), Vec<usize>> = HashMap::new();
+        for (i, p) in self.particles.iter().enumerate() {
+            groups.entry((p.track, p.dir > 0.0)).or_default().push(i);
+        }
+        let mut keys: Vec<_> = groups.keys().copied().collect();
+        keys.sort_unstable();
+        let mut out = Vec::with_capacity(self.target * 2);
+        for key in keys {
+            let members = &groups[&key];
+            let weight: f64 = members.iter().map(|&i| self.particles[i].log_w.exp()).sum();
+            if weight < ALIVE {
+                continue;
+            }
+            let n = ((weight * self.target as f64).round() as usize)
+                .max((MIN_SHARE * self.target as f64) as usize)
+                .max(1);
+            // Systematic resampling within the group.
+            let step = weight / n as f64;
+            let mut u = self.rng.random_range(0.0..step);
+            let mut c = 0.0;
+            let mut k = 0;
+            for &i in members {
+                c += self.particles[i].log_w.exp();
+                while u < c && k < n {
+                    let mut p = self.particles[i];
+                    p.log_w = step.ln();
+                    p.along_m += 0.05 * normal(&mut self.rng);
+                    p.speed_mps = (p.speed_mps + 0.03 * normal(&mut self.rng)).max(0.0);
+                    out.push(p);
+                    u += step;
+                    k += 1;
+                }
+            }
+        }
+        if !out.is_empty() {
+            self.particles = out;
+            self.normalise();
+        }
+    }
+
+    /// The posterior: per track probability, and on the best track (its main direction) the
+    /// mean along, its σ and the mean speed.
+    fn estimate(&self) -> (Vec<f64>, usize, f64, f64, f64) {
+        let tracks = self.network.tracks.len();
+        let mut prob = vec![0.0; tracks];
+        for p in &self.particles {
+            prob[p.track] += p.log_w.exp();
+        }
+        let best = (0..tracks)
+            .max_by(|&a, &b| prob[a].total_cmp(&prob[b]))
+            .unwrap_or(0);
+        let (mut w, mut s, mut s2, mut v) = (0.0, 0.0, 0.0, 0.0);
+        for p in self.particles.iter().filter(|p| p.track == best) {
+            let q = p.log_w.exp();
+            w += q;
+            s += q * p.along_m;
+            v += q * p.speed_mps;
+        }
+        let mean = s / w.max(1e-300);
+        for p in self.particles.iter().filter(|p| p.track == best) {
+            s2 += p.log_w.exp() * (p.along_m - mean).powi(2);
+        }
+        let sigma = (s2 / w.max(1e-300) + 0.3 * 0.3).sqrt();
+        (prob, best, mean, sigma, v / w.max(1e-300))
+    }
+
+    fn mean_speed(&self) -> f64 {
+        self.particles
+            .iter()
+            .map(|p| p.log_w.exp() * p.speed_mps)
+            .sum()
+    }
+
+    /// The global search: the best candidates over every track, direction, position and
+    /// speed, `count` of them as (particle, residual).
+    fn search(&self, w: &Window, count: usize) -> Vec<Particle> {
+        let mut speeds = Vec::new();
+        let mut v = 2.0;
+        while v <= 40.0 {
+            speeds.push(v);
+            v *= 1.05;
+        }
+        // A thinner window: every other bin.
+        let thin = Window {
+            forward: w.forward.iter().step_by(2).cloned().collect(),
+            backward: w.backward.iter().step_by(2).cloned().collect(),
+            tau_s: w.tau_s.iter().step_by(2).copied().collect(),
+            a_m: w.a_m.iter().step_by(2).copied().collect(),
+        };
+        let mut jobs = Vec::new();
+        for (t, track) in self.network.tracks.iter().enumerate() {
+            let mut x = 0.0;
+            while x <= track.length_m() {
+                for dir in [1.0, -1.0] {
+                    jobs.push((t, x, dir));
+                }
+                x += 1.0;
+            }
+        }
+        let run = |jobs: &[(usize, f64, f64)]| -> Vec<(f64, Particle)> {
+            let mut out = Vec::with_capacity(jobs.len());
+            for &(track, x, dir) in jobs {
+                let mut best = (f64::INFINITY, 0.0);
+                for &v in &speeds {
+                    let p = Particle {
+                        track,
+                        along_m: x,
+                        dir,
+                        speed_mps: v,
+                        log_w: 0.0,
+                        hist: None,
+                    };
+                    if let Some(r) = self.residual(&p, &thin, v) {
+                        if r < best.0 {
+                            best = (r, v);
+                        }
+                    }
+                }
+                if best.0.is_finite() {
+                    out.push((
+                        best.0,
+                        Particle {
+                            track,
+                            along_m: x,
+                            dir,
+                            speed_mps: best.1,
+                            log_w: 0.0,
+                            hist: None,
+                        },
+                    ));
+                }
+            }
+            out
+        };
+        let (a, b) = jobs.split_at(jobs.len() / 2);
+        let mut all = std::thread::scope(|scope| {
+            let h = scope.spawn(|| run(b));
+            let mut out = run(a);
+            out.extend(h.join().unwrap_or_default());
+            out
+        });
+        all.sort_by(|x, y| x.0.total_cmp(&y.0));
+        all.truncate(count);
+        all.into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %).
+    fn inject(&mut self, fresh: &[Particle], share: f64) {
+        if fresh.is_empty() {
+            return;
+        }
+        let n = ((self.particles.len().max(self.target) as f64) * share) as usize;
+        self.particles.sort_by(|a, b| b.log_w.total_cmp(&a.log_w));
+        self.particles
+            .truncate(self.particles.len().saturating_sub(n));
+        let keep: f64 = self.particles.iter().map(|p| p.log_w.exp()).sum();
+        let each = ((1.0 - keep).max(share) / n.max(1) as f64).ln();
+        for i in 0..n {
+            let mut p = fresh[i % fresh.len()];
+            p.along_m += 0.5 * normal(&mut self.rng);
+            p.speed_mps *= 1.0 + 0.02 * normal(&mut self.rng);
+            p.log_w = each;
+            self.particles.push(p);
+        }
+        self.normalise();
+    }
+
+    /// Particles around the places of a fix on every track within 20 m, both directions.
+    fn start_at_fix(&mut self, plane: [f64; 2], speed: f64) {
+        let mut places = Vec::new();
+        for (t, track) in self.network.tracks.iter().enumerate() {
+            let q = track.project(plane);
+            if q.distance_m < 20.0 {
+                places.push((t, q.along_m));
+            }
+        }
+        if places.is_empty() {
+            return;
+        }
+        self.particles.clear();
+        for i in 0..self.target {
+            let (t, a) = places[i % places.len()];
+            let dir = if (i / places.len()) % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            };
+            self.particles.push(Particle {
+                track: t,
+                along_m: a + 2.0 * normal(&mut self.rng),
+                dir,
+                speed_mps: (speed + 0.3 * normal(&mut self.rng)).max(0.0),
+                log_w: 0.0,
+                hist: None,
+            });
+        }
+        self.normalise();
+    }
+}
+
+/// Runs the tracker over a recording; `progress(share done 0-1)`.
+pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(Map, Tracked)> {
+    let map = Map::load(&options.map)?;
+    let mut recording = open_recording(&options.recording)?;
+    let present = crate::core::samples::require_magnetometers(&recording, &options.recording)?;
+    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &present)?;
+    let map_sensors: Vec<SensorId> = map
+        .file
+        .sensors
+        .iter()
+        .filter_map(|k| SensorId::parse(k))
+        .collect();
+    let lateral = &map.file.lateral_m;
+    // For each map sensor k: which measured sensor feeds it going forward and backward.
+    let mirror_of = |k: usize| {
+        (0..map_sensors.len()).find(|&j| {
+            map_sensors[j].family == map_sensors[k].family && (lateral[j] + lateral[k]).abs() < 0.02
+        })
+    };
+    let mirror: Vec<Option<usize>> = (0..map_sensors.len()).map(mirror_of).collect();
+    let slot: HashMap<String, usize> = map_sensors
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| present.contains(s))
+        .map(|(i, s)| (s.topic(), i))
+        .collect();
+    if slot.is_empty() {
+        return Err(Error::Input(format!(
+            "{}: none of the map's sensors ({}) is in the recording",
+            options.recording.display(),
+            map.file.sensors.join(", ")
+        )));
+    }
+    let cal: Vec<Option<crate::core::calfile::SensorCalibration>> = map_sensors
+        .iter()
+        .map(|s| calibration.as_ref().map(|c| c.sensor(*s)))
+        .collect();
+    let imu_topic = recording
+        .elements(SensorKind::Imu)
+        .first()
+        .map(|&e| sensor_topic(e, SensorKind::Imu));
+    let (first_ns, last_ns) = recording.time_span_ns().unwrap_or((0, 0));
+    let from_ns = options
+        .start_unix_s
+        .map_or(first_ns, |s| ((s * 1e9) as u64).max(first_ns));
+    let to_ns = options
+        .end_unix_s
+        .map_or(last_ns.saturating_add(1), |s| (s * 1e9) as u64);
+    let _ = recording.array_config()?;
+    let mut topics: Vec<String> = slot.keys().cloned().collect();
+    topics.push(GNSS_FIX.to_owned());
+    topics.push(GNSS_VELOCITY.to_owned());
+    topics.extend(imu_topic.clone());
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let network = &map.file.network;
+    let n = map_sensors.len();
+    let mut filter = Filter::new(&map, options.particles, options.seed);
+    let mut messages = recording.raw_messages_between(&refs, from_ns, to_ns)?;
+
+    #[derive(Deserialize)]
+    struct FieldOnly {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+    #[derive(Deserialize)]
+    struct ImuOnly {
+        accel: msas_mcap::messages::Vector3,
+    }
+
+    let mut bins: std::collections::VecDeque<Bin> = std::collections::VecDeque::new();
+    let mut cur_sum = vec![0.0f64; n];
+    let mut cur_n = vec![0u32; n];
+    let mut bin_start = from_ns - from_ns % BIN_NS;
+    let mut u = 0.0f64; // integrated IMU specific force, m/s
+    let mut accel_sum = (0.0f64, 0u32);
+    let mut last_accel = 0.0;
+    let mut bias = 0.0f64;
+    let mut bias_ref: Option<(f64, f64, f64)> = None; // (t, gnss speed, u) at the last GNSS speed
+    let mut odometry = 0.0f64;
+    let mut last_update_odo = f64::NEG_INFINITY;
+    let mut last_search_s = f64::NEG_INFINITY;
+    let mut searches = 0usize;
+    let mut last_gnss_used_s = f64::NEG_INFINITY;
+    let mut pending_fix: Option<(f64, [f64; 2])> = None;
+    let mut pending_speed: Option<(f64, f64)> = None;
+    let mut rows = Vec::new();
+    let mut withheld = Vec::new();
+    let mut next_row_ns = from_ns.div_ceil(ROW_NS) * ROW_NS;
+    let mut samples = 0u64;
+    let span = (to_ns.min(last_ns) - from_ns).max(1) as f64;
+    let mut last_progress = 0.0;
+    let mut last_sample_ns = 0u64;
+
+    let path = options.recording.display().to_string();
+    loop {
+        let next = messages.next_raw()?;
+        let Some(m) = next else { break };
+        let t = m.log_time_ns;
+        let bad = |e: serde_json::Error| {
+            Error::Data(format!("{path}: a {} message is not valid: {e}", m.topic))
+        };
+        // Close the bins before this message.
+        while t >= bin_start + BIN_NS {
+            let t_s = (bin_start + BIN_NS / 2) as f64 / 1e9;
+            let dt_s = BIN_NS as f64 / 1e9;
+            let a = if accel_sum.1 > 0 {
+                accel_sum.0 / f64::from(accel_sum.1)
+            } else {
+                last_accel
+            };
+            last_accel = a;
+            accel_sum = (0.0, 0);
+            let a = if imu_topic.is_some() { a - bias } else { 0.0 };
+            u += a * dt_s;
+            let norm: Vec<f32> = (0..n)
+                .map(|k| {
+                    if cur_n[k] > 0 {
+                        (cur_sum[k] / f64::from(cur_n[k])) as f32
+                    } else {
+                        f32::NAN
+                    }
+                })
+                .collect();
+            cur_sum.iter_mut().for_each(|x| *x = 0.0);
+            cur_n.iter_mut().for_each(|x| *x = 0);
+            bins.push_back(Bin {
+                t_s,
+                u_mps: u,
+                norm,
+            });
+            if bins.len() > MAX_BINS {
+                bins.pop_front();
+            }
+            // GNSS first (it belongs to this time), then the motion.
+            if let Some((ft, plane)) = pending_fix.take() {
+                let speed = pending_speed
+                    .filter(|(st, _)| (st - ft).abs() < 0.6)
+                    .map(|s| s.1);
+                if filter.particles.is_empty() {
+                    filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                } else {
+                    filter.gnss_update(plane, speed);
+                }
+                last_gnss_used_s = ft;
+            }
+            if let Some((st, v)) = pending_speed.take() {
+                // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
+                if let Some((t0, v0, u0)) = bias_ref {
+                    if st - t0 >= 10.0 && imu_topic.is_some() {
+                        let err = ((u - u0) - (v - v0)) / (st - t0);
+                        bias += 0.5 * err;
+                        bias_ref = Some((st, v, u));
+                    }
+                } else {
+                    bias_ref = Some((st, v, u));
+                }
+            }
+            if !filter.particles.is_empty() {
+                filter.step(a, dt_s);
+                odometry += filter.mean_speed() * dt_s;
+            }
+            // The magnetic update.
+            let due = odometry - last_update_odo >= UPDATE_M;
+            let moving = filter.particles.is_empty() || filter.mean_speed() > 0.5;
+            if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
+                let v_now = if filter.particles.is_empty() {
+                    15.0
+                } else {
+                    filter.mean_speed()
+                };
+                if let Some(w) = window(&bins, v_now, n, &mirror) {
+                    if !filter.particles.is_empty() {
+                        filter.magnetic_update(&w);
+                        last_update_odo = odometry;
+                        if filter.ess() < filter.particles.len() as f64 / 2.0 {
+                            filter.resample();
+                        }
+                    }
+                    let (prob, best, _, sigma, _) = if filter.particles.is_empty() {
+                        (vec![0.0], 0, 0.0, f64::INFINITY, 0.0)
+                    } else {
+                        filter.estimate()
+                    };
+                    let settled = prob[best] > 0.95 && sigma < 5.0;
+                    let recent_gnss = t_s - last_gnss_used_s < 5.0;
+                    if !settled
+                        && !recent_gnss
+                        && t_s - last_search_s >= 2.0
+                        && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
+                    {
+                        let fresh = filter.search(&w, options.particles / 4);
+                        searches += 1;
+                        last_search_s = t_s;
+                        if filter.particles.is_empty() {
+                            filter.particles = fresh
+                                .iter()
+                                .cycle()
+                                .take(options.particles)
+                                .copied()
+                                .collect();
+                            for p in &mut filter.particles {
+                                p.along_m += 0.5 * normal(&mut filter.rng);
+                                p.speed_mps *= 1.0 + 0.02 * normal(&mut filter.rng);
+                            }
+                            filter.normalise();
+                        } else {
+                            filter.inject(&fresh, 0.3);
+                        }
+                        last_update_odo = odometry;
+                    }
+                }
+            }
+            bin_start += BIN_NS;
+            // Rows.
+            while next_row_ns < bin_start && next_row_ns < to_ns {
+                if !filter.particles.is_empty() {
+                    let (prob, best, along, sigma, speed) = filter.estimate();
+                    let at = network.to_geodetic((best, along));
+                    let t_row = next_row_ns as f64 / 1e9;
+                    rows.push(Row {
+                        unix_time_s: t_row,
+                        track_id: (prob[best] >= NAMED).then(|| network.tracks[best].id.clone()),
+                        along_m: along,
+                        lat: at.lat,
+                        lon: at.lon,
+                        speed_mps: speed,
+                        sigma_m: sigma,
+                        gnss_used: t_row - last_gnss_used_s < 1.5,
+                        probability: prob,
+                        best_track: best,
+                    });
+                }
+                next_row_ns += ROW_NS;
+            }
+        }
+        match &**m.topic {
+            GNSS_FIX => {
+                let f: msas_mcap::messages::LocationFix =
+                    serde_json::from_slice(m.data).map_err(bad)?;
+                let fix = LatLon {
+                    lat: f.latitude,
+                    lon: f.longitude,
+                };
+                let t_s = t as f64 / 1e9;
+                if options.withheld(t_s) {
+                    withheld.push((t_s, fix));
+                } else {
+                    pending_fix = Some((t_s, network.to_plane(fix)));
+                }
+            }
+            GNSS_VELOCITY => {
+                let v: msas_mcap::messages::GnssVelocity =
+                    serde_json::from_slice(m.data).map_err(bad)?;
+                let t_s = t as f64 / 1e9;
+                if !options.withheld(t_s) {
+                    pending_speed = Some((t_s, v.speed_mps));
+                }
+            }
+            topic if Some(topic) == imu_topic.as_deref() => {
+                let imu: ImuOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                accel_sum.0 += imu.accel.x;
+                accel_sum.1 += 1;
+            }
+            topic => {
+                let Some(&k) = slot.get(topic) else { continue };
+                let f: FieldOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                let mut b = [f.x, f.y, f.z];
+                if let Some(c) = &cal[k] {
+                    b = c.apply(b);
+                }
+                cur_sum[k] += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+                cur_n[k] += 1;
+                if t != last_sample_ns {
+                    samples += 1;
+                    last_sample_ns = t;
+                }
+            }
+        }
+        let done = (t - from_ns) as f64 / span;
+        if done - last_progress > 0.01 {
+            progress(done.min(1.0));
+            last_progress = done;
+        }
+    }
+    progress(1.0);
+    Ok((
+        map.clone(),
+        Tracked {
+            rows,
+            withheld,
+            samples,
+            span_s: span / 1e9,
+            searches,
+        },
+    ))
+}
+
+/// The window of the last [`WINDOW_M`] (at speed `v_now`): its bins thinned to at most
+/// [`MAX_WINDOW_BINS`], with their time behind the newest and the IMU's distance term.
+fn window(
+    bins: &std::collections::VecDeque<Bin>,
+    v_now: f64,
+    sensors: usize,
+    mirror: &[Option<usize>],
+) -> Option<Window> {
+    let newest = bins.back()?;
+    // a_j = ∫ (u_now − u(t)) dt from t_j to now.
+    let mut chosen = Vec::new();
+    let mut a = 0.0;
+    let mut prev = newest;
+    for b in bins.iter().rev() {
+        a += (newest.u_mps - b.u_mps) * (prev.t_s - b.t_s);
+        prev = b;
+        let tau = newest.t_s - b.t_s;
+        let back = v_now.max(0.5) * tau - a;
+        if back > WINDOW_M {
+            break;
+        }
+        chosen.push((b, tau, a));
+    }
+    if chosen.len() < 10 {
+        return None;
+    }
+    let stride = chosen.len().div_ceil(MAX_WINDOW_BINS);
+    let chosen: Vec<_> = chosen.into_iter().step_by(stride).collect();
+    let forward = chosen.iter().map(|(b, _, _)| b.norm.clone()).collect();
+    let backward = chosen
+        .iter()
+        .map(|(b, _, _)| {
+            (0..sensors)
+                .map(|k| mirror[k].map_or(f32::NAN, |j| b.norm[j]))
+                .collect()
+        })
+        .collect();
+    Some(Window {
+        forward,
+        backward,
+        tau_s: chosen.iter().map(|c| c.1).collect(),
+        a_m: chosen.iter().map(|c| c.2).collect(),
+    })
+}

@@ -1,0 +1,739 @@
+//! The railway scenario: a small track network (two parallel tracks 4 m apart and a crossover
+//! between them), a tunnel without GNSS that holds the crossover's switch, and a train with the
+//! array across it driving survey runs (survey-grade GNSS) over every track and test runs
+//! (an ordinary receiver) through the tunnel.
+//!
+//! Every run is a capture of its own, `DIR/survey-NN/` or `DIR/test-NN/` (`capture.txt`,
+//! `truth.json` with the train's track and `along_m` every 0.1 s), beside `DIR/tracks.geojson`
+//! (the network, CONTRACT §8) and `DIR/network.json` (the scenario: tracks, tunnel, runs). The
+//! buried objects, the array's sensors and the train are the same in every run; the interference,
+//! the sensors' drift, the speeds and the receiver's errors are each run's own.
+
+use std::io::{self, BufWriter};
+use std::path::{Path as FsPath, PathBuf};
+
+use rand::{RngExt as _, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::array::SimArray;
+use crate::capture::ElementReading;
+use crate::drive::{normal, one_object, OBJECTS, ORIGIN, SENSOR_HEIGHT_M, STANDARD_GRAVITY_MPS2};
+use crate::field::{dipoles_field_ut, Dipole};
+use crate::geometry::{add, norm, Rotation, Vec3};
+use crate::gnss::GnssFix;
+use crate::route::{Path, STEP_M};
+use crate::truth::Truth;
+use crate::world::{Drift, Interference, World};
+use crate::{Model, SimOptions};
+
+/// The scenario's knobs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkOptions {
+    /// Length of the two parallel tracks, m.
+    pub length_m: f64,
+    /// Distance between the parallel tracks' centre lines, m.
+    pub spacing_m: f64,
+    /// Where the crossover leaves track A, m along A.
+    pub switch_m: f64,
+    /// Length of the crossover along the tracks, m (a 1:9 double turnout between tracks 4 m
+    /// apart is about 40 m).
+    pub crossover_m: f64,
+    /// The tunnel: from and to, m along A (the same stretch of B and of the crossover).
+    pub tunnel_m: (f64, f64),
+    /// Survey runs per route (A, B, and A–crossover–B).
+    pub survey_runs: u32,
+    /// Test runs: in turn A–crossover–B, A, A–crossover–B, B.
+    pub test_runs: u32,
+    /// Range of the cruising speed, m/s.
+    pub speed_mps: (f64, f64),
+    /// How hard the world is ([`World::TRAIN`] by default).
+    pub world: World,
+}
+
+impl Default for NetworkOptions {
+    fn default() -> Self {
+        NetworkOptions {
+            length_m: 2500.0,
+            spacing_m: 4.0,
+            switch_m: 1200.0,
+            crossover_m: 40.0,
+            tunnel_m: (600.0, 1900.0),
+            survey_runs: 2,
+            test_runs: 4,
+            speed_mps: (12.0, 20.0),
+            world: World::TRAIN,
+        }
+    }
+}
+
+impl NetworkOptions {
+    /// Checks that the network can be built: an error names the knob.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(500.0..=20_000.0).contains(&self.length_m) {
+            return Err(format!(
+                "length must be 500 to 20000 m, not {}",
+                self.length_m
+            ));
+        }
+        if !(2.5..=50.0).contains(&self.spacing_m) {
+            return Err(format!(
+                "spacing must be 2.5 to 50 m, not {}",
+                self.spacing_m
+            ));
+        }
+        if !(20.0..=300.0).contains(&self.crossover_m) {
+            return Err(format!(
+                "crossover must be 20 to 300 m, not {}",
+                self.crossover_m
+            ));
+        }
+        if !(self.switch_m >= 200.0 && self.switch_m + self.crossover_m + 200.0 <= self.length_m) {
+            return Err(format!(
+                "the switch must be at least 200 m from either end of the {} m tracks, not at {} m",
+                self.length_m, self.switch_m
+            ));
+        }
+        let (a, b) = self.tunnel_m;
+        if !(0.0 <= a && a < b && b <= self.length_m) {
+            return Err(format!(
+                "the tunnel {a}-{b} m is not on the {} m tracks",
+                self.length_m
+            ));
+        }
+        let (lo, hi) = self.speed_mps;
+        if !(1.0 <= lo && lo <= hi && hi <= 60.0) {
+            return Err(format!(
+                "speeds must be 1 to 60 m/s, low to high, not {lo}-{hi}"
+            ));
+        }
+        if self.survey_runs == 0 {
+            return Err("a map needs at least one survey run per route".to_owned());
+        }
+        Ok(())
+    }
+}
+
+/// The track IDs.
+pub const TRACK_IDS: [&str; 3] = ["A", "B", "X"];
+
+/// A stretch of one track that a run drives.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Leg {
+    /// Index into [`TRACK_IDS`].
+    pub track: usize,
+    /// From, m along the track.
+    pub from_m: f64,
+    /// To, m along the track (greater than `from_m`).
+    pub to_m: f64,
+}
+
+/// One run of the scenario, in `network.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// `survey-01`, `test-02`, …: the run's folder.
+    pub name: String,
+    /// `survey` or `test`.
+    pub kind: String,
+    /// Its tracks in order, joined by `-` (`A-X-B`).
+    pub route: String,
+    /// The legs.
+    pub legs: Vec<Leg>,
+    /// UTC of its first sample, s.
+    pub start_unix_s: i64,
+    /// Cruising speed, m/s.
+    pub cruise_mps: f64,
+}
+
+/// `network.json`: the scenario a folder holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NetworkInfo {
+    /// The track IDs, as in `tracks.geojson`.
+    pub tracks: Vec<String>,
+    /// Each track's length, m.
+    pub track_length_m: Vec<f64>,
+    /// Where the crossover leaves A and joins B: (m along A, m along B).
+    pub switch_along_m: (f64, f64),
+    /// The tunnel, m along A.
+    pub tunnel_m: (f64, f64),
+    /// The runs.
+    pub runs: Vec<RunInfo>,
+}
+
+/// The train's place, every 0.1 s of a run (in `truth.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NetworkTruth {
+    /// The run's route (`A-X-B`).
+    pub route: String,
+    /// `survey` or `test`.
+    pub kind: String,
+    /// Time of each row, Unix s.
+    pub unix_time_s: Vec<f64>,
+    /// The track of each row.
+    pub track_id: Vec<String>,
+    /// Position along that track, m.
+    pub along_m: Vec<f64>,
+    /// Speed, m/s.
+    pub speed_mps: Vec<f64>,
+    /// Whether the row is in the tunnel (no GNSS).
+    pub in_tunnel: Vec<bool>,
+    /// When the train passes the switch (leaves A for the crossover, or passes the point on
+    /// A or B level with it), Unix s.
+    pub switch_unix_s: Option<f64>,
+}
+
+/// The network: tracks and buried objects.
+#[derive(Debug)]
+struct Network {
+    tracks: Vec<Path>,
+    /// Where a track's `along_m` = 0 lies on A's `along_m` (for the tunnel).
+    on_a_m: Vec<f64>,
+    /// The objects, sorted by east coordinate.
+    dipoles: Vec<Dipole>,
+    earth_ut: Vec3,
+    switch_on_b_m: f64,
+}
+
+/// Dipoles within this east distance of a sensor are summed, m.
+const REACH_M: f64 = 30.0;
+
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+impl Network {
+    fn new(options: &NetworkOptions, rng: &mut ChaCha8Rng) -> Self {
+        let earth = crate::field::earth_field_ut(crate::drive::EARTH_FIELD_UT, 64.0, 3.0);
+        // Gentle curves (radii of a kilometre or more), eastward.
+        let mut control = Vec::new();
+        let mut east = 0.0;
+        let mut k = 0;
+        while east < options.length_m + 400.0 {
+            let north = [0.0, 15.0, -10.0, 25.0, 5.0, -15.0][k % 6];
+            control.push([east, north]);
+            east += 400.0;
+            k += 1;
+        }
+        let a = Path::through(&control, options.length_m);
+        let b = a.parallel(options.spacing_m);
+        let s0 = options.switch_m;
+        let steps = (options.crossover_m / STEP_M * 4.0) as usize;
+        let dense: Vec<[f64; 2]> = (0..=steps)
+            .map(|i| {
+                let u = i as f64 * options.crossover_m / steps as f64;
+                let p = a.offset_point(
+                    s0 + u,
+                    options.spacing_m * smoothstep(u / options.crossover_m),
+                    0.0,
+                );
+                [p[0], p[1]]
+            })
+            .collect();
+        let x = Path::resampled(&dense, f64::INFINITY);
+        let end = x.pose(x.length_m()).0;
+        let switch_on_b_m = nearest_along(&b, end);
+        // Objects over a strip that holds both tracks: the same density per square metre as
+        // the drive's road.
+        let centre = options.spacing_m / 2.0;
+        let mut dipoles = Vec::new();
+        for class in &OBJECTS {
+            let widen = (class.lateral_max_m + centre) / class.lateral_max_m;
+            let class = crate::drive::ObjectClass {
+                lateral_max_m: class.lateral_max_m + centre,
+                depth_m: class.depth_m,
+                median_moment_am2: class.median_moment_am2,
+                per_m: class.per_m * widen,
+            };
+            let count = ((a.length_m() + 40.0) * class.per_m).round() as usize;
+            for _ in 0..count {
+                dipoles.push(one_object(&a, 0.0, centre, &class, earth, rng));
+            }
+        }
+        dipoles.sort_by(|p, q| p.position_m[0].total_cmp(&q.position_m[0]));
+        Network {
+            tracks: vec![a, b, x],
+            on_a_m: vec![0.0, 0.0, s0],
+            dipoles,
+            earth_ut: earth,
+            switch_on_b_m,
+        }
+    }
+
+    /// The objects' field at a world point, µT.
+    fn anomaly_ut(&self, point: Vec3) -> Vec3 {
+        let lo = self
+            .dipoles
+            .partition_point(|d| d.position_m[0] < point[0] - REACH_M);
+        let hi = self
+            .dipoles
+            .partition_point(|d| d.position_m[0] <= point[0] + REACH_M);
+        dipoles_field_ut(
+            self.dipoles[lo..hi]
+                .iter()
+                .filter(|d| (d.position_m[1] - point[1]).abs() < REACH_M),
+            point,
+        )
+    }
+
+    fn geojson(&self) -> String {
+        let features: Vec<serde_json::Value> = self
+            .tracks
+            .iter()
+            .zip(TRACK_IDS)
+            .map(|(path, id)| {
+                // Every 5 m (and the end): well within a metre of the curve.
+                let n = (path.length_m() / 5.0).ceil() as usize;
+                let coordinates: Vec<[f64; 2]> = (0..=n)
+                    .map(|i| {
+                        let s = (i as f64 * 5.0).min(path.length_m());
+                        let p = path.pose(s).0;
+                        let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
+                        [round(lon, 1e8), round(lat, 1e8)]
+                    })
+                    .collect();
+                serde_json::json!({
+                    "type": "Feature",
+                    "properties": { "id": id },
+                    "geometry": { "type": "LineString", "coordinates": coordinates },
+                })
+            })
+            .collect();
+        serde_json::json!({ "type": "FeatureCollection", "features": features }).to_string()
+    }
+}
+
+fn round(x: f64, k: f64) -> f64 {
+    (x * k).round() / k
+}
+
+/// Arc length of the point of `path` nearest to `p`.
+fn nearest_along(path: &Path, p: [f64; 2]) -> f64 {
+    let mut best = (0.0, f64::INFINITY);
+    for (i, q) in path.points().iter().enumerate() {
+        let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+        if d < best.1 {
+            best = (i as f64 * STEP_M, d);
+        }
+    }
+    best.0
+}
+
+/// The train at one sample.
+#[derive(Debug, Clone, Copy)]
+struct State {
+    leg: usize,
+    along_m: f64,
+    speed_mps: f64,
+    accel_mps2: f64,
+}
+
+/// Which receiver a run carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Receiver {
+    /// RTK: 2 cm, 0.02 m/s.
+    Survey,
+    /// The drive's u-blox: 0.25 m (at most 0.6 m), the world's speed errors.
+    Ordinary,
+}
+
+/// One run's model.
+struct Run<'a> {
+    network: &'a Network,
+    array: SimArray,
+    legs: Vec<Leg>,
+    states: Vec<State>,
+    hz: f64,
+    start_utc_s: i64,
+    tunnel_m: (f64, f64),
+    receiver: Receiver,
+    world: World,
+    speed_scale: f64,
+    interference: Interference,
+    drift: Option<Drift>,
+    /// The Xsens's along-track bias this run (a tilt of its mounting), m/s².
+    accel_bias_mps2: f64,
+}
+
+/// The train's own steel and equipment ahead of the array (body axes, FRD).
+const TRAIN_DIPOLE: Dipole = Dipole {
+    position_m: [2.5, 0.0, -0.6],
+    moment_am2: [150.0, 0.0, 100.0],
+};
+
+impl Run<'_> {
+    fn track_of(&self, st: &State) -> usize {
+        self.legs[st.leg].track
+    }
+
+    fn in_tunnel(&self, st: &State) -> bool {
+        let track = self.track_of(st);
+        let on_a = self.network.on_a_m[track] + st.along_m;
+        (self.tunnel_m.0..=self.tunnel_m.1).contains(&on_a)
+    }
+
+    fn pose(&self, st: &State, lateral_m: f64) -> (Vec3, f64) {
+        let path = &self.network.tracks[self.track_of(st)];
+        let p = path.offset_point(st.along_m, lateral_m, SENSOR_HEIGHT_M);
+        (p, path.pose(st.along_m).1)
+    }
+
+    fn truth(&self, kind: &str) -> NetworkTruth {
+        let step = (self.hz / 10.0).round().max(1.0) as usize;
+        let mut out = NetworkTruth {
+            route: route_name(&self.legs),
+            kind: kind.to_owned(),
+            ..NetworkTruth::default()
+        };
+        let switch = |st: &State| {
+            let track = self.track_of(st);
+            let on_a = self.network.on_a_m[track] + st.along_m;
+            track == 2 || on_a >= self.network.on_a_m[2]
+        };
+        for (i, st) in self.states.iter().enumerate() {
+            if out.switch_unix_s.is_none() && switch(st) {
+                out.switch_unix_s = Some(self.start_utc_s as f64 + i as f64 / self.hz);
+            }
+            if i % step != 0 {
+                continue;
+            }
+            out.unix_time_s
+                .push(round(self.start_utc_s as f64 + i as f64 / self.hz, 1e3));
+            out.track_id.push(TRACK_IDS[self.track_of(st)].to_owned());
+            out.along_m.push(round(st.along_m, 1e3));
+            out.speed_mps.push(round(st.speed_mps, 1e3));
+            out.in_tunnel.push(self.in_tunnel(st));
+        }
+        out
+    }
+}
+
+fn route_name(legs: &[Leg]) -> String {
+    legs.iter()
+        .map(|l| TRACK_IDS[l.track])
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// The states of a run over `legs`: 3 s still, accelerate at 0.6 m/s², cruise with a slow
+/// ±10 % variation, brake to a stop, 3 s still; whole seconds.
+fn timeline(legs: &[Leg], cruise: f64, hz: f64, rng: &mut ChaCha8Rng) -> Vec<State> {
+    let total: f64 = legs.iter().map(|l| l.to_m - l.from_m).sum();
+    let accel = 0.6;
+    let wave = (rng.random_range(300.0..700.0), rng.random_range(0.0..6.3));
+    let speed_at = |u: f64| {
+        let v0 = 0.3;
+        let up = (v0 * v0 + 2.0 * accel * u.max(0.0)).sqrt();
+        let down = (v0 * v0 + 2.0 * accel * (total - u).max(0.0)).sqrt();
+        let cruise = cruise * (1.0 + 0.1 * (std::f64::consts::TAU * u / wave.0 + wave.1).sin());
+        up.min(down).min(cruise)
+    };
+    let place = |u: f64| {
+        let mut rest = u;
+        for (i, l) in legs.iter().enumerate() {
+            let len = l.to_m - l.from_m;
+            if rest <= len || i + 1 == legs.len() {
+                return (i, l.from_m + rest.min(len));
+            }
+            rest -= len;
+        }
+        (0, 0.0)
+    };
+    let still = |u: f64| {
+        let (leg, along_m) = place(u);
+        State {
+            leg,
+            along_m,
+            speed_mps: 0.0,
+            accel_mps2: 0.0,
+        }
+    };
+    let mut states = Vec::new();
+    for _ in 0..(3.0 * hz) as usize {
+        states.push(still(0.0));
+    }
+    let (mut u, mut v_prev) = (0.0, 0.0);
+    while u < total {
+        let v = speed_at(u);
+        let (leg, along_m) = place(u);
+        states.push(State {
+            leg,
+            along_m,
+            speed_mps: v,
+            accel_mps2: (v - v_prev) * hz,
+        });
+        v_prev = v;
+        u += v / hz;
+    }
+    let whole = (states.len() as f64 / hz + 3.0).ceil() * hz;
+    while (states.len() as f64) < whole {
+        states.push(still(total));
+    }
+    states
+}
+
+impl Model for Run<'_> {
+    fn samples(&self) -> u64 {
+        self.states.len() as u64
+    }
+
+    fn reading(&mut self, index: u64, rng: &mut ChaCha8Rng) -> Vec<ElementReading> {
+        let st = self.states[index as usize];
+        let (_, heading) = self.pose(&st, 0.0);
+        let body = Rotation::from_heading(heading);
+        let t_s = index as f64 / self.hz;
+        let (common, gradient) = self.interference.at(t_s);
+        let fields: Vec<Vec3> = self
+            .array
+            .elements
+            .iter()
+            .map(|e| {
+                let (p, _) = self.pose(&st, e.lateral_m);
+                let world = add(self.network.earth_ut, self.network.anomaly_ut(p));
+                let b = add(
+                    body.to_body(world),
+                    TRAIN_DIPOLE.field_ut([0.0, e.lateral_m, 0.0]),
+                );
+                std::array::from_fn(|i| b[i] + common[i] + e.lateral_m * gradient[i])
+            })
+            .collect();
+        let path = &self.network.tracks[self.track_of(&st)];
+        let (_, h0) = path.pose(st.along_m - 0.5);
+        let (_, h1) = path.pose(st.along_m + 0.5);
+        let dh = (h1 - h0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let vibration = 0.02;
+        let force = [
+            st.accel_mps2 + self.accel_bias_mps2 + vibration * normal(rng),
+            st.speed_mps * st.speed_mps * dh + vibration * normal(rng),
+            -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
+        ];
+        match self.drift.as_mut() {
+            None => self.array.read(&fields, force, rng),
+            Some(drift) => {
+                let own = drift.step();
+                let pni: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[0])).collect();
+                let kmx: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[1])).collect();
+                self.array.read_each(&pni, &kmx, force, rng)
+            }
+        }
+    }
+
+    fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {
+        let index = (second as f64 * self.hz) as usize;
+        let st = self.states.get(index)?;
+        if self.in_tunnel(st) {
+            return None;
+        }
+        let (p, heading) = self.pose(st, 0.0);
+        let (sigma, max, speed_noise, lag_s, scale) = match self.receiver {
+            Receiver::Survey => (0.02, 0.05, 0.02, 0.0, 1.0),
+            Receiver::Ordinary => (
+                0.25,
+                0.6,
+                self.world.speed_noise_mps,
+                self.world.speed_latency_s,
+                self.speed_scale,
+            ),
+        };
+        let mut error = || (sigma * normal(rng)).clamp(-max, max);
+        let (east, north) = (p[0] + error(), p[1] + error());
+        let (lat, lon) = ORIGIN.to_geodetic([east, north, 0.0]);
+        let then = &self.states[index.saturating_sub((lag_s * self.hz).round() as usize)];
+        let speed = (then.speed_mps * scale + speed_noise * normal(rng)).max(0.0);
+        Some(GnssFix {
+            utc_s: self.start_utc_s + second as i64,
+            latitude_deg: lat,
+            longitude_deg: lon,
+            altitude_m: ORIGIN.altitude_m + 0.5 * normal(rng),
+            speed_mps: speed,
+            course_deg: (st.speed_mps > 0.5)
+                .then(|| (heading.to_degrees() + 0.3 * normal(rng)).rem_euclid(360.0)),
+        })
+    }
+}
+
+/// What [`simulate_network`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkWritten {
+    /// `DIR/tracks.geojson`.
+    pub tracks: PathBuf,
+    /// `DIR/network.json`.
+    pub info: NetworkInfo,
+    /// Each run's folder, in the order of `info.runs`.
+    pub runs: Vec<PathBuf>,
+    /// Samples over all runs.
+    pub samples: u64,
+}
+
+/// Simulates the scenario into `dir`; `progress(run, runs)` before each run.
+pub fn simulate_network(
+    options: &NetworkOptions,
+    sim: &SimOptions,
+    dir: &FsPath,
+    progress: &mut dyn FnMut(usize, usize),
+) -> io::Result<NetworkWritten> {
+    options.validate().map_err(io::Error::other)?;
+    std::fs::create_dir_all(dir)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(sim.seed);
+    let array = SimArray::new(&sim.array, &mut rng);
+    let network = Network::new(options, &mut rng);
+    let tracks_path = dir.join("tracks.geojson");
+    std::fs::write(&tracks_path, network.geojson() + "\n")?;
+    let (la, lb, lx) = (
+        network.tracks[0].length_m(),
+        network.tracks[1].length_m(),
+        network.tracks[2].length_m(),
+    );
+    let routes = [
+        vec![Leg {
+            track: 0,
+            from_m: 0.0,
+            to_m: la,
+        }],
+        vec![Leg {
+            track: 1,
+            from_m: 0.0,
+            to_m: lb,
+        }],
+        vec![
+            Leg {
+                track: 0,
+                from_m: 0.0,
+                to_m: options.switch_m,
+            },
+            Leg {
+                track: 2,
+                from_m: 0.0,
+                to_m: lx,
+            },
+            Leg {
+                track: 1,
+                from_m: network.switch_on_b_m,
+                to_m: lb,
+            },
+        ],
+    ];
+    let mut plan: Vec<(String, &'static str, Vec<Leg>)> = Vec::new();
+    for _ in 0..options.survey_runs {
+        for route in &routes {
+            let n = plan.len() + 1;
+            plan.push((format!("survey-{n:02}"), "survey", route.clone()));
+        }
+    }
+    for k in 0..options.test_runs as usize {
+        let route = [&routes[2], &routes[0], &routes[2], &routes[1]][k % 4];
+        plan.push((format!("test-{:02}", k + 1), "test", route.clone()));
+    }
+    let hz = f64::from(sim.array.sync_hz);
+    let mut info = NetworkInfo {
+        tracks: TRACK_IDS.iter().map(|s| (*s).to_owned()).collect(),
+        track_length_m: vec![la, lb, lx],
+        switch_along_m: (options.switch_m, network.switch_on_b_m),
+        tunnel_m: options.tunnel_m,
+        runs: Vec::new(),
+    };
+    let mut folders = Vec::new();
+    let mut samples = 0;
+    let mut start_utc_s = sim.start_utc_s;
+    for (i, (name, kind, legs)) in plan.iter().enumerate() {
+        progress(i, plan.len());
+        let mut run_rng = ChaCha8Rng::seed_from_u64(rng.random());
+        let cruise = run_rng.random_range(options.speed_mps.0..=options.speed_mps.1);
+        let states = timeline(legs, cruise, hz, &mut run_rng);
+        let world = options.world;
+        let speed_scale = 1.0 + world.speed_scale_sigma * normal(&mut run_rng);
+        let interference = Interference::new(world.interference_ut, &mut run_rng);
+        let drift = Drift::new(&world, array.elements.len(), hz, &mut run_rng);
+        let accel_bias_mps2 = 0.02 * normal(&mut run_rng);
+        let mut run = Run {
+            network: &network,
+            array: array.clone(),
+            legs: legs.clone(),
+            states,
+            hz,
+            start_utc_s,
+            tunnel_m: options.tunnel_m,
+            receiver: if *kind == "survey" {
+                Receiver::Survey
+            } else {
+                Receiver::Ordinary
+            },
+            world,
+            speed_scale,
+            interference,
+            drift,
+            accel_bias_mps2,
+        };
+        let folder = dir.join(name);
+        std::fs::create_dir_all(&folder)?;
+        let file =
+            BufWriter::with_capacity(1 << 20, std::fs::File::create(folder.join("capture.txt"))?);
+        let run_sim = SimOptions {
+            start_utc_s,
+            ..sim.clone()
+        };
+        let faults = crate::write_capture(&mut run, &run_sim, file, &mut run_rng, &mut |_, _| {})?;
+        let truth = Truth {
+            scenario: "network".to_owned(),
+            seed: sim.seed,
+            generator: format!("msas-sim {}", env!("CARGO_PKG_VERSION")),
+            start_unix_ns: (start_utc_s.max(0) as u64) * 1_000_000_000,
+            sample_period_ns: sim.array.sample_period_ns(),
+            samples: run.samples(),
+            sensors: array.truth(),
+            earth_field_ut: crate::drive::EARTH_FIELD_UT,
+            faults,
+            drive: None,
+            station: None,
+            calibration: None,
+            network: Some(run.truth(kind)),
+        };
+        let json = serde_json::to_string(&truth).map_err(io::Error::other)?;
+        std::fs::write(folder.join("truth.json"), json + "\n")?;
+        samples += run.samples();
+        info.runs.push(RunInfo {
+            name: name.clone(),
+            kind: (*kind).to_owned(),
+            route: route_name(legs),
+            legs: legs.clone(),
+            start_unix_s: start_utc_s,
+            cruise_mps: round(cruise, 1e3),
+        });
+        // The next run ten minutes after this one ends: recordings of one day.
+        start_utc_s += (run.samples() as f64 / hz).ceil() as i64 + 600;
+        folders.push(folder);
+    }
+    progress(plan.len(), plan.len());
+    let json = serde_json::to_string_pretty(&info).map_err(io::Error::other)?;
+    std::fs::write(dir.join("network.json"), json + "\n")?;
+    Ok(NetworkWritten {
+        tracks: tracks_path,
+        info,
+        runs: folders,
+        samples,
+    })
+}
+
+/// The noise-free field norm that element `lateral_m` sees along `track`, every `step_m`
+/// (Earth, objects; no train, no interference): the true signature, for tests.
+pub fn true_signature(
+    options: &NetworkOptions,
+    seed: u64,
+    array: &msas_mcap::ArrayConfig,
+    track: usize,
+    lateral_m: f64,
+    step_m: f64,
+) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let _ = SimArray::new(array, &mut rng);
+    let network = Network::new(options, &mut rng);
+    let path = &network.tracks[track];
+    let n = (path.length_m() / step_m) as usize;
+    (0..n)
+        .map(|i| {
+            let p = path.offset_point(i as f64 * step_m, lateral_m, SENSOR_HEIGHT_M);
+            norm(add(network.earth_ut, network.anomaly_ut(p)))
+        })
+        .collect()
+}
