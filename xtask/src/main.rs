@@ -1,6 +1,7 @@
 //! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
 
 mod bench;
+mod bench_track;
 mod docs;
 mod fuzz;
 mod interop;
@@ -74,6 +75,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "filter"] => bench::filter(),
         ["bench", "export", rest @ ..] => bench::export(rest),
         ["bench", "thesis"] => bench::thesis(),
+        ["bench", "track"] => bench_track::track(),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),

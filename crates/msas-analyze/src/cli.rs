@@ -214,11 +214,17 @@ pub enum Command {
         #[arg(long, value_name = "START_S,END_S")]
         gnss_outage: Vec<String>,
         /// Particles.
-        #[arg(long, default_value_t = 1500)]
+        #[arg(long, default_value_t = 1000)]
         particles: usize,
         /// Seed of the filter's random numbers.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Track from this time on only (Unix s): the filter starts there knowing nothing.
+        #[arg(long, value_name = "UNIX_S")]
+        from_s: Option<f64>,
+        /// Track up to this time only (Unix s).
+        #[arg(long, value_name = "UNIX_S")]
+        to_s: Option<f64>,
         /// Output folder.
         #[arg(short, long, default_value = "track")]
         output: PathBuf,

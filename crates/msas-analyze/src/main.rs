@@ -249,6 +249,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             gnss_outage,
             particles,
             seed,
+            from_s,
+            to_s,
             output,
             quiet,
         } => {
@@ -279,6 +281,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 outages,
                 particles,
                 seed,
+                start_unix_s: from_s,
+                end_unix_s: to_s,
                 ..TrackOptions::new(recording, map)
             };
             let started = std::time::Instant::now();

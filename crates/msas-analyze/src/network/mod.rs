@@ -3,6 +3,7 @@
 //! GNSS fixes onto it ([`placement`]). [`map`] builds the magnetic map of a network from
 //! survey recordings; [`track`] localizes a train on it.
 
+pub mod evaluate;
 pub mod map;
 pub mod output;
 pub mod placement;

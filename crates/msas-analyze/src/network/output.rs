@@ -324,3 +324,47 @@ fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
     w.finish()?;
     Ok(())
 }
+
+/// Reads back the rows `track` wrote into `dir` (`track.csv` and `probabilities.csv`).
+pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))
+    };
+    let (track, probabilities) = (read("track.csv")?, read("probabilities.csv")?);
+    let bad = |line: &str| {
+        Error::Data(format!(
+            "{}: a row is not of track: {line:?}",
+            dir.display()
+        ))
+    };
+    let mut rows = Vec::new();
+    for (line, p) in track.lines().skip(1).zip(probabilities.lines().skip(1)) {
+        let f: Vec<&str> = line.split(',').collect();
+        let probability: Vec<f64> = p
+            .split(',')
+            .skip(1)
+            .map(|x| x.parse().map_err(|_| bad(p)))
+            .collect::<Result<_>>()?;
+        if f.len() != 8 || probability.len() != network.tracks.len() {
+            return Err(bad(line));
+        }
+        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad(line));
+        let best_track = (0..probability.len())
+            .max_by(|&a, &b| probability[a].total_cmp(&probability[b]))
+            .unwrap_or(0);
+        rows.push(Row {
+            unix_time_s: num(0)?,
+            track_id: (!f[1].is_empty()).then(|| f[1].to_owned()),
+            along_m: num(2)?,
+            lat: num(3)?,
+            lon: num(4)?,
+            speed_mps: num(5)?,
+            sigma_m: num(6)?,
+            gnss_used: f[7] == "true",
+            probability,
+            best_track,
+        });
+    }
+    Ok(rows)
+}

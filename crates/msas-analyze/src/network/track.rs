@@ -40,25 +40,35 @@ use crate::localize::runs::LatLon;
 /// Length of the magnetic window, m.
 pub const WINDOW_M: f64 = 30.0;
 /// Travel between two magnetic updates, m.
-pub const UPDATE_M: f64 = 2.0;
+pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
 const BIN_NS: u64 = 50_000_000;
 /// Bins kept (12 s).
 const MAX_BINS: usize = 240;
 /// Bins of a window at most (evenly thinned).
 const MAX_WINDOW_BINS: usize = 48;
+/// Sensors a map may have at most.
+pub const MAX_SENSORS: usize = 64;
 /// Random walk of the speed, m/s² (1 σ).
 pub const ACCEL_NOISE_MPS2: f64 = 0.08;
+/// Spread of the particles' first IMU bias, m/s² (1 σ): a mounting tilt of 0.3°.
+const BIAS_SIGMA_MPS2: f64 = 0.05;
+/// Random walk of the IMU bias, m/s² per √s.
+const BIAS_WALK_MPS2: f64 = 0.002;
 /// GNSS position noise, m (1 σ).
 pub const GNSS_SIGMA_M: f64 = 1.5;
 /// GNSS speed noise, m/s.
 const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
 /// Weight of one magnetic update.
-const LAMBDA: f64 = 3.0;
+const LAMBDA: f64 = 4.5;
 /// A hypothesis' share of the particles while it is alive.
 const MIN_SHARE: f64 = 0.05;
 /// Below this weight a hypothesis dies.
 const ALIVE: f64 = 1e-4;
+/// The weight of the particles a global search injects into a running filter.
+const INJECTED: f64 = 0.01;
+/// Particles this close to the median make the estimate, m.
+const CLUSTER_M: f64 = 25.0;
 /// A track is named once its probability is this high.
 pub const NAMED: f64 = 0.8;
 /// Rows every this many ns (0.1 s).
@@ -106,7 +116,7 @@ impl TrackOptions {
             calibration: None,
             gnss: GnssUse::All,
             outages: Vec::new(),
-            particles: 1500,
+            particles: 1000,
             seed: 1,
             start_unix_s: None,
             end_unix_s: None,
@@ -174,6 +184,8 @@ struct Particle {
     along_m: f64,
     dir: f64,
     speed_mps: f64,
+    /// Its hypothesis of the IMU's forward bias, m/s².
+    bias_mps2: f64,
     log_w: f64,
     hist: Option<Hist>,
 }
@@ -204,6 +216,12 @@ struct Filter<'a> {
     /// Per junction node and direction (+1, −1): the continuations.
     continuations: HashMap<(usize, i64, bool), Vec<(usize, f64, f64)>>,
     r_ref: Option<f64>,
+    /// Per track: the places of its switches, ascending.
+    junction_at: Vec<Vec<f64>>,
+    /// The best residual, smoothed over a few updates, and the lowest level it has had
+    /// (relaxing upward slowly): well above it, the filter may be lost.
+    r_fast: Option<f64>,
+    r_good: f64,
     sensors: usize,
 }
 
@@ -225,29 +243,53 @@ impl<'a> Filter<'a> {
                 }
             }
         }
+        let mut junction_at = vec![Vec::new(); network.tracks.len()];
+        for j in &network.junctions {
+            for p in [j.a, j.b] {
+                junction_at[p.0].push(p.1);
+            }
+        }
+        for marks in &mut junction_at {
+            marks.sort_by(f64::total_cmp);
+        }
         Filter {
             map,
             network,
+            junction_at,
             particles: Vec::new(),
             target,
             rng: ChaCha8Rng::seed_from_u64(seed),
             continuations,
             r_ref: None,
+            r_fast: None,
+            r_good: f64::INFINITY,
             sensors: map.file.sensors.len(),
         }
     }
 
     fn step(&mut self, accel_mps2: f64, dt_s: f64) {
         let sd = ACCEL_NOISE_MPS2 * dt_s.sqrt();
+        let sd_bias = BIAS_WALK_MPS2 * dt_s.sqrt();
         for k in 0..self.particles.len() {
             let noise = normal(&mut self.rng);
+            let walk = normal(&mut self.rng);
             let p = &mut self.particles[k];
-            p.speed_mps = (p.speed_mps + accel_mps2 * dt_s + sd * noise).max(0.0);
+            p.bias_mps2 += sd_bias * walk;
+            p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2) * dt_s + sd * noise).max(0.0);
             let from = p.along_m;
             let to = from + p.dir * p.speed_mps * dt_s;
             let mut moved = *p;
             moved.along_m = to;
-            for a in self.network.junctions_between(p.track, from, to) {
+            let (lo, hi) = if from < to { (from, to) } else { (to, from) };
+            let marks = &self.junction_at[p.track];
+            let i = marks.partition_point(|&m| m <= lo);
+            let crosses = marks.get(i).is_some_and(|&m| m <= hi);
+            let between = if crosses {
+                self.network.junctions_between(p.track, from, to)
+            } else {
+                Vec::new()
+            };
+            for a in between {
                 let key = (p.track, (a * 1000.0).round() as i64, p.dir > 0.0);
                 let options = self.continuations.get(&key).cloned().unwrap_or_default();
                 if options.is_empty() {
@@ -300,44 +342,41 @@ impl<'a> Filter<'a> {
 
     /// The fused mean residual of a particle against the window (None without enough data).
     fn residual(&self, p: &Particle, w: &Window, speed_mps: f64) -> Option<f64> {
-        let s = self.sensors;
+        let s = self.sensors.min(MAX_SENSORS);
         let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
-        let mut rows: Vec<&[f32]> = Vec::with_capacity(w.tau_s.len());
-        let mut which = Vec::with_capacity(w.tau_s.len());
-        for j in 0..w.tau_s.len() {
+        let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
+        let mut used = 0;
+        for j in 0..w.tau_s.len().min(MAX_WINDOW_BINS) {
             let back = speed_mps * w.tau_s[j] - w.a_m[j];
             if let Some(r) = self.row(p, p.along_m - p.dir * back) {
-                rows.push(r);
-                which.push(j);
+                rows[used] = (r, &meas[j]);
+                used += 1;
             }
         }
-        if rows.len() * 2 < w.tau_s.len() {
+        if used * 2 < w.tau_s.len() {
             return None;
         }
-        let mut sum_m = vec![0.0f32; s];
-        let mut sum_map = vec![0.0f32; s];
-        let mut n = vec![0u32; s];
-        for (r, &j) in rows.iter().zip(&which) {
-            let m = &meas[j];
+        let rows = &rows[..used];
+        let mut sum = [0.0f32; MAX_SENSORS];
+        let mut n = [0u32; MAX_SENSORS];
+        for (r, m) in rows {
             for k in 0..s {
-                let (a, b) = (m[k], r[k]);
-                if a.is_finite() && b.is_finite() {
-                    sum_m[k] += a;
-                    sum_map[k] += b;
+                let d = m[k] - r[k];
+                if d.is_finite() {
+                    sum[k] += d;
                     n[k] += 1;
                 }
             }
         }
-        let mut offset = vec![0.0f32; s];
+        let mut offset = [0.0f32; MAX_SENSORS];
         for k in 0..s {
             if n[k] > 0 {
-                offset[k] = (sum_m[k] - sum_map[k]) / n[k] as f32;
+                offset[k] = sum[k] / n[k] as f32;
             }
         }
         let mut total = 0.0f64;
         let mut count = 0u64;
-        for (r, &j) in rows.iter().zip(&which) {
-            let m = &meas[j];
+        for (r, m) in rows {
             let mut acc = 0.0f32;
             let mut c = 0u32;
             for k in 0..s {
@@ -385,11 +424,19 @@ impl<'a> Filter<'a> {
             None => best,
         };
         self.r_ref = Some(r_ref);
+        let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
+        self.r_fast = Some(fast);
+        self.r_good = (self.r_good * 1.002).min(fast);
         for (p, r) in self.particles.iter_mut().zip(&residuals) {
             let r = r.unwrap_or(best + r_ref);
             p.log_w -= LAMBDA * (r - best) / r_ref.max(1e-6);
         }
         self.normalise();
+    }
+
+    /// Whether the best match has become much worse than the filter's good level: lost.
+    fn doubtful(&self) -> bool {
+        self.r_fast.is_some_and(|r| r > 1.6 * self.r_good)
     }
 
     fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>) {
@@ -435,6 +482,19 @@ impl<'a> Filter<'a> {
         }
         let mut keys: Vec<_> = groups.keys().copied().collect();
         keys.sort_unstable();
+        let weight_of = |members: &Vec<usize>| {
+            members
+                .iter()
+                .map(|&i| self.particles[i].log_w.exp())
+                .sum::<f64>()
+        };
+        // One hypothesis left: a third of the particles hold it as well.
+        let top = groups.values().map(weight_of).fold(0.0, f64::max);
+        let target = if top > 0.999 {
+            self.target / 3
+        } else {
+            self.target
+        };
         let mut out = Vec::with_capacity(self.target * 2);
         for key in keys {
             let members = &groups[&key];
@@ -442,7 +502,7 @@ impl<'a> Filter<'a> {
             if weight < ALIVE {
                 continue;
             }
-            let n = ((weight * self.target as f64).round() as usize)
+            let n = ((weight * target as f64).round() as usize)
                 .max((MIN_SHARE * self.target as f64) as usize)
                 .max(1);
             // Systematic resampling within the group.
@@ -471,7 +531,7 @@ impl<'a> Filter<'a> {
 
     /// The posterior: per track probability, and on the best track (its main direction) the
     /// mean along, its σ and the mean speed.
-    fn estimate(&self) -> (Vec<f64>, usize, f64, f64, f64) {
+    fn estimate(&self) -> (Vec<f64>, usize, f64, f64, f64, f64) {
         let tracks = self.network.tracks.len();
         let mut prob = vec![0.0; tracks];
         for p in &self.particles {
@@ -480,19 +540,51 @@ impl<'a> Filter<'a> {
         let best = (0..tracks)
             .max_by(|&a, &b| prob[a].total_cmp(&prob[b]))
             .unwrap_or(0);
-        let (mut w, mut s, mut s2, mut v) = (0.0, 0.0, 0.0, 0.0);
-        for p in self.particles.iter().filter(|p| p.track == best) {
-            let q = p.log_w.exp();
-            w += q;
-            s += q * p.along_m;
-            v += q * p.speed_mps;
-        }
-        let mean = s / w.max(1e-300);
-        for p in self.particles.iter().filter(|p| p.track == best) {
-            s2 += p.log_w.exp() * (p.along_m - mean).powi(2);
-        }
-        let sigma = (s2 / w.max(1e-300) + 0.3 * 0.3).sqrt();
-        (prob, best, mean, sigma, v / w.max(1e-300))
+        // The weighted median of the best track's particles, and the cluster around it: a
+        // few far particles (a global search's) move neither the place nor its σ, unless
+        // they weigh more than 5 %.
+        let mut on: Vec<(f64, f64, f64, f64)> = self
+            .particles
+            .iter()
+            .filter(|p| p.track == best)
+            .map(|p| (p.along_m, p.log_w.exp(), p.speed_mps, p.dir))
+            .collect();
+        on.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let total: f64 = on.iter().map(|x| x.1).sum();
+        let mut acc = 0.0;
+        let median = on
+            .iter()
+            .find(|x| {
+                acc += x.1;
+                acc >= total / 2.0
+            })
+            .map_or(0.0, |x| x.0);
+        let moments = |within: f64| {
+            let (mut w, mut s, mut v, mut d) = (0.0, 0.0, 0.0, 0.0);
+            for x in on.iter().filter(|x| (x.0 - median).abs() <= within) {
+                w += x.1;
+                s += x.1 * x.0;
+                v += x.1 * x.2;
+                d += x.1 * x.3;
+            }
+            let mean = s / w.max(1e-300);
+            let var = on
+                .iter()
+                .filter(|x| (x.0 - median).abs() <= within)
+                .map(|x| x.1 * (x.0 - mean).powi(2))
+                .sum::<f64>()
+                / w.max(1e-300);
+            (w, mean, var, v / w.max(1e-300), d)
+        };
+        let (w_near, mean, var_near, v, d) = moments(CLUSTER_M);
+        let var = if w_near >= 0.95 * total {
+            var_near
+        } else {
+            moments(f64::INFINITY).2
+        };
+        let sigma = (var + 0.3 * 0.3).sqrt();
+        let dir = if d >= 0.0 { 1.0 } else { -1.0 };
+        (prob, best, mean, sigma, v, dir)
     }
 
     fn mean_speed(&self) -> f64 {
@@ -538,6 +630,7 @@ impl<'a> Filter<'a> {
                         along_m: x,
                         dir,
                         speed_mps: v,
+                        bias_mps2: 0.0,
                         log_w: 0.0,
                         hist: None,
                     };
@@ -555,6 +648,7 @@ impl<'a> Filter<'a> {
                             along_m: x,
                             dir,
                             speed_mps: best.1,
+                            bias_mps2: 0.0,
                             log_w: 0.0,
                             hist: None,
                         },
@@ -575,7 +669,8 @@ impl<'a> Filter<'a> {
         all.into_iter().map(|(_, p)| p).collect()
     }
 
-    /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %).
+    /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
+    /// together weigh [`INJECTED`].
     fn inject(&mut self, fresh: &[Particle], share: f64) {
         if fresh.is_empty() {
             return;
@@ -584,12 +679,13 @@ impl<'a> Filter<'a> {
         self.particles.sort_by(|a, b| b.log_w.total_cmp(&a.log_w));
         self.particles
             .truncate(self.particles.len().saturating_sub(n));
-        let keep: f64 = self.particles.iter().map(|p| p.log_w.exp()).sum();
-        let each = ((1.0 - keep).max(share) / n.max(1) as f64).ln();
+        // Together they weigh 1 %: they take over only where the others match worse.
+        let each = (INJECTED / n.max(1) as f64).ln();
         for i in 0..n {
             let mut p = fresh[i % fresh.len()];
             p.along_m += 0.5 * normal(&mut self.rng);
             p.speed_mps *= 1.0 + 0.02 * normal(&mut self.rng);
+            p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut self.rng);
             p.log_w = each;
             self.particles.push(p);
         }
@@ -621,6 +717,7 @@ impl<'a> Filter<'a> {
                 along_m: a + 2.0 * normal(&mut self.rng),
                 dir,
                 speed_mps: (speed + 0.3 * normal(&mut self.rng)).max(0.0),
+                bias_mps2: BIAS_SIGMA_MPS2 * normal(&mut self.rng),
                 log_w: 0.0,
                 hist: None,
             });
@@ -632,7 +729,7 @@ impl<'a> Filter<'a> {
 /// Runs the tracker over a recording; `progress(share done 0-1)`.
 pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(Map, Tracked)> {
     let map = Map::load(&options.map)?;
-    let mut recording = open_recording(&options.recording)?;
+    let recording = open_recording(&options.recording)?;
     let present = crate::core::samples::require_magnetometers(&recording, &options.recording)?;
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &present)?;
     let map_sensors: Vec<SensorId> = map
@@ -677,28 +774,23 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
     let to_ns = options
         .end_unix_s
         .map_or(last_ns.saturating_add(1), |s| (s * 1e9) as u64);
-    let _ = recording.array_config()?;
+    if from_ns >= to_ns.min(last_ns) {
+        return Err(Error::Input(format!(
+            "{}: the times asked for ({:.1}-{:.1}) hold nothing of the recording ({:.1}-{:.1}, Unix s)",
+            options.recording.display(),
+            from_ns as f64 / 1e9,
+            to_ns as f64 / 1e9,
+            first_ns as f64 / 1e9,
+            last_ns as f64 / 1e9
+        )));
+    }
     let mut topics: Vec<String> = slot.keys().cloned().collect();
     topics.push(GNSS_FIX.to_owned());
     topics.push(GNSS_VELOCITY.to_owned());
     topics.extend(imu_topic.clone());
-    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
     let network = &map.file.network;
     let n = map_sensors.len();
     let mut filter = Filter::new(&map, options.particles, options.seed);
-    let mut messages = recording.raw_messages_between(&refs, from_ns, to_ns)?;
-
-    #[derive(Deserialize)]
-    struct FieldOnly {
-        x: f64,
-        y: f64,
-        z: f64,
-    }
-    #[derive(Deserialize)]
-    struct ImuOnly {
-        accel: msas_mcap::messages::Vector3,
-    }
-
     let mut bins: std::collections::VecDeque<Bin> = std::collections::VecDeque::new();
     let mut cur_sum = vec![0.0f64; n];
     let mut cur_n = vec![0u32; n];
@@ -723,14 +815,18 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
     let mut last_progress = 0.0;
     let mut last_sample_ns = 0u64;
 
-    let path = options.recording.display().to_string();
-    loop {
-        let next = messages.next_raw()?;
-        let Some(m) = next else { break };
-        let t = m.log_time_ns;
-        let bad = |e: serde_json::Error| {
-            Error::Data(format!("{path}: a {} message is not valid: {e}", m.topic))
-        };
+    let (sender, receiver) = std::sync::mpsc::sync_channel::<Vec<(u64, Event)>>(16);
+    let reader = Reader {
+        path: options.recording.clone(),
+        topics: topics.clone(),
+        from_ns,
+        to_ns,
+        slot: slot.clone(),
+        cal: cal.clone(),
+        imu_topic: imu_topic.clone(),
+    };
+    let read = std::thread::spawn(move || reader.run(&sender));
+    for (t, event) in receiver.iter().flatten() {
         // Close the bins before this message.
         while t >= bin_start + BIN_NS {
             let t_s = (bin_start + BIN_NS / 2) as f64 / 1e9;
@@ -808,12 +904,12 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                             filter.resample();
                         }
                     }
-                    let (prob, best, _, sigma, _) = if filter.particles.is_empty() {
-                        (vec![0.0], 0, 0.0, f64::INFINITY, 0.0)
+                    let (prob, best, _, sigma, _, _) = if filter.particles.is_empty() {
+                        (vec![0.0], 0, 0.0, f64::INFINITY, 0.0, 1.0)
                     } else {
                         filter.estimate()
                     };
-                    let settled = prob[best] > 0.95 && sigma < 5.0;
+                    let settled = prob[best] > 0.95 && sigma < 5.0 && !filter.doubtful();
                     let recent_gnss = t_s - last_gnss_used_s < 5.0;
                     if !settled
                         && !recent_gnss
@@ -833,6 +929,7 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                             for p in &mut filter.particles {
                                 p.along_m += 0.5 * normal(&mut filter.rng);
                                 p.speed_mps *= 1.0 + 0.02 * normal(&mut filter.rng);
+                                p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
                             }
                             filter.normalise();
                         } else {
@@ -846,9 +943,11 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
             // Rows.
             while next_row_ns < bin_start && next_row_ns < to_ns {
                 if !filter.particles.is_empty() {
-                    let (prob, best, along, sigma, speed) = filter.estimate();
-                    let at = network.to_geodetic((best, along));
+                    let (prob, best, along, sigma, speed, dir) = filter.estimate();
+                    // The filter stands at the end of the bin: back to the row's time.
                     let t_row = next_row_ns as f64 / 1e9;
+                    let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
+                    let at = network.to_geodetic((best, along));
                     rows.push(Row {
                         unix_time_s: t_row,
                         track_id: (prob[best] >= NAMED).then(|| network.tracks[best].id.clone()),
@@ -865,14 +964,8 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                 next_row_ns += ROW_NS;
             }
         }
-        match &**m.topic {
-            GNSS_FIX => {
-                let f: msas_mcap::messages::LocationFix =
-                    serde_json::from_slice(m.data).map_err(bad)?;
-                let fix = LatLon {
-                    lat: f.latitude,
-                    lon: f.longitude,
-                };
+        match event {
+            Event::Fix(fix) => {
                 let t_s = t as f64 / 1e9;
                 if options.withheld(t_s) {
                     withheld.push((t_s, fix));
@@ -880,27 +973,18 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                     pending_fix = Some((t_s, network.to_plane(fix)));
                 }
             }
-            GNSS_VELOCITY => {
-                let v: msas_mcap::messages::GnssVelocity =
-                    serde_json::from_slice(m.data).map_err(bad)?;
+            Event::Speed(v) => {
                 let t_s = t as f64 / 1e9;
                 if !options.withheld(t_s) {
-                    pending_speed = Some((t_s, v.speed_mps));
+                    pending_speed = Some((t_s, v));
                 }
             }
-            topic if Some(topic) == imu_topic.as_deref() => {
-                let imu: ImuOnly = serde_json::from_slice(m.data).map_err(bad)?;
-                accel_sum.0 += imu.accel.x;
+            Event::Accel(a) => {
+                accel_sum.0 += a;
                 accel_sum.1 += 1;
             }
-            topic => {
-                let Some(&k) = slot.get(topic) else { continue };
-                let f: FieldOnly = serde_json::from_slice(m.data).map_err(bad)?;
-                let mut b = [f.x, f.y, f.z];
-                if let Some(c) = &cal[k] {
-                    b = c.apply(b);
-                }
-                cur_sum[k] += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+            Event::Norm(k, norm) => {
+                cur_sum[k] += norm;
                 cur_n[k] += 1;
                 if t != last_sample_ns {
                     samples += 1;
@@ -914,6 +998,8 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
             last_progress = done;
         }
     }
+    read.join()
+        .unwrap_or_else(|_| Err(Error::Data("the reading thread panicked".to_owned())))?;
     progress(1.0);
     Ok((
         map.clone(),
@@ -943,7 +1029,8 @@ fn window(
     for b in bins.iter().rev() {
         a += (newest.u_mps - b.u_mps) * (prev.t_s - b.t_s);
         prev = b;
-        let tau = newest.t_s - b.t_s;
+        // The filter stands at the end of the newest bin.
+        let tau = newest.t_s + BIN_NS as f64 / 2e9 - b.t_s;
         let back = v_now.max(0.5) * tau - a;
         if back > WINDOW_M {
             break;
@@ -970,4 +1057,97 @@ fn window(
         tau_s: chosen.iter().map(|c| c.1).collect(),
         a_m: chosen.iter().map(|c| c.2).collect(),
     })
+}
+
+/// What the reading thread hands over: a message's time and its content.
+#[derive(Debug, Clone, Copy)]
+enum Event {
+    /// A sensor's calibrated field norm, µT.
+    Norm(usize, f64),
+    /// The IMU's forward specific force, m/s².
+    Accel(f64),
+    /// A GNSS fix.
+    Fix(LatLon),
+    /// A GNSS speed, m/s.
+    Speed(f64),
+}
+
+/// Reads and decodes the recording on its own thread, so that decompression and JSON
+/// overlap the filter.
+struct Reader {
+    path: PathBuf,
+    topics: Vec<String>,
+    from_ns: u64,
+    to_ns: u64,
+    slot: HashMap<String, usize>,
+    cal: Vec<Option<crate::core::calfile::SensorCalibration>>,
+    imu_topic: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct FieldOnly {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Deserialize)]
+struct ImuOnly {
+    accel: msas_mcap::messages::Vector3,
+}
+
+impl Reader {
+    fn run(self, sender: &std::sync::mpsc::SyncSender<Vec<(u64, Event)>>) -> Result<()> {
+        let recording = msas_mcap::Recording::open(&self.path)?;
+        let refs: Vec<&str> = self.topics.iter().map(String::as_str).collect();
+        let mut messages = recording.raw_messages_between(&refs, self.from_ns, self.to_ns)?;
+        let path = self.path.display().to_string();
+        let mut batch = Vec::with_capacity(4096);
+        while let Some(m) = messages.next_raw()? {
+            let bad = |e: serde_json::Error| {
+                Error::Data(format!("{path}: a {} message is not valid: {e}", m.topic))
+            };
+            let event = match &**m.topic {
+                GNSS_FIX => {
+                    let f: msas_mcap::messages::LocationFix =
+                        serde_json::from_slice(m.data).map_err(bad)?;
+                    Event::Fix(LatLon {
+                        lat: f.latitude,
+                        lon: f.longitude,
+                    })
+                }
+                GNSS_VELOCITY => {
+                    let v: msas_mcap::messages::GnssVelocity =
+                        serde_json::from_slice(m.data).map_err(bad)?;
+                    Event::Speed(v.speed_mps)
+                }
+                topic if Some(topic) == self.imu_topic.as_deref() => {
+                    let imu: ImuOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                    Event::Accel(imu.accel.x)
+                }
+                topic => {
+                    let Some(&k) = self.slot.get(topic) else {
+                        continue;
+                    };
+                    let f: FieldOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                    let mut b = [f.x, f.y, f.z];
+                    if let Some(c) = &self.cal[k] {
+                        b = c.apply(b);
+                    }
+                    Event::Norm(k, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt())
+                }
+            };
+            batch.push((m.log_time_ns, event));
+            if batch.len() == batch.capacity() {
+                if sender.send(std::mem::take(&mut batch)).is_err() {
+                    return Ok(());
+                }
+                batch.reserve(4096);
+            }
+        }
+        if !batch.is_empty() {
+            let _ = sender.send(batch);
+        }
+        Ok(())
+    }
 }
