@@ -178,3 +178,51 @@ fn a_cold_start_without_gnss_holds_within_5_m_after_100_m() {
         "{held} of {starts} held within 100 m"
     );
 }
+
+#[test]
+fn a_30_s_gnss_outage_on_the_car_drive_stays_under_3_m_and_is_measured_against_the_withheld_fixes()
+{
+    use msas_analyze::network::output::against;
+    use msas_sim::drive::DriveOptions;
+    use msas_sim::{simulate_to_dir, Scenario};
+    let dir = tempfile::tempdir().unwrap();
+    let (written, truth) = simulate_to_dir(
+        &Scenario::Drive(DriveOptions::default()),
+        &SimOptions::default(),
+        dir.path(),
+    )
+    .unwrap();
+    let mcap = dir.path().join("drive.mcap");
+    msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
+    let map = dir.path().join("map");
+    build_map(
+        &MapOptions {
+            recordings: vec![mcap.clone()],
+            tracks: written.tracks.clone().unwrap(),
+            calibration: None,
+            output: map.clone(),
+        },
+        &|_, _| {},
+    )
+    .unwrap();
+    // 30 s from 5 s into run 6 (runs last about 40 s).
+    let drive = truth.drive.as_ref().unwrap();
+    let run = &drive.runs[5];
+    let start = truth.start_unix_ns as f64 / 1e9
+        + run.start_index as f64 * truth.sample_period_ns as f64 / 1e9
+        + 5.0;
+    let options = TrackOptions {
+        outages: vec![(start, start + 30.0)],
+        ..TrackOptions::new(mcap, map.clone())
+    };
+    let (map, tracked) = track(&options, &mut |_| {}).unwrap();
+    assert!(
+        tracked.withheld.len() >= 29,
+        "{} fixes withheld",
+        tracked.withheld.len()
+    );
+    let error = against(&map.file.network, &tracked.rows, &tracked.withheld).unwrap();
+    assert!(error.fixes >= 29, "{error:?}");
+    assert!(error.rmse_m < 3.0, "{error:?}");
+    assert!(error.track_agreement >= 0.95, "{error:?}");
+}

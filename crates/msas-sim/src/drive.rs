@@ -597,6 +597,33 @@ impl Drive {
         }
     }
 
+    /// The route's lanes as tracks (CONTRACT §8): `out` (the path), `back` (the lane driven
+    /// back in, 3.5 m to the left), and with a fork `branch-out` and `branch-back` from
+    /// where the branch leaves the route.
+    pub fn tracks_geojson(&self) -> String {
+        let mut lines = vec![
+            ("out".to_owned(), &self.paths[0], 0.0, 0.0),
+            ("back".to_owned(), &self.paths[0], RETURN_LANE_M, 0.0),
+        ];
+        if let Some(branch) = self.paths.get(1) {
+            // The first point of the branch 0.5 m off the route, less a step: its first
+            // coordinate lies on the route (a switch).
+            let main = &self.paths[0];
+            let leaves = (0..branch.points().len())
+                .map(|i| i as f64 * crate::route::STEP_M)
+                .find(|&s| {
+                    let (a, _) = branch.pose(s);
+                    let (b, _) = main.pose(s);
+                    (a[0] - b[0]).hypot(a[1] - b[1]) > 0.5
+                })
+                .unwrap_or(0.0);
+            let from = (leaves - crate::route::STEP_M).max(0.0);
+            lines.push(("branch-out".to_owned(), branch, 0.0, from));
+            lines.push(("branch-back".to_owned(), branch, RETURN_LANE_M, from));
+        }
+        crate::network::geojson(&lines)
+    }
+
     /// The paths of the route.
     pub fn paths(&self) -> &[Path] {
         &self.paths

@@ -114,6 +114,8 @@ pub struct Output {
     pub truth: Truth,
     /// The reference readings, for a calibration session.
     pub poses_csv: Option<String>,
+    /// The route's lanes as a track network (GeoJSON), for a drive.
+    pub tracks_geojson: Option<String>,
 }
 
 /// Simulates a scenario, writing the capture to `capture`; `observer` sees every sample's
@@ -130,6 +132,7 @@ pub fn simulate(
     let sync_hz = options.array.sync_hz;
     let start = options.start_utc_s;
     let mut poses_csv = None;
+    let mut tracks_geojson = None;
     let (mut model, mut truth): (Box<dyn Model>, Truth) = {
         let blank = Truth {
             scenario: scenario.name().to_owned(),
@@ -149,6 +152,7 @@ pub fn simulate(
         match scenario {
             Scenario::Drive(o) => {
                 let m = drive::Drive::new(o, array, sync_hz, start, &mut rng);
+                tracks_geojson = Some(m.tracks_geojson());
                 let t = Truth {
                     drive: Some(m.truth()),
                     ..blank
@@ -185,7 +189,11 @@ pub fn simulate(
     let faults = write_capture(model.as_mut(), options, capture, &mut rng, observer)?;
     truth.samples = samples;
     truth.faults = faults;
-    Ok(Output { truth, poses_csv })
+    Ok(Output {
+        truth,
+        poses_csv,
+        tracks_geojson,
+    })
 }
 
 /// Runs a model sample by sample into the controller's byte stream, with the faults of
@@ -232,6 +240,8 @@ pub struct Written {
     pub truth: PathBuf,
     /// `DIR/poses.csv`, for a calibration session.
     pub poses: Option<PathBuf>,
+    /// `DIR/tracks.geojson`, for a drive: its lanes as a track network.
+    pub tracks: Option<PathBuf>,
 }
 
 /// Simulates into a folder: `capture.txt`, `truth.json` and, for a calibration session,
@@ -256,11 +266,20 @@ pub fn simulate_to_dir(
         }
         None => None,
     };
+    let tracks = match &out.tracks_geojson {
+        Some(text) => {
+            let p = dir.join("tracks.geojson");
+            std::fs::write(&p, text.clone() + "\n")?;
+            Some(p)
+        }
+        None => None,
+    };
     Ok((
         Written {
             capture,
             truth: truth_path,
             poses,
+            tracks,
         },
         out.truth,
     ))

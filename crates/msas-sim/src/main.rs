@@ -205,6 +205,9 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     if let Some(p) = &written.poses {
         eprintln!("  poses:   {}", p.display());
     }
+    if let Some(p) = &written.tracks {
+        eprintln!("  tracks:  {}", p.display());
+    }
     if let Some(d) = &truth.drive {
         let p = &d.paths[0];
         eprintln!(

@@ -277,30 +277,40 @@ impl Network {
     }
 
     fn geojson(&self) -> String {
-        let features: Vec<serde_json::Value> = self
+        let lines: Vec<(String, &Path, f64, f64)> = self
             .tracks
             .iter()
             .zip(TRACK_IDS)
-            .map(|(path, id)| {
-                // Every 5 m (and the end): well within a metre of the curve.
-                let n = (path.length_m() / 5.0).ceil() as usize;
-                let coordinates: Vec<[f64; 2]> = (0..=n)
-                    .map(|i| {
-                        let s = (i as f64 * 5.0).min(path.length_m());
-                        let p = path.pose(s).0;
-                        let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
-                        [round(lon, 1e8), round(lat, 1e8)]
-                    })
-                    .collect();
-                serde_json::json!({
-                    "type": "Feature",
-                    "properties": { "id": id },
-                    "geometry": { "type": "LineString", "coordinates": coordinates },
-                })
-            })
+            .map(|(path, id)| (id.to_owned(), path, 0.0, 0.0))
             .collect();
-        serde_json::json!({ "type": "FeatureCollection", "features": features }).to_string()
+        geojson(&lines)
     }
+}
+
+/// A GeoJSON `FeatureCollection` of tracks (CONTRACT §8): each `(id, path, lateral offset to
+/// the right, m, first arc length, m)`, a coordinate every 5 m and at the end.
+pub(crate) fn geojson(lines: &[(String, &Path, f64, f64)]) -> String {
+    let features: Vec<serde_json::Value> = lines
+        .iter()
+        .map(|(id, path, lateral_m, from_m)| {
+            let span = path.length_m() - from_m;
+            let n = (span / 5.0).ceil().max(1.0) as usize;
+            let coordinates: Vec<[f64; 2]> = (0..=n)
+                .map(|i| {
+                    let s = (from_m + i as f64 * 5.0).min(path.length_m());
+                    let p = path.offset_point(s, *lateral_m, 0.0);
+                    let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
+                    [round(lon, 1e8), round(lat, 1e8)]
+                })
+                .collect();
+            serde_json::json!({
+                "type": "Feature",
+                "properties": { "id": id },
+                "geometry": { "type": "LineString", "coordinates": coordinates },
+            })
+        })
+        .collect();
+    serde_json::json!({ "type": "FeatureCollection", "features": features }).to_string()
 }
 
 fn round(x: f64, k: f64) -> f64 {

@@ -16,6 +16,8 @@ use crate::localize::runs::LatLon;
 
 /// Fixes farther than this from every track match nothing, m.
 pub const CANDIDATE_M: f64 = 20.0;
+/// The log-likelihood price of a transition that no route explains.
+const RESTART: f64 = 25.0;
 /// Gaps between fixes longer than this are bridged with the IMU's speed, s.
 const LONG_GAP_S: f64 = 3.0;
 /// Step of a [`Timeline`], ns.
@@ -144,10 +146,10 @@ pub fn match_fixes(
                 let mut best = (f64::NEG_INFINITY, 0);
                 for (j, (p, _)) in candidates[k].iter().enumerate() {
                     let route = network.route_distance_m(*p, *q);
-                    if !route.is_finite() {
-                        continue;
-                    }
-                    let s = score[j] - (route - straight).abs() / beta;
+                    // A jump no track explains (a turn off the mapped lines, a receiver's
+                    // glitch) costs a fixed price rather than being impossible.
+                    let jump = ((route - straight).abs() / beta).min(RESTART);
+                    let s = score[j] - if route.is_finite() { jump } else { RESTART };
                     if s > best.0 {
                         best = (s, j);
                     }

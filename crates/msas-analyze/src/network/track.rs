@@ -57,6 +57,8 @@ const BIAS_SIGMA_MPS2: f64 = 0.05;
 const BIAS_WALK_MPS2: f64 = 0.002;
 /// GNSS position noise, m (1 σ).
 pub const GNSS_SIGMA_M: f64 = 1.5;
+/// A GNSS fix this far from every particle starts the filter again from it, m.
+const GNSS_RESTART_M: f64 = 10.0;
 /// GNSS speed noise, m/s.
 const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
 /// Weight of one magnetic update.
@@ -437,6 +439,17 @@ impl<'a> Filter<'a> {
     /// Whether the best match has become much worse than the filter's good level: lost.
     fn doubtful(&self) -> bool {
         self.r_fast.is_some_and(|r| r > 1.6 * self.r_good)
+    }
+
+    /// The distance from `plane` to the nearest particle, m (infinite without particles).
+    fn nearest_m(&self, plane: [f64; 2]) -> f64 {
+        self.particles
+            .iter()
+            .map(|p| {
+                let q = self.network.tracks[p.track].point(p.along_m);
+                (q[0] - plane[0]).hypot(q[1] - plane[1])
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>) {
@@ -864,7 +877,9 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                 let speed = pending_speed
                     .filter(|(st, _)| (st - ft).abs() < 0.6)
                     .map(|s| s.1);
-                if filter.particles.is_empty() {
+                // No particle near the fix (a start, or the train has left the tracks the
+                // particles are on, as a car turning onto the other lane): start from it.
+                if filter.nearest_m(plane) > GNSS_RESTART_M {
                     filter.start_at_fix(plane, speed.unwrap_or(0.0));
                 } else {
                     filter.gnss_update(plane, speed);
