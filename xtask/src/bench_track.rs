@@ -133,6 +133,7 @@ pub fn track() -> Result<()> {
     let (mut within, mut recorded_s, mut tracking_s) = (0.0, 0.0, 0.0);
     let mut p95 = Vec::new();
     let mut truths = Vec::new();
+    let mut figure = None;
     for (r, mcap) in info
         .runs
         .iter()
@@ -181,6 +182,9 @@ pub fn track() -> Result<()> {
         right += score.after_switch_right * score.after_switch_rows as f64;
         after += score.after_switch_rows;
         p95.push(score.tunnel_p95_m);
+        if r.route.contains('X') && figure.is_none() {
+            figure = Some((r.name.clone(), score.tunnel_errors.clone(), switch_time(&truth)));
+        }
         recorded_s += span;
         tracking_s += s;
         truths.push((mcap.clone(), truth_rows));
@@ -203,6 +207,11 @@ pub fn track() -> Result<()> {
         3600.0 * tracking_s / recorded_s.max(1e-9),
         recorded_s / tracking_s.max(1e-9)
     );
+    if let Some((name, errors, switch)) = figure {
+        let path = dir.join("tunnel-error.svg");
+        std::fs::write(&path, tunnel_chart(&name, &errors, switch))?;
+        println!("the error through the tunnel of {name}: {}", path.display());
+    }
     // Cold starts: every 20 s of every test run, each tracked without GNSS over 150 m.
     let (mut starts, mut held, mut distances, mut cold_s, mut cold_recorded) =
         (0, 0, Vec::new(), 0.0, 0.0);
@@ -259,4 +268,28 @@ pub fn track() -> Result<()> {
         cold_recorded / cold_s.max(1e-9)
     );
     Ok(())
+}
+
+fn switch_time(truth: &NetworkTruth) -> Option<f64> {
+    truth.switch_unix_s
+}
+
+/// The figure of a run's error through the tunnel: |error| and 2σ against the time in the
+/// tunnel, the switch marked.
+pub fn tunnel_chart(name: &str, errors: &[(f64, f64, f64)], switch_unix_s: Option<f64>) -> String {
+    use msas_analyze::core::plot::{Chart, Style};
+    let t0 = errors.first().map_or(0.0, |e| e.0);
+    let mut chart = Chart::new(
+        format!("Along-track error through the 60+ s tunnel without GNSS ({name}, A-X-B)"),
+        "time in the tunnel, s",
+        "m",
+    )
+    .with("|error|", errors.iter().map(|e| (e.0 - t0, e.1)).collect(), Style::Line)
+    .with("2σ (sigma_m)", errors.iter().map(|e| (e.0 - t0, 2.0 * e.2)).collect(), Style::Dashed);
+    if let Some(s) = switch_unix_s {
+        let top = errors.iter().map(|e| (2.0 * e.2).max(e.1)).fold(0.0, f64::max);
+        chart = chart.with("switch", vec![(s - t0, 0.0), (s - t0, top)], Style::Dashed);
+    }
+    chart.y_range = Some((0.0, 2.0));
+    chart.to_svg()
 }

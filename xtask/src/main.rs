@@ -390,6 +390,63 @@ fn demo() -> Result<()> {
         "Neighbouring trains at the station: {} (report.html, neighbor-train.json, CSV, SVG plots)",
         neighbor.display()
     );
+    demo_network(&out_dir)
+}
+
+/// The demo's last part: the railway network, its map from the survey runs, and the first
+/// test run tracked through the tunnel (and its switch) with GNSS where there is some.
+fn demo_network(out_dir: &Path) -> Result<()> {
+    let dir = out_dir.join("network");
+    let bin = |name: &str| release_bin(name).to_string_lossy().into_owned();
+    cmd(
+        &bin("msas-sim"),
+        &["network", "--force", "-o", &dir.to_string_lossy()],
+    )?;
+    let info: msas_sim::network::NetworkInfo =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("network.json"))?)?;
+    let mut surveys = Vec::new();
+    let mut tests = Vec::new();
+    for run in &info.runs {
+        let folder = dir.join(&run.name);
+        let mcap = folder.join(format!("{}.mcap", run.name));
+        cmd(
+            &bin("msas-record"),
+            &[
+                &folder.join("capture.txt").to_string_lossy(),
+                "-o",
+                &mcap.to_string_lossy(),
+                "--quiet",
+            ],
+        )?;
+        let path = mcap.to_string_lossy().into_owned();
+        if run.kind == "survey" {
+            surveys.push(path);
+        } else {
+            tests.push(path);
+        }
+    }
+    let map = dir.join("map").to_string_lossy().into_owned();
+    let tracks = dir.join("tracks.geojson").to_string_lossy().into_owned();
+    let mut args: Vec<&str> = vec!["map"];
+    args.extend(surveys.iter().map(String::as_str));
+    args.extend(["--tracks", &tracks, "-o", &map]);
+    cmd(&bin("msas-analyze"), &args)?;
+    let Some(test) = tests.first() else {
+        return Ok(());
+    };
+    let tracked = dir.join("track").to_string_lossy().into_owned();
+    cmd(
+        &bin("msas-analyze"),
+        &["track", test, "--map", &map, "-o", &tracked],
+    )?;
+    println!(
+        "The railway network: {} (tracks.geojson, survey and test runs); its map: {map}",
+        dir.display()
+    );
+    println!(
+        "The first test run tracked through the tunnel: {tracked} (track.csv, track.json, SVG plots); \
+         open {test} and {tracked}/track.mcap together in Foxglove to see /msas/localization beside /gnss/fix"
+    );
     Ok(())
 }
 

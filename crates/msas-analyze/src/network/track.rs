@@ -209,6 +209,9 @@ struct Window {
     a_m: Vec<f64>,
 }
 
+/// A switch end as a key: track, place in mm, moving along `along_m`.
+type SwitchEnd = (usize, i64, bool);
+
 struct Filter<'a> {
     map: &'a Map,
     network: &'a Network,
@@ -216,7 +219,7 @@ struct Filter<'a> {
     target: usize,
     rng: ChaCha8Rng,
     /// Per junction node and direction (+1, −1): the continuations.
-    continuations: HashMap<(usize, i64, bool), Vec<(usize, f64, f64)>>,
+    continuations: HashMap<SwitchEnd, Vec<(usize, f64, f64)>>,
     r_ref: Option<f64>,
     /// Per track: the places of its switches, ascending.
     junction_at: Vec<Vec<f64>>,
@@ -348,10 +351,11 @@ impl<'a> Filter<'a> {
         let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
         let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
         let mut used = 0;
-        for j in 0..w.tau_s.len().min(MAX_WINDOW_BINS) {
-            let back = speed_mps * w.tau_s[j] - w.a_m[j];
+        let bins = w.tau_s.iter().zip(&w.a_m).zip(meas).take(MAX_WINDOW_BINS);
+        for ((tau, a), m) in bins {
+            let back = speed_mps * tau - a;
             if let Some(r) = self.row(p, p.along_m - p.dir * back) {
-                rows[used] = (r, &meas[j]);
+                rows[used] = (r, m);
                 used += 1;
             }
         }
