@@ -183,7 +183,11 @@ pub fn track() -> Result<()> {
         after += score.after_switch_rows;
         p95.push(score.tunnel_p95_m);
         if r.route.contains('X') && figure.is_none() {
-            figure = Some((r.name.clone(), score.tunnel_errors.clone(), switch_time(&truth)));
+            figure = Some((
+                r.name.clone(),
+                score.tunnel_errors.clone(),
+                switch_time(&truth),
+            ));
         }
         recorded_s += span;
         tracking_s += s;
@@ -284,10 +288,21 @@ pub fn tunnel_chart(name: &str, errors: &[(f64, f64, f64)], switch_unix_s: Optio
         "time in the tunnel, s",
         "m",
     )
-    .with("|error|", errors.iter().map(|e| (e.0 - t0, e.1)).collect(), Style::Line)
-    .with("2σ (sigma_m)", errors.iter().map(|e| (e.0 - t0, 2.0 * e.2)).collect(), Style::Dashed);
+    .with(
+        "|error|",
+        errors.iter().map(|e| (e.0 - t0, e.1)).collect(),
+        Style::Line,
+    )
+    .with(
+        "2σ (sigma_m)",
+        errors.iter().map(|e| (e.0 - t0, 2.0 * e.2)).collect(),
+        Style::Dashed,
+    );
     if let Some(s) = switch_unix_s {
-        let top = errors.iter().map(|e| (2.0 * e.2).max(e.1)).fold(0.0, f64::max);
+        let top = errors
+            .iter()
+            .map(|e| (2.0 * e.2).max(e.1))
+            .fold(0.0, f64::max);
         chart = chart.with("switch", vec![(s - t0, 0.0), (s - t0, top)], Style::Dashed);
     }
     chart.y_range = Some((0.0, 2.0));

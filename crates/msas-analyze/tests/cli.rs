@@ -259,3 +259,54 @@ fn axis_is_one_option_for_both_analyses_and_usage_errors_exit_2() {
         assert_eq!(code(args).status.code(), Some(2), "{args:?}");
     }
 }
+
+#[test]
+fn map_and_track_refuse_bad_input_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = recorded("drive", dir.path());
+    let geojson = dir.path().join("tracks.geojson");
+    std::fs::write(&geojson, "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"Point\",\"coordinates\":[11,48]},\"properties\":{\"id\":\"A\"}}]}").unwrap();
+    let out = dir.path().join("map");
+    let (ok, _, stderr) = analyze(&[
+        "map".as_ref(),
+        mcap.as_os_str(),
+        "--tracks".as_ref(),
+        geojson.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("feature 0 is not a LineString"), "{stderr}");
+    assert!(!out.exists());
+    let missing = dir.path().join("no-map");
+    for (extra, says) in [
+        (vec!["--gnss", "some"], "--gnss must be all or none"),
+        (
+            vec!["--gnss-outage", "5"],
+            "--gnss-outage must be START_S,END_S",
+        ),
+        (
+            vec!["--gnss-outage", "9,3"],
+            "--gnss-outage must be START_S,END_S",
+        ),
+        (vec!["--particles", "1"], "--particles must be 10 to 100000"),
+        (vec![], "map.json"),
+    ] {
+        let mut args: Vec<&std::ffi::OsStr> = vec![
+            "track".as_ref(),
+            mcap.as_os_str(),
+            "--map".as_ref(),
+            missing.as_os_str(),
+            "-o".as_ref(),
+            dir.path().join("t").into_os_string().leak(),
+            "--quiet".as_ref(),
+        ];
+        args.extend(extra.iter().map(|a| std::ffi::OsStr::new(*a)));
+        let (ok, _, stderr) = analyze(&args);
+        assert!(!ok);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(says), "{says}: {stderr}");
+    }
+}

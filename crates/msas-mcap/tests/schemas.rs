@@ -176,3 +176,23 @@ fn every_schema_is_listed_once() {
         validator(s);
     }
 }
+
+#[test]
+fn the_trackers_estimate() {
+    let estimate = TrackEstimate {
+        timestamp: t(),
+        track_id: "A".into(),
+        along_m: 1203.5,
+        speed_mps: 14.2,
+        sigma_m: 0.4,
+    };
+    let v = accepts(schemas::TRACK_ESTIMATE, &estimate);
+    assert_eq!(v["track_id"], "A");
+    // Not yet told: an empty ID, never a missing one.
+    let mut bad = v.clone();
+    bad.as_object_mut().unwrap().remove("track_id");
+    rejects(schemas::TRACK_ESTIMATE, bad);
+    let mut bad = v;
+    bad["sigma_m"] = json!(-1.0);
+    rejects(schemas::TRACK_ESTIMATE, bad);
+}
