@@ -9,6 +9,7 @@ use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate
 use msas_mcap::{schemas, topics, RecordingWriter, WriterOptions};
 use serde::Serialize;
 
+use super::evaluate::place_error;
 use super::placement::match_fixes;
 use super::track::{GnssUse, Row, TrackOptions, Tracked};
 use super::Network;
@@ -21,7 +22,8 @@ use crate::error::{Error, Result};
 pub struct Against {
     /// Fixes compared (map-matched onto a track).
     pub fixes: usize,
-    /// Along-track RMSE, m (the distance between the two places when their tracks differ).
+    /// Along-track RMSE, m (where the tracks differ, the shorter of the distances over the
+    /// graph and in the plane).
     pub rmse_m: f64,
     /// 95th percentile, m.
     pub p95_m: f64,
@@ -60,56 +62,60 @@ pub struct TrackSummary {
     pub against_gnss: Option<Against>,
 }
 
-/// Compares rows with fixes: each fix map-matched, the row nearest in time.
-pub fn against(
+/// Each fix map-matched and compared with the row nearest in time (within 0.2 s): its time,
+/// the error (along the track when both name the same track, else the shorter of the
+/// distances over the graph and in the plane, [`place_error`]) and whether the row names the
+/// fix's track.
+fn compare(
     network: &Network,
     rows: &[Row],
     fixes: &[(f64, crate::localize::runs::LatLon)],
-) -> Option<Against> {
-    if rows.is_empty() || fixes.is_empty() {
-        return None;
-    }
+) -> Vec<(f64, f64, bool)> {
     let plane: Vec<(u64, [f64; 2])> = fixes
         .iter()
         .map(|(t, f)| ((t * 1e9) as u64, network.to_plane(*f)))
         .collect();
     let matched = match_fixes(network, &plane, super::map::GNSS_SIGMA_M);
-    let mut errors = Vec::new();
-    let mut agree = 0usize;
-    for ((t, _), place) in fixes.iter().zip(matched) {
-        let Some(place) = place else { continue };
-        let i = rows.partition_point(|r| r.unix_time_s < *t);
-        let near = [i.checked_sub(1), Some(i)]
-            .into_iter()
-            .flatten()
-            .filter_map(|k| rows.get(k))
-            .min_by(|a, b| {
-                (a.unix_time_s - t)
-                    .abs()
-                    .total_cmp(&(b.unix_time_s - t).abs())
-            });
-        let Some(row) = near else { continue };
-        if (row.unix_time_s - t).abs() > 0.2 {
-            continue;
-        }
-        let error = if row.best_track == place.0 {
-            agree += usize::from(row.track_id.is_some());
-            (row.along_m - place.1).abs()
-        } else {
-            let a = network.tracks[row.best_track].point(row.along_m);
-            let b = network.tracks[place.0].point(place.1);
-            super::dist(a, b)
-        };
-        errors.push(error);
-    }
-    if errors.is_empty() {
+    fixes
+        .iter()
+        .zip(matched)
+        .filter_map(|((t, _), place)| {
+            let place = place?;
+            let i = rows.partition_point(|r| r.unix_time_s < *t);
+            let row = [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| rows.get(k))
+                .min_by(|a, b| {
+                    (a.unix_time_s - t)
+                        .abs()
+                        .total_cmp(&(b.unix_time_s - t).abs())
+                })
+                .filter(|r| (r.unix_time_s - t).abs() <= 0.2)?;
+            let error = place_error(network, (row.best_track, row.along_m), place);
+            let agrees = row.best_track == place.0 && row.track_id.is_some();
+            Some((*t, error, agrees))
+        })
+        .collect()
+}
+
+/// The error of the rows against fixes the filter did not see.
+pub fn against(
+    network: &Network,
+    rows: &[Row],
+    fixes: &[(f64, crate::localize::runs::LatLon)],
+) -> Option<Against> {
+    let compared = compare(network, rows, fixes);
+    if compared.is_empty() {
         return None;
     }
-    let n = errors.len();
+    let n = compared.len();
+    let mut errors: Vec<f64> = compared.iter().map(|c| c.1).collect();
     let rmse_m = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
     let max_m = errors.iter().copied().fold(0.0, f64::max);
     errors.sort_by(f64::total_cmp);
     let p95_m = errors[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    let agree = compared.iter().filter(|c| c.2).count();
     Some(Against {
         fixes: n,
         rmse_m,
@@ -255,29 +261,9 @@ pub fn errors_over_time(
     rows: &[Row],
     fixes: &[(f64, crate::localize::runs::LatLon)],
 ) -> Vec<(f64, f64)> {
-    let plane: Vec<(u64, [f64; 2])> = fixes
-        .iter()
-        .map(|(t, f)| ((t * 1e9) as u64, network.to_plane(*f)))
-        .collect();
-    let matched = match_fixes(network, &plane, super::map::GNSS_SIGMA_M);
-    fixes
-        .iter()
-        .zip(matched)
-        .filter_map(|((t, _), place)| {
-            let place = place?;
-            let i = rows.partition_point(|r| r.unix_time_s < *t);
-            let row = rows.get(i).filter(|r| (r.unix_time_s - t).abs() < 0.2)?;
-            let a = network.tracks[row.best_track].point(row.along_m);
-            let b = network.tracks[place.0].point(place.1);
-            Some((
-                *t,
-                if row.best_track == place.0 {
-                    (row.along_m - place.1).abs()
-                } else {
-                    super::dist(a, b)
-                },
-            ))
-        })
+    compare(network, rows, fixes)
+        .into_iter()
+        .map(|(t, e, _)| (t, e))
         .collect()
 }
 
