@@ -474,8 +474,9 @@ fn fill_gaps(profile: &[f64], max: usize) -> Vec<f64> {
     out
 }
 
-/// The profile minus its centred moving mean over `width` cells (NaN where the window is not
-/// full of values).
+/// The profile minus its centred moving mean over `width` cells: NaN where that window holds
+/// a NaN; at the ends of the profile the window is cut short (a crossover is shorter than
+/// one window).
 fn detail(profile: &[f64], width: usize) -> Vec<f64> {
     let half = width / 2;
     let n = profile.len();
@@ -511,10 +512,15 @@ mod tests {
     }
 
     #[test]
-    fn the_detail_of_a_ramp_is_zero() {
-        let ramp: Vec<f64> = (0..50).map(|i| 0.5 * i as f64).collect();
+    fn the_detail_of_a_ramp_is_zero_and_a_gap_blanks_its_window() {
+        let mut ramp: Vec<f64> = (0..50).map(|i| 0.5 * i as f64).collect();
         let d = detail(&ramp, 11);
-        assert!(d[..5].iter().all(|x| x.is_nan()));
         assert!(d[5..45].iter().all(|x| x.abs() < 1e-9), "{d:?}");
+        // At the ends the window is cut short: still a value.
+        assert!(d[0].is_finite() && d[49].is_finite());
+        ramp[25] = f64::NAN;
+        let d = detail(&ramp, 11);
+        assert!(d[20..=30].iter().all(|x| x.is_nan()), "{d:?}");
+        assert!(d[19].is_finite() && d[31].is_finite());
     }
 }
