@@ -32,32 +32,22 @@ fn run(program: &str, args: &[&std::ffi::OsStr]) -> Result<f64> {
 
 /// The truth of a run as the scorer takes it, and where it passes the switch (m travelled).
 pub fn truth_rows(network: &Network, truth: &NetworkTruth) -> Result<(Vec<TruthRow>, Option<f64>)> {
-    let mut travelled = 0.0;
-    let mut switch = None;
-    let mut rows = Vec::with_capacity(truth.unix_time_s.len());
-    for i in 0..truth.unix_time_s.len() {
-        if i > 0 {
-            travelled += truth.speed_mps[i] * (truth.unix_time_s[i] - truth.unix_time_s[i - 1]);
-        }
-        if switch.is_none()
-            && truth
-                .switch_unix_s
-                .is_some_and(|s| truth.unix_time_s[i] >= s)
-        {
-            switch = Some(travelled);
-        }
-        let track = network
-            .track_index(&truth.track_id[i])
-            .with_context(|| format!("track {} is not in the map", truth.track_id[i]))?;
-        rows.push(TruthRow {
-            unix_time_s: truth.unix_time_s[i],
-            track,
-            along_m: truth.along_m[i],
-            in_tunnel: truth.in_tunnel[i],
-            travelled_m: travelled,
-        });
-    }
-    Ok((rows, switch))
+    let travelled = truth.travelled_m();
+    let rows = (0..truth.unix_time_s.len())
+        .map(|i| {
+            let track = network
+                .track_index(&truth.track_id[i])
+                .with_context(|| format!("track {} is not in the map", truth.track_id[i]))?;
+            Ok(TruthRow {
+                unix_time_s: truth.unix_time_s[i],
+                track,
+                along_m: truth.along_m[i],
+                in_tunnel: truth.in_tunnel[i],
+                travelled_m: travelled[i],
+            })
+        })
+        .collect::<Result<_>>()?;
+    Ok((rows, truth.switch_travelled_m()))
 }
 
 fn os(s: &str) -> &std::ffi::OsStr {
@@ -186,7 +176,7 @@ pub fn track() -> Result<()> {
             figure = Some((
                 r.name.clone(),
                 score.tunnel_errors.clone(),
-                switch_time(&truth),
+                truth.switch_unix_s,
             ));
         }
         recorded_s += span;
@@ -272,10 +262,6 @@ pub fn track() -> Result<()> {
         cold_recorded / cold_s.max(1e-9)
     );
     Ok(())
-}
-
-fn switch_time(truth: &NetworkTruth) -> Option<f64> {
-    truth.switch_unix_s
 }
 
 /// The figure of a run's error through the tunnel: |error| and 2σ against the time in the

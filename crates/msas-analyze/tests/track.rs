@@ -71,30 +71,17 @@ fn scenario() -> Scenario {
 }
 
 fn truth_rows(network: &Network, truth: &NetworkTruth) -> (Vec<TruthRow>, Option<f64>) {
-    let mut travelled = 0.0;
-    let mut switch = None;
+    let travelled = truth.travelled_m();
     let rows = (0..truth.unix_time_s.len())
-        .map(|i| {
-            if i > 0 {
-                travelled += truth.speed_mps[i] * (truth.unix_time_s[i] - truth.unix_time_s[i - 1]);
-            }
-            if switch.is_none()
-                && truth
-                    .switch_unix_s
-                    .is_some_and(|s| truth.unix_time_s[i] >= s)
-            {
-                switch = Some(travelled);
-            }
-            TruthRow {
-                unix_time_s: truth.unix_time_s[i],
-                track: network.track_index(&truth.track_id[i]).unwrap(),
-                along_m: truth.along_m[i],
-                in_tunnel: truth.in_tunnel[i],
-                travelled_m: travelled,
-            }
+        .map(|i| TruthRow {
+            unix_time_s: truth.unix_time_s[i],
+            track: network.track_index(&truth.track_id[i]).unwrap(),
+            along_m: truth.along_m[i],
+            in_tunnel: truth.in_tunnel[i],
+            travelled_m: travelled[i],
         })
         .collect();
-    (rows, switch)
+    (rows, truth.switch_travelled_m())
 }
 
 fn network_of(map: &Path) -> Network {

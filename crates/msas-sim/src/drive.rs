@@ -757,15 +757,7 @@ impl Model for Drive {
             curvature_accel + vibration * normal(rng),
             -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
         ];
-        match self.drift.as_mut() {
-            None => self.array.read(&fields, force, rng),
-            Some(drift) => {
-                let own = drift.step();
-                let pni: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[0])).collect();
-                let kmx: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[1])).collect();
-                self.array.read_each(&pni, &kmx, force, rng)
-            }
-        }
+        Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng)
     }
 
     fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {

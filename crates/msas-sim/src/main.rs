@@ -177,13 +177,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         array,
         ..SimOptions::default()
     };
-    let not_empty = std::fs::read_dir(&cli.output).is_ok_and(|mut d| d.next().is_some());
-    if not_empty && !cli.force {
-        anyhow::bail!(
-            "the output folder {} is not empty: give another -o, or --force to replace its files",
-            cli.output.display()
-        );
-    }
+    refuse_a_full_folder(cli)?;
     let started = Instant::now();
     if !cli.quiet {
         eprintln!("simulating {} (seed {}) ...", scenario.name(), cli.seed);
@@ -267,13 +261,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         array,
         ..SimOptions::default()
     };
-    let not_empty = std::fs::read_dir(&cli.output).is_ok_and(|mut d| d.next().is_some());
-    if not_empty && !cli.force {
-        anyhow::bail!(
-            "the output folder {} is not empty: give another -o, or --force to replace its files",
-            cli.output.display()
-        );
-    }
+    refuse_a_full_folder(cli)?;
     let started = Instant::now();
     let quiet = cli.quiet;
     let written = simulate_network(&options, &sim, &cli.output, &mut |i, n| {
@@ -305,6 +293,18 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
             run.route,
             run.cruise_mps,
             folder.join("capture.txt").display()
+        );
+    }
+    Ok(())
+}
+
+/// Refuses an output folder that is not empty, unless `--force`.
+fn refuse_a_full_folder(cli: &Cli) -> anyhow::Result<()> {
+    let not_empty = std::fs::read_dir(&cli.output).is_ok_and(|mut d| d.next().is_some());
+    if not_empty && !cli.force {
+        anyhow::bail!(
+            "the output folder {} is not empty: give another -o, or --force to replace its files",
+            cli.output.display()
         );
     }
     Ok(())

@@ -182,6 +182,29 @@ pub struct NetworkTruth {
     pub switch_unix_s: Option<f64>,
 }
 
+impl NetworkTruth {
+    /// Distance travelled at each row since the first, m (the speed integrated).
+    pub fn travelled_m(&self) -> Vec<f64> {
+        let mut travelled = 0.0;
+        (0..self.unix_time_s.len())
+            .map(|i| {
+                if i > 0 {
+                    travelled +=
+                        self.speed_mps[i] * (self.unix_time_s[i] - self.unix_time_s[i - 1]);
+                }
+                travelled
+            })
+            .collect()
+    }
+
+    /// How far the train had travelled when it passed the switch, m.
+    pub fn switch_travelled_m(&self) -> Option<f64> {
+        let at = self.switch_unix_s?;
+        let i = self.unix_time_s.iter().position(|&t| t >= at)?;
+        self.travelled_m().get(i).copied()
+    }
+}
+
 /// The network: tracks and buried objects.
 #[derive(Debug)]
 struct Network {
@@ -518,15 +541,7 @@ impl Model for Run<'_> {
             st.speed_mps * st.speed_mps * dh + vibration * normal(rng),
             -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
         ];
-        match self.drift.as_mut() {
-            None => self.array.read(&fields, force, rng),
-            Some(drift) => {
-                let own = drift.step();
-                let pni: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[0])).collect();
-                let kmx: Vec<Vec3> = fields.iter().zip(own).map(|(b, d)| add(*b, d[1])).collect();
-                self.array.read_each(&pni, &kmx, force, rng)
-            }
-        }
+        Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng)
     }
 
     fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {

@@ -190,6 +190,32 @@ pub struct Drift {
 }
 
 impl Drift {
+    /// The array's readings of the element fields `fields` with each sensor's own drift
+    /// added (the array's plain reading without drift).
+    pub fn read(
+        drift: Option<&mut Drift>,
+        array: &crate::array::SimArray,
+        fields: &[Vec3],
+        force: Vec3,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<crate::capture::ElementReading> {
+        match drift {
+            None => array.read(fields, force, rng),
+            Some(drift) => {
+                let own = drift.step();
+                let with = |k: usize| -> Vec<Vec3> {
+                    fields
+                        .iter()
+                        .zip(own)
+                        .map(|(b, d)| std::array::from_fn(|i| b[i] + d[k][i]))
+                        .collect()
+                };
+                let (pni, kmx) = (with(0), with(1));
+                array.read_each(&pni, &kmx, force, rng)
+            }
+        }
+    }
+
     /// Drift of `elements` sensors pairs at `fs_hz`; `None` when both RMS are zero.
     pub fn new(world: &World, elements: usize, fs_hz: f64, rng: &mut ChaCha8Rng) -> Option<Self> {
         if world.pni_drift_ut <= 0.0 && world.kmx_drift_ut <= 0.0 {

@@ -77,6 +77,20 @@ pub struct RunScore {
     pub tunnel_errors: Vec<(f64, f64, f64)>,
 }
 
+/// RMSE, 95th percentile and largest of errors, m (None without any).
+pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len();
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    let max = errors.iter().copied().fold(0.0, f64::max);
+    let mut sorted = errors.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let p95 = sorted[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    Some((rmse, p95, max))
+}
+
 /// Pairs each row with the truth at the same 0.1 s.
 fn pairs<'a>(
     rows: &'a [Row],
@@ -119,14 +133,9 @@ pub fn score_run(
         }
     }
     score.tunnel_rows = errors.len();
-    if !errors.is_empty() {
-        let n = errors.len() as f64;
-        score.tunnel_rmse_m = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
-        score.tunnel_max_m = errors.iter().copied().fold(0.0, f64::max);
-        let mut sorted = errors.clone();
-        sorted.sort_by(f64::total_cmp);
-        score.tunnel_p95_m = sorted[((n * 0.95).ceil() as usize).clamp(1, sorted.len()) - 1];
-        score.tunnel_within_2_sigma = within as f64 / n;
+    if let Some((rmse, p95, max)) = error_stats(&errors) {
+        (score.tunnel_rmse_m, score.tunnel_p95_m, score.tunnel_max_m) = (rmse, p95, max);
+        score.tunnel_within_2_sigma = within as f64 / errors.len() as f64;
     }
     score.after_switch_right = right as f64 / score.after_switch_rows.max(1) as f64;
     score

@@ -496,11 +496,11 @@ pub fn track_table(s: &output::TrackSummary) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A, B 4 m to its right (south), X from A at 100 m to B at 140 m.
-    fn two_tracks() -> Network {
+    pub(crate) fn two_tracks() -> Network {
         let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [300.0, 0.0]]);
         let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [300.0, -4.0]]);
         let x = TrackLine::new("X".into(), vec![[100.0, 0.0], [120.0, -2.0], [140.0, -4.0]]);

@@ -9,7 +9,7 @@ use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate
 use msas_mcap::{schemas, topics, RecordingWriter, WriterOptions};
 use serde::Serialize;
 
-use super::evaluate::place_error;
+use super::evaluate::{error_stats, place_error};
 use super::placement::match_fixes;
 use super::track::{GnssUse, Row, TrackOptions, Tracked};
 use super::Network;
@@ -106,15 +106,9 @@ pub fn against(
     fixes: &[(f64, crate::localize::runs::LatLon)],
 ) -> Option<Against> {
     let compared = compare(network, rows, fixes);
-    if compared.is_empty() {
-        return None;
-    }
+    let errors: Vec<f64> = compared.iter().map(|c| c.1).collect();
+    let (rmse_m, p95_m, max_m) = error_stats(&errors)?;
     let n = compared.len();
-    let mut errors: Vec<f64> = compared.iter().map(|c| c.1).collect();
-    let rmse_m = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
-    let max_m = errors.iter().copied().fold(0.0, f64::max);
-    errors.sort_by(f64::total_cmp);
-    let p95_m = errors[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
     let agree = compared.iter().filter(|c| c.2).count();
     Some(Against {
         fixes: n,

@@ -334,14 +334,7 @@ fn integrate_accel(accel: &[(u64, f64)], first: u64, steps: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::TrackLine;
-
-    fn two_tracks() -> Network {
-        let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [300.0, 0.0]]);
-        let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [300.0, -4.0]]);
-        let x = TrackLine::new("X".into(), vec![[100.0, 0.0], [120.0, -2.0], [140.0, -4.0]]);
-        Network::from_tracks([48.0, 11.0], vec![a, b, x])
-    }
+    use crate::network::tests::two_tracks;
 
     #[test]
     fn a_run_over_the_crossover_is_matched_to_a_then_x_then_b() {

@@ -902,19 +902,17 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                     bias_ref = Some((st, v, u));
                 }
             }
+            // The filter's speed after this step (a guess of 15 m/s before it has particles).
+            let mut v_now = 15.0;
             if !filter.particles.is_empty() {
                 filter.step(a, dt_s);
-                odometry += filter.mean_speed() * dt_s;
+                v_now = filter.mean_speed();
+                odometry += v_now * dt_s;
             }
             // The magnetic update.
             let due = odometry - last_update_odo >= UPDATE_M;
-            let moving = filter.particles.is_empty() || filter.mean_speed() > 0.5;
+            let moving = filter.particles.is_empty() || v_now > 0.5;
             if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
-                let v_now = if filter.particles.is_empty() {
-                    15.0
-                } else {
-                    filter.mean_speed()
-                };
                 if let Some(w) = window(&bins, v_now, n, &mirror) {
                     if !filter.particles.is_empty() {
                         filter.magnetic_update(&w);
@@ -1020,8 +1018,9 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
     read.join()
         .unwrap_or_else(|_| Err(Error::Data("the reading thread panicked".to_owned())))?;
     progress(1.0);
+    drop(filter);
     Ok((
-        map.clone(),
+        map,
         Tracked {
             rows,
             withheld,
