@@ -3,7 +3,9 @@
 //!
 //! Foxglove's layout format: `configById` maps panel ids (`TYPE!id`) to their settings, and
 //! `layout` is the tree of splits (`first`, `second`, `direction`, `splitPercentage`) whose
-//! leaves are panel ids.
+//! leaves are panel ids. The Map shows every `foxglove.LocationFix` topic; `topicColors` names
+//! the two it is for: the receiver's `/gnss/fix` (blue) and the tracker's
+//! `/msas/localization` (red, in `track.mcap` or served by `msas-analyze track --foxglove`).
 
 use serde_json::{json, Value};
 
@@ -47,7 +49,7 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
                 "disabledTopics": [],
                 "followTopic": "/gnss/fix",
                 "layer": "map",
-                "topicColors": {},
+                "topicColors": { "/gnss/fix": "#1f77b4", "/msas/localization": "#d62728" },
                 "zoomLevel": 17,
                 "maxNativeZoom": 18
             },

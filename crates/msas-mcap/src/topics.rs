@@ -16,6 +16,11 @@ pub const LOG: &str = "/msas/log";
 pub const LOCALIZATION: &str = "/msas/localization";
 /// The tracker's track estimate (`msas.TrackEstimate`).
 pub const TRACK: &str = "/msas/track";
+/// The tracker's topics with their schemas, as `track.mcap` has them.
+pub const TRACKER: [(&str, crate::schemas::SchemaDef); 2] = [
+    (LOCALIZATION, crate::schemas::LOCATION_FIX),
+    (TRACK, crate::schemas::TRACK_ESTIMATE),
+];
 
 /// The per-element sensor streams of the array.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -82,7 +82,10 @@ fn every_panel_shows_a_topic_and_field_the_recording_has() {
                         .map(|s| s["value"].as_str().unwrap().to_owned()),
                 );
             }
-            "Map" => paths.push(panel["followTopic"].as_str().unwrap().to_owned()),
+            "Map" => {
+                paths.push(panel["followTopic"].as_str().unwrap().to_owned());
+                paths.extend(panel["topicColors"].as_object().unwrap().keys().cloned());
+            }
             "RawMessages" => paths.push(panel["topicPath"].as_str().unwrap().to_owned()),
             "RosOut" => paths.push(panel["topicToRender"].as_str().unwrap().to_owned()),
             other => panic!("{id}: a panel type the layout should not hold: {other}"),
@@ -97,6 +100,7 @@ fn every_panel_shows_a_topic_and_field_the_recording_has() {
     }
     for must in [
         "/gnss/fix",
+        "/msas/localization",
         "/msas/diagnostics",
         "/msas/log",
         "/msas/e06/imu.accel.x",
@@ -122,18 +126,28 @@ fn every_panel_shows_a_topic_and_field_the_recording_has() {
     let mcap = dir.path().join("drive.mcap");
     msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {}).unwrap();
     let recording = msas_mcap::Recording::open(&mcap).unwrap();
-    let topics = recording.topics();
+    // A topic is the recording's, or one the tracker writes (`track.mcap`, CONTRACT §8).
+    let mut topics: Vec<(String, String)> = recording
+        .topics()
+        .iter()
+        .map(|t| (t.topic.clone(), t.schema.clone()))
+        .collect();
+    topics.extend(
+        msas_mcap::topics::TRACKER
+            .iter()
+            .map(|(topic, schema)| ((*topic).to_owned(), schema.name.to_owned())),
+    );
     for path in &paths {
         let (topic, field) = match path.find('.') {
             Some(i) => (&path[..i], Some(&path[i + 1..])),
             None => (path.as_str(), None),
         };
-        let info = topics
+        let (_, schema) = topics
             .iter()
-            .find(|t| t.topic == topic)
-            .unwrap_or_else(|| panic!("{path}: the recording has no {topic}"));
+            .find(|(t, _)| t == topic)
+            .unwrap_or_else(|| panic!("{path}: neither the recording nor the tracker has {topic}"));
         if let Some(field) = field {
-            let def = schemas::ALL.iter().find(|s| s.name == info.schema).unwrap();
+            let def = schemas::ALL.iter().find(|s| s.name == *schema).unwrap();
             let schema: Value = serde_json::from_str(def.json).unwrap();
             assert!(
                 has_field(&schema, field),
