@@ -1,9 +1,10 @@
 """The live view (CONTRACT §9): a live recording from a pseudo-terminal at the array's full
 rate with --foxglove, watched by Foxglove's own WebSocket client (@foxglove/ws-protocol):
 the advertised schemas are the file's, messages arrive with the values the file holds within
-1.2 s of the recorder receiving them (the recorder stamps a sample when its 1 s epoch, RST to
-RST, closes: up to one epoch, then well under 0.1 s to the viewer), a client that stops
-reading costs the file nothing, and the server listens on the loopback address only."""
+1 s of the recorder receiving them (a sample goes to the viewer a few SYNC periods after it, a
+fix when its burst of sentences ends, ahead of the file, which writes a whole epoch when it
+closes), a client that stops reading costs the file nothing, and the server listens on the
+loopback address only."""
 
 import json
 import os
@@ -129,8 +130,8 @@ def test_foxglove_sees_the_recording_live_and_the_file_loses_nothing(tmp_path):
         assert (c["schemaName"], c["schemaEncoding"], c["schema"]) == schemas[topic], topic
         assert c["encoding"] == "json"
 
-    # What the client received is what the file holds, and arrived within one epoch and a
-    # little of the recorder receiving its first line (the file's publish time).
+    # What the client received is what the file holds, and arrived within 1 s of the recorder
+    # receiving its first line (the file's publish time).
     seen = {t: 0 for t in TOPICS}
     late = []
     for m in got["messages"]:
@@ -140,5 +141,5 @@ def test_foxglove_sees_the_recording_live_and_the_file_loses_nothing(tmp_path):
         late.append((int(m["received_unix_ns"]) - publish) / 1e9)
     assert seen["/msas/e06/pni"] > 1500, seen
     assert seen["/gnss/fix"] >= 5, seen
-    assert max(late) < 1.2, f"latest {max(late):.3f} s"
+    assert max(late) < 1.0, f"latest {max(late):.3f} s"
     print(f"live view: {len(late)} messages, latency median {sorted(late)[len(late) // 2]:.3f} s, max {max(late):.3f} s")

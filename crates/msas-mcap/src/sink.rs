@@ -28,6 +28,30 @@ pub trait MessageSink {
         message: &T,
     ) -> Result<()>;
 
+    /// Writes one message into the file only, a live view having been shown it already by
+    /// [`MessageSink::view`]. Without a live view, the same as [`MessageSink::write`].
+    fn write_unviewed<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &T,
+    ) -> Result<()> {
+        self.write(channel, log_time_ns, publish_time_ns, message)
+    }
+
+    /// Shows one message to a live view only, ahead of the file (which gets it later through
+    /// [`MessageSink::write_unviewed`]). Without a live view, nothing.
+    fn view<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &T,
+    ) {
+        let _ = (channel, log_time_ns, publish_time_ns, message);
+    }
+
     /// Writes a metadata record.
     fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()>;
 

@@ -23,6 +23,36 @@ use msas_wire::slcan::SlcanFrame;
 
 /// Epochs without any NMEA time after which GNSS counts as lost.
 const GNSS_LOST_AFTER_EPOCHS: u64 = 3;
+/// Live view: a sample is shown once the array is this many SYNC periods past it (a frame of
+/// it may still come after a frame of the next sample from another element).
+const PREVIEW_LAG_PERIODS: u64 = 2;
+/// Live view: the GNSS sentences of a burst are shown once no sentence came for this many
+/// SYNC periods (the burst of one second is complete).
+const PREVIEW_GNSS_QUIET_PERIODS: u64 = 20;
+
+/// Where the messages being written go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Route {
+    /// The file and the live view.
+    Both,
+    /// The file only: the live view was shown them ahead.
+    File,
+    /// The live view only, ahead of the file.
+    View,
+}
+
+/// Live view: what of the current epoch the view was shown ahead of the file.
+#[derive(Debug, Clone, Copy, Default)]
+struct Preview {
+    /// The last extended counter whose samples were shown.
+    done: Option<u64>,
+    /// Items before this index hold no sensor frame newer than `done`.
+    cursor: usize,
+    /// Items before this index had their NMEA sentences shown.
+    gnss_cursor: usize,
+    /// The extended counter of the newest sentence not shown yet.
+    gnss_pending: Option<u64>,
+}
 
 /// Something that happened at an extended counter of the current epoch.
 #[derive(Debug)]
@@ -151,6 +181,10 @@ pub struct Converter<S: MessageSink> {
     /// Close an MCAP chunk after every epoch (so that a killed recorder loses at most one).
     chunk_per_epoch: bool,
     epochs_flushed: u64,
+    /// Live view: samples and fixes are shown as they complete, ahead of the file (which
+    /// writes an epoch when it closes).
+    preview: Option<Preview>,
+    route: Route,
     /// Of a split recording: the current part's number, and what the finished parts held.
     part: Option<u32>,
     totals: BTreeMap<String, u64>,
@@ -200,6 +234,8 @@ impl<S: MessageSink> Converter<S> {
             received_ns: Vec::new(),
             chunk_per_epoch: false,
             epochs_flushed: 0,
+            preview: None,
+            route: Route::Both,
             part: None,
             totals: BTreeMap::new(),
             total_span_ns: None,
@@ -210,6 +246,17 @@ impl<S: MessageSink> Converter<S> {
     /// on disk in complete chunks (live recording).
     pub fn set_chunk_per_epoch(&mut self, on: bool) {
         self.chunk_per_epoch = on;
+    }
+
+    /// Live view: shows every sample as soon as it is complete (a few SYNC periods after it)
+    /// and every GNSS fix when its burst of sentences ends, through [`MessageSink::view`],
+    /// instead of when the epoch closes and the file gets them (through
+    /// [`MessageSink::write_unviewed`]). The file is the same either way; the view sees the
+    /// same messages unless a frame of a sample comes later than that (the view misses that
+    /// sample) or the epoch's own GNSS time corrects the counted time (the view had the
+    /// counted one).
+    pub fn set_live_preview(&mut self, on: bool) {
+        self.preview = on.then(Preview::default);
     }
 
     /// Live recording: the host time at which the next lines were received. From the first
@@ -310,7 +357,73 @@ impl<S: MessageSink> Converter<S> {
             _ => *last = Some(index),
         }
         self.items.push(Item::Sensor(ext, frame));
+        self.preview_ahead()
+    }
+
+    /// Live view: shows what completed since the last call.
+    fn preview_ahead(&mut self) -> Result<(), Error> {
+        let Some(preview) = self.preview else {
+            return Ok(());
+        };
+        let newest = self.tracker.newest_counter();
+        let start_ns = self.epoch_start_ns(self.tracker.rel_sec());
+        if let Some(upto) = newest.checked_sub(PREVIEW_LAG_PERIODS) {
+            if preview.done.is_none_or(|done| upto > done) {
+                self.preview_samples(start_ns, upto)?;
+            }
+        }
+        if preview
+            .gnss_pending
+            .is_some_and(|at| newest >= at + PREVIEW_GNSS_QUIET_PERIODS)
+        {
+            self.preview_gnss(start_ns)?;
+        }
         Ok(())
+    }
+
+    /// Live view: shows the samples of the current epoch after the last shown up to
+    /// extended counter `upto`.
+    fn preview_samples(&mut self, start_ns: u64, upto: u64) -> Result<(), Error> {
+        let Some(mut preview) = self.preview else {
+            return Ok(());
+        };
+        let from = preview.done.map_or(0, |done| done + 1);
+        let items = std::mem::take(&mut self.items);
+        let pending = &items[preview.cursor.min(items.len())..];
+        self.assemble(
+            pending
+                .iter()
+                .filter(|i| matches!(i, Item::Sensor(at, _) if (from..=upto).contains(at))),
+        );
+        let newer = pending
+            .iter()
+            .position(|i| matches!(i, Item::Sensor(at, _) if *at > upto))
+            .unwrap_or(pending.len());
+        preview.cursor += newer;
+        preview.done = Some(upto);
+        self.preview = Some(preview);
+        self.items = items;
+        self.route = Route::View;
+        let written = self.write_samples(start_ns);
+        self.route = Route::Both;
+        written
+    }
+
+    /// Live view: shows the GNSS sentences and fixes of the current epoch not shown yet.
+    fn preview_gnss(&mut self, start_ns: u64) -> Result<(), Error> {
+        let Some(mut preview) = self.preview else {
+            return Ok(());
+        };
+        let items = std::mem::take(&mut self.items);
+        let from = preview.gnss_cursor.min(items.len());
+        self.route = Route::View;
+        let written = self.write_gnss(&items[from..], start_ns);
+        self.route = Route::Both;
+        preview.gnss_cursor = items.len();
+        preview.gnss_pending = None;
+        self.preview = Some(preview);
+        self.items = items;
+        written
     }
 
     fn push_nmea(&mut self, sentence: &str, info: GnssInfo) {
@@ -340,6 +453,9 @@ impl<S: MessageSink> Converter<S> {
             info,
             utc_ns,
         });
+        if let Some(preview) = &mut self.preview {
+            preview.gnss_pending = Some(at);
+        }
     }
 
     fn channel(
@@ -364,7 +480,22 @@ impl<S: MessageSink> Converter<S> {
     ) -> Result<(), Error> {
         let channel = self.channel(topic, schema)?;
         let publish = self.publish_ns(at, time_ns);
-        self.writer.write(channel, time_ns, publish, message)?;
+        self.route_write(channel, (time_ns, publish), message)
+    }
+
+    fn route_write<T: serde::Serialize>(
+        &mut self,
+        channel: ChannelId,
+        (time_ns, publish_ns): (u64, u64),
+        message: &T,
+    ) -> Result<(), Error> {
+        match self.route {
+            Route::Both => self.writer.write(channel, time_ns, publish_ns, message)?,
+            Route::File => self
+                .writer
+                .write_unviewed(channel, time_ns, publish_ns, message)?,
+            Route::View => self.writer.view(channel, time_ns, publish_ns, message),
+        }
         Ok(())
     }
 
@@ -389,17 +520,26 @@ impl<S: MessageSink> Converter<S> {
             }
         };
         let publish = self.publish_ns(at, time_ns);
-        self.writer.write(channel, time_ns, publish, message)?;
-        Ok(())
+        self.route_write(channel, (time_ns, publish), message)
     }
 
     /// Assembles the samples of the buffered epoch and writes everything it holds.
     fn flush_epoch(&mut self, closed: ClosedEpoch) -> Result<(), Error> {
         let start_ns = self.epoch_start_ns(closed.rel_sec);
+        if let Some(preview) = self.preview {
+            // What the view was not shown yet, then the file without the view.
+            self.preview_samples(start_ns, u64::MAX)?;
+            if preview.gnss_pending.is_some() {
+                self.preview_gnss(start_ns)?;
+            }
+            self.preview = Some(Preview::default());
+            self.route = Route::File;
+        }
         let items = std::mem::take(&mut self.items);
         self.assemble(&items);
         self.write_samples(start_ns)?;
         self.write_gnss(&items, start_ns)?;
+        self.route = Route::Both;
         for item in &items {
             match item {
                 Item::Raw(at, frame) => {
@@ -508,7 +648,7 @@ impl<S: MessageSink> Converter<S> {
         (seconds.max(0) as u64) * 1_000_000_000
     }
 
-    fn assemble(&mut self, items: &[Item]) {
+    fn assemble<'a>(&mut self, items: impl IntoIterator<Item = &'a Item>) {
         self.slots.clear();
         self.slot_index.clear();
         for item in items {
@@ -608,7 +748,11 @@ impl<S: MessageSink> Converter<S> {
                     element, at, accel, ..
                 } => (element, at, SensorKind::Imu, accel.joined().is_some()),
             };
-            self.loss.sample(element, at, kind, complete);
+            // What the view is shown ahead counts when the file gets it.
+            let books = self.route != Route::View;
+            if books {
+                self.loss.sample(element, at, kind, complete);
+            }
             match *slot {
                 Slot::Kmx(element, at, counter, raw) => {
                     let t = start_ns + at * self.period_ns;
@@ -652,7 +796,7 @@ impl<S: MessageSink> Converter<S> {
                     );
                     self.write_sensor(element, SensorKind::Pni, (t, at), &m)?;
                 }
-                Slot::Pni { .. } => self.counters.incomplete_samples += 1,
+                Slot::Pni { .. } => self.counters.incomplete_samples += u64::from(books),
                 Slot::Imu {
                     element,
                     at,
@@ -662,10 +806,10 @@ impl<S: MessageSink> Converter<S> {
                 } => {
                     let joined_gyro = gyro.joined();
                     if joined_gyro.is_none() && !gyro.is_empty() {
-                        self.counters.incomplete_samples += 1;
+                        self.counters.incomplete_samples += u64::from(books);
                     }
                     let Some(a) = accel.joined() else {
-                        self.counters.incomplete_samples += 1;
+                        self.counters.incomplete_samples += u64::from(books);
                         continue;
                     };
                     let t = start_ns + at * self.period_ns;
@@ -686,6 +830,9 @@ impl<S: MessageSink> Converter<S> {
             }
         }
         self.slots = slots;
+        if self.route == Route::View {
+            return Ok(());
+        }
         self.loss.end_epoch();
         if self.loss.take_changed() {
             self.counters.samples_lost = self.loss.by_sensor();

@@ -571,6 +571,7 @@ pub fn record_live(
         },
     )?;
     converter.set_chunk_per_epoch(true);
+    converter.set_live_preview(view.is_some());
     let mut finished: Vec<PathBuf> = Vec::new();
     {
         let mut reader = LineReader::new(std::io::Cursor::new(replay).chain(&mut source));

@@ -2,9 +2,11 @@
 //! (CONTRACT §9), with Foxglove's own SDK (the `foxglove` crate's server), the same topics and
 //! JSON schemas as the file.
 //!
-//! The recorder never waits for a viewer. [`TeeSink`] writes every message into the file
-//! first; only when some viewer is subscribed to the topic it serialises the message again and
-//! offers it to a bounded queue, dropping (and counting) it when the queue is full. A
+//! The recorder never waits for a viewer. [`TeeSink`] writes every message into the file;
+//! what the converter shows ahead of the file (samples and fixes as they complete, through
+//! `MessageSink::view`, the file getting them with `write_unviewed` when the epoch closes)
+//! and what it writes both ways is, only when some viewer is subscribed to the topic,
+//! serialised again and offered to a bounded queue, dropped (and counted) when it is full. A
 //! forwarder thread hands the queue to the SDK, whose per-client queues drop the oldest
 //! messages of a client that does not keep up. The file loses nothing either way.
 
@@ -214,6 +216,31 @@ impl<S: MessageSink> MessageSink for TeeSink<S> {
             view.offer(live, log_time_ns, message);
         }
         Ok(())
+    }
+
+    fn write_unviewed<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &T,
+    ) -> msas_mcap::Result<()> {
+        self.inner
+            .write(channel, log_time_ns, publish_time_ns, message)
+    }
+
+    fn view<T: Serialize>(
+        &mut self,
+        channel: ChannelId,
+        log_time_ns: u64,
+        _publish_time_ns: u64,
+        message: &T,
+    ) {
+        if let (Some(view), Some(Some(live))) =
+            (&self.view, self.live.get(usize::from(channel.index())))
+        {
+            view.offer(live, log_time_ns, message);
+        }
     }
 
     fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> msas_mcap::Result<()> {
