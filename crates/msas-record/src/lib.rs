@@ -49,7 +49,6 @@ pub mod loss;
 pub mod report;
 pub mod split;
 pub mod time;
-pub mod view;
 
 use std::fs::File;
 use std::io::Read;

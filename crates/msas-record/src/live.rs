@@ -30,8 +30,8 @@ use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
 use crate::report::Report;
 use crate::split::{create_part, part_due, publish_part, sync_part, Parts, Split};
-use crate::view::{LiveView, TeeSink};
 use crate::Error;
+use msas_live::{LiveView, TeeSink};
 use msas_mcap::partial_path;
 
 /// Chunks of serial bytes the queue holds (each read is at most [`READ_BYTES`]).
@@ -441,7 +441,14 @@ pub fn record_live(
 ) -> Result<LiveReport, Error> {
     crate::check_output_path(&options.output)?;
     let view = match &options.foxglove {
-        Some((host, port)) => Some(LiveView::start(host, *port).map_err(Error::LiveView)?),
+        Some((host, port)) => Some(
+            LiveView::start(
+                concat!("msas-record ", env!("CARGO_PKG_VERSION")),
+                host,
+                *port,
+            )
+            .map_err(Error::LiveView)?,
+        ),
         None => None,
     };
     if let Some(view) = &view {

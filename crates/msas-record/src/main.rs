@@ -224,7 +224,7 @@ fn record_live(
         other => other.map(Duration::from_secs_f64),
     };
     let foxglove = match &cli.live.foxglove {
-        Some(text) => Some(msas_record::view::parse_address(text).with_context(|| {
+        Some(text) => Some(msas_live::parse_address(text).with_context(|| {
             format!("--foxglove {text:?}: give ADDR:PORT, such as 127.0.0.1:8765")
         })?),
         None => None,

@@ -1,14 +1,33 @@
-//! The live view: a recording served while it is written over the Foxglove WebSocket protocol
-//! (CONTRACT §9), with Foxglove's own SDK (the `foxglove` crate's server), the same topics and
-//! JSON schemas as the file.
+//! The live view: messages served over the Foxglove WebSocket protocol while they are
+//! written (CONTRACT §9), with Foxglove's own SDK (the `foxglove` crate's server), the same
+//! topics and JSON schemas as the file. The recorder serves a recording as it records it,
+//! the tracker its estimates as it makes them.
 //!
-//! The recorder never waits for a viewer. [`TeeSink`] writes every message into the file;
-//! what the converter shows ahead of the file (samples and fixes as they complete, through
-//! `MessageSink::view`, the file getting them with `write_unviewed` when the epoch closes)
-//! and what it writes both ways is, only when some viewer is subscribed to the topic,
-//! serialised again and offered to a bounded queue, dropped (and counted) when it is full. A
+//! The writer never waits for a viewer. [`TeeSink`] writes every message into the file;
+//! what a writer shows ahead of the file (the recorder's samples and fixes as they complete,
+//! through `MessageSink::view`, the file getting them with `write_unviewed` when the epoch
+//! closes) and what it writes both ways is, only when some viewer is subscribed to the
+//! topic, serialised again and offered to a bounded queue, dropped (and counted) when it is
+//! full. [`LiveView::publish`] does the same for a message that goes to no file. A
 //! forwarder thread hands the queue to the SDK, whose per-client queues drop the oldest
 //! messages of a client that does not keep up. The file loses nothing either way.
+//!
+//! ```
+//! use msas_live::LiveView;
+//! use msas_mcap::messages::{Log, LogLevel};
+//! use msas_mcap::{schemas, topics};
+//!
+//! # fn main() -> Result<(), String> {
+//! let view = LiveView::start("example", "127.0.0.1", 0)?; // any free port
+//! assert!(view.address().starts_with("127.0.0.1:"));
+//! // Advertised on first use; with nobody subscribed, not even serialised.
+//! view.publish(topics::LOG, schemas::LOG, 0, &Log::new(0, LogLevel::Info, "hello"));
+//! assert_eq!((view.clients(), view.dropped()), (0, 0));
+//! # Ok(())
+//! # }
+//! ```
+
+#![deny(missing_docs)]
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -61,11 +80,11 @@ pub fn parse_address(text: &str) -> Option<(String, u16)> {
 }
 
 impl LiveView {
-    /// Starts the server on `host:port` (port 0: any free port).
-    pub fn start(host: &str, port: u16) -> Result<Arc<Self>, String> {
+    /// Starts the server `name` (as viewers see it) on `host:port` (port 0: any free port).
+    pub fn start(name: &str, host: &str, port: u16) -> Result<Arc<Self>, String> {
         let context = Context::new();
         let server = WebSocketServer::new()
-            .name(format!("msas-record {}", env!("CARGO_PKG_VERSION")))
+            .name(name)
             .context(&context)
             .bind(host, port)
             .message_backlog_size(CLIENT_BACKLOG)
@@ -132,6 +151,21 @@ impl LiveView {
             .ok()?;
         channels.insert(topic.to_owned(), channel.clone());
         Some(channel)
+    }
+
+    /// Offers one message on `topic` (advertised with `schema` on first use) to the viewers
+    /// subscribed to it, never waiting: a message that goes to no file, or to one written
+    /// elsewhere.
+    pub fn publish<T: Serialize>(
+        &self,
+        topic: &str,
+        schema: SchemaDef,
+        log_time_ns: u64,
+        message: &T,
+    ) {
+        if let Some(channel) = self.channel(topic, schema) {
+            self.offer(&channel, log_time_ns, message);
+        }
     }
 
     /// Offers one message to the viewers subscribed to its channel, never waiting.
