@@ -11,7 +11,6 @@ import os
 import pathlib
 import pty
 import signal
-import socket
 import subprocess
 import threading
 import time
@@ -19,16 +18,10 @@ import tty
 
 from mcap.reader import make_reader
 
-from conftest import NODE_DIR, RECORD, ROOT
+from conftest import RECORD, ROOT, client, free_port, listening_sockets, wait_listening
 
 SAMPLE = ROOT / "testdata" / "sample-drive.txt"
 TOPICS = ["/msas/e06/pni", "/gnss/fix"]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def play(master: int, data: bytes, seconds: float) -> None:
@@ -45,24 +38,6 @@ def play(master: int, data: bytes, seconds: float) -> None:
         except OSError:
             return
         time.sleep(0.005)
-
-
-def wait_listening(port: int, timeout: float = 20.0) -> None:
-    until = time.monotonic() + timeout
-    while time.monotonic() < until:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    raise AssertionError(f"nothing listens on 127.0.0.1:{port}")
-
-
-def client(port: int, seconds: float, mode: str, topics: list) -> subprocess.Popen:
-    return subprocess.Popen(
-        ["node", str(NODE_DIR / "foxglove_live_client.mjs"), f"ws://127.0.0.1:{port}",
-         ",".join(topics), str(seconds), mode],
-        cwd=NODE_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-    )
 
 
 def file_messages(path: pathlib.Path):
@@ -91,9 +66,7 @@ def test_foxglove_sees_the_recording_live_and_the_file_loses_nothing(tmp_path):
     try:
         wait_listening(port)
         # Listening on the loopback address only.
-        listening = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
-        sockets = [line.split()[3] for line in listening.splitlines() if line.split()[3].endswith(f":{port}")]
-        assert sockets == [f"127.0.0.1:{port}"], listening
+        assert listening_sockets(port) == [f"127.0.0.1:{port}"]
         player = threading.Thread(target=play, args=(master, data, seconds))
         player.start()
         time.sleep(2.0)

@@ -225,6 +225,20 @@ pub enum Command {
         /// Track up to this time only (Unix s).
         #[arg(long, value_name = "UNIX_S")]
         to_s: Option<f64>,
+        /// Serve the tracker's topics (/msas/localization, /msas/track) and the recording's
+        /// /gnss/fix to Foxglove while it runs, over the Foxglove WebSocket protocol on
+        /// ADDR:PORT (the loopback address unless another is given).
+        #[arg(
+            long,
+            value_name = "ADDR:PORT",
+            num_args = 0..=1,
+            default_missing_value = "127.0.0.1:8765"
+        )]
+        foxglove: Option<String>,
+        /// With --foxglove: the recording's pace times RATE (default 1: as it was driven; 0:
+        /// as fast as the tracker goes).
+        #[arg(long)]
+        rate: Option<f64>,
         /// Output folder.
         #[arg(short, long, default_value = "track")]
         output: PathBuf,

@@ -2,6 +2,7 @@
 
 use std::process::ExitCode;
 
+use anyhow::Context as _;
 use clap::Parser as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_analyze::calibrate::fit::Method;
@@ -251,6 +252,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             seed,
             from_s,
             to_s,
+            foxglove,
+            rate,
             output,
             quiet,
         } => {
@@ -285,10 +288,50 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 end_unix_s: to_s,
                 ..TrackOptions::new(recording, map)
             };
+            let rate = match (rate, &foxglove) {
+                (Some(_), None) => anyhow::bail!("--rate paces the live view: give --foxglove too"),
+                (Some(r), _) if !(r >= 0.0 && r.is_finite()) => {
+                    anyhow::bail!("--rate must be 0 (no pacing) or a positive factor, not {r}")
+                }
+                (rate, _) => rate.unwrap_or(1.0),
+            };
+            let view = match &foxglove {
+                Some(text) => {
+                    let (host, port) = msas_live::parse_address(text).with_context(|| {
+                        format!("--foxglove {text:?}: give ADDR:PORT, such as 127.0.0.1:8765")
+                    })?;
+                    let name = concat!("msas-analyze track ", env!("CARGO_PKG_VERSION"));
+                    let view = msas_live::LiveView::start(name, &host, port)
+                        .map_err(anyhow::Error::msg)?;
+                    eprintln!(
+                        "live view on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
+                        view.address()
+                    );
+                    Some(view)
+                }
+                None => None,
+            };
             let started = std::time::Instant::now();
             let (map, tracked) = with_bar(quiet, "tracking", |p| {
-                track::track(&options, &mut |share| p("", (share * 1000.0) as u64, 1000))
+                let mut progress = |share: f64| p("", (share * 1000.0) as u64, 1000);
+                match &view {
+                    Some(view) => {
+                        let mut live = network::live::LiveTrack::new(view.clone(), rate);
+                        track::track_watched(&options, &mut progress, &mut live)
+                    }
+                    None => track::track(&options, &mut progress),
+                }
             })?;
+            if let Some(view) = &view {
+                // The last messages on their way to the viewers.
+                std::thread::sleep(std::time::Duration::from_millis(500));
+                if view.dropped() > 0 {
+                    eprintln!(
+                        "the live view's viewers did not get {} messages (they could not keep up)",
+                        view.dropped()
+                    );
+                }
+            }
             let (summary, files) =
                 output::write_outputs(&options, &map.file.network, &tracked, &output)?;
             print!("{}", network::track_table(&summary));

@@ -292,6 +292,18 @@ fn map_and_track_refuse_bad_input_in_one_line() {
             "--gnss-outage must be START_S,END_S",
         ),
         (vec!["--particles", "1"], "--particles must be 10 to 100000"),
+        (
+            vec!["--foxglove", "nohost"],
+            "--foxglove \"nohost\": give ADDR:PORT",
+        ),
+        (
+            vec!["--foxglove", "127.0.0.1:0", "--rate=-2"],
+            "--rate must be 0 (no pacing) or a positive factor",
+        ),
+        (
+            vec!["--rate", "2"],
+            "--rate paces the live view: give --foxglove too",
+        ),
         (vec![], "map.json"),
     ] {
         let mut args: Vec<&std::ffi::OsStr> = vec![

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
-use msas_mcap::{schemas, topics, RecordingWriter, WriterOptions};
+use msas_mcap::{topics, RecordingWriter, WriterOptions};
 use serde::Serialize;
 
 use super::evaluate::{error_stats, place_error};
@@ -261,6 +261,31 @@ pub fn errors_over_time(
         .collect()
 }
 
+/// A row as the tracker's messages: its log time, ns, its `/msas/localization` and its
+/// `/msas/track` (the same in `track.mcap` and served live).
+pub fn row_messages(r: &Row) -> (u64, LocationFix, TrackEstimate) {
+    let t_ns = (r.unix_time_s * 1e9).round() as u64;
+    let timestamp = Timestamp::from_ns(t_ns);
+    let var = r.sigma_m * r.sigma_m;
+    let fix = LocationFix {
+        timestamp,
+        frame_id: "msas".to_owned(),
+        latitude: r.lat,
+        longitude: r.lon,
+        altitude: 0.0,
+        position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+        position_covariance_type: covariance_type::APPROXIMATED,
+    };
+    let estimate = TrackEstimate {
+        timestamp,
+        track_id: r.track_id.clone().unwrap_or_default(),
+        along_m: r.along_m,
+        speed_mps: r.speed_mps,
+        sigma_m: r.sigma_m,
+    };
+    (t_ns, fix, estimate)
+}
+
 fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
     let mut w = RecordingWriter::new(
@@ -268,38 +293,13 @@ fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
         concat!("msas-analyze ", env!("CARGO_PKG_VERSION")),
         WriterOptions::default(),
     )?;
-    let fix = w.channel(topics::LOCALIZATION, schemas::LOCATION_FIX)?;
-    let estimate = w.channel(topics::TRACK, schemas::TRACK_ESTIMATE)?;
+    let [(localization, fix_schema), (track, estimate_schema)] = topics::TRACKER;
+    let fix = w.channel(localization, fix_schema)?;
+    let estimate = w.channel(track, estimate_schema)?;
     for r in rows {
-        let t_ns = (r.unix_time_s * 1e9).round() as u64;
-        let timestamp = Timestamp::from_ns(t_ns);
-        let var = r.sigma_m * r.sigma_m;
-        w.write(
-            fix,
-            t_ns,
-            t_ns,
-            &LocationFix {
-                timestamp,
-                frame_id: "msas".to_owned(),
-                latitude: r.lat,
-                longitude: r.lon,
-                altitude: 0.0,
-                position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
-                position_covariance_type: covariance_type::APPROXIMATED,
-            },
-        )?;
-        w.write(
-            estimate,
-            t_ns,
-            t_ns,
-            &TrackEstimate {
-                timestamp,
-                track_id: r.track_id.clone().unwrap_or_default(),
-                along_m: r.along_m,
-                speed_mps: r.speed_mps,
-                sigma_m: r.sigma_m,
-            },
-        )?;
+        let (t_ns, location, track_estimate) = row_messages(r);
+        w.write(fix, t_ns, t_ns, &location)?;
+        w.write(estimate, t_ns, t_ns, &track_estimate)?;
     }
     w.finish()?;
     Ok(())

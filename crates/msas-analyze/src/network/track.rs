@@ -23,6 +23,7 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
+use msas_mcap::messages::LocationFix;
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
 use rand::{RngExt as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -743,8 +744,33 @@ impl<'a> Filter<'a> {
     }
 }
 
+/// What a caller is told while the tracker runs (the live view, `track --foxglove`).
+pub trait Watch {
+    /// The recording's GNSS fix at `log_time_ns`, as the recording holds it, whether or not
+    /// it was withheld from the filter.
+    fn fix(&mut self, log_time_ns: u64, fix: &LocationFix) {
+        let _ = (log_time_ns, fix);
+    }
+    /// A row of `track.csv`, as soon as the filter made it.
+    fn row(&mut self, row: &Row) {
+        let _ = row;
+    }
+}
+
+/// Nobody watching.
+impl Watch for () {}
+
 /// Runs the tracker over a recording; `progress(share done 0-1)`.
 pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(Map, Tracked)> {
+    track_watched(options, progress, &mut ())
+}
+
+/// [`track`], telling `watch` every fix and row as it goes.
+pub fn track_watched(
+    options: &TrackOptions,
+    progress: &mut dyn FnMut(f64),
+    watch: &mut dyn Watch,
+) -> Result<(Map, Tracked)> {
     let map = Map::load(&options.map)?;
     let recording = open_recording(&options.recording)?;
     let present = crate::core::samples::require_magnetometers(&recording, &options.recording)?;
@@ -965,7 +991,7 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                     let t_row = next_row_ns as f64 / 1e9;
                     let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
                     let at = network.to_geodetic((best, along));
-                    rows.push(Row {
+                    let row = Row {
                         unix_time_s: t_row,
                         track_id: (prob[best] >= NAMED).then(|| network.tracks[best].id.clone()),
                         along_m: along,
@@ -976,13 +1002,20 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
                         gnss_used: t_row - last_gnss_used_s < 1.5,
                         probability: prob,
                         best_track: best,
-                    });
+                    };
+                    watch.row(&row);
+                    rows.push(row);
                 }
                 next_row_ns += ROW_NS;
             }
         }
         match event {
-            Event::Fix(fix) => {
+            Event::Fix(message) => {
+                watch.fix(t, &message);
+                let fix = LatLon {
+                    lat: message.latitude,
+                    lon: message.longitude,
+                };
                 let t_s = t as f64 / 1e9;
                 if options.withheld(t_s) {
                     withheld.push((t_s, fix));
@@ -1078,14 +1111,14 @@ fn window(
 }
 
 /// What the reading thread hands over: a message's time and its content.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 enum Event {
     /// A sensor's calibrated field norm, µT.
     Norm(usize, f64),
     /// The IMU's forward specific force, m/s².
     Accel(f64),
-    /// A GNSS fix.
-    Fix(LatLon),
+    /// A GNSS fix, as the recording holds it.
+    Fix(Box<LocationFix>),
     /// A GNSS speed, m/s.
     Speed(f64),
 }
@@ -1126,14 +1159,7 @@ impl Reader {
                 Error::Data(format!("{path}: a {} message is not valid: {e}", m.topic))
             };
             let event = match &**m.topic {
-                GNSS_FIX => {
-                    let f: msas_mcap::messages::LocationFix =
-                        serde_json::from_slice(m.data).map_err(bad)?;
-                    Event::Fix(LatLon {
-                        lat: f.latitude,
-                        lon: f.longitude,
-                    })
-                }
+                GNSS_FIX => Event::Fix(Box::new(serde_json::from_slice(m.data).map_err(bad)?)),
                 GNSS_VELOCITY => {
                     let v: msas_mcap::messages::GnssVelocity =
                         serde_json::from_slice(m.data).map_err(bad)?;
