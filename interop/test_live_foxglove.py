@@ -11,11 +11,13 @@ import os
 import pathlib
 import pty
 import signal
+import socket
 import subprocess
 import threading
 import time
 import tty
 
+import pytest
 from mcap.reader import make_reader
 
 from conftest import RECORD, ROOT, client, free_port, listening_sockets, wait_listening
@@ -116,3 +118,27 @@ def test_foxglove_sees_the_recording_live_and_the_file_loses_nothing(tmp_path):
     assert seen["/gnss/fix"] >= 5, seen
     assert max(late) < 1.0, f"latest {max(late):.3f} s"
     print(f"live view: {len(late)} messages, latency median {sorted(late)[len(late) // 2]:.3f} s, max {max(late):.3f} s")
+
+
+def test_by_default_the_live_view_listens_on_the_loopback_address_only(tmp_path):
+    """`--foxglove` without an address: 127.0.0.1:8765 (CONTRACT §9), nothing else."""
+    port = 8765
+    with socket.socket() as s:
+        if s.connect_ex(("127.0.0.1", port)) == 0:
+            pytest.skip("something else listens on 127.0.0.1:8765")
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    recorder = subprocess.Popen(
+        [RECORD, "--port", os.ttyname(slave), "-o", str(tmp_path / "live.mcap"),
+         "--gnss-wait", "0", "--no-raw-capture", "--foxglove"],
+        stderr=subprocess.PIPE,
+    )
+    os.close(slave)
+    try:
+        wait_listening(port)
+        assert listening_sockets(port) == [f"127.0.0.1:{port}"]
+    finally:
+        recorder.send_signal(signal.SIGINT)
+        _, stderr = recorder.communicate(timeout=60)
+        os.close(master)
+    assert f"live view on ws://127.0.0.1:{port}" in stderr.decode(), stderr.decode()
