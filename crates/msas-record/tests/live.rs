@@ -188,7 +188,7 @@ fn finish(mut rig: Rig, signal: Signal) -> (i32, String, Rig) {
 }
 
 #[test]
-fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
+fn a_minute_at_full_rate_with_the_live_view_is_recorded_whole_and_equals_the_offline_conversion() {
     // The simulator's station stay with the whole array: 35 frames a SYNC, 7 000 frames/s.
     let sim_dir = tempfile::tempdir().unwrap();
     let scenario = msas_sim::Scenario::Station(msas_sim::station::StationOptions {
@@ -202,7 +202,8 @@ fn a_minute_at_full_rate_is_recorded_whole_and_equals_the_offline_conversion() {
     let frames = bytes.iter().filter(|&&b| b == b't').count() as f64 / 62.0;
     assert!(frames > 6_900.0, "{frames} frames/s");
     let started_ns = now_ns();
-    let mut rig = start_with(bytes, 62, &[]);
+    // With the live view on (no viewer): what it is shown ahead must not change the file.
+    let mut rig = start_with(bytes, 62, &["--foxglove", "127.0.0.1:0"]);
     rig.wait_written(rig.bytes.len());
     // Let the recorder drain the pty, then stop it as a user would.
     std::thread::sleep(Duration::from_secs(2));
