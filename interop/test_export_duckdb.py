@@ -88,11 +88,11 @@ def test_gnss_imu_and_diagnostics_tables_equal_the_mcap(fleet):
         (t, m["latitude"], m["longitude"], m["altitude"]) for t, m in truth["/gnss/fix"]]
     vel = read("gnss_velocity")
     assert list(vel.speed_mps) == [m["speed_mps"] for _, m in truth["/gnss/velocity"]]
-    courses = [m["course_deg"] for _, m in truth["/gnss/velocity"]]
+    courses = [m.get("course_deg") for _, m in truth["/gnss/velocity"]]
     assert [None if math.isnan(c) else c for c in vel.course_deg] == courses
     imu = read("imu")
     xsens = imu[imu.sensor == "xsens"]
-    expect = [(t, m["accel"]["x"], m["gyro"]["z"] if m["gyro"] else None)
+    expect = [(t, m["accel"]["x"], m["gyro"]["z"] if m.get("gyro") else None)
               for topic, msgs in truth.items() if topic.endswith("/imu") for t, m in msgs]
     got = [(t, a, None if math.isnan(g) else g)
            for t, a, g in zip(xsens.log_time_ns, xsens.accel_x_mps2, xsens.gyro_z_radps)]

@@ -152,7 +152,9 @@ pub struct Imu {
     pub counter: u16,
     /// Acceleration, m/s².
     pub accel: Vector3,
-    /// Angular rate, rad/s, when the firmware sends it.
+    /// Angular rate, rad/s, when the firmware sends it; absent from the message otherwise
+    /// (older recordings wrote null, which reads the same).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gyro: Option<Vector3>,
 }
 
@@ -205,7 +207,9 @@ pub struct GnssVelocity {
     pub timestamp: Timestamp,
     /// Speed over ground, m/s.
     pub speed_mps: f64,
-    /// Course over ground, degrees from true north, when known.
+    /// Course over ground, degrees from true north, when known; absent from the message
+    /// otherwise (older recordings wrote null, which reads the same).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub course_deg: Option<f64>,
 }
 

@@ -88,7 +88,12 @@ fn acceleration_and_imu() {
         gyro: None,
     };
     let v = accepts(schemas::IMU, &imu);
-    assert_eq!(v["gyro"], Value::Null);
+    // Without an angular rate the field is absent (Foxglove's JSON Schema support takes one
+    // type per field, no null), and a message of an older recording with null reads the same.
+    assert!(v.get("gyro").is_none(), "{v}");
+    let mut old = v.clone();
+    old["gyro"] = Value::Null;
+    assert_eq!(serde_json::from_value::<Imu>(old).unwrap(), imu);
     imu.gyro = Some(v3);
     accepts(schemas::IMU, &imu);
     let mut bad = v;
@@ -116,7 +121,15 @@ fn gnss_messages() {
             course_deg: None,
         },
     );
-    assert_eq!(v["course_deg"], Value::Null);
+    assert!(v.get("course_deg").is_none(), "{v}");
+    let mut old = v.clone();
+    old["course_deg"] = Value::Null;
+    assert_eq!(
+        serde_json::from_value::<GnssVelocity>(old)
+            .unwrap()
+            .course_deg,
+        None
+    );
     accepts(
         schemas::NMEA_SENTENCE,
         &NmeaSentence {
