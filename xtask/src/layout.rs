@@ -1,9 +1,11 @@
 //! `foxglove/msas.layout.json`, the Foxglove layout shipped with the toolkit, generated from
 //! the default array so that it names every element's topics and nothing else.
 //!
-//! Foxglove's layout format: `configById` maps panel ids (`TYPE!id`) to their settings, and
-//! `layout` is the tree of splits (`first`, `second`, `direction`, `splitPercentage`) whose
-//! leaves are panel ids. The Map shows every `foxglove.LocationFix` topic; `topicColors` names
+//! Foxglove's layout format: `configById` maps panel ids (`TYPE!id`, the type as Foxglove
+//! registers its panels: `map`, `Plot`, `RawMessages`, `RosOut` for the Log) to their settings,
+//! and `layout` is the tree of splits (`first`, `second`, `direction`, `splitPercentage`) whose
+//! leaves are panel ids. A panel's title is its `foxglovePanelTitle` (`lichtblickPanelTitle` in
+//! Lichtblick, Foxglove Studio's open-source continuation, which reads the same layouts). The Map shows every `foxglove.LocationFix` topic; `topicColors` names
 //! the two it is for: the receiver's `/gnss/fix` (blue) and the tracker's
 //! `/msas/localization` (red, in `track.mcap` or served by `msas-analyze track --foxglove`).
 
@@ -19,14 +21,16 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
             .map(|e| series(format!("/msas/e{e:02}/{family}.norm"), format!("e{e:02}")))
             .collect()
     };
-    let plot = |title: &str, paths: Vec<Value>| {
+    let plot = |title: &str, unit: &str, paths: Vec<Value>| {
         json!({
-            "title": title,
+            "foxglovePanelTitle": title,
+            "lichtblickPanelTitle": title,
             "paths": paths,
             "showXAxisLabels": true,
             "showYAxisLabels": true,
             "showLegend": true,
-            "legendDisplay": "floating",
+            "legendDisplay": "left",
+            "yAxisLabel": unit,
             "showPlotValuesInLegend": false,
             "isSynced": true,
             "xAxisVal": "timestamp",
@@ -43,7 +47,9 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
     let imu_topic = format!("/msas/e{imu:02}/imu");
     json!({
         "configById": {
-            "Map!msas-map": {
+            "map!msas-map": {
+                "foxglovePanelTitle": "GNSS (blue) and the tracker (red)",
+                "lichtblickPanelTitle": "GNSS (blue) and the tracker (red)",
                 "center": { "lat": 48.0867, "lon": 11.28 },
                 "customTileUrl": "",
                 "disabledTopics": [],
@@ -53,17 +59,21 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
                 "zoomLevel": 17,
                 "maxNativeZoom": 18
             },
-            "Plot!msas-pni-norm": plot("PNI |B| of every element (µT)", norms("pni")),
-            "Plot!msas-kmx-norm": plot("KMX |B| of every element (µT)", norms("kmx")),
+            "Plot!msas-pni-norm": plot("PNI |B| of every element", "µT", norms("pni")),
+            "Plot!msas-kmx-norm": plot("KMX |B| of every element", "µT", norms("kmx")),
             "Plot!msas-element-axes": plot(
-                &format!("e{centre:02} PNI axes (µT): change the topic to see another element"),
+                &format!("e{centre:02} PNI axes (change the topic for another element)"),
+                "µT",
                 axes(element_topic("pni"), &["x", "y", "z"])
             ),
             "Plot!msas-imu": plot(
-                &format!("e{imu:02} IMU: specific force (m/s²) and rate of turn (rad/s)"),
+                &format!("e{imu:02} IMU: specific force and rate of turn"),
+                "m/s², rad/s",
                 axes(imu_topic.clone(), &["accel.x", "accel.y", "accel.z", "gyro.x", "gyro.y", "gyro.z"])
             ),
             "RawMessages!msas-diagnostics": {
+                "foxglovePanelTitle": "Recorder diagnostics",
+                "lichtblickPanelTitle": "Recorder diagnostics",
                 "topicPath": "/msas/diagnostics",
                 "diffTopicPath": "",
                 "diffMethod": "custom",
@@ -72,6 +82,8 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
                 "expansion": "all"
             },
             "RosOut!msas-log": {
+                "foxglovePanelTitle": "Recorder log",
+                "lichtblickPanelTitle": "Recorder log",
                 "searchTerms": [],
                 "minLogLevel": 1,
                 "topicToRender": "/msas/log"
@@ -86,7 +98,7 @@ pub fn layout(elements: u8, imu_element: Option<u8>) -> Value {
             "first": {
                 "direction": "column",
                 "splitPercentage": 50,
-                "first": "Map!msas-map",
+                "first": "map!msas-map",
                 "second": {
                     "direction": "column",
                     "splitPercentage": 50,

@@ -72,6 +72,14 @@ fn every_panel_shows_a_topic_and_field_the_recording_has() {
     let mut paths: Vec<String> = Vec::new();
     for (id, panel) in config {
         let (kind, _) = id.split_once('!').unwrap();
+        assert!(
+            panel["foxglovePanelTitle"]
+                .as_str()
+                .is_some_and(|t| !t.is_empty()),
+            "{id}: a title"
+        );
+        // The panel types as Foxglove registers them (the Map is `map`; an unknown type is an
+        // empty "Unknown panel type" box).
         match kind {
             "Plot" => {
                 let series = panel["paths"].as_array().unwrap();
@@ -82,7 +90,7 @@ fn every_panel_shows_a_topic_and_field_the_recording_has() {
                         .map(|s| s["value"].as_str().unwrap().to_owned()),
                 );
             }
-            "Map" => {
+            "map" => {
                 paths.push(panel["followTopic"].as_str().unwrap().to_owned());
                 paths.extend(panel["topicColors"].as_object().unwrap().keys().cloned());
             }
