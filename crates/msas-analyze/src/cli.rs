@@ -232,7 +232,7 @@ pub enum Command {
             long,
             value_name = "ADDR:PORT",
             num_args = 0..=1,
-            default_missing_value = "127.0.0.1:8765"
+            default_missing_value = msas_live::DEFAULT_ADDRESS
         )]
         foxglove: Option<String>,
         /// With --foxglove: the recording's pace times RATE (default 1: as it was driven; 0:

@@ -33,5 +33,20 @@ impl Error {
     }
 }
 
+/// Decodes a message read raw from the recording at `path`; a message that does not decode is
+/// [`Error::Data`] naming the file and the topic.
+pub(crate) fn decode<T: serde::de::DeserializeOwned>(
+    path: &std::path::Path,
+    message: &msas_mcap::RawMessage<'_>,
+) -> Result<T> {
+    serde_json::from_slice(message.data).map_err(|e| {
+        Error::Data(format!(
+            "{}: a {} message is not valid: {e}",
+            path.display(),
+            message.topic
+        ))
+    })
+}
+
 /// Result with this crate's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -2,7 +2,6 @@
 
 use std::process::ExitCode;
 
-use anyhow::Context as _;
 use clap::Parser as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_analyze::calibrate::fit::Method;
@@ -297,9 +296,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let view = match &foxglove {
                 Some(text) => {
-                    let (host, port) = msas_live::parse_address(text).with_context(|| {
-                        format!("--foxglove {text:?}: give ADDR:PORT, such as 127.0.0.1:8765")
-                    })?;
+                    let (host, port) =
+                        msas_live::parse_foxglove_arg(text).map_err(anyhow::Error::msg)?;
                     let name = concat!("msas-analyze track ", env!("CARGO_PKG_VERSION"));
                     let view = msas_live::LiveView::start(name, &host, port)
                         .map_err(anyhow::Error::msg)?;

@@ -69,6 +69,15 @@ impl std::fmt::Debug for LiveView {
     }
 }
 
+/// Where `--foxglove` without an address serves: the loopback address, Foxglove's port.
+pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";
+
+/// The `--foxglove ADDR:PORT` argument split, or the one-line error the binaries report.
+pub fn parse_foxglove_arg(text: &str) -> Result<(String, u16), String> {
+    parse_address(text)
+        .ok_or_else(|| format!("--foxglove {text:?}: give ADDR:PORT, such as {DEFAULT_ADDRESS}"))
+}
+
 /// `HOST:PORT` split, the host without IPv6 brackets.
 pub fn parse_address(text: &str) -> Option<(String, u16)> {
     let (host, port) = text.rsplit_once(':')?;

@@ -92,7 +92,7 @@ pub struct LiveArgs {
         long,
         value_name = "ADDR:PORT",
         num_args = 0..=1,
-        default_missing_value = "127.0.0.1:8765",
+        default_missing_value = msas_live::DEFAULT_ADDRESS,
         requires = "port"
     )]
     pub foxglove: Option<String>,

@@ -224,9 +224,7 @@ fn record_live(
         other => other.map(Duration::from_secs_f64),
     };
     let foxglove = match &cli.live.foxglove {
-        Some(text) => Some(msas_live::parse_address(text).with_context(|| {
-            format!("--foxglove {text:?}: give ADDR:PORT, such as 127.0.0.1:8765")
-        })?),
+        Some(text) => Some(msas_live::parse_foxglove_arg(text).map_err(anyhow::Error::msg)?),
         None => None,
     };
     let options = LiveOptions {

@@ -6,7 +6,7 @@ use msas_mcap::topics::{GNSS_FIX, GNSS_VELOCITY};
 use msas_mcap::Recording;
 use serde::Serialize;
 
-use crate::error::{Error, Result};
+use crate::error::{decode, Error, Result};
 
 /// A point on the Earth, degrees.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -15,6 +15,15 @@ pub struct LatLon {
     pub lat: f64,
     /// Longitude.
     pub lon: f64,
+}
+
+impl From<&LocationFix> for LatLon {
+    fn from(fix: &LocationFix) -> Self {
+        LatLon {
+            lat: fix.latitude,
+            lon: fix.longitude,
+        }
+    }
 }
 
 impl LatLon {
@@ -68,24 +77,11 @@ impl Track {
             let mut messages =
                 recording.raw_messages_between(&[GNSS_FIX, GNSS_VELOCITY], from, to)?;
             while let Some(m) = messages.next_raw()? {
-                let bad = |e: serde_json::Error| {
-                    Error::Data(format!(
-                        "{}: a {} message is not valid: {e}",
-                        path.display(),
-                        m.topic
-                    ))
-                };
                 if &**m.topic == GNSS_FIX {
-                    let fix: LocationFix = serde_json::from_slice(m.data).map_err(bad)?;
-                    fixes.push((
-                        m.log_time_ns,
-                        LatLon {
-                            lat: fix.latitude,
-                            lon: fix.longitude,
-                        },
-                    ));
+                    let fix: LocationFix = decode(path, &m)?;
+                    fixes.push((m.log_time_ns, LatLon::from(&fix)));
                 } else {
-                    let v: GnssVelocity = serde_json::from_slice(m.data).map_err(bad)?;
+                    let v: GnssVelocity = decode(path, &m)?;
                     speeds.push((m.log_time_ns, v.speed_mps));
                 }
             }

@@ -11,7 +11,7 @@ use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
 use msas_mcap::Recording;
 
 use super::{Network, Place};
-use crate::error::{Error, Result};
+use crate::error::{decode, Result};
 use crate::localize::runs::LatLon;
 
 /// Fixes farther than this from every track match nothing, m.
@@ -50,30 +50,17 @@ impl Motion {
         let mut messages = recording.raw_messages(&topics)?;
         let path = recording.path().to_path_buf();
         while let Some(m) = messages.next_raw()? {
-            let bad = |e: serde_json::Error| {
-                Error::Data(format!(
-                    "{}: a {} message is not valid: {e}",
-                    path.display(),
-                    m.topic
-                ))
-            };
             match &**m.topic {
                 GNSS_FIX => {
-                    let f: LocationFix = serde_json::from_slice(m.data).map_err(bad)?;
-                    out.fixes.push((
-                        m.log_time_ns,
-                        LatLon {
-                            lat: f.latitude,
-                            lon: f.longitude,
-                        },
-                    ));
+                    let f: LocationFix = decode(&path, &m)?;
+                    out.fixes.push((m.log_time_ns, LatLon::from(&f)));
                 }
                 GNSS_VELOCITY => {
-                    let v: GnssVelocity = serde_json::from_slice(m.data).map_err(bad)?;
+                    let v: GnssVelocity = decode(&path, &m)?;
                     out.speeds.push((m.log_time_ns, v.speed_mps));
                 }
                 _ => {
-                    let imu: Imu = serde_json::from_slice(m.data).map_err(bad)?;
+                    let imu: Imu = decode(&path, &m)?;
                     out.accel.push((m.log_time_ns, imu.accel.x));
                 }
             }

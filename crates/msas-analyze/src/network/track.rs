@@ -35,7 +35,7 @@ use super::Network;
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
 use crate::core::samples::open_recording;
-use crate::error::{Error, Result};
+use crate::error::{decode, Error, Result};
 use crate::localize::runs::LatLon;
 
 /// Length of the magnetic window, m.
@@ -1012,10 +1012,7 @@ pub fn track_watched(
         match event {
             Event::Fix(message) => {
                 watch.fix(t, &message);
-                let fix = LatLon {
-                    lat: message.latitude,
-                    lon: message.longitude,
-                };
+                let fix = LatLon::from(&*message);
                 let t_s = t as f64 / 1e9;
                 if options.withheld(t_s) {
                     withheld.push((t_s, fix));
@@ -1152,28 +1149,24 @@ impl Reader {
         let recording = msas_mcap::Recording::open(&self.path)?;
         let refs: Vec<&str> = self.topics.iter().map(String::as_str).collect();
         let mut messages = recording.raw_messages_between(&refs, self.from_ns, self.to_ns)?;
-        let path = self.path.display().to_string();
+        let path = self.path.as_path();
         let mut batch = Vec::with_capacity(4096);
         while let Some(m) = messages.next_raw()? {
-            let bad = |e: serde_json::Error| {
-                Error::Data(format!("{path}: a {} message is not valid: {e}", m.topic))
-            };
             let event = match &**m.topic {
-                GNSS_FIX => Event::Fix(Box::new(serde_json::from_slice(m.data).map_err(bad)?)),
+                GNSS_FIX => Event::Fix(Box::new(decode(path, &m)?)),
                 GNSS_VELOCITY => {
-                    let v: msas_mcap::messages::GnssVelocity =
-                        serde_json::from_slice(m.data).map_err(bad)?;
+                    let v: msas_mcap::messages::GnssVelocity = decode(path, &m)?;
                     Event::Speed(v.speed_mps)
                 }
                 topic if Some(topic) == self.imu_topic.as_deref() => {
-                    let imu: ImuOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                    let imu: ImuOnly = decode(path, &m)?;
                     Event::Accel(imu.accel.x)
                 }
                 topic => {
                     let Some(&k) = self.slot.get(topic) else {
                         continue;
                     };
-                    let f: FieldOnly = serde_json::from_slice(m.data).map_err(bad)?;
+                    let f: FieldOnly = decode(path, &m)?;
                     let mut b = [f.x, f.y, f.z];
                     if let Some(c) = &self.cal[k] {
                         b = c.apply(b);
