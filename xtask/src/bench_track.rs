@@ -7,9 +7,10 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _, Result};
-use msas_analyze::network::evaluate::{convergence_m, score_run, TruthRow};
+use msas_analyze::network::evaluate::{convergence_m, place_error, score_run, TruthRow};
 use msas_analyze::network::map::Map;
 use msas_analyze::network::output::read_rows;
+use msas_analyze::network::track::Row;
 use msas_analyze::network::Network;
 use msas_sim::network::{NetworkInfo, NetworkTruth};
 use msas_sim::truth::Truth;
@@ -54,15 +55,89 @@ fn os(s: &str) -> &std::ffi::OsStr {
     std::ffi::OsStr::new(s)
 }
 
-/// Simulates (once) and records the default network into `dir`.
-fn scenario(dir: &Path) -> Result<(NetworkInfo, Vec<PathBuf>)> {
+/// What the benchmark is asked: `--seeds 1,2,3`, `--length-m M` (the parallel tracks'
+/// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT`.
+#[derive(Debug, Clone)]
+struct BenchArgs {
+    seeds: Vec<u64>,
+    length_m: f64,
+    survey_runs: u32,
+    /// Extra arguments of `msas-sim network` (one effect at a time).
+    sim_args: Vec<String>,
+    label: String,
+}
+
+impl BenchArgs {
+    fn parse(args: &[&str]) -> Result<Self> {
+        let mut out = BenchArgs {
+            seeds: vec![1, 2, 3],
+            length_m: 2500.0,
+            survey_runs: 2,
+            sim_args: Vec::new(),
+            label: "all effects".to_owned(),
+        };
+        let mut it = args.iter();
+        while let Some(&a) = it.next() {
+            let mut value = || it.next().copied().with_context(|| format!("{a} needs a value"));
+            match a {
+                "--seeds" => {
+                    out.seeds = value()?
+                        .split(',')
+                        .map(|s| s.trim().parse().with_context(|| format!("seed {s:?}")))
+                        .collect::<Result<_>>()?;
+                }
+                "--length-m" => out.length_m = value()?.parse().context("--length-m")?,
+                "--survey-runs" => out.survey_runs = value()?.parse().context("--survey-runs")?,
+                "--only" => {
+                    let effect = value()?;
+                    out.sim_args = match effect {
+                        "none" => vec!["--stop-s", "none", "--reversal-m", "none"],
+                        "stop" => vec!["--reversal-m", "none"],
+                        "reversal" => vec!["--stop-s", "none"],
+                        other => bail!("--only takes none, stop or reversal, not {other:?}"),
+                    }
+                    .into_iter()
+                    .map(str::to_owned)
+                    .collect();
+                    out.label = format!("only {effect}");
+                }
+                other => bail!("bench track: unknown argument {other:?}"),
+            }
+        }
+        if out.seeds.is_empty() {
+            bail!("--seeds needs at least one seed");
+        }
+        Ok(out)
+    }
+
+    /// `msas-sim network` arguments: the switch at 48 % and the tunnel over 24-76 % of the
+    /// length, as in the default 2.5 km network.
+    fn network_args(&self) -> Vec<String> {
+        let l = self.length_m;
+        let mut out = vec![
+            "--length-m".to_owned(),
+            format!("{l}"),
+            "--switch-m".to_owned(),
+            format!("{:.0}", 0.48 * l),
+            "--tunnel-m".to_owned(),
+            format!("{:.0},{:.0}", 0.24 * l, 0.76 * l),
+            "--survey-runs".to_owned(),
+            format!("{}", self.survey_runs),
+        ];
+        out.extend(self.sim_args.iter().cloned());
+        out
+    }
+}
+
+/// Simulates (once) and records a network into `dir`.
+fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkInfo, Vec<PathBuf>)> {
     let sim = dir.join("sim");
     if !sim.join("network.json").exists() {
         eprintln!("simulating the network into {} ...", sim.display());
-        run(
-            "msas-sim",
-            &[os("network"), os("--force"), os("-o"), sim.as_os_str()],
-        )?;
+        let seed = seed.to_string();
+        let mut args = vec![os("--seed"), os(&seed), os("--force"), os("-o"), sim.as_os_str(), os("network")];
+        args.extend(network_args.iter().map(|a| os(a)));
+        run("msas-sim", &args)?;
     }
     let info: NetworkInfo =
         serde_json::from_str(&std::fs::read_to_string(sim.join("network.json"))?)?;
@@ -86,181 +161,278 @@ fn scenario(dir: &Path) -> Result<(NetworkInfo, Vec<PathBuf>)> {
     Ok((info, mcaps))
 }
 
-/// `cargo xtask bench track`.
-pub fn track() -> Result<()> {
-    crate::build_release()?;
-    let dir = root().join("target/bench/track");
-    std::fs::create_dir_all(&dir)?;
-    let (info, mcaps) = scenario(&dir)?;
-    let sim = dir.join("sim");
-    let surveys: Vec<&PathBuf> = (info.runs.iter().zip(&mcaps))
-        .filter(|(r, _)| r.kind == "survey")
-        .map(|(_, m)| m)
-        .collect();
-    let map_dir = dir.join("map");
-    let mut args: Vec<&std::ffi::OsStr> = vec![os("map")];
-    args.extend(surveys.iter().map(|p| p.as_os_str()));
-    let tracks = sim.join("tracks.geojson");
-    args.extend([
-        os("--tracks"),
-        tracks.as_os_str(),
+/// Every row's error against the truth at its time: (error m, σ m, status locked).
+fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, f64, bool)> {
+    let key = |t: f64| (t * 10.0).round() as i64;
+    let mut k = 0;
+    let mut out = Vec::new();
+    for r in rows {
+        while k < truth.len() && key(truth[k].unix_time_s) < key(r.unix_time_s) {
+            k += 1;
+        }
+        let Some(t) = truth.get(k).filter(|t| key(t.unix_time_s) == key(r.unix_time_s)) else {
+            continue;
+        };
+        let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
+        out.push((e, r.sigma_m, r.status.locked()));
+    }
+    out
+}
+
+/// Tallies of σ's honesty over rows.
+#[derive(Debug, Default, Clone, Copy)]
+struct Honesty {
+    rows: usize,
+    within: [usize; 3],
+    confident: usize,
+    confident_wrong: usize,
+}
+
+impl Honesty {
+    fn add(&mut self, errors: &[(f64, f64, bool)]) {
+        for &(e, sigma, locked) in errors {
+            self.rows += 1;
+            for (k, w) in self.within.iter_mut().enumerate() {
+                *w += usize::from(e <= (k + 1) as f64 * sigma);
+            }
+            if locked && sigma <= 2.5 {
+                self.confident += 1;
+                self.confident_wrong += usize::from(e > 5.0);
+            }
+        }
+    }
+
+    fn share(&self, k: usize) -> f64 {
+        100.0 * self.within[k] as f64 / self.rows.max(1) as f64
+    }
+
+    fn wrong(&self) -> f64 {
+        100.0 * self.confident_wrong as f64 / self.confident.max(1) as f64
+    }
+}
+
+fn track_args<'a>(mcap: &'a Path, map: &'a Path, out: &'a Path) -> Vec<&'a std::ffi::OsStr> {
+    vec![
+        os("track"),
+        mcap.as_os_str(),
+        os("--map"),
+        map.as_os_str(),
         os("-o"),
-        map_dir.as_os_str(),
+        out.as_os_str(),
         os("--quiet"),
-    ]);
-    let map_s = run("msas-analyze", &args)?;
-    let network = Map::load(&map_dir)?.file.network;
+    ]
+}
+
+/// `cargo xtask bench track [--seeds 1,2,3] [--length-m M] [--survey-runs N] [--only E]`.
+pub fn track(args: &[&str]) -> Result<()> {
+    let args = BenchArgs::parse(args)?;
+    crate::build_release()?;
+    let base = root().join("target/bench/track");
     println!(
-        "map of {} tracks from {} survey runs: {map_s:.2} s",
-        network.tracks.len(),
-        surveys.len()
+        "network of {} m, {} survey run(s) per route, {}; seeds {:?}",
+        args.length_m, args.survey_runs, args.label, args.seeds
     );
     println!();
-    println!("| test run | route | tunnel s | RMSE m | p95 m | max m | within 2σ | track right after switch | time s | × real time |");
+    println!("| seed | test run | route | tunnel s | RMSE m | p95 m | max m | within 2σ | track right after switch | × real time |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut all_sq, mut all_n, mut all_max, mut right, mut after) =
         (0.0, 0usize, 0.0f64, 0.0, 0usize);
-    let (mut within, mut recorded_s, mut tracking_s) = (0.0, 0.0, 0.0);
-    let mut p95 = Vec::new();
-    let mut truths = Vec::new();
+    let (mut recorded_s, mut tracking_s) = (0.0, 0.0);
+    let mut honesty = Honesty::default();
+    let mut cold_honesty = Honesty::default();
+    let (mut starts, mut held, mut still_starts, mut still_held) = (0, 0, 0, 0);
+    let mut distances = Vec::new();
+    let (mut cold_s, mut cold_recorded) = (0.0, 0.0);
     let mut figure = None;
-    for (r, mcap) in info
-        .runs
-        .iter()
-        .zip(&mcaps)
-        .filter(|(r, _)| r.kind == "test")
-    {
-        let truth: Truth = serde_json::from_str(&std::fs::read_to_string(
-            sim.join(&r.name).join("truth.json"),
-        )?)?;
-        let truth = truth.network.context("not a network run")?;
-        let out = dir.join(format!("track-{}", r.name));
-        let s = run(
-            "msas-analyze",
-            &[
-                os("track"),
-                mcap.as_os_str(),
-                os("--map"),
-                map_dir.as_os_str(),
-                os("-o"),
-                out.as_os_str(),
-                os("--quiet"),
-            ],
-        )?;
-        let rows = read_rows(&out, &network)?;
-        let (truth_rows, switch) = truth_rows(&network, &truth)?;
-        let score = score_run(&network, &rows, &truth_rows, switch);
-        let span = truth.unix_time_s.last().copied().unwrap_or(0.0)
-            - truth.unix_time_s.first().copied().unwrap_or(0.0);
-        println!(
-            "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} % | {:.2} % | {:.2} | {:.0} |",
-            r.name,
-            r.route,
-            score.tunnel_rows as f64 / 10.0,
-            score.tunnel_rmse_m,
-            score.tunnel_p95_m,
-            score.tunnel_max_m,
-            100.0 * score.tunnel_within_2_sigma,
-            100.0 * score.after_switch_right,
-            s,
-            span / s
-        );
-        all_sq += score.tunnel_rmse_m.powi(2) * score.tunnel_rows as f64;
-        all_n += score.tunnel_rows;
-        all_max = all_max.max(score.tunnel_max_m);
-        within += score.tunnel_within_2_sigma * score.tunnel_rows as f64;
-        right += score.after_switch_right * score.after_switch_rows as f64;
-        after += score.after_switch_rows;
-        p95.push(score.tunnel_p95_m);
-        if r.route.contains('X') && figure.is_none() {
-            figure = Some((
-                r.name.clone(),
-                score.tunnel_errors.clone(),
-                truth.switch_unix_s,
-            ));
+    let mut foreign = (0usize, 0usize, 0usize);
+    let mut maps = Vec::new();
+    for &seed in &args.seeds {
+        let dir = base.join(format!(
+            "l{}-s{}-{}-seed{seed}",
+            args.length_m,
+            args.survey_runs,
+            args.label.replace(' ', "-")
+        ));
+        std::fs::create_dir_all(&dir)?;
+        let (info, mcaps) = scenario(&dir, seed, &args.network_args())?;
+        let sim = dir.join("sim");
+        let surveys: Vec<&PathBuf> = (info.runs.iter().zip(&mcaps))
+            .filter(|(r, _)| r.kind == "survey")
+            .map(|(_, m)| m)
+            .collect();
+        let map_dir = dir.join("map");
+        let mut margs: Vec<&std::ffi::OsStr> = vec![os("map")];
+        margs.extend(surveys.iter().map(|p| p.as_os_str()));
+        let tracks = sim.join("tracks.geojson");
+        margs.extend([
+            os("--tracks"),
+            tracks.as_os_str(),
+            os("-o"),
+            map_dir.as_os_str(),
+            os("--quiet"),
+        ]);
+        run("msas-analyze", &margs)?;
+        let network = Map::load(&map_dir)?.file.network;
+        let mut truths = Vec::new();
+        for (r, mcap) in info
+            .runs
+            .iter()
+            .zip(&mcaps)
+            .filter(|(r, _)| r.kind == "test")
+        {
+            let truth: Truth = serde_json::from_str(&std::fs::read_to_string(
+                sim.join(&r.name).join("truth.json"),
+            )?)?;
+            let truth = truth.network.context("not a network run")?;
+            let out = dir.join(format!("track-{}", r.name));
+            let s = run("msas-analyze", &track_args(mcap, &map_dir, &out))?;
+            let rows = read_rows(&out, &network)?;
+            let (truth_rows, switch) = truth_rows(&network, &truth)?;
+            let score = score_run(&network, &rows, &truth_rows, switch);
+            honesty.add(&row_errors(&network, &rows, &truth_rows));
+            let span = truth.unix_time_s.last().copied().unwrap_or(0.0)
+                - truth.unix_time_s.first().copied().unwrap_or(0.0);
+            println!(
+                "| {seed} | {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} % | {:.2} % | {:.0} |",
+                r.name,
+                r.route,
+                score.tunnel_rows as f64 / 10.0,
+                score.tunnel_rmse_m,
+                score.tunnel_p95_m,
+                score.tunnel_max_m,
+                100.0 * score.tunnel_within_2_sigma,
+                100.0 * score.after_switch_right,
+                span / s
+            );
+            all_sq += score.tunnel_rmse_m.powi(2) * score.tunnel_rows as f64;
+            all_n += score.tunnel_rows;
+            all_max = all_max.max(score.tunnel_max_m);
+            right += score.after_switch_right * score.after_switch_rows as f64;
+            after += score.after_switch_rows;
+            if r.route.contains('X') && figure.is_none() {
+                figure = Some((
+                    r.name.clone(),
+                    score.tunnel_errors.clone(),
+                    truth.switch_unix_s,
+                ));
+            }
+            recorded_s += span;
+            tracking_s += s;
+            truths.push((mcap.clone(), truth_rows));
         }
-        recorded_s += span;
-        tracking_s += s;
-        truths.push((mcap.clone(), truth_rows));
+        // Cold starts without GNSS: at the first row (standing at the track's end) and
+        // every 20 s after, each tracked over the next 250 m of travel.
+        for (mcap, rows) in &truths {
+            let mut k = 0;
+            while let Some(end) = rows[k..]
+                .iter()
+                .position(|r| r.travelled_m > rows[k].travelled_m + 250.0)
+            {
+                let out = dir.join("cold");
+                let (from, to) = (rows[k].unix_time_s, rows[k + end].unix_time_s);
+                let (from_s, to_s) = (format!("{from:.1}"), format!("{to:.1}"));
+                let mut targs = track_args(mcap, &map_dir, &out);
+                targs.extend([
+                    os("--gnss"),
+                    os("none"),
+                    os("--from-s"),
+                    os(&from_s),
+                    os("--to-s"),
+                    os(&to_s),
+                ]);
+                let s = run("msas-analyze", &targs)?;
+                let tracked = read_rows(&out, &network)?;
+                cold_honesty.add(&row_errors(&network, &tracked, rows));
+                let d = convergence_m(&network, &tracked, rows, 5.0);
+                let ok = d.is_some_and(|d| d <= 200.0);
+                starts += 1;
+                held += usize::from(ok);
+                // Standing at the start: the train has not moved in the last second.
+                let standing = k == 0 || rows[k].travelled_m - rows[k.saturating_sub(10)].travelled_m < 0.05;
+                still_starts += usize::from(standing);
+                still_held += usize::from(standing && ok);
+                distances.push(d.unwrap_or(f64::INFINITY));
+                cold_s += s;
+                cold_recorded += to - from;
+                k += 200;
+                if k >= rows.len() {
+                    break;
+                }
+            }
+        }
+        maps.push((map_dir, network, truths));
+    }
+    // A recording of another network (the next seed's world) on each map, without GNSS.
+    for i in 0..maps.len() {
+        let (map_dir, network, _) = &maps[i];
+        let (_, _, other) = &maps[(i + 1) % maps.len()];
+        if maps.len() < 2 {
+            break;
+        }
+        let Some((mcap, _)) = other.first() else {
+            continue;
+        };
+        let out = base.join("foreign");
+        let mut targs = track_args(mcap, map_dir, &out);
+        targs.extend([os("--gnss"), os("none")]);
+        run("msas-analyze", &targs)?;
+        let rows = read_rows(&out, network)?;
+        foreign.0 += rows.len();
+        foreign.1 += rows.iter().filter(|r| r.status.locked() && r.sigma_m <= 2.5).count();
+        foreign.2 += rows.iter().filter(|r| r.status.locked()).count();
     }
     let n = all_n.max(1) as f64;
     println!(
-        "| all | | {:.0} | {:.2} | {:.2} (worst run) | {:.2} | {:.1} % | {:.2} % | {:.2} | {:.0} |",
+        "| all | | | {:.0} | {:.2} | | {:.2} | | {:.2} % | {:.0} |",
         all_n as f64 / 10.0,
         (all_sq / n).sqrt(),
-        p95.iter().copied().fold(0.0, f64::max),
         all_max,
-        100.0 * within / n,
         100.0 * right / after.max(1) as f64,
-        tracking_s,
         recorded_s / tracking_s.max(1e-9)
     );
     println!();
+    println!(
+        "σ over every row of the test runs (GNSS where there is some): within 1σ {:.1} %, 2σ {:.1} %, 3σ {:.1} %; rows claiming σ ≤ 2.5 m that are > 5 m off: {:.2} % of {}",
+        honesty.share(0),
+        honesty.share(1),
+        honesty.share(2),
+        honesty.wrong(),
+        honesty.confident
+    );
+    println!(
+        "σ over every row of the cold starts: within 1σ {:.1} %, 2σ {:.1} %, 3σ {:.1} %; rows claiming σ ≤ 2.5 m that are > 5 m off: {:.2} % of {}",
+        cold_honesty.share(0),
+        cold_honesty.share(1),
+        cold_honesty.share(2),
+        cold_honesty.wrong(),
+        cold_honesty.confident
+    );
     println!(
         "tracking: {:.1} s per recorded hour ({:.0}x real time, 11 elements x 2 families, GNSS where the recording has it)",
         3600.0 * tracking_s / recorded_s.max(1e-9),
         recorded_s / tracking_s.max(1e-9)
     );
-    if let Some((name, errors, switch)) = figure {
-        let path = dir.join("tunnel-error.svg");
-        std::fs::write(&path, tunnel_chart(&name, &errors, switch))?;
-        println!("the error through the tunnel of {name}: {}", path.display());
-    }
-    // Cold starts: every 20 s of every test run, each tracked without GNSS over 150 m.
-    let (mut starts, mut held, mut distances, mut cold_s, mut cold_recorded) =
-        (0, 0, Vec::new(), 0.0, 0.0);
-    for (mcap, rows) in &truths {
-        let Some(mut k) = rows.iter().position(|r| r.travelled_m > 20.0) else {
-            continue;
-        };
-        while let Some(end) = rows[k..]
-            .iter()
-            .position(|r| r.travelled_m > rows[k].travelled_m + 150.0)
-        {
-            let out = dir.join("cold");
-            let (from, to) = (rows[k].unix_time_s, rows[k + end].unix_time_s);
-            let s = run(
-                "msas-analyze",
-                &[
-                    os("track"),
-                    mcap.as_os_str(),
-                    os("--map"),
-                    map_dir.as_os_str(),
-                    os("--gnss"),
-                    os("none"),
-                    os("--from-s"),
-                    os(&format!("{from:.1}")),
-                    os("--to-s"),
-                    os(&format!("{to:.1}")),
-                    os("-o"),
-                    out.as_os_str(),
-                    os("--quiet"),
-                ],
-            )?;
-            let tracked = read_rows(&out, &network)?;
-            let d = convergence_m(&network, &tracked, rows, 5.0);
-            starts += 1;
-            held += usize::from(d.is_some_and(|d| d <= 100.0));
-            distances.push(d.unwrap_or(f64::INFINITY));
-            cold_s += s;
-            cold_recorded += to - from;
-            k += 200;
-            if k >= rows.len() {
-                break;
-            }
-        }
-    }
     distances.sort_by(f64::total_cmp);
     let median = distances
         .get(distances.len() / 2)
         .copied()
         .unwrap_or(f64::NAN);
     println!(
-        "cold start (--gnss none): {held} of {starts} within 5 m after 100 m of travel ({:.1} %), median convergence {median:.0} m, {:.1} s per start ({:.0}x real time)",
+        "cold start (--gnss none): {held} of {starts} within 5 m after 200 m of travel ({:.1} %; from standstill {still_held} of {still_starts}), median convergence {median:.0} m, {:.0}x real time",
         100.0 * held as f64 / starts.max(1) as f64,
-        cold_s / starts.max(1) as f64,
         cold_recorded / cold_s.max(1e-9)
     );
+    if maps.len() >= 2 {
+        println!(
+            "another network's recording on each map (--gnss none): {} of {} rows claim σ ≤ 2.5 m while locked, {} rows locked",
+            foreign.1, foreign.0, foreign.2
+        );
+    }
+    if let Some((name, errors, switch)) = figure {
+        let path = base.join("tunnel-error.svg");
+        std::fs::write(&path, tunnel_chart(&name, &errors, switch))?;
+        println!("the error through the tunnel of {name}: {}", path.display());
+    }
     Ok(())
 }
 

@@ -75,7 +75,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "filter"] => bench::filter(),
         ["bench", "export", rest @ ..] => bench::export(rest),
         ["bench", "thesis"] => bench::thesis(),
-        ["bench", "track"] => bench_track::track(),
+        ["bench", "track", rest @ ..] => bench_track::track(rest),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),

@@ -194,10 +194,13 @@ pub struct TrackEstimate {
     pub track_id: String,
     /// Along the (most probable) track, m.
     pub along_m: f64,
-    /// Speed, m/s.
+    /// Signed speed, m/s: negative while the train moves backwards relative to its
+    /// orientation on the track.
     pub speed_mps: f64,
     /// 1-σ along-track uncertainty, m.
     pub sigma_m: f64,
+    /// What the filter knows: `tracking`, `standstill`, `searching` or `lost`.
+    pub status: String,
 }
 
 /// GNSS speed and course over ground, `msas.GnssVelocity` (topic `/gnss/velocity`).

@@ -198,9 +198,24 @@ fn the_trackers_estimate() {
         along_m: 1203.5,
         speed_mps: 14.2,
         sigma_m: 0.4,
+        status: "tracking".into(),
     };
     let v = accepts(schemas::TRACK_ESTIMATE, &estimate);
     assert_eq!(v["track_id"], "A");
+    // Backing: a negative speed is a speed.
+    let backing = TrackEstimate {
+        speed_mps: -4.0,
+        status: "standstill".into(),
+        ..estimate.clone()
+    };
+    accepts(schemas::TRACK_ESTIMATE, &backing);
+    // A status is one of the four.
+    let mut bad = v.clone();
+    bad["status"] = json!("sure");
+    rejects(schemas::TRACK_ESTIMATE, bad);
+    let mut bad = v.clone();
+    bad.as_object_mut().unwrap().remove("status");
+    rejects(schemas::TRACK_ESTIMATE, bad);
     // Not yet told: an empty ID, never a missing one.
     let mut bad = v.clone();
     bad.as_object_mut().unwrap().remove("track_id");

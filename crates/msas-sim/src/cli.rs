@@ -141,6 +141,14 @@ pub enum Command {
         /// Range of the cruising speed, m/s.
         #[arg(long, default_value = "12,20", value_name = "LOW,HIGH")]
         speed_mps: String,
+        /// How long each test run stops inside the tunnel, s, drawn from LOW-HIGH ("none": no
+        /// stop).
+        #[arg(long, default_value = "30,120", value_name = "LOW,HIGH|none")]
+        stop_s: String,
+        /// How far every second test run backs into the tunnel after stopping beyond its
+        /// east portal, m ("none": no reversal).
+        #[arg(long, default_value = "650", value_name = "M|none")]
+        reversal_m: String,
         /// The kind world: no interference, no sensor drift, exact GNSS speed but for noise.
         #[arg(long)]
         ideal: bool,

@@ -234,6 +234,8 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         survey_runs,
         test_runs,
         speed_mps,
+        stop_s,
+        reversal_m,
         ideal,
     } = &cli.scenario
     else {
@@ -252,6 +254,18 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
             World::ideal(true)
         } else {
             World::TRAIN
+        },
+        stop_s: if stop_s == "none" {
+            None
+        } else {
+            Some(pair("--stop-s", stop_s)?)
+        },
+        reversal_m: if reversal_m == "none" {
+            None
+        } else {
+            Some(reversal_m.parse().map_err(|_| {
+                anyhow::anyhow!("--reversal-m: {reversal_m:?} is not a distance in m or none")
+            })?)
         },
     };
     options.validate().map_err(|e| anyhow::anyhow!("{e}"))?;

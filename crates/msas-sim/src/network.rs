@@ -49,6 +49,13 @@ pub struct NetworkOptions {
     pub speed_mps: (f64, f64),
     /// How hard the world is ([`World::TRAIN`] by default).
     pub world: World,
+    /// Every test run stops inside the tunnel for a time drawn from this range, s (a
+    /// service stop at a signal: 30-120 s); `None` for runs that never stop.
+    pub stop_s: Option<(f64, f64)>,
+    /// Every second test run (test-02, test-04, …) stops 100 m beyond the tunnel's east
+    /// portal, backs this far into the tunnel at half its cruising speed (at most 8 m/s), stops
+    /// again and drives on to the end; `None` for runs that never reverse.
+    pub reversal_m: Option<f64>,
 }
 
 impl Default for NetworkOptions {
@@ -63,6 +70,8 @@ impl Default for NetworkOptions {
             test_runs: 4,
             speed_mps: (12.0, 20.0),
             world: World::TRAIN,
+            stop_s: Some((30.0, 120.0)),
+            reversal_m: Some(650.0),
         }
     }
 }
@@ -107,6 +116,21 @@ impl NetworkOptions {
                 "speeds must be 1 to 60 m/s, low to high, not {lo}-{hi}"
             ));
         }
+        if let Some((lo, hi)) = self.stop_s {
+            if !(0.0 < lo && lo <= hi && hi <= 3600.0) {
+                return Err(format!(
+                    "stops must last 0 to 3600 s, short to long, not {lo}-{hi}"
+                ));
+            }
+        }
+        if let Some(m) = self.reversal_m {
+            if !(10.0..=self.length_m).contains(&m) {
+                return Err(format!(
+                    "a reversal must back 10 to {} m, not {m}",
+                    self.length_m
+                ));
+            }
+        }
         if self.survey_runs == 0 {
             return Err("a map needs at least one survey run per route".to_owned());
         }
@@ -143,6 +167,12 @@ pub struct RunInfo {
     pub start_unix_s: i64,
     /// Cruising speed, m/s.
     pub cruise_mps: f64,
+    /// The stop inside the tunnel, s (none on survey runs).
+    #[serde(default)]
+    pub stop_s: Option<f64>,
+    /// How far the run backs from beyond the east portal, m.
+    #[serde(default)]
+    pub reversal_m: Option<f64>,
 }
 
 /// `network.json`: the scenario a folder holds.
@@ -183,14 +213,15 @@ pub struct NetworkTruth {
 }
 
 impl NetworkTruth {
-    /// Distance travelled at each row since the first, m (the speed integrated).
+    /// Distance travelled at each row since the first, m (the speed's magnitude integrated:
+    /// a reversal adds to it).
     pub fn travelled_m(&self) -> Vec<f64> {
         let mut travelled = 0.0;
         (0..self.unix_time_s.len())
             .map(|i| {
                 if i > 0 {
                     travelled +=
-                        self.speed_mps[i] * (self.unix_time_s[i] - self.unix_time_s[i - 1]);
+                        self.speed_mps[i].abs() * (self.unix_time_s[i] - self.unix_time_s[i - 1]);
                 }
                 travelled
             })
@@ -448,25 +479,62 @@ fn route_name(legs: &[Leg]) -> String {
         .join("-")
 }
 
-/// The states of a run over `legs`: 3 s still, accelerate at 0.6 m/s², cruise with a slow
-/// ±10 % variation, brake to a stop, 3 s still; whole seconds.
-fn timeline(legs: &[Leg], cruise: f64, hz: f64, rng: &mut ChaCha8Rng) -> Vec<State> {
-    let total: f64 = legs.iter().map(|l| l.to_m - l.from_m).sum();
+/// A stretch a run drives: from where it stands to `to_u` (m along its route, ahead or
+/// behind), cruising at `cruise_mps`, then standing `dwell_s`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Move {
+    to_u: f64,
+    cruise_mps: f64,
+    dwell_s: f64,
+}
+
+/// The moves of a run of length `total`: a survey run drives through, a test run stops
+/// inside the tunnel (`stop_s`) and, if `reversal_m` is given, stops beyond the east portal,
+/// backs that far and drives on.
+fn moves(
+    total: f64,
+    cruise: f64,
+    tunnel_m: (f64, f64),
+    stop_s: Option<f64>,
+    reversal_m: Option<f64>,
+) -> Vec<Move> {
+    let drive = |to_u, dwell_s| Move {
+        to_u,
+        cruise_mps: cruise,
+        dwell_s,
+    };
+    let mut out = Vec::new();
+    if let Some(s) = stop_s {
+        out.push(drive(tunnel_m.0 + 0.3 * (tunnel_m.1 - tunnel_m.0), s));
+    }
+    if let Some(back) = reversal_m {
+        let turn = (tunnel_m.1 + 100.0).min(total - 50.0);
+        let back = back.min(turn - 50.0);
+        if back > 10.0 && out.last().is_none_or(|m| m.to_u < turn) {
+            out.push(drive(turn, 10.0));
+            out.push(Move {
+                to_u: turn - back,
+                cruise_mps: (cruise / 2.0).min(8.0),
+                dwell_s: 10.0,
+            });
+        }
+    }
+    out.push(drive(total, 0.0));
+    out
+}
+
+/// The states of a run over `legs` making `moves`: 3 s still, then each move (accelerate at
+/// 0.6 m/s², cruise with a slow ±10 % variation, brake to a stop, stand), 3 s still; whole
+/// seconds. Speed is signed: negative while the train backs.
+fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<State> {
     let accel = 0.6;
     let wave = (rng.random_range(300.0..700.0), rng.random_range(0.0..6.3));
-    let speed_at = |u: f64| {
-        let v0 = 0.3;
-        let up = (v0 * v0 + 2.0 * accel * u.max(0.0)).sqrt();
-        let down = (v0 * v0 + 2.0 * accel * (total - u).max(0.0)).sqrt();
-        let cruise = cruise * (1.0 + 0.1 * (std::f64::consts::TAU * u / wave.0 + wave.1).sin());
-        up.min(down).min(cruise)
-    };
     let place = |u: f64| {
         let mut rest = u;
         for (i, l) in legs.iter().enumerate() {
             let len = l.to_m - l.from_m;
             if rest <= len || i + 1 == legs.len() {
-                return (i, l.from_m + rest.min(len));
+                return (i, l.from_m + rest.clamp(0.0, len));
             }
             rest -= len;
         }
@@ -485,22 +553,42 @@ fn timeline(legs: &[Leg], cruise: f64, hz: f64, rng: &mut ChaCha8Rng) -> Vec<Sta
     for _ in 0..(3.0 * hz) as usize {
         states.push(still(0.0));
     }
-    let (mut u, mut v_prev) = (0.0, 0.0);
-    while u < total {
-        let v = speed_at(u);
-        let (leg, along_m) = place(u);
-        states.push(State {
-            leg,
-            along_m,
-            speed_mps: v,
-            accel_mps2: (v - v_prev) * hz,
-        });
-        v_prev = v;
-        u += v / hz;
+    let mut at = 0.0;
+    let mut v_prev = 0.0;
+    for m in moves {
+        let sign = if m.to_u >= at { 1.0 } else { -1.0 };
+        let length = (m.to_u - at).abs();
+        let speed_at = |d: f64| {
+            let v0 = 0.3;
+            let up = (v0 * v0 + 2.0 * accel * d.max(0.0)).sqrt();
+            let down = (v0 * v0 + 2.0 * accel * (length - d).max(0.0)).sqrt();
+            let u = at + sign * d;
+            let cruise =
+                m.cruise_mps * (1.0 + 0.1 * (std::f64::consts::TAU * u / wave.0 + wave.1).sin());
+            up.min(down).min(cruise)
+        };
+        let mut d = 0.0;
+        while d < length {
+            let v = sign * speed_at(d);
+            let (leg, along_m) = place(at + sign * d);
+            states.push(State {
+                leg,
+                along_m,
+                speed_mps: v,
+                accel_mps2: (v - v_prev) * hz,
+            });
+            v_prev = v;
+            d += v.abs() / hz;
+        }
+        at = m.to_u;
+        v_prev = 0.0;
+        for _ in 0..(m.dwell_s * hz).round() as usize {
+            states.push(still(at));
+        }
     }
     let whole = (states.len() as f64 / hz + 3.0).ceil() * hz;
     while (states.len() as f64) < whole {
-        states.push(still(total));
+        states.push(still(at));
     }
     states
 }
@@ -535,7 +623,11 @@ impl Model for Run<'_> {
         let (_, h1) = path.pose(st.along_m + 0.5);
         let dh = (h1 - h0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
-        let vibration = 0.02;
+        // Car-body vibration: a standing train's auxiliaries (0.015 m/s² RMS) and, moving,
+        // 0.1-0.3 m/s² RMS growing with speed (issue 22's range for a service train).
+        let moving = (st.speed_mps.abs() / 0.5).min(1.0);
+        let vibration =
+            0.015 + moving * (0.1 + 0.2 * (st.speed_mps.abs() / 40.0).min(1.0));
         let force = [
             st.accel_mps2 + self.accel_bias_mps2 + vibration * normal(rng),
             st.speed_mps * st.speed_mps * dh + vibration * normal(rng),
@@ -565,15 +657,21 @@ impl Model for Run<'_> {
         let (east, north) = (p[0] + error(), p[1] + error());
         let (lat, lon) = ORIGIN.to_geodetic([east, north, 0.0]);
         let then = &self.states[index.saturating_sub((lag_s * self.hz).round() as usize)];
-        let speed = (then.speed_mps * scale + speed_noise * normal(rng)).max(0.0);
+        let speed = (then.speed_mps.abs() * scale + speed_noise * normal(rng)).max(0.0);
+        // Backing, the train moves against its heading.
+        let course = if st.speed_mps < 0.0 {
+            heading + std::f64::consts::PI
+        } else {
+            heading
+        };
         Some(GnssFix {
             utc_s: self.start_utc_s + second as i64,
             latitude_deg: lat,
             longitude_deg: lon,
             altitude_m: ORIGIN.altitude_m + 0.5 * normal(rng),
             speed_mps: speed,
-            course_deg: (st.speed_mps > 0.5)
-                .then(|| (heading.to_degrees() + 0.3 * normal(rng)).rem_euclid(360.0)),
+            course_deg: (st.speed_mps.abs() > 0.5)
+                .then(|| (course.to_degrees() + 0.3 * normal(rng)).rem_euclid(360.0)),
         })
     }
 }
@@ -665,7 +763,19 @@ pub fn simulate_network(
         progress(i, plan.len());
         let mut run_rng = ChaCha8Rng::seed_from_u64(rng.random());
         let cruise = run_rng.random_range(options.speed_mps.0..=options.speed_mps.1);
-        let states = timeline(legs, cruise, hz, &mut run_rng);
+        let total: f64 = legs.iter().map(|l| l.to_m - l.from_m).sum();
+        let test_index = (*kind == "test")
+            .then(|| name.trim_start_matches("test-").parse::<usize>().ok())
+            .flatten();
+        let stop_s = options
+            .stop_s
+            .filter(|_| test_index.is_some())
+            .map(|(lo, hi)| run_rng.random_range(lo..=hi));
+        let reversal_m = options
+            .reversal_m
+            .filter(|_| test_index.is_some_and(|k| k % 2 == 0));
+        let moves = moves(total, cruise, options.tunnel_m, stop_s, reversal_m);
+        let states = timeline(legs, &moves, hz, &mut run_rng);
         let world = options.world;
         let speed_scale = 1.0 + world.speed_scale_sigma * normal(&mut run_rng);
         let interference = Interference::new(world.interference_ut, &mut run_rng);
@@ -724,6 +834,8 @@ pub fn simulate_network(
             legs: legs.clone(),
             start_unix_s: start_utc_s,
             cruise_mps: round(cruise, 1e3),
+            stop_s: stop_s.map(|s| round(s, 1e3)),
+            reversal_m,
         });
         // The next run ten minutes after this one ends: recordings of one day.
         start_utc_s += (run.samples() as f64 / hz).ceil() as i64 + 600;

@@ -384,6 +384,15 @@ impl Network {
         self.tracks.iter().position(|t| t.id == id)
     }
 
+    /// The distance from a local-plane point to the nearest track, m (infinite without
+    /// tracks).
+    pub fn nearest_track_m(&self, plane: [f64; 2]) -> f64 {
+        self.tracks
+            .iter()
+            .map(|t| t.project(plane).distance_m)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The local-plane position of a fix.
     pub fn to_plane(&self, fix: LatLon) -> [f64; 2] {
         fix.enu_from(LatLon {
@@ -483,15 +492,36 @@ pub fn track_table(s: &output::TrackSummary) -> String {
         100.0 * s.named_share,
         s.searches
     );
-    if let Some(a) = &s.against_gnss {
-        out += &format!(
-            "against withheld GNSS ({} fixes): RMSE {:.2} m  p95 {:.2} m  max {:.2} m  track agrees {:.1} %\n",
+    let share = &s.status_share;
+    out += &format!(
+        "status: tracking {:.1} %  standstill {:.1} %  searching {:.1} %  lost {:.1} %\n",
+        100.0 * share.tracking,
+        100.0 * share.standstill,
+        100.0 * share.searching,
+        100.0 * share.lost
+    );
+    match (s.first_lock_s, s.first_lock_m) {
+        (Some(t), Some(m)) => out += &format!("first lock after {t:.1} s and {m:.0} m\n"),
+        _ => out += "no lock: the filter never held a place\n",
+    }
+    let line = |label: &str, a: &output::Against| {
+        format!(
+            "{label} ({} fixes): RMSE {:.2} m  p95 {:.2} m  max {:.2} m  track agrees {:.1} %\n",
             a.fixes,
             a.rmse_m,
             a.p95_m,
             a.max_m,
             100.0 * a.track_agreement
-        );
+        )
+    };
+    if let Some(a) = &s.against_gnss {
+        out += &line("against withheld GNSS, whole run", a);
+    }
+    if let Some(a) = &s.against_gnss_after_lock {
+        out += &line("against withheld GNSS, after the lock", a);
+    }
+    for w in &s.warnings {
+        out += &format!("warning: {w}\n");
     }
     out
 }

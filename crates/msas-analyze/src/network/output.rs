@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::evaluate::{error_stats, place_error};
 use super::placement::match_fixes;
-use super::track::{GnssUse, Row, TrackOptions, Tracked};
+use super::track::{GnssUse, Row, Status, TrackOptions, Tracked};
 use super::Network;
 use crate::core::output::OutputDir;
 use crate::core::plot::{Chart, Style};
@@ -60,6 +60,93 @@ pub struct TrackSummary {
     pub named_share: f64,
     /// Against the withheld GNSS, when some was withheld.
     pub against_gnss: Option<Against>,
+    /// The first row that holds a place (`tracking` or `standstill`): seconds after the
+    /// first row, and metres travelled by then (the estimate's speed integrated); null if
+    /// none does.
+    pub first_lock_s: Option<f64>,
+    /// See `first_lock_s`, m.
+    pub first_lock_m: Option<f64>,
+    /// Against the withheld GNSS from the first lock on.
+    pub against_gnss_after_lock: Option<Against>,
+    /// Share of rows of each status.
+    pub status_share: StatusShare,
+    /// GNSS fixes the filter used, and those it did not because they lie far from every
+    /// track.
+    pub gnss_fixes_used: usize,
+    /// See `gnss_fixes_used`.
+    pub gnss_fixes_off_network: usize,
+    /// What the user should know (a recording that does not match the map, say).
+    pub warnings: Vec<String>,
+}
+
+/// Share of rows of each status.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StatusShare {
+    /// `tracking`.
+    pub tracking: f64,
+    /// `standstill`.
+    pub standstill: f64,
+    /// `searching`.
+    pub searching: f64,
+    /// `lost`.
+    pub lost: f64,
+}
+
+impl StatusShare {
+    fn of(rows: &[Row]) -> Self {
+        let n = rows.len().max(1) as f64;
+        let share = |s: Status| rows.iter().filter(|r| r.status == s).count() as f64 / n;
+        StatusShare {
+            tracking: share(Status::Tracking),
+            standstill: share(Status::Standstill),
+            searching: share(Status::Searching),
+            lost: share(Status::Lost),
+        }
+    }
+}
+
+/// The first locked row: its index, seconds after the first row and metres travelled by
+/// then (the rows' speed integrated).
+pub fn first_lock(rows: &[Row]) -> Option<(usize, f64, f64)> {
+    let i = rows.iter().position(|r| r.status.locked())?;
+    let t0 = rows.first()?.unix_time_s;
+    let travelled: f64 = rows[..=i]
+        .windows(2)
+        .map(|w| w[1].speed_mps.abs() * (w[1].unix_time_s - w[0].unix_time_s))
+        .sum();
+    Some((i, rows[i].unix_time_s - t0, travelled))
+}
+
+/// What a user should be told of a tracking: GNSS off the network, a field that never
+/// matched, a run that ends without a place.
+pub fn warnings(tracked: &Tracked) -> Vec<String> {
+    let mut out = Vec::new();
+    let fixes = tracked.used_fixes + tracked.off_network_fixes;
+    if tracked.off_network_fixes > 0 && tracked.off_network_fixes * 2 >= fixes {
+        out.push(format!(
+            "{} of {} GNSS fixes lie farther than {} m from every track of the map: the \
+             recording may not be of this network (they were not used)",
+            tracked.off_network_fixes,
+            fixes,
+            super::track::GNSS_OFF_NETWORK_M
+        ));
+    }
+    let locked = tracked.rows.iter().filter(|r| r.status.locked()).count();
+    if tracked.rows.is_empty() {
+        out.push("the filter made no estimate: no window of the field matched".to_owned());
+    } else if locked == 0 {
+        out.push(
+            "the filter never held a place: the recording's field matches the map nowhere \
+             (is it of this network?)"
+                .to_owned(),
+        );
+    } else if let Some(last) = tracked.rows.last().filter(|r| !r.status.locked()) {
+        out.push(format!(
+            "the filter ends {}: the last rows hold no place",
+            last.status.as_str()
+        ));
+    }
+    out
 }
 
 /// Each fix map-matched and compared with the row nearest in time (within 0.2 s): its time,
@@ -127,25 +214,27 @@ pub fn write_outputs(
     dir: &Path,
 ) -> Result<(TrackSummary, Vec<std::path::PathBuf>)> {
     let mut out = OutputDir::create(dir)?;
-    let mut csv =
-        String::from("unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used\n");
+    let mut csv = String::from(
+        "unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used,status\n",
+    );
     let mut probabilities = String::from("unix_time_s");
     for t in &network.tracks {
-        let _ = write!(probabilities, ",{}", t.id);
+        let _ = write!(probabilities, ",{}", csv_field(&t.id));
     }
     probabilities.push('\n');
     for r in &tracked.rows {
         let _ = writeln!(
             csv,
-            "{:.3},{},{:.3},{:.8},{:.8},{:.3},{:.3},{}",
+            "{:.3},{},{:.3},{:.8},{:.8},{:.3},{:.3},{},{}",
             r.unix_time_s,
-            r.track_id.as_deref().unwrap_or(""),
+            csv_field(r.track_id.as_deref().unwrap_or("")),
             r.along_m,
             r.lat,
             r.lon,
             r.speed_mps,
             r.sigma_m,
-            r.gnss_used
+            r.gnss_used,
+            r.status.as_str()
         );
         let _ = write!(probabilities, "{:.3}", r.unix_time_s);
         for p in &r.probability {
@@ -156,6 +245,7 @@ pub fn write_outputs(
     out.write("track.csv", &csv)?;
     out.write("probabilities.csv", &probabilities)?;
     let against_gnss = against(network, &tracked.rows, &tracked.withheld);
+    let lock = first_lock(&tracked.rows);
     let named = tracked.rows.iter().filter(|r| r.track_id.is_some()).count();
     let summary = TrackSummary {
         recording: options.recording.display().to_string(),
@@ -173,6 +263,22 @@ pub fn write_outputs(
         searches: tracked.searches,
         named_share: named as f64 / tracked.rows.len().max(1) as f64,
         against_gnss: against_gnss.clone(),
+        first_lock_s: lock.map(|l| l.1),
+        first_lock_m: lock.map(|l| l.2),
+        against_gnss_after_lock: lock.and_then(|(i, _, _)| {
+            let t = tracked.rows[i].unix_time_s;
+            let after: Vec<_> = tracked
+                .withheld
+                .iter()
+                .filter(|w| w.0 >= t)
+                .cloned()
+                .collect();
+            against(network, &tracked.rows[i..], &after)
+        }),
+        status_share: StatusShare::of(&tracked.rows),
+        gnss_fixes_used: tracked.used_fixes,
+        gnss_fixes_off_network: tracked.off_network_fixes,
+        warnings: warnings(tracked),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::Data(e.to_string()))?;
     out.write("track.json", &(json + "\n"))?;
@@ -282,6 +388,7 @@ pub fn row_messages(r: &Row) -> (u64, LocationFix, TrackEstimate) {
         along_m: r.along_m,
         speed_mps: r.speed_mps,
         sigma_m: r.sigma_m,
+        status: r.status.as_str().to_owned(),
     };
     (t_ns, fix, estimate)
 }
@@ -305,6 +412,38 @@ fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
     Ok(())
 }
 
+/// A CSV field as RFC 4180 writes it: quoted (quotes doubled) when it holds a comma, a
+/// quote or a line end.
+fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
+}
+
+/// The fields of one RFC 4180 CSV line (a quoted field may hold commas and doubled quotes).
+fn csv_fields(line: &str) -> Vec<String> {
+    let mut fields = Vec::new();
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            ('"', true) => quoted = false,
+            ('"', false) if field.is_empty() => quoted = true,
+            (',', false) => fields.push(std::mem::take(&mut field)),
+            (c, _) => field.push(c),
+        }
+    }
+    fields.push(field);
+    fields
+}
+
 /// Reads back the rows `track` wrote into `dir` (`track.csv` and `probabilities.csv`).
 pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
     let read = |name: &str| {
@@ -320,15 +459,16 @@ pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
     };
     let mut rows = Vec::new();
     for (line, p) in track.lines().skip(1).zip(probabilities.lines().skip(1)) {
-        let f: Vec<&str> = line.split(',').collect();
-        let probability: Vec<f64> = p
-            .split(',')
+        let f = csv_fields(line);
+        let probability: Vec<f64> = csv_fields(p)
+            .iter()
             .skip(1)
             .map(|x| x.parse().map_err(|_| bad(p)))
             .collect::<Result<_>>()?;
-        if f.len() != 8 || probability.len() != network.tracks.len() {
+        if f.len() != 9 || probability.len() != network.tracks.len() {
             return Err(bad(line));
         }
+        let status = Status::parse(&f[8]).ok_or_else(|| bad(line))?;
         let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad(line));
         let best_track = (0..probability.len())
             .max_by(|&a, &b| probability[a].total_cmp(&probability[b]))
@@ -342,6 +482,7 @@ pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
             speed_mps: num(5)?,
             sigma_m: num(6)?,
             gnss_used: f[7] == "true",
+            status,
             probability,
             best_track,
         });

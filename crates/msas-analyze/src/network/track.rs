@@ -44,8 +44,8 @@ pub const WINDOW_M: f64 = 30.0;
 pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
 const BIN_NS: u64 = 50_000_000;
-/// Bins kept (12 s).
-const MAX_BINS: usize = 240;
+/// Bins kept (60 s: a window of [`WINDOW_M`] at 0.5 m/s).
+const MAX_BINS: usize = 1200;
 /// Bins of a window at most (evenly thinned).
 const MAX_WINDOW_BINS: usize = 48;
 /// Sensors a map may have at most.
@@ -58,6 +58,18 @@ const BIAS_SIGMA_MPS2: f64 = 0.05;
 const BIAS_WALK_MPS2: f64 = 0.002;
 /// GNSS position noise, m (1 σ).
 pub const GNSS_SIGMA_M: f64 = 1.5;
+/// A GNSS fix this far from every track is not used, m: it cannot be on the network.
+pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
+/// Spread of the particles' IMU bias after a standstill measured it, m/s² (1 σ).
+const STILL_BIAS_SIGMA_MPS2: f64 = 0.005;
+/// Places of the network a window is also compared at, each update, for [`PLAUSIBLE`].
+const DECOYS: usize = 64;
+/// A match is plausible while its residual is below this share of the decoys' median.
+const PLAUSIBLE: f64 = 0.5;
+/// A place is held when its track's probability is this high ...
+const LOCKED: f64 = 0.95;
+/// ... and its 1-σ is below this, m.
+const LOCKED_SIGMA_M: f64 = 5.0;
 /// A GNSS fix this far from every particle starts the filter again from it, m.
 const GNSS_RESTART_M: f64 = 10.0;
 /// GNSS speed noise, m/s.
@@ -74,6 +86,14 @@ const INJECTED: f64 = 0.01;
 const CLUSTER_M: f64 = 25.0;
 /// A track is named once its probability is this high.
 pub const NAMED: f64 = 0.8;
+/// The fastest a train goes, m/s (324 km/h): the bound of the speed and of the search.
+pub const MAX_SPEED_MPS: f64 = 90.0;
+/// The slowest speed the global search tries, m/s (below it a window of [`WINDOW_M`] spans
+/// more than the bins kept).
+const MIN_SEARCH_SPEED_MPS: f64 = 1.0;
+/// How far past a track's last coordinate a buffer stop may lie, m: the survey's geometry
+/// is good to a few metres.
+const END_SLACK_M: f64 = 2.0;
 /// Rows every this many ns (0.1 s).
 pub const ROW_NS: u64 = 100_000_000;
 
@@ -131,6 +151,51 @@ impl TrackOptions {
     }
 }
 
+/// What the filter knows at a row (`track.csv`'s `status`, CONTRACT §8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// One place holds the probability and its match with the map (or a GNSS fix) is sound.
+    Tracking,
+    /// As `tracking`, and the train stands (IMU and field still): the place is held.
+    Standstill,
+    /// No place yet holds the probability (a cold start): the row is the best guess, its σ
+    /// the spread of every hypothesis, no track named.
+    Searching,
+    /// The filter held a place and no longer does (the match went bad, the hypotheses
+    /// spread): no track named until it holds one again.
+    Lost,
+}
+
+impl Status {
+    /// The name `track.csv` and `msas.TrackEstimate` use.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Tracking => "tracking",
+            Status::Standstill => "standstill",
+            Status::Searching => "searching",
+            Status::Lost => "lost",
+        }
+    }
+
+    /// The status of a name, if it is one.
+    pub fn parse(name: &str) -> Option<Status> {
+        [
+            Status::Tracking,
+            Status::Standstill,
+            Status::Searching,
+            Status::Lost,
+        ]
+        .into_iter()
+        .find(|s| s.as_str() == name)
+    }
+
+    /// Whether the filter holds a place (`tracking` or `standstill`).
+    pub fn locked(self) -> bool {
+        matches!(self, Status::Tracking | Status::Standstill)
+    }
+}
+
 /// One row of `track.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Row {
@@ -150,6 +215,8 @@ pub struct Row {
     pub sigma_m: f64,
     /// Whether a GNSS fix was used in the last 1.5 s.
     pub gnss_used: bool,
+    /// What the filter knows.
+    pub status: Status,
     /// Probability of every track (in the map's order).
     pub probability: Vec<f64>,
     /// The most probable track's index.
@@ -169,6 +236,11 @@ pub struct Tracked {
     pub span_s: f64,
     /// Global searches run.
     pub searches: usize,
+    /// GNSS fixes the filter used.
+    pub used_fixes: usize,
+    /// GNSS fixes not used because they lie farther than [`GNSS_OFF_NETWORK_M`] from every
+    /// track.
+    pub off_network_fixes: usize,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -176,16 +248,21 @@ struct Hist {
     track: usize,
     /// Where it left that track, m.
     at_m: f64,
-    dir: f64,
+    /// Its direction of motion there (+1 along `along_m`).
+    motion: f64,
     /// Where it entered the current one, m.
     entered_m: f64,
+    /// Its direction of motion on the current track as it entered.
+    entered_motion: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
 struct Particle {
     track: usize,
     along_m: f64,
+    /// The train's orientation on the track: +1 when its front faces increasing `along_m`.
     dir: f64,
+    /// Signed speed, m/s: negative while the train backs (moves against its orientation).
     speed_mps: f64,
     /// Its hypothesis of the IMU's forward bias, m/s².
     bias_mps2: f64,
@@ -228,6 +305,9 @@ struct Filter<'a> {
     /// (relaxing upward slowly): well above it, the filter may be lost.
     r_fast: Option<f64>,
     r_good: f64,
+    /// The same window's residual at random places of the network (the median of
+    /// [`DECOYS`]), smoothed like `r_fast`: what a place that is not the train's scores.
+    r_decoy: Option<f64>,
     sensors: usize,
 }
 
@@ -269,6 +349,7 @@ impl<'a> Filter<'a> {
             r_ref: None,
             r_fast: None,
             r_good: f64::INFINITY,
+            r_decoy: None,
             sensors: map.file.sensors.len(),
         }
     }
@@ -276,14 +357,18 @@ impl<'a> Filter<'a> {
     fn step(&mut self, accel_mps2: f64, dt_s: f64) {
         let sd = ACCEL_NOISE_MPS2 * dt_s.sqrt();
         let sd_bias = BIAS_WALK_MPS2 * dt_s.sqrt();
+        let mut died = false;
         for k in 0..self.particles.len() {
             let noise = normal(&mut self.rng);
             let walk = normal(&mut self.rng);
             let p = &mut self.particles[k];
             p.bias_mps2 += sd_bias * walk;
-            p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2) * dt_s + sd * noise).max(0.0);
+            p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2) * dt_s + sd * noise)
+                .clamp(-MAX_SPEED_MPS, MAX_SPEED_MPS);
             let from = p.along_m;
             let to = from + p.dir * p.speed_mps * dt_s;
+            // The direction of motion along the track: orientation times the speed's sign.
+            let motion = if to >= from { 1.0 } else { -1.0 };
             let mut moved = *p;
             moved.along_m = to;
             let (lo, hi) = if from < to { (from, to) } else { (to, from) };
@@ -296,7 +381,7 @@ impl<'a> Filter<'a> {
                 Vec::new()
             };
             for a in between {
-                let key = (p.track, (a * 1000.0).round() as i64, p.dir > 0.0);
+                let key = (p.track, (a * 1000.0).round() as i64, motion > 0.0);
                 let options = self.continuations.get(&key).cloned().unwrap_or_default();
                 if options.is_empty() {
                     continue;
@@ -304,27 +389,44 @@ impl<'a> Filter<'a> {
                 let pick = options[self.rng.random_range(0..options.len())];
                 if pick.0 != p.track {
                     let rest = (to - a).abs();
+                    // The orientation follows the motion: backing, the train enters the
+                    // new track facing against its motion there.
+                    let dir = if p.speed_mps >= 0.0 { pick.2 } else { -pick.2 };
                     moved = Particle {
                         track: pick.0,
                         along_m: pick.1 + pick.2 * rest,
-                        dir: pick.2,
+                        dir,
                         hist: Some(Hist {
                             track: p.track,
                             at_m: a,
-                            dir: p.dir,
+                            motion,
                             entered_m: pick.1,
+                            entered_motion: pick.2,
                         }),
                         ..*p
                     };
                     break;
                 }
             }
+            // Past the end of a track with no continuation lies a buffer stop: no train is
+            // there, the particle dies (a pile-up at the end would look certain).
             let length = self.network.tracks[moved.track].length_m();
-            if moved.along_m < 0.0 || moved.along_m > length {
-                moved.along_m = moved.along_m.clamp(0.0, length);
-                moved.speed_mps = 0.0;
+            if moved.along_m < -END_SLACK_M || moved.along_m > length + END_SLACK_M {
+                moved.log_w = f64::NEG_INFINITY;
+                died = true;
             }
             *p = moved;
+        }
+        if died {
+            self.particles.retain(|p| p.log_w > f64::NEG_INFINITY);
+            self.normalise();
+        }
+    }
+
+    /// Standing still: no particle moves, every speed is 0 (a zero-velocity update).
+    fn stand(&mut self) {
+        for p in &mut self.particles {
+            p.speed_mps = 0.0;
         }
     }
 
@@ -332,8 +434,8 @@ impl<'a> Filter<'a> {
     /// track it came from.
     fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
         let (track, along) = match p.hist {
-            Some(h) if p.dir * (x - h.entered_m) < 0.0 => {
-                (h.track, h.at_m - h.dir * (p.dir * (h.entered_m - x)))
+            Some(h) if h.entered_motion * (x - h.entered_m) < 0.0 => {
+                (h.track, h.at_m - h.motion * (h.entered_motion * (h.entered_m - x)))
             }
             _ => (p.track, x),
         };
@@ -411,13 +513,14 @@ impl<'a> Filter<'a> {
             std::thread::scope(|scope| {
                 let h = scope.spawn(|| work(b));
                 let mut out = work(a);
-                out.extend(h.join().unwrap_or_default());
+                match h.join() {
+                    Ok(rest) => out.extend(rest),
+                    // A worker that panicked is a bug: its half computed again here.
+                    Err(_) => out.extend(work(b)),
+                }
                 out
             })
         };
-        if residuals.len() != self.particles.len() {
-            return;
-        }
         let best = residuals
             .iter()
             .flatten()
@@ -434,11 +537,63 @@ impl<'a> Filter<'a> {
         let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
+        if let Some(decoy) = self.decoy_residual(w, &residuals) {
+            self.r_decoy = Some(self.r_decoy.map_or(decoy, |r| 0.7 * r + 0.3 * decoy));
+        }
         for (p, r) in self.particles.iter_mut().zip(&residuals) {
             let r = r.unwrap_or(best + r_ref);
             p.log_w -= LAMBDA * (r - best) / r_ref.max(1e-6);
         }
         self.normalise();
+    }
+
+    /// The median residual of the window at [`DECOYS`] random places, in the orientation
+    /// and at the speed of the best particle.
+    fn decoy_residual(&mut self, w: &Window, residuals: &[Option<f64>]) -> Option<f64> {
+        let best = residuals
+            .iter()
+            .zip(&self.particles)
+            .filter_map(|(r, p)| r.map(|r| (r, p)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?
+            .1;
+        let total_m: f64 = self.network.tracks.iter().map(|t| t.length_m()).sum();
+        let mut decoys = Vec::with_capacity(DECOYS);
+        for _ in 0..DECOYS * 2 {
+            let mut x = self.rng.random_range(0.0..total_m.max(1.0));
+            let mut track = 0;
+            while track + 1 < self.network.tracks.len() && x > self.network.tracks[track].length_m()
+            {
+                x -= self.network.tracks[track].length_m();
+                track += 1;
+            }
+            let p = Particle {
+                track,
+                along_m: x,
+                hist: None,
+                ..*best
+            };
+            if let Some(r) = self.residual(&p, w, p.speed_mps) {
+                decoys.push(r);
+            }
+            if decoys.len() == DECOYS {
+                break;
+            }
+        }
+        if decoys.len() < DECOYS / 4 {
+            return None;
+        }
+        decoys.sort_by(f64::total_cmp);
+        Some(decoys[decoys.len() / 2])
+    }
+
+    /// Whether the field matches the best place much better than it matches places that
+    /// are not the train's: the smoothed best residual is below [`PLAUSIBLE`] times the
+    /// decoys'. A recording that does not belong to the map never passes it for long.
+    fn plausible(&self) -> bool {
+        match (self.r_fast, self.r_decoy) {
+            (Some(r), Some(d)) => r < PLAUSIBLE * d,
+            _ => false,
+        }
     }
 
     /// Whether the best match has become much worse than the filter's good level: lost.
@@ -463,7 +618,7 @@ impl<'a> Filter<'a> {
             let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
             p.log_w -= (0.5 * d2 / (GNSS_SIGMA_M * GNSS_SIGMA_M)).min(12.5);
             if let Some(v) = speed {
-                let dv = p.speed_mps - v;
+                let dv = p.speed_mps.abs() - v;
                 p.log_w -=
                     (0.5 * dv * dv / (GNSS_SPEED_SIGMA_MPS * GNSS_SPEED_SIGMA_MPS)).min(12.5);
             }
@@ -534,7 +689,7 @@ impl<'a> Filter<'a> {
                     let mut p = self.particles[i];
                     p.log_w = step.ln();
                     p.along_m += 0.05 * normal(&mut self.rng);
-                    p.speed_mps = (p.speed_mps + 0.03 * normal(&mut self.rng)).max(0.0);
+                    p.speed_mps += 0.03 * normal(&mut self.rng);
                     out.push(p);
                     u += step;
                     k += 1;
@@ -612,22 +767,35 @@ impl<'a> Filter<'a> {
             .sum()
     }
 
-    /// The global search: the best candidates over every track, direction, position and
-    /// speed, `count` of them as (particle, residual).
-    fn search(&self, w: &Window, count: usize) -> Vec<Particle> {
-        let mut speeds = Vec::new();
-        let mut v = 2.0;
-        while v <= 40.0 {
-            speeds.push(v);
-            v *= 1.05;
+    /// The global search: the best candidates over every track, direction of motion,
+    /// position (1 m) and speed ([`MIN_SEARCH_SPEED_MPS`] to [`MAX_SPEED_MPS`], 5 % steps),
+    /// `count` of them, each given in both orientations (driving, or backing with the array
+    /// turned round: the IMU and the lateral structure tell them apart later). Each band of
+    /// speeds gets a window of [`WINDOW_M`] at its own speed, so that a slow train is matched
+    /// over as many metres as a fast one.
+    fn search(&self, bins: &Bins, mirror: &[Option<usize>], count: usize) -> Vec<Particle> {
+        let mut bands: Vec<(Window, Vec<f64>)> = Vec::new();
+        let mut v = MIN_SEARCH_SPEED_MPS;
+        while v <= MAX_SPEED_MPS {
+            // A band of speeds within a factor 1.5, matched on the window of its middle.
+            let mut speeds = Vec::new();
+            let top = v * 1.5;
+            while v < top && v <= MAX_SPEED_MPS {
+                speeds.push(v);
+                v *= 1.05;
+            }
+            let middle = speeds[speeds.len() / 2];
+            if let Some(w) = window(bins, middle, self.sensors, mirror) {
+                // A thinner window: every other bin.
+                let thin = Window {
+                    forward: w.forward.iter().step_by(2).cloned().collect(),
+                    backward: w.backward.iter().step_by(2).cloned().collect(),
+                    tau_s: w.tau_s.iter().step_by(2).copied().collect(),
+                    a_m: w.a_m.iter().step_by(2).copied().collect(),
+                };
+                bands.push((thin, speeds));
+            }
         }
-        // A thinner window: every other bin.
-        let thin = Window {
-            forward: w.forward.iter().step_by(2).cloned().collect(),
-            backward: w.backward.iter().step_by(2).cloned().collect(),
-            tau_s: w.tau_s.iter().step_by(2).copied().collect(),
-            a_m: w.a_m.iter().step_by(2).copied().collect(),
-        };
         let mut jobs = Vec::new();
         for (t, track) in self.network.tracks.iter().enumerate() {
             let mut x = 0.0;
@@ -638,39 +806,31 @@ impl<'a> Filter<'a> {
                 x += 1.0;
             }
         }
+        let candidate = |track, along_m, dir, speed_mps| Particle {
+            track,
+            along_m,
+            dir,
+            speed_mps,
+            bias_mps2: 0.0,
+            log_w: 0.0,
+            hist: None,
+        };
         let run = |jobs: &[(usize, f64, f64)]| -> Vec<(f64, Particle)> {
             let mut out = Vec::with_capacity(jobs.len());
             for &(track, x, dir) in jobs {
                 let mut best = (f64::INFINITY, 0.0);
-                for &v in &speeds {
-                    let p = Particle {
-                        track,
-                        along_m: x,
-                        dir,
-                        speed_mps: v,
-                        bias_mps2: 0.0,
-                        log_w: 0.0,
-                        hist: None,
-                    };
-                    if let Some(r) = self.residual(&p, &thin, v) {
-                        if r < best.0 {
-                            best = (r, v);
+                for (w, speeds) in &bands {
+                    for &v in speeds {
+                        let p = candidate(track, x, dir, v);
+                        if let Some(r) = self.residual(&p, w, v) {
+                            if r < best.0 {
+                                best = (r, v);
+                            }
                         }
                     }
                 }
                 if best.0.is_finite() {
-                    out.push((
-                        best.0,
-                        Particle {
-                            track,
-                            along_m: x,
-                            dir,
-                            speed_mps: best.1,
-                            bias_mps2: 0.0,
-                            log_w: 0.0,
-                            hist: None,
-                        },
-                    ));
+                    out.push((best.0, candidate(track, x, dir, best.1)));
                 }
             }
             out
@@ -679,12 +839,25 @@ impl<'a> Filter<'a> {
         let mut all = std::thread::scope(|scope| {
             let h = scope.spawn(|| run(b));
             let mut out = run(a);
-            out.extend(h.join().unwrap_or_default());
+            match h.join() {
+                Ok(rest) => out.extend(rest),
+                // A worker that panicked is a bug: its half searched again here.
+                Err(_) => out.extend(run(b)),
+            }
             out
         });
         all.sort_by(|x, y| x.0.total_cmp(&y.0));
-        all.truncate(count);
-        all.into_iter().map(|(_, p)| p).collect()
+        all.truncate(count.div_ceil(2));
+        all.into_iter()
+            .flat_map(|(_, p)| {
+                let turned = Particle {
+                    dir: -p.dir,
+                    speed_mps: -p.speed_mps,
+                    ..p
+                };
+                [p, turned]
+            })
+            .collect()
     }
 
     /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
@@ -710,7 +883,8 @@ impl<'a> Filter<'a> {
         self.normalise();
     }
 
-    /// Particles around the places of a fix on every track within 20 m, both directions.
+    /// Particles around the places of a fix on every track within 20 m, both directions of
+    /// motion, both orientations.
     fn start_at_fix(&mut self, plane: [f64; 2], speed: f64) {
         let mut places = Vec::new();
         for (t, track) in self.network.tracks.iter().enumerate() {
@@ -725,16 +899,14 @@ impl<'a> Filter<'a> {
         self.particles.clear();
         for i in 0..self.target {
             let (t, a) = places[i % places.len()];
-            let dir = if (i / places.len()) % 2 == 0 {
-                1.0
-            } else {
-                -1.0
-            };
+            let variant = (i / places.len()) % 4;
+            let dir = if variant % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if variant < 2 { 1.0 } else { -1.0 };
             self.particles.push(Particle {
                 track: t,
                 along_m: a + 2.0 * normal(&mut self.rng),
                 dir,
-                speed_mps: (speed + 0.3 * normal(&mut self.rng)).max(0.0),
+                speed_mps: sign * (speed + 0.3 * normal(&mut self.rng)).max(0.0),
                 bias_mps2: BIAS_SIGMA_MPS2 * normal(&mut self.rng),
                 log_w: 0.0,
                 hist: None,
@@ -834,12 +1006,18 @@ pub fn track_watched(
     let network = &map.file.network;
     let n = map_sensors.len();
     let mut filter = Filter::new(&map, options.particles, options.seed);
-    let mut bins: std::collections::VecDeque<Bin> = std::collections::VecDeque::new();
+    let mut bins = Bins::new();
+    let mut stillness = Stillness::new(imu_topic.is_some());
+    let mut standing = false;
+    let mut ever_locked = false;
+    let mut off_network_fixes = 0usize;
+    let mut used_fixes = 0usize;
     let mut cur_sum = vec![0.0f64; n];
     let mut cur_n = vec![0u32; n];
     let mut bin_start = from_ns - from_ns % BIN_NS;
     let mut u = 0.0f64; // integrated IMU specific force, m/s
     let mut accel_sum = (0.0f64, 0u32);
+    let mut accel_sq = 0.0f64;
     let mut last_accel = 0.0;
     let mut bias = 0.0f64;
     let mut bias_ref: Option<(f64, f64, f64)> = None; // (t, gnss speed, u) at the last GNSS speed
@@ -879,6 +1057,7 @@ pub fn track_watched(
             } else {
                 last_accel
             };
+            let accel_n = accel_sum.1;
             last_accel = a;
             accel_sum = (0.0, 0);
             let a = if imu_topic.is_some() { a - bias } else { 0.0 };
@@ -894,6 +1073,7 @@ pub fn track_watched(
                 .collect();
             cur_sum.iter_mut().for_each(|x| *x = 0.0);
             cur_n.iter_mut().for_each(|x| *x = 0);
+            stillness.push(&norm, accel_n, a + bias, std::mem::take(&mut accel_sq));
             bins.push_back(Bin {
                 t_s,
                 u_mps: u,
@@ -902,42 +1082,76 @@ pub fn track_watched(
             if bins.len() > MAX_BINS {
                 bins.pop_front();
             }
+            // Standstill: the train stands from the time the IMU and the field have been
+            // still for a second until either moves; while it stands no particle moves and
+            // the IMU's bias (with the grade's share of gravity) is what it reads.
+            let was_standing = standing;
+            standing = stillness.standing(standing);
+            if standing {
+                if let Some(raw) = stillness.mean_accel() {
+                    bias = raw;
+                }
+                if !was_standing {
+                    for p in &mut filter.particles {
+                        p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
+                    }
+                }
+                bias_ref = None;
+            }
             // GNSS first (it belongs to this time), then the motion.
             if let Some((ft, plane)) = pending_fix.take() {
                 let speed = pending_speed
                     .filter(|(st, _)| (st - ft).abs() < 0.6)
                     .map(|s| s.1);
-                // No particle near the fix (a start, or the train has left the tracks the
-                // particles are on, as a car turning onto the other lane): start from it.
-                if filter.nearest_m(plane) > GNSS_RESTART_M {
-                    filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                if network.nearest_track_m(plane) > GNSS_OFF_NETWORK_M {
+                    // A fix far from every track says nothing of where on the network the
+                    // train is (another line, a receiver's fault): not used, counted.
+                    off_network_fixes += 1;
                 } else {
-                    filter.gnss_update(plane, speed);
+                    // No particle near the fix (a start, or the train has left the tracks
+                    // the particles are on, as a car turning onto the other lane): start
+                    // from it.
+                    if filter.nearest_m(plane) > GNSS_RESTART_M {
+                        filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                    } else {
+                        filter.gnss_update(plane, speed);
+                    }
+                    last_gnss_used_s = ft;
+                    used_fixes += 1;
                 }
-                last_gnss_used_s = ft;
             }
             if let Some((st, v)) = pending_speed.take() {
-                // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
-                if let Some((t0, v0, u0)) = bias_ref {
-                    if st - t0 >= 10.0 && imu_topic.is_some() {
-                        let err = ((u - u0) - (v - v0)) / (st - t0);
-                        bias += 0.5 * err;
-                        bias_ref = Some((st, v, u));
+                // The GNSS speed is a magnitude: signed as the filter's, and only where the
+                // sign is clear, or not at all.
+                let v_filter = filter.mean_speed();
+                let signed = (!filter.particles.is_empty() && v > 1.0 && v_filter.abs() > 1.0)
+                    .then(|| v.copysign(v_filter));
+                match (signed, bias_ref) {
+                    (None, _) => bias_ref = None,
+                    // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
+                    (Some(v), Some((t0, v0, u0))) => {
+                        if st - t0 >= 10.0 && imu_topic.is_some() {
+                            let err = ((u - u0) - (v - v0)) / (st - t0);
+                            bias += 0.5 * err;
+                            bias_ref = Some((st, v, u));
+                        }
                     }
-                } else {
-                    bias_ref = Some((st, v, u));
+                    (Some(v), None) => bias_ref = Some((st, v, u)),
                 }
             }
             // The filter's speed after this step (a guess of 15 m/s before it has particles).
             let mut v_now = 15.0;
-            if !filter.particles.is_empty() {
+            if standing {
+                filter.stand();
+                v_now = 0.0;
+            } else if !filter.particles.is_empty() {
                 filter.step(a, dt_s);
                 v_now = filter.mean_speed();
-                odometry += v_now * dt_s;
+                odometry += v_now.abs() * dt_s;
             }
             // The magnetic update.
             let due = odometry - last_update_odo >= UPDATE_M;
-            let moving = filter.particles.is_empty() || v_now > 0.5;
+            let moving = !standing && (filter.particles.is_empty() || v_now.abs() > 0.5);
             if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
                 if let Some(w) = window(&bins, v_now, n, &mirror) {
                     if !filter.particles.is_empty() {
@@ -959,7 +1173,7 @@ pub fn track_watched(
                         && t_s - last_search_s >= 2.0
                         && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
                     {
-                        let fresh = filter.search(&w, options.particles / 4);
+                        let fresh = filter.search(&bins, &mirror, options.particles / 4);
                         searches += 1;
                         last_search_s = t_s;
                         if filter.particles.is_empty() {
@@ -991,15 +1205,29 @@ pub fn track_watched(
                     let t_row = next_row_ns as f64 / 1e9;
                     let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
                     let at = network.to_geodetic((best, along));
+                    let gnss_used = t_row - last_gnss_used_s < 1.5;
+                    let sure = prob[best] >= LOCKED
+                        && sigma < LOCKED_SIGMA_M
+                        && !filter.doubtful()
+                        && (gnss_used || filter.plausible());
+                    let status = match (sure, standing) {
+                        (true, true) => Status::Standstill,
+                        (true, false) => Status::Tracking,
+                        (false, _) if ever_locked => Status::Lost,
+                        (false, _) => Status::Searching,
+                    };
+                    ever_locked |= sure;
                     let row = Row {
                         unix_time_s: t_row,
-                        track_id: (prob[best] >= NAMED).then(|| network.tracks[best].id.clone()),
+                        track_id: (sure && prob[best] >= NAMED)
+                            .then(|| network.tracks[best].id.clone()),
                         along_m: along,
                         lat: at.lat,
                         lon: at.lon,
                         speed_mps: speed,
                         sigma_m: sigma,
-                        gnss_used: t_row - last_gnss_used_s < 1.5,
+                        gnss_used,
+                        status,
                         probability: prob,
                         best_track: best,
                     };
@@ -1029,6 +1257,7 @@ pub fn track_watched(
             Event::Accel(a) => {
                 accel_sum.0 += a;
                 accel_sum.1 += 1;
+                accel_sq += a * a;
             }
             Event::Norm(k, norm) => {
                 cur_sum[k] += norm;
@@ -1057,39 +1286,176 @@ pub fn track_watched(
             samples,
             span_s: span / 1e9,
             searches,
+            used_fixes,
+            off_network_fixes,
         },
     ))
 }
 
-/// The window of the last [`WINDOW_M`] (at speed `v_now`): its bins thinned to at most
-/// [`MAX_WINDOW_BINS`], with their time behind the newest and the IMU's distance term.
-fn window(
-    bins: &std::collections::VecDeque<Bin>,
-    v_now: f64,
-    sensors: usize,
-    mirror: &[Option<usize>],
-) -> Option<Window> {
+/// The bins of the last [`MAX_BINS`] × 50 ms, oldest first.
+type Bins = std::collections::VecDeque<Bin>;
+
+/// Bins the stillness of the IMU and the field is judged over (0.5 s).
+const STILL_BINS: usize = 10;
+/// Bins the train must have been still for to be standing (1 s).
+const STILL_ENTER_BINS: usize = 20;
+/// The IMU's forward force varies less than this while the train stands, m/s² (1 σ over
+/// 0.5 s): a standing car body's auxiliaries shake it by about 0.015, a moving one by
+/// 0.1-0.3 (rail joints, track irregularity).
+const STILL_ACCEL_MPS2: f64 = 0.05;
+/// Without an IMU: the field norm of the quietest quarter of the sensors, 50 ms means,
+/// varies less than this over 0.5 s, µT. Conservative: where the environment's interference
+/// is as strong as the simulator's TRAIN world (0.09 µT RMS) a standing train is not told
+/// from a slow one by the field, and the filter goes on with its speed's random walk.
+const STILL_FIELD_UT: f64 = 0.04;
+
+/// Whether the train stands: the IMU's vibration and the field's change over the last bins.
+#[derive(Debug)]
+struct Stillness {
+    imu: bool,
+    /// Per bin: samples, sum and sum of squares of the raw forward force.
+    accel: std::collections::VecDeque<(u32, f64, f64)>,
+    /// Per bin: every sensor's mean norm.
+    norms: std::collections::VecDeque<Vec<f32>>,
+    /// Consecutive bins judged still.
+    still_run: usize,
+    /// Sum and count of the raw forward force while standing.
+    standing_accel: (f64, u64),
+}
+
+impl Stillness {
+    fn new(imu: bool) -> Self {
+        Stillness {
+            imu,
+            accel: std::collections::VecDeque::new(),
+            norms: std::collections::VecDeque::new(),
+            still_run: 0,
+            standing_accel: (0.0, 0),
+        }
+    }
+
+    /// A closed bin: its norms, and its IMU samples (count, mean, sum of squares).
+    fn push(&mut self, norm: &[f32], accel_n: u32, accel_mean: f64, accel_sq: f64) {
+        self.accel
+            .push_back((accel_n, accel_mean * f64::from(accel_n), accel_sq));
+        self.norms.push_back(norm.to_vec());
+        if self.accel.len() > STILL_BINS {
+            self.accel.pop_front();
+            self.norms.pop_front();
+        }
+        if self.still_now() {
+            self.still_run += 1;
+        } else {
+            self.still_run = 0;
+        }
+    }
+
+    fn still_now(&self) -> bool {
+        if self.norms.len() < STILL_BINS {
+            return false;
+        }
+        if self.imu {
+            let (n, sum, sq) = self
+                .accel
+                .iter()
+                .fold((0u32, 0.0, 0.0), |acc, b| (acc.0 + b.0, acc.1 + b.1, acc.2 + b.2));
+            if n < 10 {
+                return false;
+            }
+            let mean = sum / f64::from(n);
+            let sd = (sq / f64::from(n) - mean * mean).max(0.0).sqrt();
+            // The IMU decides: the field's own change over half a second is no larger
+            // than the environment's interference at a walking pace (measured on the
+            // simulated railway: 0.13-0.2 µT moving at 6 m/s, 0.08-0.16 standing).
+            return sd <= STILL_ACCEL_MPS2;
+        }
+        let sensors = self.norms.back().map_or(0, Vec::len);
+        let mut sds: Vec<f64> = (0..sensors)
+            .filter_map(|k| {
+                let v: Vec<f64> = self
+                    .norms
+                    .iter()
+                    .map(|b| f64::from(b[k]))
+                    .filter(|x| x.is_finite())
+                    .collect();
+                (v.len() >= STILL_BINS / 2).then(|| {
+                    let m = v.iter().sum::<f64>() / v.len() as f64;
+                    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+                })
+            })
+            .collect();
+        if sds.is_empty() {
+            return false;
+        }
+        sds.sort_by(f64::total_cmp);
+        // The quietest quarter of the sensors (the PNI family's noise is 25 times lower).
+        sds[sds.len() / 4] < STILL_FIELD_UT
+    }
+
+    /// Whether the train stands now, given whether it stood at the last bin.
+    fn standing(&mut self, was: bool) -> bool {
+        let now = if was {
+            self.still_run > 0
+        } else {
+            self.still_run >= STILL_ENTER_BINS
+        };
+        if now {
+            if let Some(&(n, sum, _)) = self.accel.back() {
+                self.standing_accel.0 += sum;
+                self.standing_accel.1 += u64::from(n);
+            }
+        } else {
+            self.standing_accel = (0.0, 0);
+        }
+        now
+    }
+
+    /// The mean raw forward force since the train stopped, m/s² (its IMU bias and grade).
+    fn mean_accel(&self) -> Option<f64> {
+        let (sum, n) = self.standing_accel;
+        (self.imu && n >= 20).then(|| sum / n as f64)
+    }
+}
+
+/// The window of the last [`WINDOW_M`] travelled (at signed speed `v_now`, the IMU's speed
+/// changes back in time): at most [`MAX_WINDOW_BINS`] bins, picked evenly over the distance
+/// travelled (a stop inside it counts once, not for every bin it lasted), with their time
+/// behind the newest and the IMU's distance term.
+fn window(bins: &Bins, v_now: f64, sensors: usize, mirror: &[Option<usize>]) -> Option<Window> {
     let newest = bins.back()?;
+    let v_now = if v_now.abs() < 0.5 {
+        0.5f64.copysign(v_now)
+    } else {
+        v_now
+    };
+    let step_m = WINDOW_M / MAX_WINDOW_BINS as f64;
     // a_j = ∫ (u_now − u(t)) dt from t_j to now.
     let mut chosen = Vec::new();
     let mut a = 0.0;
     let mut prev = newest;
+    let mut path_m = 0.0;
+    let mut since_pick_m = f64::INFINITY;
     for b in bins.iter().rev() {
-        a += (newest.u_mps - b.u_mps) * (prev.t_s - b.t_s);
+        let dt = prev.t_s - b.t_s;
+        a += (newest.u_mps - b.u_mps) * dt;
+        // The speed then, as the IMU tells it against the speed now.
+        let v_then = v_now - (newest.u_mps - b.u_mps);
+        path_m += v_then.abs() * dt;
+        since_pick_m += v_then.abs() * dt;
         prev = b;
-        // The filter stands at the end of the newest bin.
-        let tau = newest.t_s + BIN_NS as f64 / 2e9 - b.t_s;
-        let back = v_now.max(0.5) * tau - a;
-        if back > WINDOW_M {
+        if path_m > WINDOW_M {
             break;
         }
-        chosen.push((b, tau, a));
+        if since_pick_m >= step_m {
+            // The filter stands at the end of the newest bin.
+            let tau = newest.t_s + BIN_NS as f64 / 2e9 - b.t_s;
+            chosen.push((b, tau, a));
+            since_pick_m = 0.0;
+        }
     }
     if chosen.len() < 10 {
         return None;
     }
-    let stride = chosen.len().div_ceil(MAX_WINDOW_BINS);
-    let chosen: Vec<_> = chosen.into_iter().step_by(stride).collect();
     let forward = chosen.iter().map(|(b, _, _)| b.norm.clone()).collect();
     let backward = chosen
         .iter()
