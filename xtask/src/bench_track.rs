@@ -78,7 +78,11 @@ impl BenchArgs {
         };
         let mut it = args.iter();
         while let Some(&a) = it.next() {
-            let mut value = || it.next().copied().with_context(|| format!("{a} needs a value"));
+            let mut value = || {
+                it.next()
+                    .copied()
+                    .with_context(|| format!("{a} needs a value"))
+            };
             match a {
                 "--seeds" => {
                     out.seeds = value()?
@@ -135,7 +139,14 @@ fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkIn
     if !sim.join("network.json").exists() {
         eprintln!("simulating the network into {} ...", sim.display());
         let seed = seed.to_string();
-        let mut args = vec![os("--seed"), os(&seed), os("--force"), os("-o"), sim.as_os_str(), os("network")];
+        let mut args = vec![
+            os("--seed"),
+            os(&seed),
+            os("--force"),
+            os("-o"),
+            sim.as_os_str(),
+            os("network"),
+        ];
         args.extend(network_args.iter().map(|a| os(a)));
         run("msas-sim", &args)?;
     }
@@ -170,7 +181,10 @@ fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, 
         while k < truth.len() && key(truth[k].unix_time_s) < key(r.unix_time_s) {
             k += 1;
         }
-        let Some(t) = truth.get(k).filter(|t| key(t.unix_time_s) == key(r.unix_time_s)) else {
+        let Some(t) = truth
+            .get(k)
+            .filter(|t| key(t.unix_time_s) == key(r.unix_time_s))
+        else {
             continue;
         };
         let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
@@ -348,7 +362,8 @@ pub fn track(args: &[&str]) -> Result<()> {
                 starts += 1;
                 held += usize::from(ok);
                 // Standing at the start: the train has not moved in the last second.
-                let standing = k == 0 || rows[k].travelled_m - rows[k.saturating_sub(10)].travelled_m < 0.05;
+                let standing =
+                    k == 0 || rows[k].travelled_m - rows[k.saturating_sub(10)].travelled_m < 0.05;
                 still_starts += usize::from(standing);
                 still_held += usize::from(standing && ok);
                 distances.push(d.unwrap_or(f64::INFINITY));
@@ -378,7 +393,10 @@ pub fn track(args: &[&str]) -> Result<()> {
         run("msas-analyze", &targs)?;
         let rows = read_rows(&out, network)?;
         foreign.0 += rows.len();
-        foreign.1 += rows.iter().filter(|r| r.status.locked() && r.sigma_m <= 2.5).count();
+        foreign.1 += rows
+            .iter()
+            .filter(|r| r.status.locked() && r.sigma_m <= 2.5)
+            .count();
         foreign.2 += rows.iter().filter(|r| r.status.locked()).count();
     }
     let n = all_n.max(1) as f64;

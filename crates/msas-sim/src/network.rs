@@ -626,8 +626,7 @@ impl Model for Run<'_> {
         // Car-body vibration: a standing train's auxiliaries (0.015 m/s² RMS) and, moving,
         // 0.1-0.3 m/s² RMS growing with speed (issue 22's range for a service train).
         let moving = (st.speed_mps.abs() / 0.5).min(1.0);
-        let vibration =
-            0.015 + moving * (0.1 + 0.2 * (st.speed_mps.abs() / 40.0).min(1.0));
+        let vibration = 0.015 + moving * (0.1 + 0.2 * (st.speed_mps.abs() / 40.0).min(1.0));
         let force = [
             st.accel_mps2 + self.accel_bias_mps2 + vibration * normal(rng),
             st.speed_mps * st.speed_mps * dh + vibration * normal(rng),
@@ -873,4 +872,44 @@ pub fn true_signature(
             norm(add(network.earth_ut, network.anomaly_ut(p)))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_test_run_stops_in_the_tunnel_backs_the_reversal_and_ends_at_the_end() {
+        let legs = vec![Leg {
+            track: 0,
+            from_m: 0.0,
+            to_m: 2500.0,
+        }];
+        let moves = moves(2500.0, 15.0, (600.0, 1900.0), Some(45.0), Some(650.0));
+        let hz = 200.0;
+        let states = timeline(&legs, &moves, hz, &mut ChaCha8Rng::seed_from_u64(1));
+        // Standing inside the tunnel: the 45 s stop and the 10 s after backing to 1350 m.
+        let standing_s = states
+            .iter()
+            .filter(|s| s.speed_mps == 0.0 && (600.0..=1900.0).contains(&s.along_m))
+            .count() as f64
+            / hz;
+        assert!((standing_s - 55.0).abs() < 0.1, "{standing_s} s standing");
+        let backed_m: f64 = states
+            .windows(2)
+            .filter(|w| w[1].speed_mps < 0.0)
+            .map(|w| w[0].along_m - w[1].along_m)
+            .sum();
+        assert!((backed_m - 650.0).abs() < 1.0, "backed {backed_m} m");
+        // Backing at half the cruise (7.5 m/s), never faster than the ±10 % wave allows.
+        let slowest = states.iter().map(|s| s.speed_mps).fold(0.0, f64::min);
+        assert!((-8.3..-6.0).contains(&slowest), "{slowest}");
+        // The signed speed integrates to the positions.
+        for w in states.windows(2) {
+            let moved = w[1].along_m - w[0].along_m;
+            assert!((moved - w[0].speed_mps / hz).abs() < 0.01, "{w:?}");
+        }
+        assert!((states.last().unwrap().along_m - 2500.0).abs() < 1e-9);
+    }
 }

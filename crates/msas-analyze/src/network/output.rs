@@ -214,9 +214,8 @@ pub fn write_outputs(
     dir: &Path,
 ) -> Result<(TrackSummary, Vec<std::path::PathBuf>)> {
     let mut out = OutputDir::create(dir)?;
-    let mut csv = String::from(
-        "unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used,status\n",
-    );
+    let mut csv =
+        String::from("unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used,status\n");
     let mut probabilities = String::from("unix_time_s");
     for t in &network.tracks {
         let _ = write!(probabilities, ",{}", csv_field(&t.id));

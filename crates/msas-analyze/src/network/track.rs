@@ -64,12 +64,26 @@ pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
 const STILL_BIAS_SIGMA_MPS2: f64 = 0.005;
 /// Places of the network a window is also compared at, each update, for [`PLAUSIBLE`].
 const DECOYS: usize = 64;
-/// A match is plausible while its residual is below this share of the decoys' median.
-const PLAUSIBLE: f64 = 0.5;
+/// A match is plausible while its residual is below this share of the decoys' median: on
+/// the simulated railway (seed 11) a true match scores 0.18-0.29 (p10-p99) and a recording
+/// of another network (seed 977) 0.49 at its best.
+const PLAUSIBLE: f64 = 0.33;
+/// A place held (by the field or GNSS) stays plausible below this share: a single-run map
+/// of a car's lane matches less well than a railway's, and a recording that never passed
+/// [`PLAUSIBLE`] never gets here.
+const PLAUSIBLE_HELD: f64 = 0.45;
 /// A place is held when its track's probability is this high ...
 const LOCKED: f64 = 0.95;
 /// ... and its 1-σ is below this, m.
 const LOCKED_SIGMA_M: f64 = 5.0;
+/// A place found by the field alone is taken once it has been plausible over this much
+/// travel, m.
+const PLAUSIBLE_RUN_M: f64 = 25.0;
+/// After the last GNSS fix used, the place is held without the field's confirmation for
+/// this long, s (a portal, a U-turn at the end of a lane).
+const GNSS_TRUSTED_S: f64 = 10.0;
+/// A held place is let go after this many rows of doubt (1 s).
+const UNSURE_ROWS: usize = 10;
 /// A GNSS fix this far from every particle starts the filter again from it, m.
 const GNSS_RESTART_M: f64 = 10.0;
 /// GNSS speed noise, m/s.
@@ -84,10 +98,22 @@ const ALIVE: f64 = 1e-4;
 const INJECTED: f64 = 0.01;
 /// Particles this close to the median make the estimate, m.
 const CLUSTER_M: f64 = 25.0;
+/// The map's own error at a place, m (1 σ), added to the particles' spread: the 0.25 m
+/// cells (0.07 m RMS), the survey's placement (2-5 cm with RTK) and the window's 50 ms bins
+/// placed at their middle. Fitted on the simulated railway, seed 11, so that 1 σ covers
+/// 73-76 % of the rows (the particles' spread alone covers less); reported on seeds 1-3.
+const MAP_ERROR_M: f64 = 0.15;
 /// A track is named once its probability is this high.
 pub const NAMED: f64 = 0.8;
 /// The fastest a train goes, m/s (324 km/h): the bound of the speed and of the search.
 pub const MAX_SPEED_MPS: f64 = 90.0;
+/// For this long after leaving a stop the IMU bounds the global search's speeds, s.
+const AFTER_STOP_S: f64 = 60.0;
+/// What the IMU's speed since a stop may be wrong by, m/s (a bias error of 0.03 m/s² over
+/// a minute, and margin).
+const STOP_SPEED_SLACK_MPS: f64 = 2.0;
+/// After a stop, the global search waits for this much travel (the IMU's), m.
+const SEARCH_AFTER_STOP_M: f64 = 20.0;
 /// The slowest speed the global search tries, m/s (below it a window of [`WINDOW_M`] spans
 /// more than the bins kept).
 const MIN_SEARCH_SPEED_MPS: f64 = 1.0;
@@ -434,9 +460,10 @@ impl<'a> Filter<'a> {
     /// track it came from.
     fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
         let (track, along) = match p.hist {
-            Some(h) if h.entered_motion * (x - h.entered_m) < 0.0 => {
-                (h.track, h.at_m - h.motion * (h.entered_motion * (h.entered_m - x)))
-            }
+            Some(h) if h.entered_motion * (x - h.entered_m) < 0.0 => (
+                h.track,
+                h.at_m - h.motion * (h.entered_motion * (h.entered_m - x)),
+            ),
             _ => (p.track, x),
         };
         let cells = &self.map.mean[track];
@@ -588,10 +615,12 @@ impl<'a> Filter<'a> {
 
     /// Whether the field matches the best place much better than it matches places that
     /// are not the train's: the smoothed best residual is below [`PLAUSIBLE`] times the
-    /// decoys'. A recording that does not belong to the map never passes it for long.
-    fn plausible(&self) -> bool {
+    /// decoys' (a place already `held`: [`PLAUSIBLE_HELD`]). A recording that does not
+    /// belong to the map never passes it.
+    fn plausible(&self, held: bool) -> bool {
+        let share = if held { PLAUSIBLE_HELD } else { PLAUSIBLE };
         match (self.r_fast, self.r_decoy) {
-            (Some(r), Some(d)) => r < PLAUSIBLE * d,
+            (Some(r), Some(d)) => r < share * d,
             _ => false,
         }
     }
@@ -755,32 +784,73 @@ impl<'a> Filter<'a> {
         } else {
             moments(f64::INFINITY).2
         };
-        let sigma = (var + 0.3 * 0.3).sqrt();
+        let sigma = (var + MAP_ERROR_M * MAP_ERROR_M).sqrt();
         let dir = if d >= 0.0 { 1.0 } else { -1.0 };
         (prob, best, mean, sigma, v, dir)
     }
 
+    /// The particles' mean speed: its magnitude the weighted mean of theirs, its sign that
+    /// of their weighted mean (a cold start holds both orientations of every candidate, whose
+    /// signed speeds cancel).
     fn mean_speed(&self) -> f64 {
-        self.particles
+        let (signed, magnitude) = self.particles.iter().fold((0.0, 0.0), |acc, p| {
+            let w = p.log_w.exp();
+            (acc.0 + w * p.speed_mps, acc.1 + w * p.speed_mps.abs())
+        });
+        magnitude * if signed < 0.0 { -1.0 } else { 1.0 }
+    }
+
+    /// The weighted mean and standard deviation of the particles' speed magnitudes, m/s.
+    fn speed_spread(&self) -> Option<(f64, f64)> {
+        if self.particles.is_empty() {
+            return None;
+        }
+        let (w, m) = self.particles.iter().fold((0.0, 0.0), |acc, p| {
+            let w = p.log_w.exp();
+            (acc.0 + w, acc.1 + w * p.speed_mps.abs())
+        });
+        let m = m / w.max(1e-300);
+        let var = self
+            .particles
             .iter()
-            .map(|p| p.log_w.exp() * p.speed_mps)
-            .sum()
+            .map(|p| p.log_w.exp() * (p.speed_mps.abs() - m).powi(2))
+            .sum::<f64>()
+            / w.max(1e-300);
+        Some((m, var.sqrt()))
+    }
+
+    /// Whether nearly all the weight (95 %) has speeds of one sign.
+    fn speed_sign_clear(&self) -> bool {
+        let forward: f64 = self
+            .particles
+            .iter()
+            .filter(|p| p.speed_mps >= 0.0)
+            .map(|p| p.log_w.exp())
+            .sum();
+        !(0.05..=0.95).contains(&forward)
     }
 
     /// The global search: the best candidates over every track, direction of motion,
     /// position (1 m) and speed ([`MIN_SEARCH_SPEED_MPS`] to [`MAX_SPEED_MPS`], 5 % steps),
-    /// `count` of them, each given in both orientations (driving, or backing with the array
-    /// turned round: the IMU and the lateral structure tell them apart later). Each band of
+    /// `count` of them, in both orientations and both signs of speed (driving, or backing:
+    /// the array's lateral structure tells the orientation, the IMU the sign). Each band of
     /// speeds gets a window of [`WINDOW_M`] at its own speed, so that a slow train is matched
     /// over as many metres as a fast one.
-    fn search(&self, bins: &Bins, mirror: &[Option<usize>], count: usize) -> Vec<Particle> {
+    fn search(
+        &self,
+        bins: &Bins,
+        mirror: &[Option<usize>],
+        count: usize,
+        speeds_mps: (f64, f64),
+    ) -> Vec<Particle> {
         let mut bands: Vec<(Window, Vec<f64>)> = Vec::new();
-        let mut v = MIN_SEARCH_SPEED_MPS;
-        while v <= MAX_SPEED_MPS {
+        let highest = speeds_mps.1.clamp(MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
+        let mut v = speeds_mps.0.clamp(MIN_SEARCH_SPEED_MPS, highest);
+        while v <= highest {
             // A band of speeds within a factor 1.5, matched on the window of its middle.
             let mut speeds = Vec::new();
             let top = v * 1.5;
-            while v < top && v <= MAX_SPEED_MPS {
+            while v < top && v <= highest {
                 speeds.push(v);
                 v *= 1.05;
             }
@@ -820,7 +890,8 @@ impl<'a> Filter<'a> {
             for &(track, x, dir) in jobs {
                 let mut best = (f64::INFINITY, 0.0);
                 for (w, speeds) in &bands {
-                    for &v in speeds {
+                    // Driving (speed along the orientation) and backing.
+                    for v in speeds.iter().flat_map(|&v| [v, -v]) {
                         let p = candidate(track, x, dir, v);
                         if let Some(r) = self.residual(&p, w, v) {
                             if r < best.0 {
@@ -847,17 +918,8 @@ impl<'a> Filter<'a> {
             out
         });
         all.sort_by(|x, y| x.0.total_cmp(&y.0));
-        all.truncate(count.div_ceil(2));
-        all.into_iter()
-            .flat_map(|(_, p)| {
-                let turned = Particle {
-                    dir: -p.dir,
-                    speed_mps: -p.speed_mps,
-                    ..p
-                };
-                [p, turned]
-            })
-            .collect()
+        all.truncate(count);
+        all.into_iter().map(|(_, p)| p).collect()
     }
 
     /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
@@ -1009,7 +1071,12 @@ pub fn track_watched(
     let mut bins = Bins::new();
     let mut stillness = Stillness::new(imu_topic.is_some());
     let mut standing = false;
+    let mut last_moving_gnss_s: Option<f64> = None;
+    // When the train last left a stop: time, the IMU's integrated force then, metres since.
+    let mut left_stop: Option<(f64, f64, f64)> = None;
     let mut ever_locked = false;
+    let mut unsure_rows = usize::MAX / 2;
+    let mut plausible_run_m = 0.0f64;
     let mut off_network_fixes = 0usize;
     let mut used_fixes = 0usize;
     let mut cur_sum = vec![0.0f64; n];
@@ -1086,7 +1153,17 @@ pub fn track_watched(
             // still for a second until either moves; while it stands no particle moves and
             // the IMU's bias (with the grade's share of gravity) is what it reads.
             let was_standing = standing;
-            standing = stillness.standing(standing);
+            let gnss_moving = last_moving_gnss_s.is_some_and(|s| t_s - s < STILL_GNSS_VETO_S);
+            standing = stillness.standing(standing) && !gnss_moving;
+            if was_standing && !standing {
+                left_stop = Some((t_s, u, 0.0));
+            }
+            if let Some((t0, u0, travelled)) = &mut left_stop {
+                *travelled += (u - *u0).abs() * dt_s;
+                if t_s - *t0 > AFTER_STOP_S {
+                    left_stop = None;
+                }
+            }
             if standing {
                 if let Some(raw) = stillness.mean_accel() {
                     bias = raw;
@@ -1124,6 +1201,12 @@ pub fn track_watched(
                 // The GNSS speed is a magnitude: signed as the filter's, and only where the
                 // sign is clear, or not at all.
                 let v_filter = filter.mean_speed();
+                // Both orientations still alive with opposite speeds: the sign is not clear.
+                let v_filter = if filter.speed_sign_clear() {
+                    v_filter
+                } else {
+                    0.0
+                };
                 let signed = (!filter.particles.is_empty() && v > 1.0 && v_filter.abs() > 1.0)
                     .then(|| v.copysign(v_filter));
                 match (signed, bias_ref) {
@@ -1151,6 +1234,7 @@ pub fn track_watched(
             }
             // The magnetic update.
             let due = odometry - last_update_odo >= UPDATE_M;
+
             let moving = !standing && (filter.particles.is_empty() || v_now.abs() > 0.5);
             if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
                 if let Some(w) = window(&bins, v_now, n, &mirror) {
@@ -1166,14 +1250,36 @@ pub fn track_watched(
                     } else {
                         filter.estimate()
                     };
-                    let settled = prob[best] > 0.95 && sigma < 5.0 && !filter.doubtful();
                     let recent_gnss = t_s - last_gnss_used_s < 5.0;
+                    let settled = prob[best] > 0.95
+                        && sigma < 5.0
+                        && !filter.doubtful()
+                        && (recent_gnss || filter.plausible(ever_locked));
+                    // Leaving a stop, the IMU bounds the speed (a train does not leave a
+                    // stop at 50 m/s) and a window needs metres travelled since.
+                    let since_stop =
+                        left_stop.map(|(_, u0, travelled)| ((u - u0).abs(), travelled));
+                    let ready = since_stop.is_none_or(|(_, m)| m >= SEARCH_AFTER_STOP_M);
                     if !settled
                         && !recent_gnss
+                        && ready
                         && t_s - last_search_s >= 2.0
                         && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
                     {
-                        let fresh = filter.search(&bins, &mirror, options.particles / 4);
+                        // The speeds to try: those the IMU allows after a stop, and those the
+                        // particles agree on when they do (a search while tracking looks for
+                        // the place, not the speed).
+                        let (mut lo, mut hi) = (MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
+                        if let Some((dv, _)) = since_stop {
+                            hi = dv + STOP_SPEED_SLACK_MPS;
+                        }
+                        if let Some((m, sd)) = filter.speed_spread() {
+                            if sd < 1.0 {
+                                lo = lo.max(0.7 * m - 1.0);
+                                hi = hi.min(1.3 * m + 1.0);
+                            }
+                        }
+                        let fresh = filter.search(&bins, &mirror, options.particles / 4, (lo, hi));
                         searches += 1;
                         last_search_s = t_s;
                         if filter.particles.is_empty() {
@@ -1206,10 +1312,29 @@ pub fn track_watched(
                     let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
                     let at = network.to_geodetic((best, along));
                     let gnss_used = t_row - last_gnss_used_s < 1.5;
-                    let sure = prob[best] >= LOCKED
-                        && sigma < LOCKED_SIGMA_M
-                        && !filter.doubtful()
-                        && (gnss_used || filter.plausible());
+                    // With a GNSS fix in the last seconds the place is known; then the field
+                    // must match it.
+                    let gnss_recent = t_row - last_gnss_used_s < GNSS_TRUSTED_S;
+                    let held = ever_locked && unsure_rows == 0;
+                    // A new place is taken on the field's word only once it has matched for
+                    // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
+                    plausible_run_m = if filter.plausible(held) {
+                        plausible_run_m + speed.abs() * ROW_NS as f64 / 1e9
+                    } else {
+                        0.0
+                    };
+                    let matched =
+                        filter.plausible(held) && (held || plausible_run_m >= PLAUSIBLE_RUN_M);
+                    let sure_now =
+                        prob[best] >= LOCKED && sigma < LOCKED_SIGMA_M && (gnss_recent || matched);
+                    // A held place is let go after a second of doubt, not at one doubtful
+                    // update; it is held again at once.
+                    unsure_rows = if sure_now { 0 } else { unsure_rows + 1 };
+                    let sure = sure_now
+                        || (ever_locked
+                            && unsure_rows <= UNSURE_ROWS
+                            && prob[best] >= NAMED
+                            && sigma < LOCKED_SIGMA_M);
                     let status = match (sure, standing) {
                         (true, true) => Status::Standstill,
                         (true, false) => Status::Tracking,
@@ -1251,6 +1376,9 @@ pub fn track_watched(
             Event::Speed(v) => {
                 let t_s = t as f64 / 1e9;
                 if !options.withheld(t_s) {
+                    if v > STILL_GNSS_MPS {
+                        last_moving_gnss_s = Some(t_s);
+                    }
                     pending_speed = Some((t_s, v));
                 }
             }
@@ -1300,9 +1428,15 @@ const STILL_BINS: usize = 10;
 /// Bins the train must have been still for to be standing (1 s).
 const STILL_ENTER_BINS: usize = 20;
 /// The IMU's forward force varies less than this while the train stands, m/s² (1 σ over
-/// 0.5 s): a standing car body's auxiliaries shake it by about 0.015, a moving one by
-/// 0.1-0.3 (rail joints, track irregularity).
-const STILL_ACCEL_MPS2: f64 = 0.05;
+/// 0.5 s): a standing car body's auxiliaries shake it by about 0.015 (with the Xsens's own
+/// noise, 0.017 measured on the simulated railway), a moving train by 0.1-0.3 (rail joints,
+/// track irregularity) and a car on a road by 0.05 or more.
+const STILL_ACCEL_MPS2: f64 = 0.03;
+/// A GNSS speed above this in the last [`STILL_GNSS_VETO_S`] says the train moves, whatever
+/// the IMU says, m/s.
+const STILL_GNSS_MPS: f64 = 0.5;
+/// See [`STILL_GNSS_MPS`], s.
+const STILL_GNSS_VETO_S: f64 = 1.5;
 /// Without an IMU: the field norm of the quietest quarter of the sensors, 50 ms means,
 /// varies less than this over 0.5 s, µT. Conservative: where the environment's interference
 /// is as strong as the simulator's TRAIN world (0.09 µT RMS) a standing train is not told
@@ -1355,10 +1489,9 @@ impl Stillness {
             return false;
         }
         if self.imu {
-            let (n, sum, sq) = self
-                .accel
-                .iter()
-                .fold((0u32, 0.0, 0.0), |acc, b| (acc.0 + b.0, acc.1 + b.1, acc.2 + b.2));
+            let (n, sum, sq) = self.accel.iter().fold((0u32, 0.0, 0.0), |acc, b| {
+                (acc.0 + b.0, acc.1 + b.1, acc.2 + b.2)
+            });
             if n < 10 {
                 return false;
             }
