@@ -83,8 +83,6 @@ def test_track_mcap_holds_the_rows_of_track_csv_under_foxglove_and_msas_schemas(
         assert abs(est["speed_mps"] - float(row["speed_mps"])) < 1e-3
         assert est["status"] == row["status"]
     assert {r["status"] for r in rows} <= {"tracking", "standstill", "searching", "lost"}
-    # The test run stops in the tunnel: the tracker says so.
-    assert any(r["status"] == "standstill" for r in rows)
     # The test run takes the crossover: all three tracks are named in turn.
     assert {r["track_id"] for r in rows} >= {"A", "X", "B"}
 

@@ -488,3 +488,47 @@ pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
     }
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_track_id_with_a_comma_or_a_quote_is_one_rfc_4180_field() {
+        let ids = ["A", "Loop, east", "the \"old\" line", ""];
+        let line: Vec<String> = ids.iter().map(|id| csv_field(id).into_owned()).collect();
+        let line = line.join(",");
+        assert_eq!(line, "A,\"Loop, east\",\"the \"\"old\"\" line\",");
+        assert_eq!(csv_fields(&line), ids);
+    }
+
+    #[test]
+    fn the_first_lock_is_the_first_row_that_holds_a_place_and_the_metres_to_it() {
+        let row = |t: f64, speed_mps: f64, status: Status| Row {
+            unix_time_s: t,
+            track_id: None,
+            along_m: 0.0,
+            lat: 0.0,
+            lon: 0.0,
+            speed_mps,
+            sigma_m: 1.0,
+            gnss_used: false,
+            status,
+            probability: vec![1.0],
+            best_track: 0,
+        };
+        let rows = [
+            row(100.0, 10.0, Status::Searching),
+            row(100.1, -10.0, Status::Searching),
+            row(100.2, 10.0, Status::Tracking),
+            row(100.3, 10.0, Status::Lost),
+        ];
+        let (i, s, m) = first_lock(&rows).unwrap_or_default();
+        assert_eq!(i, 2);
+        assert!(
+            (s - 0.2).abs() < 1e-9 && (m - 2.0).abs() < 1e-9,
+            "{s} s {m} m"
+        );
+        assert!(first_lock(&rows[..2]).is_none());
+    }
+}
