@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _, Result};
-use msas_analyze::network::evaluate::{convergence_m, place_error, score_run, TruthRow};
+use msas_analyze::network::evaluate::{convergence_m, pairs, place_error, score_run, TruthRow};
 use msas_analyze::network::map::Map;
 use msas_analyze::network::output::read_rows;
 use msas_analyze::network::track::Row;
@@ -174,23 +174,12 @@ fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkIn
 
 /// Every row's error against the truth at its time: (error m, σ m, status locked).
 fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, f64, bool)> {
-    let key = |t: f64| (t * 10.0).round() as i64;
-    let mut k = 0;
-    let mut out = Vec::new();
-    for r in rows {
-        while k < truth.len() && key(truth[k].unix_time_s) < key(r.unix_time_s) {
-            k += 1;
-        }
-        let Some(t) = truth
-            .get(k)
-            .filter(|t| key(t.unix_time_s) == key(r.unix_time_s))
-        else {
-            continue;
-        };
-        let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
-        out.push((e, r.sigma_m, r.status.locked()));
-    }
-    out
+    pairs(rows, truth)
+        .map(|(r, t)| {
+            let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
+            (e, r.sigma_m, r.status.locked())
+        })
+        .collect()
 }
 
 /// Tallies of σ's honesty over rows.

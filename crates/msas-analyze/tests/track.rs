@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use msas_analyze::network::evaluate::{convergence_m, score_run, TruthRow};
+use msas_analyze::network::evaluate::{convergence_m, pairs, score_run, TruthRow};
 use msas_analyze::network::map::{build_map, MapOptions};
 use msas_analyze::network::track::{track, GnssUse, Row, Status, TrackOptions};
 use msas_analyze::network::Network;
@@ -161,26 +161,16 @@ fn errors<'a>(
     rows: &'a [Row],
     truth: &'a [TruthRow],
 ) -> Vec<(&'a Row, &'a TruthRow, f64)> {
-    let key = |t: f64| (t * 10.0).round() as i64;
-    let mut k = 0;
-    let mut out = Vec::new();
-    for r in rows {
-        while k < truth.len() && key(truth[k].unix_time_s) < key(r.unix_time_s) {
-            k += 1;
-        }
-        if let Some(t) = truth
-            .get(k)
-            .filter(|t| key(t.unix_time_s) == key(r.unix_time_s))
-        {
+    pairs(rows, truth)
+        .map(|(r, t)| {
             let e = if r.best_track == t.track {
                 (r.along_m - t.along_m).abs()
             } else {
                 network.route_distance_m((r.best_track, r.along_m), (t.track, t.along_m))
             };
-            out.push((r, t, e));
-        }
-    }
-    out
+            (r, t, e)
+        })
+        .collect()
 }
 
 fn tracked_with_truth(s: &Scenario, run: usize) -> (Network, Vec<Row>, Vec<TruthRow>) {

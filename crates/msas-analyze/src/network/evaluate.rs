@@ -91,8 +91,8 @@ pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
     Some((rmse, p95, max))
 }
 
-/// Pairs each row with the truth at the same 0.1 s.
-fn pairs<'a>(
+/// Pairs each row with the truth at the same 0.1 s (both in time order).
+pub fn pairs<'a>(
     rows: &'a [Row],
     truth: &'a [TruthRow],
 ) -> impl Iterator<Item = (&'a Row, &'a TruthRow)> {

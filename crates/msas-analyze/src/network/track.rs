@@ -1318,13 +1318,13 @@ pub fn track_watched(
                     let held = ever_locked && unsure_rows == 0;
                     // A new place is taken on the field's word only once it has matched for
                     // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
-                    plausible_run_m = if filter.plausible(held) {
+                    let plausible = filter.plausible(held);
+                    plausible_run_m = if plausible {
                         plausible_run_m + speed.abs() * ROW_NS as f64 / 1e9
                     } else {
                         0.0
                     };
-                    let matched =
-                        filter.plausible(held) && (held || plausible_run_m >= PLAUSIBLE_RUN_M);
+                    let matched = plausible && (held || plausible_run_m >= PLAUSIBLE_RUN_M);
                     let sure_now =
                         prob[best] >= LOCKED && sigma < LOCKED_SIGMA_M && (gnss_recent || matched);
                     // A held place is let go after a second of doubt, not at one doubtful
