@@ -563,15 +563,23 @@ impl<S: MessageSink> Converter<S> {
             }
         }
         let mut logs = Vec::new();
-        if closed.seconds > 1 {
-            let missed = closed.seconds - 1;
+        if closed.seconds > 1 || closed.cut {
+            let missed = closed.seconds - 1 + u64::from(closed.cut);
             self.counters.missed_rst += missed;
             logs.push((
                 LogLevel::Warning,
-                format!(
-                    "RST missed: the epoch ran {} s (counter reached {})",
-                    closed.seconds, closed.max_counter
-                ),
+                if closed.cut {
+                    format!(
+                        "RST missed: no RST for {} s (counter at {}); the epoch is closed here \
+                         so that the recording's memory stays bounded",
+                        closed.seconds, closed.max_counter
+                    )
+                } else {
+                    format!(
+                        "RST missed: the epoch ran {} s (counter reached {})",
+                        closed.seconds, closed.max_counter
+                    )
+                },
             ));
         }
         if self.time_base == TimeBase::Utc {

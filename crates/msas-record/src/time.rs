@@ -9,6 +9,17 @@ const HALF_DAY_NS: i64 = 12 * 3600 * NANOS_PER_SEC;
 /// not the first frame after an RST.
 pub const LATE_FRAME_TOLERANCE: u16 = 5;
 
+/// The longest an epoch runs without an RST before it is closed anyway, seconds of counter:
+/// the converter holds an epoch in memory until it closes, so a dead RST line would otherwise
+/// hold the whole recording (about 1 GB an hour at the array's rate) and, live, keep it from
+/// the file. The counter goes on climbing, so the epoch's samples keep their times.
+pub const MAX_EPOCH_S: u64 = 10;
+
+/// The most frames an epoch holds before it is closed anyway: a counter that never climbs
+/// (stuck) would otherwise hold every frame. A whole 1 s epoch of the 11-element array is about
+/// 4 600 frames.
+pub const MAX_EPOCH_FRAMES: u64 = 200_000;
+
 /// An epoch that ended (the next RST arrived, or the capture ended).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ClosedEpoch {
@@ -18,6 +29,9 @@ pub struct ClosedEpoch {
     pub seconds: u64,
     /// The highest extended counter seen in it.
     pub max_counter: u64,
+    /// Closed without an RST, after [`MAX_EPOCH_S`] or [`MAX_EPOCH_FRAMES`]: the next epoch
+    /// goes on from where it stopped (one more RST missed than its seconds say).
+    pub cut: bool,
 }
 
 /// What an NMEA time said about the epoch line.
@@ -42,6 +56,10 @@ pub struct EpochTracker {
     offset_s: Option<i64>,
     last_date_days: Option<i64>,
     last_utc_ns: Option<i64>,
+    /// Counts of the current epoch's start above the raw counter (after a cut epoch).
+    base: u64,
+    /// Frames in the current epoch.
+    frames: u64,
 }
 
 impl EpochTracker {
@@ -56,6 +74,8 @@ impl EpochTracker {
             offset_s,
             last_date_days: None,
             last_utc_ns: None,
+            base: 0,
+            frames: 0,
         }
     }
 
@@ -75,8 +95,36 @@ impl EpochTracker {
     }
 
     /// Feeds one frame's 16-bit counter; returns its extended counter within the current epoch
-    /// and, when the frame began a new epoch, the epoch that ended.
+    /// and, when the frame began a new epoch, the epoch that ended: at an RST (the counter
+    /// fell), or cut after [`MAX_EPOCH_S`] or [`MAX_EPOCH_FRAMES`] without one.
     pub fn on_counter(&mut self, raw: u16) -> (u64, Option<ClosedEpoch>) {
+        self.frames += 1;
+        let (ext, closed) = self.on_counter_uncut(raw);
+        if closed.is_some() {
+            self.frames = 1;
+            return (ext, closed);
+        }
+        let limit = MAX_EPOCH_S * self.sync_hz;
+        if self.max_ext >= limit || self.frames > MAX_EPOCH_FRAMES {
+            // Whole seconds only, so that every sample keeps its time.
+            let seconds = (self.max_ext / self.sync_hz).max(1);
+            let cut = ClosedEpoch {
+                rel_sec: self.rel_sec,
+                seconds,
+                max_counter: self.max_ext,
+                cut: true,
+            };
+            let counts = seconds * self.sync_hz;
+            self.rel_sec += seconds;
+            self.base += counts;
+            self.max_ext = self.max_ext.saturating_sub(counts);
+            self.frames = 1;
+            return (ext.saturating_sub(counts), Some(cut));
+        }
+        (ext, None)
+    }
+
+    fn on_counter_uncut(&mut self, raw: u16) -> (u64, Option<ClosedEpoch>) {
         let Some(max) = self.max_raw else {
             self.max_raw = Some(raw);
             self.max_ext = self.extend(raw);
@@ -104,8 +152,10 @@ impl EpochTracker {
         (self.max_ext, Some(closed))
     }
 
+    /// The counter within the current epoch; a late frame of a cut epoch before it counts
+    /// from its start.
     fn extend(&self, raw: u16) -> u64 {
-        self.wraps * 65_536 + u64::from(raw)
+        (self.wraps * 65_536 + u64::from(raw)).saturating_sub(self.base)
     }
 
     /// Ends the current epoch (at an RST or at the end of the capture).
@@ -114,9 +164,12 @@ impl EpochTracker {
             rel_sec: self.rel_sec,
             seconds: self.max_ext / self.sync_hz + 1,
             max_counter: self.max_ext,
+            cut: false,
         };
         self.rel_sec += closed.seconds;
         self.wraps = 0;
+        self.base = 0;
+        self.frames = 0;
         self.max_raw = None;
         self.max_ext = 0;
         closed
@@ -191,7 +244,8 @@ mod tests {
             Some(ClosedEpoch {
                 rel_sec: 0,
                 seconds: 1,
-                max_counter: 199
+                max_counter: 199,
+                cut: false,
             })
         );
         assert_eq!(t.rel_sec(), 1);
@@ -209,14 +263,56 @@ mod tests {
     }
 
     #[test]
+    fn a_dead_rst_line_cuts_epochs_of_ten_seconds_and_keeps_every_sample_time() {
+        let hz = 200u64;
+        let mut t = EpochTracker::new(200, None);
+        let mut cuts = Vec::new();
+        // 20 minutes of a counter that never falls (it wraps every 327.68 s).
+        for k in 0..(20 * 60 * hz) {
+            let (ext, closed) = t.on_counter((k % 65_536) as u16);
+            if let Some(c) = closed {
+                assert!(c.cut, "no RST came");
+                assert_eq!(c.seconds, MAX_EPOCH_S);
+                cuts.push(c);
+            }
+            // The sample's time, epoch start plus counter, is k / 200 s all along.
+            assert_eq!(t.rel_sec() * hz + ext, k, "sample {k}");
+        }
+        // Cut at 10 s, 20 s, … 1 190 s; the epoch from 1 190 s is still open.
+        assert_eq!(cuts.len() as u64, 20 * 60 / MAX_EPOCH_S - 1);
+        // An RST at last: the epoch in progress closes normally.
+        let (ext, closed) = t.on_counter(0);
+        assert_eq!(ext, 0);
+        assert!(!closed.unwrap().cut);
+    }
+
+    #[test]
+    fn a_stuck_counter_cuts_its_epoch_after_max_frames() {
+        let mut t = EpochTracker::new(200, None);
+        let mut cut = 0;
+        for _ in 0..(3 * MAX_EPOCH_FRAMES) {
+            if t.on_counter(7).1.is_some() {
+                cut += 1;
+            }
+        }
+        assert_eq!(cut, 2);
+    }
+
+    #[test]
     fn late_frames_stay_in_their_epoch_and_wraps_extend_the_counter() {
         let mut t = EpochTracker::new(200, None);
         t.on_counter(100);
         assert_eq!(t.on_counter(97), (97, None));
+        // A capture that begins with the counter high (the RST line long dead): the epoch is
+        // cut at once at its whole seconds, and the wrap goes on counting.
         let mut t = EpochTracker::new(200, None);
-        t.on_counter(65_535);
-        assert_eq!(t.on_counter(0), (65_536, None));
-        assert_eq!(t.on_counter(1), (65_537, None));
+        let (ext, cut) = t.on_counter(65_535);
+        assert!(cut.is_some_and(|c| c.cut && c.seconds == 327));
+        assert_eq!(t.rel_sec() * 200 + ext, 65_535);
+        let (ext, _) = t.on_counter(0);
+        assert_eq!(t.rel_sec() * 200 + ext, 65_536);
+        let (ext, _) = t.on_counter(1);
+        assert_eq!(t.rel_sec() * 200 + ext, 65_537);
     }
 
     #[test]
