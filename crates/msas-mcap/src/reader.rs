@@ -89,6 +89,11 @@ impl Recording {
                     .to_owned(),
             });
         };
+        let file_bytes = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        check_indexes(&summary, file_bytes).map_err(|reason| Error::NotMsas {
+            path: path.to_owned(),
+            reason: format!("{reason} (a damaged file? msas-record recover rebuilds one)"),
+        })?;
         Ok(Recording {
             path: path.to_owned(),
             file,
@@ -291,6 +296,47 @@ impl Recording {
             header: (0, 0, 0),
         })
     }
+}
+
+/// The largest chunk, compressed or not, that a recording may hold: the recorder closes a
+/// chunk at about 1 MiB, other writers at a few MiB. Nothing larger is allocated on the word
+/// of a file's index.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// Checks the summary's indexes against the file before anything is allocated from them:
+/// every chunk and metadata record inside the file, no chunk larger than
+/// [`MAX_CHUNK_BYTES`].
+fn check_indexes(summary: &mcap::Summary, file_bytes: u64) -> std::result::Result<(), String> {
+    let inside = |offset: u64, length: u64| {
+        offset
+            .checked_add(length)
+            .is_some_and(|end| end <= file_bytes)
+    };
+    for chunk in &summary.chunk_indexes {
+        if !inside(chunk.chunk_start_offset, chunk.chunk_length) {
+            return Err(format!(
+                "its index names a chunk at byte {} of {} bytes, beyond the end of the file",
+                chunk.chunk_start_offset, chunk.chunk_length
+            ));
+        }
+        if chunk.chunk_length > MAX_CHUNK_BYTES || chunk.uncompressed_size > MAX_CHUNK_BYTES {
+            return Err(format!(
+                "its index names a chunk of {} bytes ({} uncompressed), more than the {} MiB a recording's chunk may have",
+                chunk.chunk_length,
+                chunk.uncompressed_size,
+                MAX_CHUNK_BYTES >> 20
+            ));
+        }
+    }
+    for m in &summary.metadata_indexes {
+        if !inside(m.offset, m.length) {
+            return Err(format!(
+                "its index names metadata {} at byte {} of {} bytes, beyond the end of the file",
+                m.name, m.offset, m.length
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>> {
