@@ -157,7 +157,7 @@ pub fn record(args: &[&str]) -> Result<()> {
                 .arg(&c.path)
                 .arg("-o")
                 .arg(&output)
-                .arg("--quiet")
+                .args(["--quiet", "--force"])
                 .spawn()?;
             let (ok, rss) = wait_with_peak_rss(child)?;
             if !ok {
@@ -249,7 +249,7 @@ pub fn calibrate() -> Result<()> {
             .arg(dir.join("poses.csv"))
             .arg("-o")
             .arg(dir.join("calibration.json"))
-            .arg("--quiet")
+            .args(["--quiet", "--force"])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()?;
@@ -479,7 +479,7 @@ pub fn thesis() -> Result<()> {
                 let out = dir.join(if causal { "results-causal" } else { "results" });
                 let mut command = Command::new(crate::release_bin("msas-analyze"));
                 command
-                    .arg("localize")
+                    .args(["localize", "--force"])
                     .arg(&mcap)
                     .args([
                         "--start",
@@ -531,7 +531,7 @@ pub fn thesis() -> Result<()> {
                 .arg(dir.join("poses.csv"))
                 .arg("-o")
                 .arg(&out)
-                .args(["--quiet", "--force"])
+                .args(["--quiet", "--force", "--keep-worse"])
                 .stdout(std::process::Stdio::null())
                 .status()?;
             if !status.success() {
@@ -649,7 +649,7 @@ fn time_localize(dir: &Path, mcap: &Path, extra: &[&str], times: usize) -> Resul
     for _ in 0..times {
         let started = Instant::now();
         let child = Command::new(crate::release_bin("msas-analyze"))
-            .arg("localize")
+            .args(["localize", "--force"])
             .arg(mcap)
             .args(["--start", &start, "--end", &end, "--quiet", "-o"])
             .arg(dir.join("results"))
@@ -683,7 +683,7 @@ fn simulate_and_record(args: &[&str], dir: &Path, name: &str) -> Result<PathBuf>
         .arg(dir.join("capture.txt"))
         .arg("-o")
         .arg(&mcap)
-        .arg("--quiet")
+        .args(["--quiet", "--force"])
         .status()?;
     if !status.success() {
         bail!("msas-record failed");

@@ -223,6 +223,7 @@ fn track_args<'a>(mcap: &'a Path, map: &'a Path, out: &'a Path) -> Vec<&'a std::
         os("-o"),
         out.as_os_str(),
         os("--quiet"),
+        os("--force"),
     ]
 }
 
@@ -273,6 +274,7 @@ pub fn track(args: &[&str]) -> Result<()> {
             os("-o"),
             map_dir.as_os_str(),
             os("--quiet"),
+            os("--force"),
         ]);
         run("msas-analyze", &margs)?;
         let network = Map::load(&map_dir)?.file.network;

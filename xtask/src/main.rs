@@ -237,7 +237,12 @@ fn demo() -> Result<()> {
     let record = |capture: &Path, output: &Path| {
         cmd(
             &bin("msas-record").to_string_lossy(),
-            &[&capture.to_string_lossy(), "-o", &output.to_string_lossy()],
+            &[
+                &capture.to_string_lossy(),
+                "-o",
+                &output.to_string_lossy(),
+                "--force",
+            ],
         )
     };
     // The committed sample first: the recorder on its own.
@@ -272,6 +277,7 @@ fn demo() -> Result<()> {
         &bin("msas-analyze").to_string_lossy(),
         &[
             "calibrate",
+            "--force",
             &cal_dir.join("calibration.mcap").to_string_lossy(),
             "--reference",
             &cal_dir.join("poses.csv").to_string_lossy(),
@@ -286,6 +292,7 @@ fn demo() -> Result<()> {
         &bin("msas-analyze").to_string_lossy(),
         &[
             "localize",
+            "--force",
             &out_dir.join("drive/drive.mcap").to_string_lossy(),
             "--calibration",
             &calibration.to_string_lossy(),
@@ -324,6 +331,7 @@ fn demo() -> Result<()> {
         &bin("msas-analyze").to_string_lossy(),
         &[
             "localize",
+            "--force",
             &passing.to_string_lossy(),
             "--start",
             &start,
@@ -354,6 +362,7 @@ fn demo() -> Result<()> {
     let dataset = out_dir.join("dataset");
     let mut export_args = vec![
         "export".to_owned(),
+        "--force".to_owned(),
         "--calibration".to_owned(),
         calibration.to_string_lossy().into_owned(),
         "-o".to_owned(),
@@ -421,6 +430,7 @@ fn demo_network(out_dir: &Path) -> Result<()> {
                 "-o",
                 &mcap.to_string_lossy(),
                 "--quiet",
+                "--force",
             ],
         )?;
         let path = mcap.to_string_lossy().into_owned();
@@ -432,7 +442,7 @@ fn demo_network(out_dir: &Path) -> Result<()> {
     }
     let map = dir.join("map").to_string_lossy().into_owned();
     let tracks = dir.join("tracks.geojson").to_string_lossy().into_owned();
-    let mut args: Vec<&str> = vec!["map"];
+    let mut args: Vec<&str> = vec!["map", "--force"];
     args.extend(surveys.iter().map(String::as_str));
     args.extend(["--tracks", &tracks, "-o", &map]);
     cmd(&bin("msas-analyze"), &args)?;
@@ -442,7 +452,7 @@ fn demo_network(out_dir: &Path) -> Result<()> {
     let tracked = dir.join("track").to_string_lossy().into_owned();
     cmd(
         &bin("msas-analyze"),
-        &["track", test, "--map", &map, "-o", &tracked],
+        &["track", "--force", test, "--map", &map, "-o", &tracked],
     )?;
     println!(
         "The railway network: {} (tracks.geojson, survey and test runs); its map: {map}",

@@ -60,6 +60,9 @@ pub enum Command {
         /// Write the calibration even if it makes a sensor's norm error larger than without
         /// it (which otherwise stops with exit 1: usually poses of another session).
         #[arg(long)]
+        keep_worse: bool,
+        /// Replace an existing OUTPUT (and its CSV, figures and report beside it).
+        #[arg(long)]
         force: bool,
         /// No progress bar.
         #[arg(short, long)]
@@ -137,6 +140,10 @@ pub enum Command {
         /// Output folder.
         #[arg(short, long, default_value = "localization")]
         output: PathBuf,
+        /// Replace the files of an output folder that holds anything (files this run does
+        /// not write stay); without it such a folder is refused before any work.
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -167,6 +174,10 @@ pub enum Command {
         /// Output folder.
         #[arg(short, long, default_value = "neighbor-train")]
         output: PathBuf,
+        /// Replace the files of an output folder that holds anything (files this run does
+        /// not write stay); without it such a folder is refused before any work.
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -188,6 +199,10 @@ pub enum Command {
         /// The map folder.
         #[arg(short, long, value_name = "MAPDIR")]
         output: PathBuf,
+        /// Replace the files of an output folder that holds anything (files this run does
+        /// not write stay); without it such a folder is refused before any work.
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -242,6 +257,10 @@ pub enum Command {
         /// Output folder.
         #[arg(short, long, default_value = "track")]
         output: PathBuf,
+        /// Replace the files of an output folder that holds anything (files this run does
+        /// not write stay); without it such a folder is refused before any work.
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -249,8 +268,8 @@ pub enum Command {
     /// Recordings as tables for pandas, MATLAB, DuckDB or Spark (CONTRACT §10): magnetic,
     /// imu, gnss_fix, gnss_velocity, nmea, diagnostics, log, can_raw, one file per table and
     /// recording, Hive-partitioned: DIR/TABLE/recording=NAME/part-0.parquet (NAME the file
-    /// name without .mcap). Exporting a recording again replaces its files and keeps the
-    /// other recordings', so a fleet's exports are one dataset.
+    /// name without .mcap). Other recordings of the dataset are kept, so a fleet's exports are
+    /// one dataset; a recording's files appear once all of them are complete.
     Export {
         /// The recordings.
         #[arg(required = true, num_args = 1..)]
@@ -268,6 +287,10 @@ pub enum Command {
         /// The dataset folder.
         #[arg(short, long, value_name = "DIR")]
         output: PathBuf,
+        /// Replace a recording already in the dataset (its partitions, as a whole); without
+        /// it such a recording is refused before any work. Other recordings are never touched.
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,

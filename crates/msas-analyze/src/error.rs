@@ -16,6 +16,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// An output exists (and `--force` was not given) or cannot be put in place.
+    #[error(transparent)]
+    Output(#[from] msas_output::Error),
     /// An input is malformed or does not fit the recording.
     #[error("{0}")]
     Input(String),

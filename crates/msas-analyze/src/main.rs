@@ -14,6 +14,7 @@ use msas_analyze::neighbor::{self, NeighborOptions};
 use msas_analyze::network::map::{self, MapOptions};
 use msas_analyze::network::track::{self, GnssUse, TrackOptions};
 use msas_analyze::network::{self, output};
+use msas_output::Existing;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -76,6 +77,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             field_ut,
             draws,
             output,
+            keep_worse,
             force,
             quiet,
         } => {
@@ -92,7 +94,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let options = CalibrateOptions {
                 recording,
-                force,
+                keep_worse,
+                existing: Existing::from_force(force),
                 reference,
                 method,
                 readings_per_pose: readings,
@@ -127,6 +130,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             exclude_disturbed,
             export,
             output,
+            force,
             quiet,
         } => {
             let band_m = match band.as_slice() {
@@ -165,6 +169,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 exclude_disturbed,
                 export: export.map(|f| f.format()),
                 output,
+                existing: Existing::from_force(force),
             };
             let report = with_bar(quiet, "reading", |p| localize::run(&options, p))?;
             print!("{}", localize::output::table(&report, &thresholds));
@@ -182,6 +187,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             traction_hz,
             export,
             output,
+            force,
             quiet,
         } => {
             let Some(axis) = Axis::parse(&axis) else {
@@ -197,6 +203,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 traction_hz,
                 export: export.map(|f| f.format()),
                 output,
+                existing: Existing::from_force(force),
             };
             let report = with_bar(quiet, "reading", |p| {
                 neighbor::run(&options, &mut |n, total| p("", n, total))
@@ -215,6 +222,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             tracks,
             calibration,
             output,
+            force,
             quiet,
         } => {
             let options = MapOptions {
@@ -222,6 +230,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 tracks,
                 calibration,
                 output,
+                existing: Existing::from_force(force),
             };
             let started = std::time::Instant::now();
             let progress = bar(quiet);
@@ -254,8 +263,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             foxglove,
             rate,
             output,
+            force,
             quiet,
         } => {
+            let existing = Existing::from_force(force);
+            // Before hours of tracking, not after.
+            msas_output::check(&output, existing)?;
             let gnss = match gnss.as_str() {
                 "all" => GnssUse::All,
                 "none" => GnssUse::None,
@@ -331,7 +344,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             }
             let (summary, files) =
-                output::write_outputs(&options, &map.file.network, &tracked, &output)?;
+                output::write_outputs(&options, &map.file.network, &tracked, &output, existing)?;
             print!("{}", network::track_table(&summary));
             let elapsed = started.elapsed().as_secs_f64();
             eprintln!(
@@ -349,6 +362,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             topics,
             calibration,
             output,
+            force,
             quiet,
         } => {
             let options = ExportOptions {
@@ -357,6 +371,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 topics,
                 calibration,
                 output,
+                existing: Existing::from_force(force),
                 messages_per_part: export::MESSAGES_PER_PART,
             };
             let started = std::time::Instant::now();

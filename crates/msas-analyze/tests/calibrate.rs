@@ -66,7 +66,8 @@ fn options(s: &Session, reference: Option<&Path>, method: Method) -> CalibrateOp
         field_ut: None,
         draws: 5,
         output: s.out.clone(),
-        force: false,
+        keep_worse: false,
+        existing: msas_output::Existing::Replace,
     }
 }
 
@@ -333,7 +334,8 @@ fn coplanar_attitudes_and_a_sensor_without_data_are_errors() {
         field_ut: None,
         draws: 2,
         output: dir.path().join("calibration.json"),
-        force: false,
+        keep_worse: false,
+        existing: msas_output::Existing::Replace,
     };
     let err = run(&opts(write("planar.mcap", false)), &mut |_, _| {})
         .unwrap_err()

@@ -106,7 +106,7 @@ fn recorded(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
 }
 
 #[test]
-fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_forced() {
+fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_kept() {
     let dir = tempfile::tempdir().unwrap();
     let mcap = recorded("calibration", dir.path());
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim");
@@ -123,7 +123,7 @@ fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_forced() {
     let poses = dir.path().join("wrong-poses.csv");
     std::fs::write(&poses, wrong.join("\n") + "\n").unwrap();
     let out = dir.path().join("calibration.json");
-    let args = |force: bool| {
+    let args = |keep_worse: bool| {
         let mut a = vec![
             "calibrate".as_ref(),
             mcap.as_os_str(),
@@ -133,8 +133,8 @@ fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_forced() {
             out.as_os_str(),
             "-q".as_ref(),
         ];
-        if force {
-            a.push("--force".as_ref());
+        if keep_worse {
+            a.push("--keep-worse".as_ref());
         }
         analyze(&a)
     };
@@ -142,7 +142,7 @@ fn poses_of_another_session_make_calibration_worse_and_stop_it_unless_forced() {
     assert!(!ok, "{stderr}");
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(
-        stderr.contains("makes the norm error larger") && stderr.contains("--force"),
+        stderr.contains("makes the norm error larger") && stderr.contains("--keep-worse"),
         "{stderr}"
     );
     assert!(!out.exists(), "nothing written");
@@ -321,4 +321,106 @@ fn map_and_track_refuse_bad_input_in_one_line() {
         assert_eq!(stderr.lines().count(), 1, "{stderr}");
         assert!(stderr.contains(says), "{says}: {stderr}");
     }
+}
+
+/// Every file a command writes, with its bytes.
+fn contents(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let name = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                files.push((name, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn an_existing_output_is_refused_before_any_work_and_replaced_only_with_force() {
+    let root =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim/calibration");
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = recorded("calibration", dir.path());
+    let poses = root.join("poses.csv");
+    let out = dir.path().join("c.json");
+    let calibrate = |extra: &[&str]| {
+        let mut a: Vec<&std::ffi::OsStr> = vec![
+            "calibrate".as_ref(),
+            mcap.as_os_str(),
+            "--reference".as_ref(),
+            poses.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "-q".as_ref(),
+        ];
+        a.extend(extra.iter().map(std::ffi::OsStr::new));
+        analyze(&a)
+    };
+    // A calibration of another day: kept, and so is every file beside it.
+    std::fs::write(&out, "the calibration of another day\n").unwrap();
+    let before = contents(dir.path());
+    let (ok, stdout, stderr) = calibrate(&[]);
+    assert!(!ok && stdout.is_empty(), "{stdout}{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("c.json already exists") && stderr.contains("--force"),
+        "{stderr}"
+    );
+    assert_eq!(
+        contents(dir.path()),
+        before,
+        "nothing written, nothing left"
+    );
+    // A sibling of the calibration counts as its output too.
+    std::fs::remove_file(&out).unwrap();
+    std::fs::write(dir.path().join("c.csv"), "mine\n").unwrap();
+    let (ok, _, stderr) = calibrate(&[]);
+    assert!(!ok && stderr.contains("c.csv already exists"), "{stderr}");
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("c.csv")).unwrap(),
+        "mine\n"
+    );
+    // With --force the calibration replaces them.
+    let (ok, _, stderr) = calibrate(&["--force"]);
+    assert!(ok, "{stderr}");
+    let written = std::fs::read_to_string(&out).unwrap();
+    assert!(written.contains("\"sensors\""), "{written}");
+    assert!(std::fs::read_to_string(dir.path().join("c.csv"))
+        .unwrap()
+        .starts_with("sensor,method"));
+    let hidden: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(hidden.is_empty(), "no temporary file left: {hidden:?}");
+
+    // A results folder holding anything is refused before the work, and kept.
+    let results = dir.path().join("results");
+    std::fs::create_dir(&results).unwrap();
+    std::fs::write(results.join("notes.txt"), "mine\n").unwrap();
+    let neighbor = |extra: &[&str]| {
+        let mut a: Vec<&std::ffi::OsStr> = vec![
+            "neighbor-train".as_ref(),
+            mcap.as_os_str(),
+            "-o".as_ref(),
+            results.as_os_str(),
+            "-q".as_ref(),
+        ];
+        a.extend(extra.iter().map(std::ffi::OsStr::new));
+        analyze(&a)
+    };
+    let (ok, _, stderr) = neighbor(&[]);
+    assert!(!ok && stderr.contains("results already exists"), "{stderr}");
+    assert_eq!(
+        contents(&results),
+        vec![("notes.txt".to_owned(), b"mine\n".to_vec())]
+    );
 }

@@ -33,6 +33,7 @@ fn options(recordings: Vec<PathBuf>, format: Format, output: &Path) -> ExportOpt
         topics: Vec::new(),
         calibration: None,
         output: output.to_owned(),
+        existing: msas_output::Existing::Refuse,
         // Small enough that the test recordings are cut into parts.
         messages_per_part: 20_000,
     }
@@ -325,4 +326,162 @@ fn a_damaged_chunk_stops_the_export_and_the_rows_before_it_stay_readable() {
         .sum();
     let total = magnetic_truth(&drive).len();
     assert!(rows > total / 4 && rows < total, "{rows} of {total}");
+}
+
+/// Every file under `dir`, with its bytes.
+fn contents(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let name = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                files.insert(name, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    files
+}
+
+#[test]
+fn a_recording_already_in_the_dataset_is_refused_and_replaced_whole_only_with_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let drive = record("sim/drive/capture.txt", dir.path(), "drive");
+    let sample = record("sample-drive.txt", dir.path(), "sample");
+    let out = dir.path().join("dataset");
+    run(
+        &options(vec![drive.clone(), sample], Format::Parquet, &out),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    // A part that an earlier, longer export of the drive left.
+    let stale = out.join("magnetic/recording=drive/part-9.parquet");
+    std::fs::copy(out.join("magnetic/recording=drive/part-0.parquet"), &stale).unwrap();
+    let before = contents(&out);
+
+    let e = run(
+        &options(vec![drive.clone()], Format::Parquet, &out),
+        &mut |_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("recording=drive already exists") && e.contains("--force"),
+        "{e}"
+    );
+    assert_eq!(
+        contents(&out),
+        before,
+        "refused before anything was written"
+    );
+
+    let mut o = options(vec![drive.clone()], Format::Parquet, &out);
+    o.existing = msas_output::Existing::Replace;
+    run(&o, &mut |_, _| {}).unwrap();
+    assert!(!stale.exists(), "the partition is replaced as a whole");
+    assert_eq!(
+        magnetic_rows(&read_parquet(&out, "magnetic", "drive")),
+        magnetic_truth(&drive)
+    );
+    let after = contents(&out);
+    for (name, bytes) in &before {
+        if name.contains("recording=sample") {
+            assert_eq!(
+                after.get(name),
+                Some(bytes),
+                "{name}: another recording's file"
+            );
+        }
+    }
+    let hidden = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with('.')
+        })
+        .count();
+    assert_eq!(hidden, 0, "no temporary folder left beside the dataset");
+}
+
+#[test]
+fn an_export_killed_part_way_leaves_the_dataset_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dataset");
+    let first = record("sim/drive/capture.txt", dir.path(), "drive");
+    run(
+        &options(vec![first.clone()], Format::Parquet, &out),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let mut before = contents(&out);
+    // A longer recording of the same name, exported over it and killed while it writes.
+    let again = dir.path().join("again");
+    std::fs::create_dir(&again).unwrap();
+    let longer = record("sample-drive.txt", &again, "drive");
+    let mut killed_part_way = 0;
+    for _ in 0..5 {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_msas-analyze"))
+            .arg("export")
+            .arg(&longer)
+            .args(["--force", "-q", "-o"])
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let started = std::time::Instant::now();
+        // Wait until the export has begun writing beside the dataset.
+        let staging = loop {
+            let found = std::fs::read_dir(dir.path()).unwrap().find_map(|e| {
+                let e = e.unwrap();
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.starts_with(".dataset.partial").then(|| e.path())
+            });
+            if let Some(found) = found {
+                if !contents(&found).is_empty() {
+                    break Some(found);
+                }
+            }
+            if child.try_wait().unwrap().is_some() || started.elapsed().as_secs() > 60 {
+                break None;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        };
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                // Done before it could be killed: the new export, whole.
+                assert!(status.success());
+                assert_eq!(
+                    magnetic_rows(&read_parquet(&out, "magnetic", "drive")),
+                    magnetic_truth(&longer)
+                );
+                let mut o = options(vec![first.clone()], Format::Parquet, &out);
+                o.existing = msas_output::Existing::Replace;
+                run(&o, &mut |_, _| {}).unwrap();
+                before = contents(&out);
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                assert!(staging.is_some());
+                assert!(
+                    contents(&out) == before,
+                    "a killed export leaves the earlier one, whole"
+                );
+                killed_part_way += 1;
+            }
+        }
+    }
+    assert!(killed_part_way >= 1, "no export was killed while it wrote");
+    // What was there before is still a dataset every reader takes.
+    assert_eq!(
+        magnetic_rows(&read_parquet(&out, "magnetic", "drive")),
+        magnetic_truth(&first)
+    );
 }

@@ -82,6 +82,8 @@ fn options(d: &Drive, lengths: Vec<f64>) -> LocalizeOptions {
         exclude_disturbed: false,
         export: None,
         output: d.out.clone(),
+        // The tests run the benchmark again and again into one folder.
+        existing: msas_output::Existing::Replace,
     }
 }
 

@@ -28,6 +28,7 @@ fn analysed(
         traction_hz: None,
         export: None,
         output: dir.path().join("results"),
+        existing: msas_output::Existing::Refuse,
     };
     let report = run(&options, &mut |_, _| {}).unwrap();
     (dir, options, report, truth.station.unwrap())

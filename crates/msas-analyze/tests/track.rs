@@ -83,6 +83,7 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
             tracks: written.tracks.clone(),
             calibration: None,
             output: map.clone(),
+            existing: msas_output::Existing::Refuse,
         },
         &|_, _| {},
     )
@@ -422,6 +423,7 @@ fn a_30_s_gnss_outage_on_the_car_drive_stays_under_3_m_and_is_measured_against_t
             tracks: written.tracks.clone().unwrap(),
             calibration: None,
             output: map.clone(),
+            existing: msas_output::Existing::Refuse,
         },
         &|_, _| {},
     )

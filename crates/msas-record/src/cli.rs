@@ -54,6 +54,10 @@ pub struct Cli {
         value_name = "SECONDS"
     )]
     pub split_duration: Option<u64>,
+    /// Replace an existing output (and, live, raw capture) instead of stopping before any
+    /// work; an unfinished OUT.mcap.partial is replaced too.
+    #[arg(long, global = true)]
+    pub force: bool,
     #[command(flatten)]
     pub live: LiveArgs,
     /// Print no progress bar and no summary table.

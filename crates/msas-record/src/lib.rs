@@ -157,6 +157,51 @@ pub fn check_output_path(output: &Path) -> Result<(), Error> {
     }
 }
 
+/// Checks, before any work, that recording into `output` (split or not) replaces nothing
+/// unless `existing` says so: neither the file, nor its first numbered part, nor one of them
+/// left unfinished (`.partial`, a recording that `recover` can still save) may exist.
+///
+/// ```
+/// use msas_output::Existing;
+/// let dir = tempfile::tempdir().unwrap();
+/// let out = dir.path().join("drive.mcap");
+/// std::fs::write(&out, "an earlier recording").unwrap();
+/// let err = msas_record::check_outputs_free(&out, Default::default(), Existing::Refuse);
+/// assert!(err.unwrap_err().to_string().contains("already exists"));
+/// assert!(msas_record::check_outputs_free(&out, Default::default(), Existing::Replace).is_ok());
+/// ```
+pub fn check_outputs_free(
+    output: &Path,
+    split: split::Split,
+    existing: msas_output::Existing,
+) -> Result<(), Error> {
+    if existing == msas_output::Existing::Replace {
+        return Ok(());
+    }
+    let mut paths = vec![output.to_owned()];
+    if split.is_on() {
+        paths.push(split::PartNamer::new(output, split).path(1));
+    }
+    for path in paths {
+        if path.exists() {
+            return Err(Error::OutputPath {
+                path,
+                reason: "already exists: give another -o, or --force to replace it".to_owned(),
+            });
+        }
+        let partial = msas_mcap::partial_path(&path);
+        if partial.exists() {
+            return Err(Error::OutputPath {
+                path: partial,
+                reason: "is a recording left unfinished: save it with `msas-record recover`, \
+                         move it away, or give --force to replace it"
+                    .to_owned(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Options of [`convert_file`].
 #[derive(Debug, Clone, Default)]
 pub struct ConvertFileOptions {
@@ -166,6 +211,8 @@ pub struct ConvertFileOptions {
     pub writer: WriterOptions,
     /// Roll over to numbered files.
     pub split: split::Split,
+    /// What to do when the output exists already (by default: refuse).
+    pub existing: msas_output::Existing,
 }
 
 /// What [`convert_file_parts`] wrote.
@@ -292,6 +339,7 @@ pub fn convert_file_parts(
     let array = options.array.clone().unwrap_or_default();
     let (scan_file, total_bytes) = open(input)?;
     check_output_path(output)?;
+    check_outputs_free(output, options.split, options.existing)?;
     let offset = find_time_offset(scan_file, array.sync_hz, &mut |bytes, frames| {
         progress(Progress {
             phase: Phase::Scan,

@@ -72,6 +72,8 @@ pub struct LiveOptions {
     pub writer: WriterOptions,
     /// Serve the recording live to Foxglove on this host and port (CONTRACT §9).
     pub foxglove: Option<(String, u16)>,
+    /// What to do when the output or the raw capture exists already.
+    pub existing: msas_output::Existing,
 }
 
 /// Why a live recording ended.
@@ -440,6 +442,17 @@ pub fn record_live(
     status: &mut dyn FnMut(Status),
 ) -> Result<LiveReport, Error> {
     crate::check_output_path(&options.output)?;
+    crate::check_outputs_free(&options.output, options.split, options.existing)?;
+    if let Some(raw) = &options.raw_capture {
+        if options.existing == msas_output::Existing::Refuse && raw.exists() {
+            return Err(Error::OutputPath {
+                path: raw.clone(),
+                reason: "already exists (the raw bytes of an earlier recording): give another \
+                         --raw-capture or -o, or --force to replace it"
+                    .to_owned(),
+            });
+        }
+    }
     let view = match &options.foxglove {
         Some((host, port)) => Some(
             LiveView::start(

@@ -11,6 +11,7 @@ use anyhow::Context as _;
 use clap::Parser as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use msas_mcap::ArrayConfig;
+use msas_output::Existing;
 use msas_record::cli::{Cli, Command, Target};
 use msas_record::live::{self, Ending, LiveOptions, Status};
 use msas_record::split::{parse_size, Split};
@@ -33,7 +34,9 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     match &cli.command {
-        Some(Command::Recover { broken, output }) => return recover(broken, output, cli.quiet),
+        Some(Command::Recover { broken, output }) => {
+            return recover(broken, output, cli.quiet, cli.force)
+        }
         Some(Command::Info { recording, json }) => {
             let info = msas_record::info::info(recording)
                 .with_context(|| format!("cannot read {}", recording.display()))?;
@@ -113,6 +116,7 @@ fn convert(
     let options = ConvertFileOptions {
         array,
         split,
+        existing: Existing::from_force(cli.force),
         ..ConvertFileOptions::default()
     };
     let result = msas_record::convert_file_parts(capture, &output, &options, &mut |p: Progress| {
@@ -239,6 +243,7 @@ fn record_live(
         can_bitrate: f64::from(cli.live.can_bitrate.max(1)),
         source: port_name.to_owned(),
         writer: Default::default(),
+        existing: Existing::from_force(cli.force),
     };
     let port = live::open_port(port_name, cli.baud)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -320,11 +325,12 @@ fn record_live(
     })
 }
 
-fn recover(broken: &Path, output: &Path, quiet: bool) -> anyhow::Result<ExitCode> {
+fn recover(broken: &Path, output: &Path, quiet: bool, force: bool) -> anyhow::Result<ExitCode> {
     if broken == output {
         anyhow::bail!("the repaired file must not overwrite the damaged one; give another -o");
     }
     msas_record::check_output_path(output)?;
+    msas_output::check(output, Existing::from_force(force))?;
     let report = msas_mcap::recover(
         broken,
         output,

@@ -216,3 +216,97 @@ fn a_live_view_address_already_taken_is_one_line_and_leaves_no_file() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn an_existing_file_is_never_replaced_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    // Yesterday's recording, a text file given by mistake, a recording left unfinished.
+    let yesterday = dir.path().join("drive-day1.mcap");
+    std::fs::write(&yesterday, "the recording of day 1").unwrap();
+    let notes = dir.path().join("notes.txt");
+    std::fs::write(&notes, "field notes").unwrap();
+    let unfinished = dir.path().join("live.mcap");
+    std::fs::write(
+        dir.path().join("live.mcap.partial"),
+        "a killed live recording",
+    )
+    .unwrap();
+    for (output, named) in [
+        (&yesterday, "drive-day1.mcap: already exists"),
+        (&notes, "notes.txt: already exists"),
+        (
+            &unfinished,
+            "live.mcap.partial: is a recording left unfinished",
+        ),
+    ] {
+        let (ok, stderr) = record(&[input.as_os_str(), "-o".as_ref(), output.as_os_str()]);
+        assert!(!ok);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(named) && stderr.contains("--force"),
+            "{stderr}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(&yesterday).unwrap(),
+        "the recording of day 1"
+    );
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "field notes");
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("live.mcap.partial")).unwrap(),
+        "a killed live recording"
+    );
+    // The first numbered part of a split recording counts as the recording.
+    let split = dir.path().join("split.mcap");
+    std::fs::write(dir.path().join("split-001.mcap"), "part one").unwrap();
+    let (ok, stderr) = record(&[
+        input.as_os_str(),
+        "-o".as_ref(),
+        split.as_os_str(),
+        "--split-duration-s".as_ref(),
+        "2".as_ref(),
+    ]);
+    assert!(
+        !ok && stderr.contains("split-001.mcap: already exists"),
+        "{stderr}"
+    );
+
+    // --force replaces it with the new recording.
+    let (ok, stderr) = record(&[
+        input.as_os_str(),
+        "-o".as_ref(),
+        yesterday.as_os_str(),
+        "--force".as_ref(),
+    ]);
+    assert!(ok, "{stderr}");
+    let recording = msas_mcap::Recording::open(&yesterday).unwrap();
+    assert!(recording
+        .topics()
+        .iter()
+        .any(|t| t.topic == "/msas/e01/pni"));
+}
+
+#[test]
+fn recover_does_not_replace_an_existing_file_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("live.mcap.partial");
+    std::fs::write(&broken, "not much").unwrap();
+    let fixed = dir.path().join("fixed.mcap");
+    std::fs::write(&fixed, "an earlier repair").unwrap();
+    let (ok, stderr) = record(&[
+        "recover".as_ref(),
+        broken.as_os_str(),
+        "-o".as_ref(),
+        fixed.as_os_str(),
+    ]);
+    assert!(
+        !ok && stderr.contains("fixed.mcap already exists"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&fixed).unwrap(),
+        "an earlier repair"
+    );
+}

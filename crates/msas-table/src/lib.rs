@@ -305,33 +305,10 @@ pub fn check_name(name: &str) -> Result<()> {
     Ok(())
 }
 
-/// Removes the part files an earlier export of the same recording left in `root/table/`
-/// (the other recordings' partitions stay), before the parts of a new one are written.
-pub fn clear_partition(root: &Path, table: &str, recording: &str) -> Result<()> {
-    let dir = partition_dir(root, table, recording)?;
-    let io = |path: &Path| {
-        let path = path.to_owned();
-        move |source| Error::Io { path, source }
-    };
-    let entries = match std::fs::read_dir(&dir) {
-        Ok(entries) => entries,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(io(&dir)(e)),
-    };
-    for entry in entries {
-        let entry = entry.map_err(io(&dir))?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        if name.starts_with("part-") && (name.ends_with(".parquet") || name.ends_with(".csv")) {
-            std::fs::remove_file(entry.path()).map_err(io(&entry.path()))?;
-        }
-    }
-    Ok(())
-}
-
 impl TableWriter {
     /// Creates `root/table/recording=NAME/part-N.EXT` (and the folders). Parts are numbered
-    /// in time order; see [`clear_partition`] to drop an earlier export's parts first.
+    /// in time order. (Replacing an earlier export's partition is the caller's: `msas-analyze`
+    /// writes beside the dataset and swaps the partition whole.)
     pub fn create(
         root: &Path,
         table: &str,
@@ -605,32 +582,5 @@ mod tests {
                 Err(Error::Name(_))
             ));
         }
-    }
-
-    #[test]
-    fn a_second_export_of_a_recording_replaces_its_part_and_keeps_the_others() {
-        let dir = tempfile::tempdir().expect("temp dir");
-        for (recording, format) in [
-            ("a", Format::Csv),
-            ("b", Format::Csv),
-            ("a", Format::Parquet),
-        ] {
-            clear_partition(dir.path(), "t", recording).expect("clear");
-            TableWriter::create(dir.path(), "t", recording, 0, format, &columns())
-                .expect("create")
-                .finish()
-                .expect("finish");
-        }
-        let files = |r: &str| {
-            let mut names: Vec<String> =
-                std::fs::read_dir(dir.path().join("t").join(format!("recording={r}")))
-                    .expect("dir")
-                    .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
-                    .collect();
-            names.sort();
-            names
-        };
-        assert_eq!(files("a"), ["part-0.parquet"]);
-        assert_eq!(files("b"), ["part-0.csv"]);
     }
 }

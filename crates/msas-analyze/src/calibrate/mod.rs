@@ -27,7 +27,9 @@ pub struct CalibrateOptions {
     /// The recording.
     pub recording: PathBuf,
     /// Write the calibration even when it makes some sensor worse than uncalibrated.
-    pub force: bool,
+    pub keep_worse: bool,
+    /// What to do when the output (or a file beside it) exists already.
+    pub existing: msas_output::Existing,
     /// Reference fluxgate readings (`poses.csv`); without it only the ellipsoid fit works.
     pub reference: Option<PathBuf>,
     /// The method.
@@ -53,7 +55,7 @@ pub struct CalibrateReport {
     pub poses: Vec<Pose>,
     /// Field magnitude of the ellipsoid fit, µT.
     pub field_ut: f64,
-    /// Sensors the calibration made worse (written with `force` only).
+    /// Sensors the calibration made worse (written with `keep_worse` only).
     pub warnings: Vec<String>,
     /// Files written.
     pub written: Vec<PathBuf>,
@@ -64,6 +66,9 @@ pub fn run(
     options: &CalibrateOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CalibrateReport> {
+    for path in output::files(&options.output) {
+        msas_output::check(&path, options.existing)?;
+    }
     let mut recording = open_recording(&options.recording)?;
     let sensors = require_magnetometers(&recording, &options.recording)?;
     let total: u64 = sensors
@@ -286,9 +291,9 @@ pub fn run(
             results.len(),
             worse.join(", ")
         );
-        if !options.force {
+        if !options.keep_worse {
             return Err(Error::Data(format!(
-                "{text}; nothing written (--force writes it anyway)"
+                "{text}; nothing written (--keep-worse writes it anyway)"
             )));
         }
         warnings.push(text);

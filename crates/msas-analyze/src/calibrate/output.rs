@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use msas_output::StagedFile;
 use serde::Serialize;
 
 use super::fit::{families, Fit, PosesRow, SensorResult};
@@ -32,6 +33,23 @@ fn sibling(output: &Path, suffix: &str) -> PathBuf {
     output.with_file_name(format!("{stem}{suffix}"))
 }
 
+/// Every file a calibration writes: OUTPUT and beside it the CSV, the figures and the report.
+pub(super) fn files(output: &Path) -> Vec<PathBuf> {
+    let mut files = vec![output.to_owned()];
+    for suffix in [
+        ".csv",
+        "-norm-before.svg",
+        "-norm-after.svg",
+        "-poses.svg",
+        "-report.html",
+    ] {
+        files.push(sibling(output, suffix));
+    }
+    files
+}
+
+/// Writes the calibration and the files beside it, each under a temporary name until all are
+/// written; the calibration itself is put in place last.
 pub(super) fn write_outputs(
     options: &CalibrateOptions,
     results: &[SensorResult],
@@ -39,17 +57,11 @@ pub(super) fn write_outputs(
     poses: &[Pose],
     field_ut: f64,
 ) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    if let Some(dir) = options
-        .output
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-    {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    }
-    let write = |path: &Path, text: &str, written: &mut Vec<PathBuf>| -> Result<()> {
-        std::fs::write(path, text).map_err(|e| Error::io(path, e))?;
-        written.push(path.to_owned());
+    let mut written: Vec<StagedFile> = Vec::new();
+    let write = |path: &Path, text: &str, written: &mut Vec<StagedFile>| -> Result<()> {
+        let staged = StagedFile::new(path, options.existing)?;
+        staged.write(text)?;
+        written.push(staged);
         Ok(())
     };
     let file = FileOut {
@@ -159,7 +171,16 @@ pub(super) fn write_outputs(
             &mut written,
         )?;
     }
-    Ok(written)
+    // The calibration (the first staged) last: once it is there, so is everything beside it.
+    let mut paths = Vec::new();
+    let mut staged = written.into_iter();
+    let calibration = staged.next();
+    for file in staged.chain(calibration) {
+        paths.push(file.target().to_owned());
+        file.commit()?;
+    }
+    paths.rotate_right(1);
+    Ok(paths)
 }
 
 /// Writes `STEM-report.html` beside the calibration: the settings, the table, the warnings,
@@ -219,7 +240,9 @@ pub(super) fn write_report(options: &CalibrateOptions, report: &mut CalibrateRep
         files,
     };
     let path = sibling(&options.output, "-report.html");
-    std::fs::write(&path, page.to_html()).map_err(|e| Error::io(&path, e))?;
+    let staged = StagedFile::new(&path, options.existing)?;
+    staged.write(page.to_html())?;
+    staged.commit()?;
     report.written.push(path);
     Ok(())
 }

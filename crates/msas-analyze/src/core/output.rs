@@ -2,24 +2,29 @@
 
 use std::path::{Path, PathBuf};
 
+use msas_output::{Existing, StagedDir};
+
 use super::report::{Figure, Report};
 use crate::error::{Error, Result};
 
-/// An output folder, created on opening, that remembers the files written into it (and the
-/// figures, for `report.html`).
+/// An output folder that remembers the files written into it (and the figures, for
+/// `report.html`). The files are written into a temporary folder beside it and moved into it
+/// by [`finish`](Self::finish): an analysis that fails half-way leaves the folder as it was.
 #[derive(Debug)]
 pub(crate) struct OutputDir {
+    staged: StagedDir,
     dir: PathBuf,
     written: Vec<PathBuf>,
     figures: Vec<Figure>,
 }
 
 impl OutputDir {
-    /// Creates the folder (and its parents) if needed.
-    pub(crate) fn create(dir: &Path) -> Result<Self> {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    /// Opens the folder `dir`: refused if it holds anything and `existing` refuses.
+    pub(crate) fn create(dir: &Path, existing: Existing) -> Result<Self> {
+        let staged = StagedDir::new(dir, existing)?;
         Ok(OutputDir {
-            dir: dir.to_owned(),
+            dir: staged.path().to_owned(),
+            staged,
             written: Vec::new(),
             figures: Vec::new(),
         })
@@ -27,10 +32,23 @@ impl OutputDir {
 
     /// Writes `text` into the file `name` of the folder.
     pub(crate) fn write(&mut self, name: &str, text: &str) -> Result<()> {
+        self.write_bytes(name, text.as_bytes())
+    }
+
+    /// Writes `bytes` into the file `name` of the folder.
+    pub(crate) fn write_bytes(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
         let path = self.dir.join(name);
-        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+        std::fs::write(&path, bytes).map_err(|e| Error::io(self.staged.final_path(&path), e))?;
         self.written.push(path);
         Ok(())
+    }
+
+    /// The path at which the caller writes the file `name` of the folder itself (counted as
+    /// written).
+    pub(crate) fn file(&mut self, name: &str) -> PathBuf {
+        let path = self.dir.join(name);
+        self.written.push(path.clone());
+        path
     }
 
     /// Writes a figure (SVG) and keeps it for the report, with its caption.
@@ -57,10 +75,11 @@ impl OutputDir {
     ) -> Result<()> {
         let partition = crate::export::recording_name(recording)?;
         let table_error = |e: msas_table::Error| Error::Data(e.to_string());
-        msas_table::clear_partition(&self.dir, name, &partition).map_err(table_error)?;
         let mut writer =
             msas_table::TableWriter::create(&self.dir, name, &partition, 0, format, columns)
                 .map_err(table_error)?;
+        self.staged
+            .replace_whole(Path::new(name).join(format!("recording={partition}")));
         rows(&mut writer).map_err(table_error)?;
         let summary = writer.finish().map_err(table_error)?;
         self.written.push(summary.path);
@@ -92,8 +111,12 @@ impl OutputDir {
         self.write("report.html", &report.to_html())
     }
 
-    /// The files written, in order.
-    pub(crate) fn finish(self) -> Vec<PathBuf> {
-        self.written
+    /// Moves the files into the output folder; returns them, in the order written.
+    pub(crate) fn finish(self) -> Result<Vec<PathBuf>> {
+        let written = (self.written.iter())
+            .map(|p| self.staged.final_path(p))
+            .collect();
+        self.staged.commit()?;
+        Ok(written)
     }
 }

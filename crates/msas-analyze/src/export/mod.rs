@@ -16,6 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use msas_mcap::Recording;
+use msas_output::Existing;
 use msas_table::{Format, TableWriter};
 
 use crate::core::calfile::CalibrationFile;
@@ -41,6 +42,9 @@ pub struct ExportOptions {
     pub calibration: Option<PathBuf>,
     /// The dataset folder.
     pub output: PathBuf,
+    /// What to do when a recording is in the dataset already (`--force`: replace its
+    /// partitions); other recordings of the dataset are never touched.
+    pub existing: msas_output::Existing,
     /// A recording with fewer messages than this per core is cut into fewer parts
     /// ([`MESSAGES_PER_PART`] by default).
     pub messages_per_part: u64,
@@ -160,6 +164,16 @@ pub fn run(options: &ExportOptions, progress: &mut dyn FnMut(u64, u64)) -> Resul
             recorded_s,
         });
     }
+    // A recording already in the dataset is refused before anything is exported.
+    for plan in &plans {
+        for table in plan.tables() {
+            let partition = options
+                .output
+                .join(table.name())
+                .join(format!("recording={}", plan.name));
+            msas_output::check(&partition, options.existing)?;
+        }
+    }
     let total: u64 = (plans.iter().flat_map(|p| &p.topics)).map(|(_, n)| n).sum();
     let done = AtomicU64::new(0);
     let mut report = ExportReport {
@@ -170,23 +184,32 @@ pub fn run(options: &ExportOptions, progress: &mut dyn FnMut(u64, u64)) -> Resul
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     for plan in &plans {
-        for (topic, _) in &plan.topics {
-            if let Some(table) = Table::of_topic(topic) {
-                msas_table::clear_partition(&options.output, table.name(), &plan.name)
-                    .map_err(|e| Error::Data(e.to_string()))?;
-            }
+        // The recording's tables are written beside the dataset and replace its earlier
+        // partitions as a whole once all are complete: an interrupted export leaves them.
+        let mut staged = msas_output::StagedDir::new(&options.output, Existing::Replace)?;
+        for table in plan.tables() {
+            staged.replace_whole(Path::new(table.name()).join(format!("recording={}", plan.name)));
         }
+        let root = staged.path();
         let windows = plan.windows(cores, options.messages_per_part);
         let results: Vec<Result<Vec<ExportedTable>>> = std::thread::scope(|scope| {
             let handles: Vec<_> = (windows.iter().enumerate().skip(1))
                 .map(|(part, &window)| {
                     let done = &done;
-                    scope.spawn(move || export_part(plan, part, window, options, done, &mut |_| {}))
+                    scope.spawn(move || {
+                        export_part(plan, part, window, options, root, done, &mut |_| {})
+                    })
                 })
                 .collect();
-            let mut results = vec![export_part(plan, 0, windows[0], options, &done, &mut |n| {
-                progress(n, total)
-            })];
+            let mut results = vec![export_part(
+                plan,
+                0,
+                windows[0],
+                options,
+                root,
+                &done,
+                &mut |n| progress(n, total),
+            )];
             for handle in handles {
                 results.push(handle.join().unwrap_or_else(|_| {
                     Err(Error::Data(format!(
@@ -197,6 +220,21 @@ pub fn run(options: &ExportOptions, progress: &mut dyn FnMut(u64, u64)) -> Resul
             }
             results
         });
+        // Every part is closed: what was read is complete (a read error part-way keeps the
+        // rows before it, and says so below).
+        let results: Vec<Result<Vec<ExportedTable>>> = (results.into_iter())
+            .map(|r| {
+                r.map(|tables| {
+                    (tables.into_iter())
+                        .map(|mut t| {
+                            t.parts = t.parts.iter().map(|p| staged.final_path(p)).collect();
+                            t
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        staged.commit()?;
         for tables in results {
             for t in tables? {
                 match (report.tables.iter_mut())
@@ -237,6 +275,16 @@ struct Plan {
 pub const MESSAGES_PER_PART: u64 = 1_000_000;
 
 impl Plan {
+    /// The tables the recording's topics go into, each once.
+    fn tables(&self) -> Vec<Table> {
+        let mut tables: Vec<Table> = (self.topics.iter())
+            .filter_map(|(t, _)| Table::of_topic(t))
+            .collect();
+        tables.sort();
+        tables.dedup();
+        tables
+    }
+
     /// The log-time windows `[from, to)` of the parts, in time order: one per core (at most
     /// four) for a long recording.
     fn windows(&self, cores: usize, messages_per_part: u64) -> Vec<(u64, u64)> {
@@ -262,20 +310,17 @@ fn export_part(
     part: usize,
     window: (u64, u64),
     options: &ExportOptions,
+    root: &Path,
     done: &AtomicU64,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Vec<ExportedTable>> {
-    let mut tables: Vec<Table> = (plan.topics.iter())
-        .filter_map(|(t, _)| Table::of_topic(t))
-        .collect();
-    tables.sort();
-    tables.dedup();
+    let tables = plan.tables();
     let recording = Recording::open(&plan.path)?;
     let calibrated = plan.calibration.is_some();
     let mut writers = Vec::new();
     for table in tables {
         let writer = TableWriter::create(
-            &options.output,
+            root,
             table.name(),
             &plan.name,
             part,

@@ -92,6 +92,8 @@ pub struct LocalizeOptions {
     pub export: Option<msas_table::Format>,
     /// Output folder.
     pub output: PathBuf,
+    /// What to do when the output exists already (`--force`: replace it).
+    pub existing: msas_output::Existing,
 }
 
 /// Resampling step of the signatures, m (thesis §2.3.3).
@@ -231,6 +233,7 @@ pub fn run(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(&str, u64, u64),
 ) -> Result<LocalizeReport> {
+    msas_output::check(&options.output, options.existing)?;
     check_step(options.match_step_m)?;
     check_band(options.band_m, options.match_step_m, f64::INFINITY)?;
     let recording = open_recording(&options.recording)?;

@@ -57,7 +57,7 @@ pub(super) fn write_outputs(
     signatures: &Signatures,
     runs: &[Run],
 ) -> Result<Vec<PathBuf>> {
-    let mut out = crate::core::output::OutputDir::create(&options.output)?;
+    let mut out = crate::core::output::OutputDir::create(&options.output, options.existing)?;
     if let Some(format) = options.export {
         write_signatures(&mut out, options, format, signatures, runs)?;
     }
@@ -214,7 +214,7 @@ pub(super) fn write_outputs(
         table(report, &options.thresholds_m),
         &report.warnings,
     )?;
-    Ok(out.finish())
+    out.finish()
 }
 
 /// What a figure shows and the thesis figure it corresponds to.

@@ -41,6 +41,8 @@ pub struct NeighborOptions {
     pub export: Option<msas_table::Format>,
     /// Output folder.
     pub output: PathBuf,
+    /// What to do when the output exists already (`--force`: replace it).
+    pub existing: msas_output::Existing,
 }
 
 /// The thesis's filter chain at `fs_hz` (see [`crate::filter::neighbor_train_chain`]).
@@ -116,6 +118,7 @@ pub fn run(
     options: &NeighborOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<NeighborReport> {
+    msas_output::check(&options.output, options.existing)?;
     let mut recording = open_recording(&options.recording)?;
     let sensors = require_magnetometers(&recording, &options.recording)?;
     let config = recording.array_config()?.unwrap_or_default();

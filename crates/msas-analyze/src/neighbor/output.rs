@@ -34,7 +34,7 @@ pub(super) fn write_outputs(
     fs: f64,
     t0: f64,
 ) -> Result<Vec<PathBuf>> {
-    let mut out = crate::core::output::OutputDir::create(&options.output)?;
+    let mut out = crate::core::output::OutputDir::create(&options.output, options.existing)?;
     let file = FileOut {
         axis: options.axis.name(),
         traction_hz: report.traction_hz,
@@ -227,7 +227,7 @@ pub(super) fn write_outputs(
         table(report),
         &report.warnings,
     )?;
-    Ok(out.finish())
+    out.finish()
 }
 
 /// The data behind the figures, as tables (CONTRACT §10).

@@ -22,6 +22,7 @@ use super::placement::{Motion, Timeline};
 use super::Network;
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
+use crate::core::output::OutputDir;
 use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
 use crate::error::{Error, Result};
 
@@ -159,6 +160,8 @@ pub struct MapOptions {
     pub calibration: Option<PathBuf>,
     /// Output folder.
     pub output: PathBuf,
+    /// What to do when the output exists already (`--force`: replace it).
+    pub existing: msas_output::Existing,
 }
 
 /// What `map` did.
@@ -217,6 +220,7 @@ pub fn build_map(
     options: &MapOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<MapSummary> {
+    msas_output::check(&options.output, options.existing)?;
     let text =
         std::fs::read_to_string(&options.tracks).map_err(|e| Error::io(&options.tracks, e))?;
     let network = Network::from_geojson(&text, &options.tracks.display().to_string())?;
@@ -375,7 +379,7 @@ pub fn build_map(
         .map_err(|_| Error::Data("a map thread failed".into()))?;
     runs.sort_by_key(|(k, _)| *k);
     let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
-    std::fs::create_dir_all(&options.output).map_err(|e| Error::io(&options.output, e))?;
+    let mut out = OutputDir::create(&options.output, options.existing)?;
     let mut warnings = Vec::new();
     for r in &runs {
         if r.matched_fixes == 0 {
@@ -417,8 +421,7 @@ pub fn build_map(
             }
         }
         let file = format!("track-{t:03}.f32");
-        let path = options.output.join(&file);
-        std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
+        out.write_bytes(&file, &bytes)?;
         if acc.runs_over == 0 {
             warnings.push(format!(
                 "track {id}: no run passed over it; it has no signature"
@@ -447,8 +450,8 @@ pub fn build_map(
         network,
     };
     let json = serde_json::to_string(&file).map_err(|e| Error::Data(e.to_string()))?;
-    let path = options.output.join("map.json");
-    std::fs::write(&path, json + "\n").map_err(|e| Error::io(&path, e))?;
+    out.write("map.json", &(json + "\n"))?;
+    out.finish()?;
     Ok(MapSummary { file, warnings })
 }
 

@@ -206,14 +206,16 @@ pub fn against(
     })
 }
 
-/// Writes every output into `dir`; returns the summary and the files.
+/// Writes every output into `dir` (refused if it holds anything and `existing` refuses; the
+/// files appear in it only once all are written); returns the summary and the files.
 pub fn write_outputs(
     options: &TrackOptions,
     network: &Network,
     tracked: &Tracked,
     dir: &Path,
+    existing: msas_output::Existing,
 ) -> Result<(TrackSummary, Vec<std::path::PathBuf>)> {
-    let mut out = OutputDir::create(dir)?;
+    let mut out = OutputDir::create(dir, existing)?;
     let mut csv =
         String::from("unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used,status\n");
     let mut probabilities = String::from("unix_time_s");
@@ -281,7 +283,7 @@ pub fn write_outputs(
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::Data(e.to_string()))?;
     out.write("track.json", &(json + "\n"))?;
-    write_mcap(&dir.join("track.mcap"), &tracked.rows)?;
+    write_mcap(&out.file("track.mcap"), &tracked.rows)?;
     // Plots: σ and speed along the recording, the track probabilities.
     let t0 = tracked.rows.first().map_or(0.0, |r| r.unix_time_s);
     let sigma = Chart::new(
@@ -350,7 +352,7 @@ pub fn write_outputs(
             "Along-track error against the GNSS withheld from the filter",
         )?;
     }
-    let files = out.finish();
+    let files = out.finish()?;
     Ok((summary, files))
 }
 
