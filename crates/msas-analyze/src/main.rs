@@ -302,8 +302,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let rate = match (rate, &foxglove) {
                 (Some(_), None) => anyhow::bail!("--rate paces the live view: give --foxglove too"),
-                (Some(r), _) if !(r >= 0.0 && r.is_finite()) => {
-                    anyhow::bail!("--rate must be 0 (no pacing) or a positive factor, not {r}")
+                (Some(r), _) if !(r == 0.0 || (1e-3..=1e6).contains(&r)) => {
+                    anyhow::bail!(
+                        "--rate must be 0 (no pacing) or a factor from 0.001 to 1000000, not {r}"
+                    )
                 }
                 (rate, _) => rate.unwrap_or(1.0),
             };

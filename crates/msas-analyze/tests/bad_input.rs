@@ -141,3 +141,28 @@ fn every_command_refuses_every_bad_recording_in_one_line_and_writes_nothing() {
         }
     }
 }
+
+#[test]
+fn a_pace_too_slow_to_represent_is_one_line_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    for rate in ["1e-300", "-1", "NaN", "inf"] {
+        let result = Command::new(env!("CARGO_BIN_EXE_msas-analyze"))
+            .args([
+                "track",
+                "rec.mcap",
+                "--map",
+                "map",
+                "--foxglove",
+                "127.0.0.1:0",
+            ])
+            .arg(format!("--rate={rate}"))
+            .arg("-o")
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(1), "{rate}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{rate}: {stderr}");
+        assert!(stderr.contains("--rate must be"), "{rate}: {stderr}");
+    }
+}

@@ -222,10 +222,18 @@ fn record_live(
         )
     };
     let duration = match cli.live.duration {
-        Some(d) if !(d > 0.0 && d.is_finite()) => {
-            anyhow::bail!("--duration-s must be a positive number of seconds")
-        }
-        other => other.map(Duration::from_secs_f64),
+        Some(d) => match Duration::try_from_secs_f64(d) {
+            Ok(duration) if d > 0.0 => Some(duration),
+            _ => anyhow::bail!("--duration-s must be a positive number of seconds, not {d}"),
+        },
+        None => None,
+    };
+    let gnss_wait = match Duration::try_from_secs_f64(cli.live.gnss_wait) {
+        Ok(wait) => wait,
+        Err(_) => anyhow::bail!(
+            "--gnss-wait-s must be zero or a positive number of seconds, not {}",
+            cli.live.gnss_wait
+        ),
     };
     let foxglove = match &cli.live.foxglove {
         Some(text) => Some(msas_live::parse_foxglove_arg(text).map_err(anyhow::Error::msg)?),
@@ -237,7 +245,7 @@ fn record_live(
         output: output.clone(),
         raw_capture,
         duration,
-        gnss_wait: Duration::from_secs_f64(cli.live.gnss_wait.max(0.0)),
+        gnss_wait,
         min_free_bytes: cli.live.min_free_mib.saturating_mul(1 << 20),
         split,
         can_bitrate: f64::from(cli.live.can_bitrate.max(1)),
@@ -399,11 +407,11 @@ fn blink(target: &Target, state: &str, seconds: f64) -> anyhow::Result<ExitCode>
         "on" => send(target, &command::led_line(target.element, true), "LED on"),
         "off" => send(target, &command::led_line(target.element, false), "LED off"),
         "blink" => {
-            if !(seconds >= 0.0 && seconds.is_finite()) {
-                anyhow::bail!("--duration-s must be zero or more");
-            }
+            let Ok(blink) = Duration::try_from_secs_f64(seconds) else {
+                anyhow::bail!("--duration-s must be zero or more seconds, not {seconds}");
+            };
             send(target, &command::led_line(target.element, true), "LED on")?;
-            std::thread::sleep(Duration::from_secs_f64(seconds));
+            std::thread::sleep(blink);
             send(target, &command::led_line(target.element, false), "LED off")
         }
         other => anyhow::bail!("--state must be on, off or blink, not {other:?}"),

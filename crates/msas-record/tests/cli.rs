@@ -310,3 +310,27 @@ fn recover_does_not_replace_an_existing_file_without_force() {
         "an earlier repair"
     );
 }
+
+#[test]
+fn durations_too_long_to_represent_are_one_line_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("live.mcap");
+    for (option, value) in [
+        ("--duration-s", "1e300"),
+        ("--duration-s", "NaN"),
+        ("--gnss-wait-s", "inf"),
+        ("--gnss-wait-s", "-1"),
+    ] {
+        let (ok, stderr) = record(&[
+            "--port".as_ref(),
+            "/nonexistent/tty".as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            format!("{option}={value}").as_ref(),
+        ]);
+        assert!(!ok, "{option} {value}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(&format!("{option} must be")), "{stderr}");
+    }
+}

@@ -39,11 +39,15 @@ impl LiveTrack {
             return;
         }
         let (wall, t0_ns) = *self.start.get_or_insert((Instant::now(), t_ns));
-        let due =
-            wall + Duration::from_secs_f64(t_ns.saturating_sub(t0_ns) as f64 / 1e9 / self.rate);
+        // A rate so slow that the time is not representable waits as long as it can.
+        let after =
+            Duration::try_from_secs_f64(t_ns.saturating_sub(t0_ns) as f64 / 1e9 / self.rate)
+                .unwrap_or(Duration::MAX);
         let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
+        match wall.checked_add(after) {
+            Some(due) if due > now => std::thread::sleep(due - now),
+            Some(_) => {}
+            None => std::thread::sleep(Duration::from_secs(3600)),
         }
     }
 }

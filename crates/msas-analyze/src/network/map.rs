@@ -90,6 +90,80 @@ pub struct MapFile {
     pub network: Network,
 }
 
+impl MapFile {
+    /// Checks what the tracker relies on, so that no map file can make it fail later: the
+    /// cell spacing, one parseable sensor name and lateral position per sensor, the tracks
+    /// those of the network in its order, each with the cells its length needs and a file
+    /// that is a plain name inside MAPDIR, and the network itself.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.spacing_m != CELL_M {
+            return Err(format!(
+                "spacing_m is {}, this version's maps have {CELL_M} m cells",
+                self.spacing_m
+            ));
+        }
+        if self.sensors.is_empty() {
+            return Err("the map has no sensors".to_owned());
+        }
+        for name in &self.sensors {
+            if SensorId::parse(name).is_none() {
+                return Err(format!(
+                    "sensor {name:?} is not a sensor name such as e01/pni"
+                ));
+            }
+        }
+        if self.lateral_m.len() != self.sensors.len() {
+            return Err(format!(
+                "{} sensors but {} lateral positions",
+                self.sensors.len(),
+                self.lateral_m.len()
+            ));
+        }
+        if let Some(bad) = self
+            .lateral_m
+            .iter()
+            .find(|v| !v.is_finite() || v.abs() > 100.0)
+        {
+            return Err(format!("a lateral position of {bad} m"));
+        }
+        self.network.check()?;
+        if self.tracks.len() != self.network.tracks.len() {
+            return Err(format!(
+                "{} tracks with cells but {} in the network",
+                self.tracks.len(),
+                self.network.tracks.len()
+            ));
+        }
+        for (t, line) in self.tracks.iter().zip(&self.network.tracks) {
+            if t.id != line.id {
+                return Err(format!(
+                    "track {:?} has the place of the network's {:?}",
+                    t.id, line.id
+                ));
+            }
+            let cells = (line.length_m() / CELL_M).floor() as usize + 1;
+            if t.cells != cells {
+                return Err(format!(
+                    "track {}: {} cells, its {:.2} m need {cells}",
+                    t.id,
+                    t.cells,
+                    line.length_m()
+                ));
+            }
+            let plain = Path::new(&t.file)
+                .file_name()
+                .is_some_and(|name| name == std::ffi::OsStr::new(&t.file));
+            if !plain || t.file.starts_with('.') {
+                return Err(format!(
+                    "track {}: its file {:?} is not a file name inside the map folder",
+                    t.id, t.file
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A loaded map.
 #[derive(Debug, Clone)]
 pub struct Map {
@@ -119,21 +193,27 @@ impl Map {
                 file.format
             )));
         }
+        file.check()
+            .map_err(|what| Error::Input(format!("{}: {what}", json_path.display())))?;
         file.network.index();
         let sensors = file.sensors.len();
         let (mut mean, mut spread) = (Vec::new(), Vec::new());
         for t in &file.tracks {
             let path = dir.join(&t.file);
-            let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-            if bytes.len() != t.cells * sensors * 2 * 4 {
+            let need = (t.cells.checked_mul(sensors))
+                .and_then(|n| n.checked_mul(8))
+                .ok_or_else(|| Error::Input(format!("{}: too many cells", json_path.display())))?;
+            let size = std::fs::metadata(&path)
+                .map_err(|e| Error::io(&path, e))?
+                .len();
+            if size != need as u64 {
                 return Err(Error::Input(format!(
-                    "{}: {} bytes, {} cells of {sensors} sensors need {}",
+                    "{}: {size} bytes, {} cells of {sensors} sensors need {need}",
                     path.display(),
-                    bytes.len(),
                     t.cells,
-                    t.cells * sensors * 8
                 )));
             }
+            let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
             let values: Vec<f32> = bytes
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))

@@ -136,6 +136,9 @@ pub struct Junction {
     pub b: (usize, f64),
 }
 
+/// The most switches a network may have: the routes between them are an all-pairs table.
+pub const MAX_JUNCTIONS: usize = 2000;
+
 /// A place on the network: track index and arc length.
 pub type Place = (usize, f64);
 
@@ -280,6 +283,60 @@ impl Network {
         };
         network.index();
         network
+    }
+
+    /// Checks a network read from a file (a map's `network`): finite coordinates, every track
+    /// of two points or more with its arc lengths from 0 and growing, at most
+    /// [`MAX_JUNCTIONS`] switches, each on tracks of the network within their length.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if !self.origin.iter().all(|v| v.is_finite()) {
+            return Err("the network's origin is not a coordinate".to_owned());
+        }
+        if self.tracks.is_empty() {
+            return Err("the network has no tracks".to_owned());
+        }
+        for t in &self.tracks {
+            if t.points.len() < 2 || t.along_m.len() != t.points.len() {
+                return Err(format!(
+                    "track {}: {} points and {} arc lengths (two or more, one each)",
+                    t.id,
+                    t.points.len(),
+                    t.along_m.len()
+                ));
+            }
+            let finite = t
+                .points
+                .iter()
+                .flatten()
+                .chain(&t.along_m)
+                .all(|v| v.is_finite());
+            let growing = t.along_m[0] == 0.0 && t.along_m.windows(2).all(|w| w[1] >= w[0]);
+            if !finite || !growing || t.length_m() <= 0.0 || t.length_m() > 1e7 {
+                return Err(format!(
+                    "track {}: its points or arc lengths are not a line",
+                    t.id
+                ));
+            }
+        }
+        if self.junctions.len() > MAX_JUNCTIONS {
+            return Err(format!(
+                "{} switches, more than the {MAX_JUNCTIONS} this version handles",
+                self.junctions.len()
+            ));
+        }
+        for j in &self.junctions {
+            for (track, along_m) in [j.a, j.b] {
+                let inside = self.tracks.get(track).is_some_and(|t| {
+                    along_m.is_finite() && (0.0..=t.length_m()).contains(&along_m)
+                });
+                if !inside {
+                    return Err(format!(
+                        "a switch at track {track}, {along_m} m, is not on the network"
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Computes the distances between junction ends (Floyd–Warshall over a few nodes).

@@ -1009,12 +1009,13 @@ pub fn track_watched(
     let recording = open_recording(&options.recording)?;
     let present = crate::core::samples::require_magnetometers(&recording, &options.recording)?;
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &present)?;
-    let map_sensors: Vec<SensorId> = map
-        .file
-        .sensors
-        .iter()
-        .filter_map(|k| SensorId::parse(k))
-        .collect();
+    // Every name parses (Map::load checked it): no sensor takes another's column.
+    let map_sensors: Vec<SensorId> = (map.file.sensors.iter())
+        .map(|k| {
+            SensorId::parse(k)
+                .ok_or_else(|| Error::Input(format!("map sensor {k:?} is not a sensor name")))
+        })
+        .collect::<Result<_>>()?;
     let lateral = &map.file.lateral_m;
     // For each map sensor k: which measured sensor feeds it going forward and backward.
     let mirror_of = |k: usize| {
