@@ -68,14 +68,19 @@ fn a_valid_map_loads_with_its_values() {
 fn every_broken_count_index_name_and_path_is_one_line_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let good = valid(dir.path());
-    let cases: Vec<(&str, Box<dyn Fn(&mut MapFile)>)> = vec![
+    type Corruption = Box<dyn Fn(&mut MapFile)>;
+    let cases: Vec<(&str, Corruption)> = vec![
         (
             "1 tracks with cells but 2 in the network",
-            Box::new(|f| drop(f.tracks.pop())),
+            Box::new(|f| {
+                f.tracks.pop();
+            }),
         ),
         (
             "2 sensors but 1 lateral",
-            Box::new(|f| drop(f.lateral_m.pop())),
+            Box::new(|f| {
+                f.lateral_m.pop();
+            }),
         ),
         (
             "\"e99/xyz\" is not a sensor name",
