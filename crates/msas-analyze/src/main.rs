@@ -338,6 +338,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let Some(view) = &view {
                 // The last messages on their way to the viewers.
                 std::thread::sleep(std::time::Duration::from_millis(500));
+                warn_all(&view.failures());
                 if view.dropped() > 0 {
                     eprintln!(
                         "the live view's viewers did not get {} messages (they could not keep up)",

@@ -58,6 +58,8 @@ pub struct LiveView {
     forwarder: Option<JoinHandle<()>>,
     dropped: Arc<AtomicU64>,
     channels: Mutex<BTreeMap<String, Arc<RawChannel>>>,
+    /// Topics whose channel could not be built, with why (each once).
+    failed: Mutex<BTreeMap<String, String>>,
     address: String,
 }
 
@@ -120,6 +122,7 @@ impl LiveView {
             forwarder: Some(forwarder),
             dropped: Arc::new(AtomicU64::new(0)),
             channels: Mutex::new(BTreeMap::new()),
+            failed: Mutex::new(BTreeMap::new()),
             address,
         }))
     }
@@ -141,13 +144,28 @@ impl LiveView {
             .map_or(0, WebSocketServerHandle::client_count)
     }
 
-    /// The channel of `topic`, advertised on first use with the file's schema.
+    /// Topics the viewers never got because their channel could not be built, each with why:
+    /// the binaries print them as warnings when they finish.
+    pub fn failures(&self) -> Vec<String> {
+        let failed = self.failed.lock().unwrap_or_else(|e| e.into_inner());
+        failed
+            .iter()
+            .map(|(topic, why)| format!("the live view could not offer {topic}: {why}"))
+            .collect()
+    }
+
+    /// The channel of `topic`, advertised on first use with the file's schema; a channel that
+    /// cannot be built is remembered in [`failures`](Self::failures) and not tried again.
     fn channel(&self, topic: &str, schema: SchemaDef) -> Option<Arc<RawChannel>> {
-        let mut channels = self.channels.lock().ok()?;
+        let mut channels = self.channels.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(c) = channels.get(topic) {
             return Some(c.clone());
         }
-        let channel = self
+        let mut failed = self.failed.lock().unwrap_or_else(|e| e.into_inner());
+        if failed.contains_key(topic) {
+            return None;
+        }
+        let built = self
             .context
             .channel_builder(topic)
             .message_encoding("json")
@@ -156,10 +174,17 @@ impl LiveView {
                 SCHEMA_ENCODING,
                 schema.json.as_bytes().to_vec(),
             ))
-            .build_raw()
-            .ok()?;
-        channels.insert(topic.to_owned(), channel.clone());
-        Some(channel)
+            .build_raw();
+        match built {
+            Ok(channel) => {
+                channels.insert(topic.to_owned(), channel.clone());
+                Some(channel)
+            }
+            Err(e) => {
+                failed.insert(topic.to_owned(), e.to_string());
+                None
+            }
+        }
     }
 
     /// Offers one message on `topic` (advertised with `schema` on first use) to the viewers

@@ -102,6 +102,9 @@ pub struct LiveReport {
     pub files: Vec<PathBuf>,
     /// The raw capture, if kept.
     pub raw_capture: Option<PathBuf>,
+    /// What went wrong without costing the file anything (a topic the live view could not
+    /// offer, a scan for the GNSS time cut short), one line each.
+    pub warnings: Vec<String>,
 }
 
 impl LiveReport {
@@ -562,13 +565,20 @@ pub fn record_live(
 
     // Scan for the first GNSS time, holding the bytes (a port that fails meanwhile ends the
     // scan; the conversion then meets the same end).
+    let mut warnings = Vec::new();
     let offset = crate::find_time_offset_until(
         &mut source,
         options.array.sync_hz,
         &mut |_, _| {},
         &mut || started.elapsed() >= options.gnss_wait,
     )
-    .unwrap_or(None);
+    .unwrap_or_else(|e| {
+        warnings.push(format!(
+            "the wait for the first GNSS time stopped ({e}); the recording begins on the time \
+             it had"
+        ));
+        None
+    });
     *waiting.borrow_mut() = false;
     let replay = source.replay.take().unwrap_or_default();
 
@@ -651,7 +661,10 @@ pub fn record_live(
     }
     stop.store(true, Ordering::Relaxed);
     drop(source);
-    let end = reader.join().unwrap_or_default();
+    // A reader that panicked stopped reading: what the port sent after it is lost.
+    let end = reader.join().unwrap_or_else(|_| ReaderEnd {
+        device_lost: Some("the serial reader failed (a bug); the port was read no further".into()),
+    });
     let ending = if let Some(free) = *disk_full.borrow() {
         Ending::DiskFull(free)
     } else if let Some(reason) = end.device_lost {
@@ -659,6 +672,9 @@ pub fn record_live(
     } else {
         Ending::Stopped
     };
+    if let Some(view) = &view {
+        warnings.extend(view.failures());
+    }
     Ok(LiveReport {
         report,
         ending,
@@ -666,6 +682,7 @@ pub fn record_live(
         bytes_received: received.load(Ordering::Relaxed),
         files: finished,
         raw_capture: options.raw_capture.clone(),
+        warnings,
     })
 }
 

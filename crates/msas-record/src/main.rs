@@ -320,6 +320,9 @@ fn record_live(
             free >> 20
         ),
     }
+    for warning in &report.warnings {
+        eprintln!("warning: {warning}");
+    }
     if report.bytes_dropped > 0 {
         eprintln!(
             "msas-record: the recorder fell behind the port and dropped {} bytes",

@@ -169,7 +169,7 @@ pub fn simulate(
                     &mut rng,
                 );
                 let t = Truth {
-                    station: Some(m.truth()),
+                    station: Some(m.truth()?),
                     ..blank
                 };
                 (Box::new(m), t)

@@ -311,16 +311,26 @@ impl Station {
     /// The noise floor an analysis through the thesis's chain should find outside transits,
     /// per family: the filtered background (currents' residual, noise-free) and the sensor's
     /// white noise and quantisation through the same filters, for the median element.
-    fn noise_floors(&self) -> BTreeMap<String, f64> {
-        let chain =
-            msas_dsp::neighbor_train_chain(self.sync_hz, self.traction_hz).unwrap_or_default();
+    fn noise_floors(&self) -> std::io::Result<BTreeMap<String, f64>> {
+        let unfit = |e: String| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "the thesis's neighbouring-train filters do not fit a {} Hz array with {} Hz \
+                     traction: {e}",
+                    self.sync_hz, self.traction_hz
+                ),
+            )
+        };
+        let chain = msas_dsp::neighbor_train_chain(self.sync_hz, self.traction_hz)
+            .map_err(|e| unfit(e.to_string()))?;
         // White noise through the zero-phase chain: the energy of its impulse response.
         let n = (40.0 * self.sync_hz) as usize;
         let mut impulse = vec![0.0; n];
         impulse[n / 2] = 1.0;
         let gain = msas_dsp::sosfiltfilt(&chain, &impulse)
             .map(|y| y.iter().map(|v| v * v).sum::<f64>().sqrt())
-            .unwrap_or(0.0);
+            .map_err(|e| unfit(e.to_string()))?;
         // The background over a stretch without trains: the first minute, or up to the first.
         let quiet_end = self
             .trains
@@ -359,30 +369,31 @@ impl Station {
                                 let core = &y[y.len() / 4..3 * y.len() / 4];
                                 (core.iter().map(|v| v * v).sum::<f64>() / core.len() as f64).sqrt()
                             })
-                            .unwrap_or(0.0);
+                            .map_err(|e| unfit(e.to_string()))?;
                         let q = sensor.ut_per_count;
                         let sigma = (family.noise_ut().powi(2) + q * q / 12.0).sqrt();
-                        (bg * bg + (sigma * gain).powi(2)).sqrt()
+                        Ok((bg * bg + (sigma * gain).powi(2)).sqrt())
                     })
-                    .collect();
+                    .collect::<std::io::Result<_>>()?;
                 floors.sort_by(f64::total_cmp);
                 let name = match family {
                     crate::sensors::Family::Pni => "pni",
                     crate::sensors::Family::Kmx => "kmx",
                 };
-                (
+                Ok((
                     name.to_owned(),
                     floors.get(floors.len() / 2).copied().unwrap_or(0.0),
-                )
+                ))
             })
             .collect()
     }
 
-    /// The truth of the stay.
-    pub fn truth(&self) -> StationTruth {
+    /// The truth of the stay; an array whose rates the thesis's filters do not fit is an
+    /// error (the truth's noise floors come through them).
+    pub fn truth(&self) -> std::io::Result<StationTruth> {
         let duration = self.samples as f64 / self.sync_hz;
         let start = self.start_utc_s as f64;
-        let noise_floor_ut = self.noise_floors();
+        let noise_floor_ut = self.noise_floors()?;
         // A stretch stands out where its RMS is twice the floor's: an amplitude of 2√2 times
         // the floor's RMS.
         let visible_ut =
@@ -455,7 +466,7 @@ impl Station {
                 }
             })
             .collect();
-        StationTruth {
+        Ok(StationTruth {
             traction_hz: self.traction_hz,
             harmonics: HARMONICS.to_vec(),
             track_offset_m: TRACK_OFFSET_M,
@@ -467,7 +478,7 @@ impl Station {
             ]
             .into_iter()
             .collect(),
-        }
+        })
     }
 }
 

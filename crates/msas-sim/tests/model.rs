@@ -220,3 +220,21 @@ fn print_signature_figures() {
         correlation(&sig(-1.0), &sig(1.0))
     );
 }
+
+#[test]
+fn a_station_on_an_array_the_thesis_filters_do_not_fit_is_an_error_not_a_zero_floor() {
+    // 8 Hz: the 1-5 Hz band of the neighbouring-train chain lies above Nyquist.
+    let options = SimOptions {
+        array: ArrayConfig {
+            sync_hz: 8,
+            ..ArrayConfig::default()
+        },
+        ..SimOptions::default()
+    };
+    let scenario = Scenario::Station(StationOptions::default());
+    let error = simulate(&scenario, &options, std::io::sink(), &mut |_, _| {}).unwrap_err();
+    assert!(
+        error.to_string().contains("do not fit a 8 Hz array"),
+        "{error}"
+    );
+}

@@ -91,9 +91,15 @@ pub fn median(values: &[f64]) -> Option<f64> {
     Some((lower + upper) / 2.0)
 }
 
-/// Pearson correlation of two series (0 when one is constant).
+/// Pearson correlation of two series over their common length (0 when one is constant or
+/// empty).
 pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len()) as f64;
+    let len = a.len().min(b.len());
+    if len == 0 {
+        return 0.0;
+    }
+    let (a, b) = (&a[..len], &b[..len]);
+    let n = len as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
     let (mut c, mut va, mut vb) = (0.0, 0.0, 0.0);
     for (x, y) in a.iter().zip(b) {
@@ -111,6 +117,15 @@ pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn correlation_of_series_of_unequal_length_is_that_of_their_common_part() {
+        // numpy.corrcoef([1, 2, 3], [2, 4, 7])[0, 1]
+        let expected = 0.993_399_267_798_783_2;
+        let r = correlation(&[1.0, 2.0, 3.0, 100.0, -50.0], &[2.0, 4.0, 7.0]);
+        assert!((r - expected).abs() < 1e-12, "{r}");
+        assert_eq!(correlation(&[], &[1.0]), 0.0);
+    }
 
     #[test]
     fn the_median_is_the_middle_value_or_the_mean_of_the_middle_two() {

@@ -76,9 +76,8 @@ const STILL_SPEED_MPS: f64 = 1.0;
 /// instead (its 1–5 Hz band is the route's signature, not trains). A recording without GNSS
 /// speed is taken as still.
 fn refuse_moving(path: &std::path::Path) -> Result<()> {
-    let Ok(track) = crate::localize::runs::Track::read(path) else {
-        return Ok(());
-    };
+    // A recording without GNSS reads as no fixes; an error reading it is an error.
+    let track = crate::localize::runs::Track::read(path)?;
     let Some(speed) = median(&track.speed_mps) else {
         return Ok(());
     };

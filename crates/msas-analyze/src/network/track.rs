@@ -540,10 +540,11 @@ impl<'a> Filter<'a> {
             std::thread::scope(|scope| {
                 let h = scope.spawn(|| work(b));
                 let mut out = work(a);
+                // A worker that panicked is a bug: the panic goes on here, and `track`
+                // turns it into an error naming it.
                 match h.join() {
                     Ok(rest) => out.extend(rest),
-                    // A worker that panicked is a bug: its half computed again here.
-                    Err(_) => out.extend(work(b)),
+                    Err(panic) => std::panic::resume_unwind(panic),
                 }
                 out
             })
@@ -912,8 +913,7 @@ impl<'a> Filter<'a> {
             let mut out = run(a);
             match h.join() {
                 Ok(rest) => out.extend(rest),
-                // A worker that panicked is a bug: its half searched again here.
-                Err(_) => out.extend(run(b)),
+                Err(panic) => std::panic::resume_unwind(panic),
             }
             out
         });
@@ -1001,6 +1001,24 @@ pub fn track(options: &TrackOptions, progress: &mut dyn FnMut(f64)) -> Result<(M
 
 /// [`track`], telling `watch` every fix and row as it goes.
 pub fn track_watched(
+    options: &TrackOptions,
+    progress: &mut dyn FnMut(f64),
+    watch: &mut dyn Watch,
+) -> Result<(Map, Tracked)> {
+    // A panic in the filter or one of its workers is a bug; the caller gets it as an error
+    // that says so, not a half-tracked result.
+    let run = std::panic::AssertUnwindSafe(|| track_unguarded(options, progress, watch));
+    std::panic::catch_unwind(run).unwrap_or_else(|panic| {
+        let what = (panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        Err(Error::Data(format!(
+            "the tracker failed ({what}): a bug, please report it with the recording and the map"
+        )))
+    })
+}
+
+fn track_unguarded(
     options: &TrackOptions,
     progress: &mut dyn FnMut(f64),
     watch: &mut dyn Watch,
