@@ -143,14 +143,18 @@ fn gnss_coverage(
             longest_gap_s: 0.0,
         });
     };
-    let seconds = ((last - first) / 1_000_000_000 + 1) as usize;
-    let mut covered = vec![false; seconds];
+    // Seconds with a fix, counted as the fixes come in time order: nothing is sized by the
+    // span, which one mis-dated message (a receiver's week rollover) can stretch to years.
+    let seconds = (last - first) / 1_000_000_000 + 1;
+    let (mut covered, mut last_second) = (0u64, None);
     let (mut previous, mut longest) = (first, 0u64);
     if fixes > 0 {
         for m in recording.messages::<LocationFix>(&[GNSS_FIX])? {
             let t = m?.log_time_ns;
-            if let Some(c) = covered.get_mut(((t.saturating_sub(first)) / 1_000_000_000) as usize) {
-                *c = true;
+            let second = t.saturating_sub(first) / 1_000_000_000;
+            if second < seconds && last_second != Some(second) {
+                covered += 1;
+                last_second = Some(second);
             }
             longest = longest.max(t.saturating_sub(previous));
             previous = t;
@@ -160,7 +164,7 @@ fn gnss_coverage(
     Ok(GnssCoverage {
         fixes,
         velocities,
-        covered_share: covered.iter().filter(|&&c| c).count() as f64 / seconds as f64,
+        covered_share: covered as f64 / seconds as f64,
         longest_gap_s: longest as f64 / 1e9,
     })
 }

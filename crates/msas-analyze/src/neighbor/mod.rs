@@ -135,11 +135,27 @@ pub fn run(
         .time_span_ns()
         .ok_or_else(|| Error::Data("the recording is empty".to_owned()))?;
     let period_ns = config.sample_period_ns();
-    let n = ((last_ns - first_ns) / period_ns + 1) as usize;
+    let n = ((last_ns - first_ns) / period_ns.max(1)).saturating_add(1);
     let total: u64 = sensors
         .iter()
         .map(|s| recording.message_count(&s.topic()))
         .sum();
+    // The analysis holds per-second sums over the recording's span: a span far longer than
+    // its samples (one message with a wrong time, a receiver's week rollover) is refused.
+    let most = (sensors.iter())
+        .map(|s| recording.message_count(&s.topic()))
+        .max()
+        .unwrap_or(0);
+    if n > 2 * most + 600 * fs as u64 {
+        return Err(Error::Data(format!(
+            "{}: the recording spans {:.0} s but its magnetometers hold {:.0} s of samples: a \
+             message with a wrong time (a GNSS week rollover?) stretches it",
+            options.recording.display(),
+            (last_ns - first_ns) as f64 / 1e9,
+            most as f64 / fs
+        )));
+    }
+    let n = n as usize;
     let sos = filter_chain(fs, traction_hz)?;
     let grid = stream::Grid {
         first_ns,

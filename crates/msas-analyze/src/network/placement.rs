@@ -175,6 +175,30 @@ pub struct Placed {
     pub dir: f64,
 }
 
+/// Fixes further apart in time than this do not belong to one drive: the timeline, sized by
+/// the time from its first fix to its last, keeps the longest run of fixes without such a gap,
+/// so that one mis-dated fix (a receiver's week rollover) cannot stretch it to years.
+pub const MAX_FIX_GAP_NS: u64 = 30 * 60 * 1_000_000_000;
+
+/// The longest stretch of time-ordered `fixes` with no gap over [`MAX_FIX_GAP_NS`].
+fn longest_run<T>(fixes: Vec<(u64, T)>) -> Vec<(u64, T)> {
+    let mut best = (0, 0);
+    let mut start = 0;
+    for i in 0..fixes.len() {
+        if i > 0 && fixes[i].0.saturating_sub(fixes[i - 1].0) > MAX_FIX_GAP_NS {
+            start = i;
+        }
+        if i + 1 - start > best.1 - best.0 {
+            best = (start, i + 1);
+        }
+    }
+    fixes
+        .into_iter()
+        .skip(best.0)
+        .take(best.1 - best.0)
+        .collect()
+}
+
 /// Every [`TIMELINE_STEP_NS`] from the first to the last matched fix: where the train was.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Timeline {
@@ -200,6 +224,7 @@ impl Timeline {
             .zip(&places)
             .filter_map(|((t, _), p)| p.map(|p| (*t, p)))
             .collect();
+        let matched = longest_run(matched);
         let Some((&(first, _), &(last, _))) = matched.first().zip(matched.last()) else {
             return Timeline {
                 start_ns: 0,
@@ -321,6 +346,18 @@ fn integrate_accel(accel: &[(u64, f64)], first: u64, steps: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fix_dated_years_away_does_not_stretch_the_timeline() {
+        let minute = 60_000_000_000u64;
+        let mut fixes: Vec<(u64, u8)> = (0..10).map(|k| (1_000 * minute + k * minute, 0)).collect();
+        // A week rollover: 1024 weeks earlier.
+        fixes.insert(0, (5, 1));
+        fixes.push((1_000 * minute + 200 * minute, 2));
+        let kept = longest_run(fixes);
+        assert_eq!(kept.len(), 10);
+        assert!(kept.iter().all(|(_, tag)| *tag == 0));
+    }
     use crate::network::tests::two_tracks;
 
     #[test]
