@@ -1,11 +1,13 @@
-//! `cargo xtask fuzz`: the recorder's fuzz targets (`crates/msas-record/fuzz`) for a bounded
-//! time each, with `cargo fuzz` installed into `target/tools` on first use.
+//! `cargo xtask fuzz`: the fuzz targets of the recorder (`crates/msas-record/fuzz`: the stream
+//! parser, the CAN decoder) and of what the analyses read (`crates/msas-analyze/fuzz`: a
+//! recording through the MCAP reading path, `map.json`, GeoJSON) for a bounded time each,
+//! with `cargo fuzz` installed into `target/tools` on first use.
 //!
 //! `cargo fuzz` wants a nightly compiler for its instrumentation flags; with
 //! `RUSTC_BOOTSTRAP=1` the stable toolchain accepts them, and without a sanitizer no nightly
 //! runtime is needed. New inputs go to `target/fuzz-corpus/`, so the committed seeds in
 //! `fuzz/corpus/` stay as they are; a crash fails the task and leaves its input in
-//! `crates/msas-record/fuzz/artifacts/`.
+//! `CRATE/fuzz/artifacts/`.
 
 use std::path::Path;
 use std::process::Command;
@@ -16,8 +18,14 @@ use crate::root;
 
 /// The version of cargo-fuzz the project uses.
 const CARGO_FUZZ_VERSION: &str = "0.13.2";
-/// The targets.
-pub const TARGETS: [&str; 2] = ["stream", "can"];
+/// The targets: the crate whose `fuzz/` holds them, and their names.
+pub const TARGETS: [(&str, &str); 5] = [
+    ("msas-record", "stream"),
+    ("msas-record", "can"),
+    ("msas-analyze", "recording"),
+    ("msas-analyze", "map"),
+    ("msas-analyze", "geojson"),
+];
 
 fn cargo_fuzz(tools: &Path) -> Result<std::path::PathBuf> {
     let bin = tools.join("bin/cargo-fuzz");
@@ -44,8 +52,8 @@ fn cargo_fuzz(tools: &Path) -> Result<std::path::PathBuf> {
 pub fn run(seconds: u64) -> Result<()> {
     let root = root();
     let bin = cargo_fuzz(&root.join("target/tools"))?;
-    let crate_dir = root.join("crates/msas-record");
-    for target in TARGETS {
+    for (krate, target) in TARGETS {
+        let crate_dir = root.join("crates").join(krate);
         let found = root.join("target/fuzz-corpus").join(target);
         std::fs::create_dir_all(&found)
             .with_context(|| format!("cannot create {}", found.display()))?;
@@ -70,7 +78,7 @@ pub fn run(seconds: u64) -> Result<()> {
             .status()
             .with_context(|| format!("cannot run {}", bin.display()))?;
         if !status.success() {
-            bail!("fuzz target {target} failed ({status}): see crates/msas-record/fuzz/artifacts/{target}");
+            bail!("fuzz target {target} failed ({status}): see crates/{krate}/fuzz/artifacts/{target}");
         }
     }
     Ok(())

@@ -23,8 +23,9 @@ cargo xtask <task>
   testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
   interop            interoperability tests against the official tools (Python mcap reader,
                      cantools, jsonschema, Foxglove's published schemas), in target/interop
-  fuzz [SECONDS]     run the recorder's fuzz targets (stream parser, CAN decoder) for
-                     SECONDS each (default 30); installs cargo-fuzz into target/tools
+  fuzz [SECONDS]     run the fuzz targets (the recorder's stream parser and CAN decoder;
+                     the analyses' recording reader, map.json and GeoJSON) for SECONDS
+                     each (default 30); installs cargo-fuzz into target/tools
   bench record [--minutes N]
                      time and peak memory of converting an N-minute capture (default 25)
   bench sim          time of simulating the default drive, station stay and calibration

@@ -136,3 +136,30 @@ fn every_broken_count_index_name_and_path_is_one_line_naming_it() {
     let e = load(dir.path(), &good).unwrap_err();
     assert!(e.contains("bytes") && e.contains("need"), "{e}");
 }
+
+#[test]
+fn a_run_none_of_whose_fixes_lies_on_the_network_is_refused_by_map() {
+    use msas_analyze::network::map::{build_map, MapOptions};
+    let dir = tempfile::tempdir().unwrap();
+    // The simulated car drive (near Munich) against two tracks in Berlin.
+    let capture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/sim/drive/capture.txt");
+    let drive = dir.path().join("drive.mcap");
+    msas_record::convert_file(&capture, &drive, &Default::default(), &mut |_| {}).unwrap();
+    let tracks = dir.path().join("tracks.geojson");
+    std::fs::write(&tracks, TRACKS).unwrap();
+    let output = dir.path().join("map");
+    let options = MapOptions {
+        recordings: vec![drive],
+        tracks,
+        calibration: None,
+        output: output.clone(),
+        existing: msas_output::Existing::Refuse,
+    };
+    let e = build_map(&options, &|_, _| {}).unwrap_err().to_string();
+    assert!(
+        e.contains("drive.mcap: none of its") && e.contains("not a survey of this network"),
+        "{e}"
+    );
+    assert!(!output.exists(), "no map written");
+}

@@ -34,6 +34,9 @@ const DETAIL_M: f64 = 25.0;
 const FILL_M: f64 = 2.0;
 /// The map-matching's GNSS position noise, m (1 σ).
 pub const GNSS_SIGMA_M: f64 = 1.0;
+/// A fix farther than this from every track is not on the network, m (the tracker's
+/// `GNSS_OFF_NETWORK_M`).
+pub const ON_NETWORK_M: f64 = 30.0;
 /// The format written into `map.json`.
 pub const FORMAT: &str = "msas-map 1";
 
@@ -349,6 +352,20 @@ pub fn build_map(
                 .map(|s| sensors.iter().position(|t| t == s))
                 .collect();
             let motion = Motion::read(&recording)?;
+            // A run none of whose fixes lies on the network is not a survey of it: refused,
+            // rather than placed on the nearest track it never drove.
+            let on_network = (motion.fixes.iter())
+                .filter(|(_, f)| network.nearest_track_m(network.to_plane(*f)) <= ON_NETWORK_M)
+                .count();
+            if on_network == 0 {
+                return Err(Error::Input(format!(
+                    "{}: none of its {} GNSS fixes lies within {ON_NETWORK_M} m of a track of {}: \
+                     not a survey of this network",
+                    path.display(),
+                    motion.fixes.len(),
+                    options.tracks.display()
+                )));
+            }
             let timeline = Timeline::new(&network, &motion, GNSS_SIGMA_M);
             let mut run: Vec<RunCells> = cells
                 .iter()

@@ -137,7 +137,7 @@ pub struct Junction {
 }
 
 /// The most switches a network may have: the routes between them are an all-pairs table.
-pub const MAX_JUNCTIONS: usize = 2000;
+pub const MAX_JUNCTIONS: usize = 500;
 
 /// A place on the network: track index and arc length.
 pub type Place = (usize, f64);
