@@ -220,7 +220,7 @@ impl Recording {
         let Some(json) = entries.get(ARRAY_METADATA_KEY) else {
             return Ok(None);
         };
-        ArrayConfig::from_json(json).map(Some)
+        Ok(Some(ArrayConfig::from_json(json)?))
     }
 
     /// Iterates the messages of `topics` in log-time order, decoded as `T`.

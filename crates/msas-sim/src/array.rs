@@ -1,6 +1,6 @@
 //! The simulated array: 11 elements with a PNI and a KMX each, the Xsens on the IMU element.
 
-use msas_mcap::ArrayConfig;
+use msas_wire::ArrayConfig;
 use rand::RngExt as _;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;

@@ -43,7 +43,7 @@ pub mod world;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use msas_mcap::ArrayConfig;
+use msas_wire::ArrayConfig;
 use rand::{RngExt as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

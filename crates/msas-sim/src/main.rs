@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::Parser as _;
-use msas_mcap::ArrayConfig;
 use msas_sim::calibration::{CalibrationOptions, SessionWorld};
 use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
@@ -14,6 +13,7 @@ use msas_sim::network::{simulate_network, NetworkOptions};
 use msas_sim::station::StationOptions;
 use msas_sim::world::World;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
+use msas_wire::ArrayConfig;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();

@@ -856,7 +856,7 @@ pub fn simulate_network(
 pub fn true_signature(
     options: &NetworkOptions,
     seed: u64,
-    array: &msas_mcap::ArrayConfig,
+    array: &msas_wire::ArrayConfig,
     track: usize,
     lateral_m: f64,
     step_m: f64,

@@ -28,6 +28,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod array;
 pub mod can;
 pub mod dbc;
 pub mod encode;
@@ -38,6 +39,7 @@ pub mod slcan;
 #[cfg(feature = "testing")]
 pub mod testing;
 
+pub use array::ArrayConfig;
 pub use scales::Scales;
 
 /// The longest line the controller sends, without its line end; a longer one is rejected.
