@@ -49,6 +49,7 @@ fn a_dead_rst_line_over_ten_minutes_stays_under_200_mb_and_keeps_every_sample_ti
     let usage =
         nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_CHILDREN).unwrap();
     let peak_mb = usage.max_rss() as f64 / 1024.0;
+    eprintln!("msas-record on {frames} frames with the RST line dead: peak {peak_mb:.0} MB");
     assert!(peak_mb < 200.0, "peak memory {peak_mb:.0} MB");
 
     // Every sample, at its time: the first PPS plus 5 ms a sample.
