@@ -1,6 +1,9 @@
 //! The `msas-analyze` binary: a table on success, one clear line on bad input.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+use common::contents;
+
 use std::process::Command;
 
 fn analyze(args: &[&std::ffi::OsStr]) -> (bool, String, String) {
@@ -298,7 +301,7 @@ fn map_and_track_refuse_bad_input_in_one_line() {
         ),
         (
             vec!["--foxglove", "127.0.0.1:0", "--rate=-2"],
-            "--rate must be 0 (no pacing) or a positive factor",
+            "--rate must be 0 (no pacing) or a factor from 0.001",
         ),
         (
             vec!["--rate", "2"],
@@ -321,25 +324,6 @@ fn map_and_track_refuse_bad_input_in_one_line() {
         assert_eq!(stderr.lines().count(), 1, "{stderr}");
         assert!(stderr.contains(says), "{says}: {stderr}");
     }
-}
-
-/// Every file a command writes, with its bytes.
-fn contents(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
-    let mut files = Vec::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let name = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                files.push((name, std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    files.sort();
-    files
 }
 
 #[test]
@@ -420,7 +404,7 @@ fn an_existing_output_is_refused_before_any_work_and_replaced_only_with_force() 
     let (ok, _, stderr) = neighbor(&[]);
     assert!(!ok && stderr.contains("results already exists"), "{stderr}");
     assert_eq!(
-        contents(&results),
+        contents(&results).into_iter().collect::<Vec<_>>(),
         vec![("notes.txt".to_owned(), b"mine\n".to_vec())]
     );
 }

@@ -3,6 +3,9 @@
 //! part-way keeps the rows before it readable.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+use common::contents;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -326,24 +329,6 @@ fn a_damaged_chunk_stops_the_export_and_the_rows_before_it_stay_readable() {
         .sum();
     let total = magnetic_truth(&drive).len();
     assert!(rows > total / 4 && rows < total, "{rows} of {total}");
-}
-
-/// Every file under `dir`, with its bytes.
-fn contents(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let name = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                files.insert(name, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    files
 }
 
 #[test]
