@@ -326,8 +326,9 @@ impl Network {
         }
         for j in &self.junctions {
             for (track, along_m) in [j.a, j.b] {
+                // A switch at a track's end may lie a rounding error beyond it.
                 let inside = self.tracks.get(track).is_some_and(|t| {
-                    along_m.is_finite() && (0.0..=t.length_m()).contains(&along_m)
+                    along_m.is_finite() && (-0.01..=t.length_m() + 0.01).contains(&along_m)
                 });
                 if !inside {
                     return Err(format!(
