@@ -17,7 +17,7 @@ cargo xtask <task>
 
   ci                 everything CI runs: fmt --check, clippy -D warnings, the tests,
                      the generated-file checks, the interoperability tests and 30 s of
-                     each fuzz target
+                     each of the recorder's fuzz targets
   codegen [--check]  write schemas/msas.dbc and foxglove/msas.layout.json from the default
                      array (--check: fail if stale)
   testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
@@ -158,7 +158,7 @@ fn ci() -> Result<()> {
     cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
     cmd(&cargo, &["test", "--workspace", "--doc"])?;
     interop::run()?;
-    fuzz::run(30)
+    fuzz::run_ci(30)
 }
 
 fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {

@@ -285,11 +285,13 @@ impl Recording {
             .iter()
             .map(|(&id, c)| (id, Arc::<str>::from(c.topic.as_str())))
             .collect();
+        let file_bytes = file.metadata().map_err(|e| Error::io(&self.path, e))?.len();
         Ok(RawMessages {
             path: self.path.clone(),
             file,
             reader,
             buffer: Vec::new(),
+            file_bytes,
             topics_by_channel,
             done: !any_channel,
             message: Vec::new(),
@@ -378,6 +380,8 @@ pub struct RawMessages {
     file: File,
     reader: IndexedReader,
     buffer: Vec<u8>,
+    /// The file's size: no chunk read may reach beyond it.
+    file_bytes: u64,
     topics_by_channel: BTreeMap<u16, Arc<str>>,
     done: bool,
     /// The last message: its JSON, and channel, log and publish time.
@@ -421,6 +425,18 @@ impl RawMessages {
             };
             match event {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    // The request comes from the file's own index: nothing is allocated
+                    // that the file does not hold.
+                    let end = offset.checked_add(length as u64);
+                    if length as u64 > MAX_CHUNK_BYTES || end.is_none_or(|e| e > self.file_bytes) {
+                        self.done = true;
+                        return Err(Error::NotMsas {
+                            path: self.path.clone(),
+                            reason: format!(
+                                "its index names a chunk at byte {offset} of {length} bytes, beyond the end of the file or larger than a recording's (a damaged file? msas-record recover rebuilds one)"
+                            ),
+                        });
+                    }
                     self.buffer.resize(length, 0);
                     let read = self
                         .file

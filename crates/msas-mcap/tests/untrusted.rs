@@ -83,3 +83,30 @@ fn the_untouched_file_opens_and_reads() {
     let recording = Recording::open(&good).unwrap();
     assert_eq!(recording.message_count("/gnss/nmea"), 100);
 }
+
+#[test]
+fn a_chunk_request_beyond_the_file_is_an_error_not_an_allocation() {
+    // Found by the `recording` fuzz target: the reader asked for a chunk the file's size does
+    // not back, and the buffer was grown to it (out of memory).
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fuzz/chunk-request-beyond-the-file.bin");
+    let Ok(recording) = Recording::open(&path) else {
+        return;
+    };
+    let topics: Vec<String> = recording.topics().into_iter().map(|t| t.topic).collect();
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let mut messages = recording.raw_messages(&refs).unwrap();
+    let mut error = None;
+    loop {
+        match messages.next_raw() {
+            Ok(Some(_)) => {}
+            Ok(None) => break,
+            Err(e) => {
+                error = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    let error = error.expect("the damaged chunk is reported");
+    assert!(error.contains("beyond the end of the file"), "{error}");
+}
