@@ -136,16 +136,13 @@ pub fn run(
         .ok_or_else(|| Error::Data("the recording is empty".to_owned()))?;
     let period_ns = config.sample_period_ns();
     let n = ((last_ns - first_ns) / period_ns.max(1)).saturating_add(1);
-    let total: u64 = sensors
-        .iter()
+    let counts: Vec<u64> = (sensors.iter())
         .map(|s| recording.message_count(&s.topic()))
-        .sum();
+        .collect();
+    let total: u64 = counts.iter().sum();
     // The analysis holds per-second sums over the recording's span: a span far longer than
     // its samples (one message with a wrong time, a receiver's week rollover) is refused.
-    let most = (sensors.iter())
-        .map(|s| recording.message_count(&s.topic()))
-        .max()
-        .unwrap_or(0);
+    let most = counts.iter().copied().max().unwrap_or(0);
     if n > 2 * most + 600 * fs as u64 {
         return Err(Error::Data(format!(
             "{}: the recording spans {:.0} s but its magnetometers hold {:.0} s of samples: a \
