@@ -43,6 +43,14 @@ ORDERS = [
 ]
 
 
+# firwin: the tracker's anti-alias low-pass and two others (Hamming window, unit gain at DC).
+FIRWIN = [
+    {"numtaps": 101, "cutoff": 7.0},
+    {"numtaps": 31, "cutoff": 20.0},
+    {"numtaps": 201, "cutoff": 2.5},
+]
+
+
 def design(case):
     if case["kind"] == "notch":
         b, a = signal.iirnotch(case["f0"], case["q"], fs=FS)
@@ -70,8 +78,12 @@ def main(out):
     for nperseg in (256, 400):
         freqs, psd = signal.welch(x, fs=FS, nperseg=nperseg)
         welch.append({"nperseg": nperseg, "freqs": freqs.tolist(), "psd": psd.tolist()})
+    firwin = []
+    for case in FIRWIN:
+        taps = signal.firwin(case["numtaps"], case["cutoff"], fs=FS)
+        firwin.append({**case, "taps": taps.tolist(), "lfilter": signal.lfilter(taps, 1.0, x).tolist()})
     with open(out, "w") as f:
-        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases, "orders": orders, "welch": welch}, f)
+        json.dump({"fs": FS, "scipy": __import__("scipy").__version__, "x": x.tolist(), "cases": cases, "orders": orders, "welch": welch, "firwin": firwin}, f)
         f.write("\n")
 
 

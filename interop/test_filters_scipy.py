@@ -33,3 +33,8 @@ def test_golden_file_is_current_scipy_output(tmp_path):
     for a, b in zip(ours["welch"], theirs["welch"]):
         assert a["nperseg"] == b["nperseg"]
         assert np.allclose(a["psd"], b["psd"], rtol=1e-12, atol=0)
+    assert len(ours["firwin"]) == len(theirs["firwin"])
+    for a, b in zip(ours["firwin"], theirs["firwin"]):
+        assert (a["numtaps"], a["cutoff"]) == (b["numtaps"], b["cutoff"])
+        assert np.allclose(a["taps"], b["taps"], rtol=1e-12, atol=1e-15), a["numtaps"]
+        assert np.allclose(a["lfilter"], b["lfilter"], rtol=1e-12, atol=1e-12), a["numtaps"]

@@ -156,3 +156,55 @@ fn welch_equals_scipy_to_1e_9() {
         }
     }
 }
+
+#[test]
+fn firwin_taps_and_causal_filtering_equal_scipy_to_1e_12() {
+    let g = golden();
+    let fs = g["fs"].as_f64().unwrap();
+    let x = floats(&g["x"]);
+    let cases = g["firwin"].as_array().unwrap();
+    assert!(cases.len() >= 3);
+    for case in cases {
+        let numtaps = case["numtaps"].as_u64().unwrap() as usize;
+        let cutoff = case["cutoff"].as_f64().unwrap();
+        let taps = msas_analyze::filter::firwin_lowpass(numtaps, cutoff, fs).unwrap();
+        let theirs = floats(&case["taps"]);
+        assert_eq!(taps.len(), theirs.len());
+        for (i, (a, b)) in taps.iter().zip(&theirs).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12,
+                "firwin {numtaps} {cutoff} Hz tap {i}: {a} vs scipy {b}"
+            );
+        }
+        let y = msas_analyze::filter::lfilter_fir(&taps, &x);
+        for (i, (a, b)) in y.iter().zip(floats(&case["lfilter"])).enumerate() {
+            close(
+                a.to_owned(),
+                b,
+                1.0,
+                &format!("lfilter {numtaps} sample {i}"),
+            );
+        }
+        // The streaming decimator gives the same values at its output samples.
+        let mut stream = msas_analyze::filter::FirDecimator::new(taps.clone(), 3);
+        let mut matched = 0;
+        for (n, v) in x.iter().enumerate() {
+            if let Some(out) = stream.push([*v, 0.0, -*v]) {
+                close(
+                    out[0],
+                    y[n],
+                    1.0,
+                    &format!("decimator {numtaps} sample {n}"),
+                );
+                close(
+                    out[2],
+                    -y[n],
+                    1.0,
+                    &format!("decimator {numtaps} sample {n}"),
+                );
+                matched += 1;
+            }
+        }
+        assert_eq!(matched, (x.len() - numtaps + 1) / 3);
+    }
+}
