@@ -23,7 +23,7 @@ pub fn firwin_lowpass(numtaps: usize, cutoff_hz: f64, fs_hz: f64) -> Result<Vec<
             "cutoff {cutoff_hz} Hz is not between 0 and the Nyquist frequency {nyquist} Hz"
         )));
     }
-    if numtaps % 2 == 0 || numtaps < 3 {
+    if numtaps.is_multiple_of(2) || numtaps < 3 {
         return Err(FilterError::Invalid(format!(
             "a linear-phase FIR filter needs an odd number of taps (3 or more), not {numtaps}"
         )));
