@@ -95,10 +95,20 @@ impl BenchArgs {
                 "--only" => {
                     let effect = value()?;
                     out.sim_args = match effect {
-                        "none" => vec!["--stop-s", "none", "--reversal-m", "none"],
-                        "stop" => vec!["--reversal-m", "none"],
-                        "reversal" => vec!["--stop-s", "none"],
-                        other => bail!("--only takes none, stop or reversal, not {other:?}"),
+                        "none" => vec![
+                            "--stop-s",
+                            "none",
+                            "--reversal-m",
+                            "none",
+                            "--traction-a",
+                            "none",
+                        ],
+                        "stop" => vec!["--reversal-m", "none", "--traction-a", "none"],
+                        "reversal" => vec!["--stop-s", "none", "--traction-a", "none"],
+                        "traction" => vec!["--stop-s", "none", "--reversal-m", "none"],
+                        other => {
+                            bail!("--only takes none, stop, reversal or traction, not {other:?}")
+                        }
                     }
                     .into_iter()
                     .map(str::to_owned)

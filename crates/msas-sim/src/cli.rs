@@ -149,6 +149,11 @@ pub enum Command {
         /// east portal, m ("none": no reversal).
         #[arg(long, default_value = "650", value_name = "M|none")]
         reversal_m: String,
+        /// The trains' AC traction current, A, from standing to full load, at the array
+        /// configuration's traction frequency ("none", and in the --ideal world: no traction
+        /// field).
+        #[arg(long, default_value = "200,1000", value_name = "LOW,HIGH|none")]
+        traction_a: String,
         /// The kind world: no interference, no sensor drift, exact GNSS speed but for noise.
         #[arg(long)]
         ideal: bool,

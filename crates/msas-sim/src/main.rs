@@ -236,6 +236,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         speed_mps,
         stop_s,
         reversal_m,
+        traction_a,
         ideal,
     } = &cli.scenario
     else {
@@ -266,6 +267,11 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
             Some(reversal_m.parse().map_err(|_| {
                 anyhow::anyhow!("--reversal-m: {reversal_m:?} is not a distance in m or none")
             })?)
+        },
+        traction_a: if traction_a == "none" || *ideal {
+            None
+        } else {
+            Some(pair("--traction-a", traction_a)?)
         },
     };
     options.validate().map_err(|e| anyhow::anyhow!("{e}"))?;

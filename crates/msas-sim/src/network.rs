@@ -56,6 +56,10 @@ pub struct NetworkOptions {
     /// portal, backs this far into the tunnel at half its cruising speed (at most 8 m/s), stops
     /// again and drives on to the end; `None` for runs that never reverse.
     pub reversal_m: Option<f64>,
+    /// The trains' AC traction current, A: from what the auxiliaries draw standing to full
+    /// load (issue figures for a 15 kV 16.7 Hz or 25 kV 50 Hz train: 200-1 000 A), at the
+    /// array configuration's traction frequency; `None` for a world without.
+    pub traction_a: Option<(f64, f64)>,
 }
 
 impl Default for NetworkOptions {
@@ -72,6 +76,7 @@ impl Default for NetworkOptions {
             world: World::TRAIN,
             stop_s: Some((30.0, 120.0)),
             reversal_m: Some(650.0),
+            traction_a: Some((200.0, 1000.0)),
         }
     }
 }
@@ -128,6 +133,13 @@ impl NetworkOptions {
                 return Err(format!(
                     "a reversal must back 10 to {} m, not {m}",
                     self.length_m
+                ));
+            }
+        }
+        if let Some((lo, hi)) = self.traction_a {
+            if !(0.0 <= lo && lo <= hi && hi <= 5000.0) {
+                return Err(format!(
+                    "traction currents must be 0 to 5000 A, low to high, not {lo}-{hi}"
                 ));
             }
         }
@@ -417,6 +429,68 @@ struct Run<'a> {
     drift: Option<Drift>,
     /// The Xsens's along-track bias this run (a tilt of its mounting), m/s².
     accel_bias_mps2: f64,
+    traction: Option<Traction>,
+}
+
+/// A train's AC traction current and the field it makes at the array.
+///
+/// The current flows forward in the contact wire, 5.5 m above the rails over the track's
+/// centre, and [`RAIL_SHARE`] of it back in the two rails (1.5 m gauge); the rest returns
+/// through the earth, too far and too spread out to matter. Each conductor is a straight line
+/// along the track, so its field at a sensor is 0.2 µT·m/A · I / r, round the conductor; in the
+/// body frame (x forward) it has no x part. The current follows the load: the auxiliaries'
+/// share standing, full at the highest acceleration or at the top speed.
+#[derive(Debug, Clone, Copy)]
+struct Traction {
+    hz: f64,
+    current_a: (f64, f64),
+    phase: f64,
+}
+
+/// The contact wire's height above the rails, m (EN 50119: 5.0-5.75 m).
+const CONTACT_WIRE_M: f64 = 5.5;
+
+/// Half the track gauge, m (1 435 mm between the rail heads' inner edges, 1.5 m between
+/// their centres).
+const HALF_GAUGE_M: f64 = 0.75;
+
+/// The share of the return current in the rails near the train (the rest goes through the
+/// earth and the return conductors).
+const RAIL_SHARE: f64 = 0.2;
+
+/// µT per A at 1 m from a line current: μ₀ / 2π.
+const LINE_UT_M_PER_A: f64 = 0.2;
+
+impl Traction {
+    /// The current at one instant of a train at `speed_mps` accelerating at `accel_mps2`, A.
+    fn current_a(&self, t_s: f64, speed_mps: f64, accel_mps2: f64) -> f64 {
+        let (lo, hi) = self.current_a;
+        let moving = (speed_mps.abs() / 0.5).min(1.0);
+        let load = (0.5 * (accel_mps2.max(0.0) / 0.6) + 0.5 * (speed_mps.abs() / 40.0).powi(2))
+            .clamp(0.0, 1.0)
+            * moving;
+        (lo + (hi - lo) * load) * (std::f64::consts::TAU * self.hz * t_s + self.phase).sin()
+    }
+
+    /// The field of current `i_a` at a sensor `lateral_m` right of the track's centre,
+    /// [`SENSOR_HEIGHT_M`] above the rails, body axes (FRD), µT.
+    fn field_ut(i_a: f64, lateral_m: f64) -> Vec3 {
+        // A conductor along x at (y, z) carrying `i` forward: B = k·i·(0, −Δz, Δy)/r².
+        let line = |y: f64, z: f64, i: f64| -> Vec3 {
+            let (dy, dz) = (lateral_m - y, -SENSOR_HEIGHT_M - z);
+            let r2 = (dy * dy + dz * dz).max(0.01);
+            [
+                0.0,
+                -LINE_UT_M_PER_A * i * dz / r2,
+                LINE_UT_M_PER_A * i * dy / r2,
+            ]
+        };
+        // z is down from the rail head: the wire above (negative), the rails at 0, the
+        // sensors SENSOR_HEIGHT_M above the rails.
+        let wire = line(0.0, -CONTACT_WIRE_M, i_a);
+        let rail = |side: f64| line(side * HALF_GAUGE_M, 0.0, -0.5 * RAIL_SHARE * i_a);
+        add(add(wire, rail(1.0)), rail(-1.0))
+    }
 }
 
 /// The train's own steel and equipment ahead of the array (body axes, FRD).
@@ -615,7 +689,11 @@ impl Model for Run<'_> {
                     body.to_body(world),
                     TRAIN_DIPOLE.field_ut([0.0, e.lateral_m, 0.0]),
                 );
-                std::array::from_fn(|i| b[i] + common[i] + e.lateral_m * gradient[i])
+                let traction = self.traction.map_or([0.0; 3], |tr| {
+                    let i_a = tr.current_a(t_s, st.speed_mps, st.accel_mps2);
+                    Traction::field_ut(i_a, e.lateral_m)
+                });
+                std::array::from_fn(|i| b[i] + common[i] + e.lateral_m * gradient[i] + traction[i])
             })
             .collect();
         let path = &self.network.tracks[self.track_of(&st)];
@@ -780,6 +858,11 @@ pub fn simulate_network(
         let interference = Interference::new(world.interference_ut, &mut run_rng);
         let drift = Drift::new(&world, array.elements.len(), hz, &mut run_rng);
         let accel_bias_mps2 = 0.02 * normal(&mut run_rng);
+        let traction = options.traction_a.map(|current_a| Traction {
+            hz: sim.array.traction_hz,
+            current_a,
+            phase: run_rng.random_range(0.0..std::f64::consts::TAU),
+        });
         let mut run = Run {
             network: &network,
             array: array.clone(),
@@ -798,6 +881,7 @@ pub fn simulate_network(
             interference,
             drift,
             accel_bias_mps2,
+            traction,
         };
         let folder = dir.join(name);
         std::fs::create_dir_all(&folder)?;
@@ -878,6 +962,36 @@ pub fn true_signature(
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn the_traction_field_is_tens_of_micro_tesla_round_the_track_and_follows_the_load() {
+        let magnitude = |b: Vec3| norm(b);
+        // At 1000 A: the centre element 59 µT (the wire 39, the rails 24 each side), the one
+        // above a rail 98 µT; both scale with the current; nothing along the track.
+        let centre = Traction::field_ut(1000.0, 0.0);
+        let above_rail = Traction::field_ut(1000.0, 0.8);
+        assert_eq!(centre[0], 0.0);
+        assert!((magnitude(centre) - 59.3).abs() < 0.5, "{centre:?}");
+        assert!((magnitude(above_rail) - 97.8).abs() < 0.5, "{above_rail:?}");
+        let low = Traction::field_ut(200.0, 0.8);
+        assert!((magnitude(low) * 5.0 - magnitude(above_rail)).abs() < 1e-9);
+        let traction = Traction {
+            hz: 16.7,
+            current_a: (200.0, 1000.0),
+            phase: 0.0,
+        };
+        // The amplitude over a cycle: the auxiliaries standing, full load accelerating hard at
+        // top speed, in between cruising.
+        let amplitude = |v: f64, a: f64| {
+            (0..60)
+                .map(|k| traction.current_a(k as f64 / 1000.0, v, a).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!((amplitude(0.0, 0.0) - 200.0).abs() < 2.0);
+        assert!((amplitude(40.0, 0.6) - 1000.0).abs() < 2.0);
+        let cruising = amplitude(20.0, 0.0);
+        assert!(cruising > 250.0 && cruising < 400.0, "{cruising}");
+    }
 
     #[test]
     fn a_test_run_stops_in_the_tunnel_backs_the_reversal_and_ends_at_the_end() {

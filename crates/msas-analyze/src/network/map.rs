@@ -1,6 +1,7 @@
 //! The magnetic map of a track network (`msas-analyze map`, CONTRACT §8): every survey
 //! recording placed on the network from its GNSS ([`super::placement`]), and per track the
-//! field norm of every sensor against `along_m` in cells of [`CELL_M`], averaged over all the
+//! field norm of every sensor (low-pass filtered per axis as the tracker filters it,
+//! [`super::field`]) against `along_m` in cells of [`CELL_M`], averaged over all the
 //! runs over it, with the run-to-run spread of its fine structure (the norm minus its 25 m
 //! moving mean) as the map's uncertainty.
 //!
@@ -18,6 +19,7 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
+use super::field::FieldFilter;
 use super::placement::{Motion, Timeline};
 use super::Network;
 use crate::core::calfile::CalibrationFile;
@@ -345,8 +347,12 @@ pub fn build_map(
             let Some(path) = options.recordings.get(k) else {
                 return Ok(());
             };
-            let recording = open_recording(path)?;
+            let mut recording = open_recording(path)?;
             let here = require_magnetometers(&recording, path)?;
+            // The same low-pass as the tracker's, at every sample: the traction current out
+            // before the norm, each norm dated by its filter's centre.
+            let array = recording.array_config()?.unwrap_or_default();
+            let mut field = FieldFilter::new(here.len(), &array, 1)?;
             let index: Vec<Option<usize>> = here
                 .iter()
                 .map(|s| sensors.iter().position(|t| t == s))
@@ -383,6 +389,9 @@ pub fn build_map(
                 period_ns: 0,
             };
             for_each_sample(&recording, &pass, &mut |_| {}, &mut |i, t, b| {
+                let Some((t, norm)) = field.push(i, t, b) else {
+                    return;
+                };
                 let (Some(sensor), Some(at)) = (index[i], timeline.at(t)) else {
                     return;
                 };
@@ -398,7 +407,7 @@ pub fn build_map(
                     return;
                 }
                 let slot = cell * n_sensors + sensor;
-                track.sum[slot] += (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+                track.sum[slot] += norm;
                 track.count[slot] += 1;
                 placed += 1;
             })?;

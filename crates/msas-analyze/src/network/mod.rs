@@ -4,6 +4,7 @@
 //! survey recordings; [`track`] localizes a train on it.
 
 pub mod evaluate;
+pub mod field;
 pub mod live;
 pub mod map;
 pub mod output;

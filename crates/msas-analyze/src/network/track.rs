@@ -30,6 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use super::field::FieldFilter;
 use super::map::Map;
 use super::Network;
 use crate::core::calfile::CalibrationFile;
@@ -1024,8 +1025,9 @@ fn track_unguarded(
     watch: &mut dyn Watch,
 ) -> Result<(Map, Tracked)> {
     let map = Map::load(&options.map)?;
-    let recording = open_recording(&options.recording)?;
+    let mut recording = open_recording(&options.recording)?;
     let present = crate::core::samples::require_magnetometers(&recording, &options.recording)?;
+    let array = recording.array_config()?.unwrap_or_default();
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &present)?;
     // Every name parses (Map::load checked it): no sensor takes another's column.
     let map_sensors: Vec<SensorId> = (map.file.sensors.iter())
@@ -1131,6 +1133,7 @@ fn track_unguarded(
         slot: slot.clone(),
         cal: cal.clone(),
         imu_topic: imu_topic.clone(),
+        field: FieldFilter::new(n, &array, FIELD_DECIMATION)?,
     };
     let read = std::thread::spawn(move || reader.run(&sender));
     for (t, event) in receiver.iter().flatten() {
@@ -1628,7 +1631,8 @@ fn window(bins: &Bins, v_now: f64, sensors: usize, mirror: &[Option<usize>]) -> 
 /// What the reading thread hands over: a message's time and its content.
 #[derive(Debug, Clone)]
 enum Event {
-    /// A sensor's calibrated field norm, µT.
+    /// A sensor's calibrated field norm, low-passed ([`super::field`]), µT, at the time of
+    /// the sample at the filter's centre.
     Norm(usize, f64),
     /// The IMU's forward specific force, m/s².
     Accel(f64),
@@ -1648,7 +1652,17 @@ struct Reader {
     slot: HashMap<String, usize>,
     cal: Vec<Option<crate::core::calfile::SensorCalibration>>,
     imu_topic: Option<String>,
+    /// Each map sensor's low-pass (the traction current out, the anti-alias filter).
+    field: FieldFilter,
 }
+
+/// How many samples of a sensor make one filtered norm for the bins: 40 Hz at the array's
+/// 200 Hz, two per 50 ms bin.
+const FIELD_DECIMATION: usize = 5;
+
+/// How much later than the filter's delay an event may come and still be handed over in
+/// time order (the sensors' samples of one instant arrive within a few ms of each other).
+const REORDER_MARGIN_NS: u64 = 100_000_000;
 
 #[derive(Deserialize)]
 struct FieldOnly {
@@ -1663,22 +1677,28 @@ struct ImuOnly {
 }
 
 impl Reader {
-    fn run(self, sender: &std::sync::mpsc::SyncSender<Vec<(u64, Event)>>) -> Result<()> {
+    fn run(mut self, sender: &std::sync::mpsc::SyncSender<Vec<(u64, Event)>>) -> Result<()> {
         let recording = msas_mcap::Recording::open(&self.path)?;
         let refs: Vec<&str> = self.topics.iter().map(String::as_str).collect();
         let mut messages = recording.raw_messages_between(&refs, self.from_ns, self.to_ns)?;
         let path = self.path.as_path();
+        // The filtered norms come a filter's delay after their time: every event waits here
+        // until nothing earlier can come, so that the filter gets them in time order.
+        let hold_ns = self.field.delay_ns() + REORDER_MARGIN_NS;
+        let mut pending: std::collections::BTreeMap<(u64, u64), Event> = Default::default();
+        let mut seq = 0u64;
+        let mut newest_ns = 0u64;
         let mut batch = Vec::with_capacity(4096);
         while let Some(m) = messages.next_raw()? {
-            let event = match &**m.topic {
-                GNSS_FIX => Event::Fix(Box::new(decode(path, &m)?)),
+            let (t_ns, event) = match &**m.topic {
+                GNSS_FIX => (m.log_time_ns, Event::Fix(Box::new(decode(path, &m)?))),
                 GNSS_VELOCITY => {
                     let v: msas_mcap::messages::GnssVelocity = decode(path, &m)?;
-                    Event::Speed(v.speed_mps)
+                    (m.log_time_ns, Event::Speed(v.speed_mps))
                 }
                 topic if Some(topic) == self.imu_topic.as_deref() => {
                     let imu: ImuOnly = decode(path, &m)?;
-                    Event::Accel(imu.accel.x)
+                    (m.log_time_ns, Event::Accel(imu.accel.x))
                 }
                 topic => {
                     let Some(&k) = self.slot.get(topic) else {
@@ -1689,17 +1709,31 @@ impl Reader {
                     if let Some(c) = &self.cal[k] {
                         b = c.apply(b);
                     }
-                    Event::Norm(k, (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt())
+                    newest_ns = newest_ns.max(m.log_time_ns);
+                    let Some((centre_ns, norm)) = self.field.push(k, m.log_time_ns, b) else {
+                        continue;
+                    };
+                    (centre_ns, Event::Norm(k, norm))
                 }
             };
-            batch.push((m.log_time_ns, event));
-            if batch.len() == batch.capacity() {
+            newest_ns = newest_ns.max(m.log_time_ns);
+            pending.insert((t_ns, seq), event);
+            seq += 1;
+            while let Some(entry) = pending.first_entry() {
+                if entry.key().0.saturating_add(hold_ns) > newest_ns {
+                    break;
+                }
+                let ((t, _), event) = entry.remove_entry();
+                batch.push((t, event));
+            }
+            if batch.len() >= 4096 {
                 if sender.send(std::mem::take(&mut batch)).is_err() {
                     return Ok(());
                 }
                 batch.reserve(4096);
             }
         }
+        batch.extend(pending.into_iter().map(|((t, _), e)| (t, e)));
         if !batch.is_empty() {
             let _ = sender.send(batch);
         }
