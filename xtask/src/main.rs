@@ -153,12 +153,52 @@ fn ci() -> Result<()> {
             "warnings",
         ],
     )?;
+    library_without_cli(&cargo)?;
     codegen(true)?;
     testdata(true)?;
     cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
     cmd(&cargo, &["test", "--workspace", "--doc"])?;
     interop::run()?;
     fuzz::run_ci(30)
+}
+
+/// The analyses' library builds without its command line, and then neither it nor anything
+/// it depends on brings in clap or indicatif, nor does it depend on anyhow itself.
+fn library_without_cli(cargo: &str) -> Result<()> {
+    let lib = ["-p", "msas-analyze", "--no-default-features"];
+    cmd(cargo, &[&["check", "--lib"][..], &lib[..]].concat())?;
+    let tree = |depth: &str| -> Result<String> {
+        let args = [
+            &["tree", "-e", "normal", "--prefix", "none", "--depth", depth][..],
+            &lib[..],
+        ]
+        .concat();
+        let out = std::process::Command::new(cargo)
+            .args(args)
+            .current_dir(root())
+            .output()
+            .context("cargo tree")?;
+        if !out.status.success() {
+            bail!(
+                "cargo tree failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    };
+    let uses = |text: &str, name: &str| text.lines().any(|l| l.starts_with(&format!("{name} v")));
+    let all = tree("1000")?;
+    let direct = tree("1")?;
+    for name in ["clap", "indicatif"] {
+        if uses(&all, name) {
+            bail!("msas-analyze without its `cli` feature still depends on {name}");
+        }
+    }
+    if uses(&direct, "anyhow") {
+        bail!("msas-analyze without its `cli` feature still depends on anyhow");
+    }
+    eprintln!("msas-analyze's library builds without clap, indicatif and anyhow");
+    Ok(())
 }
 
 fn write_or_check(path: &Path, content: &[u8], check: bool) -> Result<()> {

@@ -5,6 +5,10 @@
 //! one pass over a recording's samples, `calibration.json`, statistics, the transit
 //! detector, output folders and SVG charts.
 //!
+//! The command line (the `msas-analyze` binary and its argument parser, [`cli`]) is the
+//! default feature `cli`; with `default-features = false` the library brings neither clap
+//! nor indicatif nor anyhow along.
+//!
 //! ```
 //! use msas_analyze::calibrate::fit::{fit_reference, Fit};
 //! // Four poses and their reference readings; the sensor reads 2 µT too much on X.
@@ -16,6 +20,7 @@
 #![deny(missing_docs)]
 
 pub mod calibrate;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod core;
 mod error;
