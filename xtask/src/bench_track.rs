@@ -146,7 +146,23 @@ impl BenchArgs {
 /// Simulates (once) and records a network into `dir`.
 fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkInfo, Vec<PathBuf>)> {
     let sim = dir.join("sim");
-    if !sim.join("network.json").exists() {
+    // A world simulated or recorded by another build, or with other arguments, is not this
+    // one: the stamp names the builds and the arguments, and a stale world is made again.
+    let mut stamp = format!("seed {seed} {network_args:?}\n");
+    for program in ["msas-sim", "msas-record"] {
+        let binary = std::fs::metadata(crate::release_bin(program))?;
+        let built = binary
+            .modified()?
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        stamp += &format!("{program} {built} {}\n", binary.len());
+    }
+    let stamp_path = dir.join("sim-stamp.txt");
+    let current = std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp);
+    if !current || !sim.join("network.json").exists() {
+        if sim.exists() {
+            std::fs::remove_dir_all(&sim)?;
+        }
         eprintln!("simulating the network into {} ...", sim.display());
         let seed = seed.to_string();
         let mut args = vec![
@@ -179,6 +195,7 @@ fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkIn
         }
         mcaps.push(mcap);
     }
+    std::fs::write(&stamp_path, stamp)?;
     Ok((info, mcaps))
 }
 
