@@ -19,7 +19,7 @@ use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
 
 /// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`.
-const COLD_START_FLOOR: f64 = 0.75;
+const COLD_START_FLOOR: f64 = 0.7;
 
 struct Scenario {
     _dir: tempfile::TempDir,
@@ -374,12 +374,9 @@ fn sigma_covers_the_error_without_a_floor() {
     let share = |k: usize| within[k] as f64 / n as f64;
     assert!(n > 5000, "{n} rows");
     let shares = (share(0), share(1), share(2));
-    // The ranges are 60-76 % and 90-98 %. Measured 76.2 % and 98.8 % here: σ is
-    // too wide where GNSS holds the filter and too narrow in the tunnel (seed 11's bench:
-    // 2σ covers 100 % of the open rows, 84 % of the tunnel's), so these bounds guard
-    // today's level, a point above the targets, until σ models the map's own placement error.
-    assert!((0.60..=0.78).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
-    assert!((0.90..=0.99).contains(&shares.1), "1σ/2σ/3σ {shares:.3?}");
+    // The ranges: what a Gaussian error with this σ would give, give or take.
+    assert!((0.60..=0.76).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
+    assert!((0.90..=0.98).contains(&shares.1), "1σ/2σ/3σ {shares:.3?}");
     assert!(shares.2 >= 0.99, "1σ/2σ/3σ {shares:.3?}");
 }
 

@@ -6,18 +6,21 @@ use crate::{FilterError, Section};
 /// Filters `x` through the sections (direct form II transposed), from the state `zi`
 /// (per section, two values), returning the output; `zi` ends as the final state.
 pub fn sosfilt(sos: &[Section], x: &[f64], zi: &mut [[f64; 2]]) -> Vec<f64> {
-    let mut y = Vec::with_capacity(x.len());
-    for &sample in x {
-        let mut v = sample;
-        for (s, z) in sos.iter().zip(zi.iter_mut()) {
-            let out = s[0] * v + z[0];
-            z[0] = s[1] * v - s[4] * out + z[1];
-            z[1] = s[2] * v - s[5] * out;
-            v = out;
-        }
-        y.push(v);
+    x.iter()
+        .map(|&sample| sosfilt_sample(sos, zi, sample))
+        .collect()
+}
+
+/// One sample of [`sosfilt`]: `x` through the sections from the state `zi`, which moves on.
+pub fn sosfilt_sample(sos: &[Section], zi: &mut [[f64; 2]], x: f64) -> f64 {
+    let mut v = x;
+    for (s, z) in sos.iter().zip(zi.iter_mut()) {
+        let out = s[0] * v + z[0];
+        z[0] = s[1] * v - s[4] * out + z[1];
+        z[1] = s[2] * v - s[5] * out;
+        v = out;
     }
-    y
+    v
 }
 
 /// The initial state for a step response at steady state (scipy's `sosfilt_zi`).

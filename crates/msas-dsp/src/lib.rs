@@ -19,7 +19,9 @@ pub mod fir;
 mod spectral;
 
 pub use design::{butter, cheb2ord, cheby2, neighbor_train_chain, notch, Edges};
-pub use filtering::{settling_samples, sosfilt, sosfilt_zi, sosfiltfilt, StreamingFiltFilt};
+pub use filtering::{
+    settling_samples, sosfilt, sosfilt_sample, sosfilt_zi, sosfiltfilt, StreamingFiltFilt,
+};
 pub use fir::{firwin_lowpass, lfilter_fir, FirDecimator};
 pub use spectral::{welch, StreamingWelch};
 

@@ -430,6 +430,49 @@ struct Run<'a> {
     /// The Xsens's along-track bias this run (a tilt of its mounting), m/s².
     accel_bias_mps2: f64,
     traction: Option<Traction>,
+    vibration: Vibration,
+}
+
+/// The car body's vibration as the Xsens feels it: white noise through a 2nd-order
+/// Butterworth band-pass of [`VIBRATION_BAND_HZ`] (the car body's modes at 1-2 Hz up to the
+/// bogies' at 10-20 Hz), scaled to unit RMS per axis. A band-pass holds no power at 0 Hz, as
+/// a vibration has no mean velocity: white noise of 0.2 m/s² RMS at 200 Hz would integrate
+/// into a velocity random walk of 0.13 m/s after 80 s, which no car body does.
+#[derive(Debug, Clone)]
+struct Vibration {
+    sos: Vec<msas_dsp::Section>,
+    state: [Vec<[f64; 2]>; 3],
+    gain: f64,
+}
+
+/// The band of [`Vibration`], Hz.
+const VIBRATION_BAND_HZ: (f64, f64) = (1.0, 20.0);
+
+impl Vibration {
+    fn new(hz: f64) -> io::Result<Self> {
+        let band = msas_dsp::Band::BandPass(VIBRATION_BAND_HZ.0, VIBRATION_BAND_HZ.1);
+        let sos = msas_dsp::butter(2, band, hz).map_err(io::Error::other)?;
+        // The filter's RMS gain on white noise: the root of its impulse response's energy.
+        let mut impulse = vec![0.0; (20.0 * hz) as usize];
+        impulse[0] = 1.0;
+        let mut zi = vec![[0.0; 2]; sos.len()];
+        let energy: f64 = msas_dsp::sosfilt(&sos, &impulse, &mut zi)
+            .iter()
+            .map(|h| h * h)
+            .sum();
+        Ok(Vibration {
+            state: std::array::from_fn(|_| vec![[0.0; 2]; sos.len()]),
+            sos,
+            gain: energy.sqrt().max(1e-12),
+        })
+    }
+
+    /// The next sample of each axis, unit RMS.
+    fn next(&mut self, rng: &mut ChaCha8Rng) -> [f64; 3] {
+        std::array::from_fn(|axis| {
+            msas_dsp::sosfilt_sample(&self.sos, &mut self.state[axis], normal(rng) / self.gain)
+        })
+    }
 }
 
 /// A train's AC traction current and the field it makes at the array.
@@ -702,13 +745,15 @@ impl Model for Run<'_> {
         let dh = (h1 - h0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
         // Car-body vibration: a standing train's auxiliaries (0.015 m/s² RMS) and, moving,
-        // 0.1-0.3 m/s² RMS growing with speed (issue 22's range for a service train).
+        // 0.1-0.3 m/s² RMS growing with speed (issue 22's range for a service train), in the
+        // car body's and bogies' band.
         let moving = (st.speed_mps.abs() / 0.5).min(1.0);
         let vibration = 0.015 + moving * (0.1 + 0.2 * (st.speed_mps.abs() / 40.0).min(1.0));
+        let shake = self.vibration.next(rng);
         let force = [
-            st.accel_mps2 + self.accel_bias_mps2 + vibration * normal(rng),
-            st.speed_mps * st.speed_mps * dh + vibration * normal(rng),
-            -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
+            st.accel_mps2 + self.accel_bias_mps2 + vibration * shake[0],
+            st.speed_mps * st.speed_mps * dh + vibration * shake[1],
+            -STANDARD_GRAVITY_MPS2 + vibration * shake[2],
         ];
         Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng)
     }
@@ -882,6 +927,7 @@ pub fn simulate_network(
             drift,
             accel_bias_mps2,
             traction,
+            vibration: Vibration::new(hz)?,
         };
         let folder = dir.join(name);
         std::fs::create_dir_all(&folder)?;
@@ -991,6 +1037,27 @@ mod tests {
         assert!((amplitude(40.0, 0.6) - 1000.0).abs() < 2.0);
         let cruising = amplitude(20.0, 0.0);
         assert!(cruising > 250.0 && cruising < 400.0, "{cruising}");
+    }
+
+    #[test]
+    fn the_vibration_has_its_rms_and_no_mean_velocity() {
+        let hz = 200.0;
+        let mut vibration = Vibration::new(hz).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut sq, mut velocity, mut worst) = (0.0, 0.0f64, 0.0f64);
+        let n = (120.0 * hz) as usize;
+        for _ in 0..n {
+            let x = vibration.next(&mut rng);
+            sq += x[0] * x[0];
+            // 0.2 m/s² RMS integrated over two minutes.
+            velocity += 0.2 * x[0] / hz;
+            worst = worst.max(velocity.abs());
+        }
+        let rms = (sq / n as f64).sqrt();
+        assert!((rms - 1.0).abs() < 0.05, "RMS {rms}");
+        // The 1 Hz modes swing the velocity by a few cm/s and it stays there; white noise of
+        // the same RMS drifts about 0.15 m/s in two minutes.
+        assert!(worst < 0.05, "the vibration's velocity reached {worst} m/s");
     }
 
     #[test]

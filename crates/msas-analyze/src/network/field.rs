@@ -23,7 +23,7 @@ use std::collections::VecDeque;
 use msas_mcap::ArrayConfig;
 
 use crate::error::{Error, Result};
-use crate::filter::{firwin_lowpass, notch, FirDecimator, Section};
+use crate::filter::{firwin_lowpass, notch, sosfilt_sample, FirDecimator, Section};
 
 /// The low-pass's −6 dB edge, Hz. At the 12-40 m/s of the tracker's worlds this keeps
 /// wavelengths from 1.7-5.7 m, the scale the 50 ms bins kept before (their −3 dB point was
@@ -127,11 +127,7 @@ impl FieldFilter {
         let mut b = b;
         if let (Some(section), Some(z)) = (&self.notch, &mut s.notch) {
             for (x, zi) in b.iter_mut().zip(z.iter_mut()) {
-                // Direct form II transposed, as sosfilt.
-                let y = section[0] * *x + zi[0];
-                zi[0] = section[1] * *x - section[4] * y + zi[1];
-                zi[1] = section[2] * *x - section[5] * y;
-                *x = y;
+                *x = sosfilt_sample(std::slice::from_ref(section), std::slice::from_mut(zi), *x);
             }
         }
         s.times.push_back(t_ns);

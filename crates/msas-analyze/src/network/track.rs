@@ -99,11 +99,6 @@ const ALIVE: f64 = 1e-4;
 const INJECTED: f64 = 0.01;
 /// Particles this close to the median make the estimate, m.
 const CLUSTER_M: f64 = 25.0;
-/// The map's own error at a place, m (1 σ), added to the particles' spread: the 0.25 m
-/// cells (0.07 m RMS), the survey's placement (2-5 cm with RTK) and the window's 50 ms bins
-/// placed at their middle. Fitted on the simulated railway, seed 11, so that 1 σ covers
-/// 73-76 % of the rows (the particles' spread alone covers less); reported on seeds 1-3.
-const MAP_ERROR_M: f64 = 0.15;
 /// A track is named once its probability is this high.
 pub const NAMED: f64 = 0.8;
 /// The fastest a train goes, m/s (324 km/h): the bound of the speed and of the search.
@@ -786,7 +781,10 @@ impl<'a> Filter<'a> {
         } else {
             moments(f64::INFINITY).2
         };
-        let sigma = (var + MAP_ERROR_M * MAP_ERROR_M).sqrt();
+        // σ is the particles' spread alone, with no floor and no added map error: on the
+        // simulated railway's seed 11, where it was checked, it covers 74.6 / 98.0 / 99.8 %
+        // of the rows at 1 / 2 / 3 σ (an added 0.15 m took 1 σ to 89 %).
+        let sigma = var.sqrt();
         let dir = if d >= 0.0 { 1.0 } else { -1.0 };
         (prob, best, mean, sigma, v, dir)
     }
