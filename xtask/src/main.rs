@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_track;
+mod cycles;
 mod docs;
 mod fuzz;
 mod interop;
@@ -15,9 +16,11 @@ use anyhow::{bail, Context as _, Result};
 const HELP: &str = "\
 cargo xtask <task>
 
-  ci                 everything CI runs: fmt --check, clippy -D warnings, the tests,
-                     the generated-file checks, the interoperability tests and 30 s of
+  ci                 everything CI runs: fmt --check, clippy -D warnings, the library
+                     without its command line, no import circles, the tests, the
+                     generated-file checks, the interoperability tests and 30 s of
                      each of the recorder's fuzz targets
+  cycles             fail on an import circle between the top-level modules of any crate
   codegen [--check]  write schemas/msas.dbc and foxglove/msas.layout.json from the default
                      array (--check: fail if stale)
   testdata [--check] write the committed test captures in testdata/ (--check: fail if stale)
@@ -63,6 +66,7 @@ fn run(args: &[String]) -> Result<()> {
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     match args.as_slice() {
         ["ci"] => ci(),
+        ["cycles"] => cycles::check(),
         ["codegen"] => codegen(false),
         ["codegen", "--check"] => codegen(true),
         ["testdata"] => testdata(false),
@@ -154,6 +158,7 @@ fn ci() -> Result<()> {
         ],
     )?;
     library_without_cli(&cargo)?;
+    cycles::check()?;
     codegen(true)?;
     testdata(true)?;
     cmd(&cargo, &["test", "--workspace", "--all-targets"])?;

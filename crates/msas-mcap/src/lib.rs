@@ -49,5 +49,5 @@ pub use array::ArrayConfig;
 pub use error::{Error, Result};
 pub use reader::{Decoded, Messages, RawMessage, RawMessages, Recording, TopicInfo};
 pub use recover::{partial_path, recover, RecoverReport};
-pub use sink::{MemoryReport, MemorySink, MessageSink};
-pub use writer::{ChannelId, RecordingWriter, WriterOptions};
+pub use sink::{ChannelId, MemoryReport, MemorySink, MessageSink};
+pub use writer::{RecordingWriter, WriterOptions};

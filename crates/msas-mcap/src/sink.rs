@@ -9,7 +9,23 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::schemas::SchemaDef;
-use crate::writer::ChannelId;
+
+/// A channel handle returned by [`MessageSink::channel`]: its index in the order channels
+/// were created.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ChannelId(u16);
+
+impl ChannelId {
+    /// The channel with this index (in the order channels were created).
+    pub fn from_index(index: u16) -> Self {
+        ChannelId(index)
+    }
+
+    /// Its index.
+    pub fn index(self) -> u16 {
+        self.0
+    }
+}
 
 /// The messages of a recording, going somewhere.
 pub trait MessageSink {

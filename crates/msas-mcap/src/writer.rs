@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::schemas::{SchemaDef, MESSAGE_ENCODING, SCHEMA_ENCODING};
+use crate::sink::ChannelId;
 
 /// Tuning of the MCAP writer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,22 +34,6 @@ impl Default for WriterOptions {
             chunk_size_bytes: 1024 * 1024,
             zstd_level: 1,
         }
-    }
-}
-
-/// A channel handle returned by [`RecordingWriter::channel`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct ChannelId(u16);
-
-impl ChannelId {
-    /// The channel with this index (in the order channels were created).
-    pub fn from_index(index: u16) -> Self {
-        ChannelId(index)
-    }
-
-    /// Its index.
-    pub fn index(self) -> u16 {
-        self.0
     }
 }
 
@@ -272,7 +257,7 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
     /// The channel of `topic` with messages of `schema`, created on first call.
     pub fn channel(&mut self, topic: &str, schema: SchemaDef) -> Result<ChannelId> {
         if let Some(&id) = self.channel_ids.get(topic) {
-            return Ok(ChannelId(id));
+            return Ok(ChannelId::from_index(id));
         }
         let schema_id = match self.schema_ids.get(schema.name) {
             Some(&id) => id,
@@ -295,7 +280,7 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
         self.channel_ids.insert(topic.to_owned(), id);
         self.topics.push(topic.to_owned());
         self.sequences.push(0);
-        Ok(ChannelId(id))
+        Ok(ChannelId::from_index(id))
     }
 
     /// Writes one message, serialised as JSON.
@@ -306,10 +291,10 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
         publish_time_ns: u64,
         message: &T,
     ) -> Result<()> {
-        let Some(count) = self.sequences.get_mut(usize::from(channel.0)) else {
+        let Some(count) = self.sequences.get_mut(usize::from(channel.index())) else {
             return Err(Error::mcap(
                 "cannot write a message",
-                mcap::McapError::UnknownChannel(0, channel.0),
+                mcap::McapError::UnknownChannel(0, channel.index()),
             ));
         };
         *count += 1;
@@ -320,7 +305,7 @@ impl<W: Write + Seek + Send + 'static> RecordingWriter<W> {
             source,
         })?;
         self.batch.messages.push((
-            channel.0,
+            channel.index(),
             sequence,
             log_time_ns,
             publish_time_ns,

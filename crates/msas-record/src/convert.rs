@@ -14,7 +14,7 @@ use msas_mcap::{schemas, ArrayConfig, ChannelId, MessageSink};
 use crate::classify::Classified;
 use crate::gnss::{GnssInfo, SentenceKind};
 use crate::loss::LossTracker;
-use crate::report::Report;
+use crate::report::{Counters, Report};
 use crate::time::{Anchor, ClosedEpoch, EpochTracker};
 use crate::Error;
 use msas_wire::can::{join_xsens, Payload, SensorFrame, XsensVector};
@@ -115,43 +115,6 @@ pub struct ConvertOptions {
     /// UTC second of the start of the first epoch, from the first pass; `None` makes the
     /// recording relative.
     pub time_offset_s: Option<i64>,
-}
-
-/// Cumulative counters of a conversion.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Counters {
-    /// Lines read (empty lines not counted).
-    pub lines: u64,
-    /// Sensor frames decoded.
-    pub frames_decoded: u64,
-    /// Frames kept raw, by reason.
-    pub frames_raw: BTreeMap<&'static str, u64>,
-    /// Lines rejected, by reason.
-    pub rejected: [u64; Reject::ALL.len()],
-    /// Valid NMEA sentences.
-    pub nmea_sentences: u64,
-    /// Samples missing a frame.
-    pub incomplete_samples: u64,
-    /// SYNC pulses for which an element sent no frame.
-    pub counter_gaps: u64,
-    /// Samples not written, per sensor (`e01/pni`): a frame of the sample lost, or the
-    /// element's counter skipped.
-    pub samples_lost: BTreeMap<String, u64>,
-    /// RST pulses missed.
-    pub missed_rst: u64,
-    /// Times the GNSS time disagreed with the counted epochs.
-    pub time_corrections: u64,
-}
-
-impl Counters {
-    /// All rejected lines.
-    pub fn lines_rejected(&self) -> u64 {
-        self.rejected.iter().sum()
-    }
-    /// All frames kept raw.
-    pub fn frames_raw_total(&self) -> u64 {
-        self.frames_raw.values().sum()
-    }
 }
 
 /// Converts classified lines into an MCAP recording.

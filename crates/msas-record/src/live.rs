@@ -228,7 +228,7 @@ impl Watch {
     fn snapshot(
         &mut self,
         tally: &Tally,
-        counters: Option<&crate::convert::Counters>,
+        counters: Option<&crate::report::Counters>,
         now: Instant,
     ) -> Status {
         let dt = now.duration_since(self.last).as_secs_f64().max(1e-3);
@@ -492,7 +492,7 @@ pub fn record_live(
     let started = Instant::now();
     let tally = Rc::new(RefCell::new(Tally::default()));
     let watch = Rc::new(RefCell::new(Watch::new(options.can_bitrate)));
-    let counters: Rc<RefCell<Option<crate::convert::Counters>>> = Rc::new(RefCell::new(None));
+    let counters: Rc<RefCell<Option<crate::report::Counters>>> = Rc::new(RefCell::new(None));
     let files_so_far: Rc<RefCell<Vec<PathBuf>>> = Rc::new(RefCell::new(Vec::new()));
     let disk_full: Rc<RefCell<Option<u64>>> = Rc::new(RefCell::new(None));
     let waiting = Rc::new(RefCell::new(true));

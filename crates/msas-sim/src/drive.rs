@@ -621,7 +621,7 @@ impl Drive {
             lines.push(("branch-out".to_owned(), branch, 0.0, from));
             lines.push(("branch-back".to_owned(), branch, RETURN_LANE_M, from));
         }
-        crate::network::geojson(&lines)
+        geojson(&lines)
     }
 
     /// The paths of the route.
@@ -788,3 +788,29 @@ impl Model for Drive {
 
 /// Value of 1 g, m/s².
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+
+/// A GeoJSON `FeatureCollection` of tracks (CONTRACT §8): each `(id, path, lateral offset to
+/// the right, m, first arc length, m)`, a coordinate every 5 m and at the end.
+pub(crate) fn geojson(lines: &[(String, &Path, f64, f64)]) -> String {
+    let features: Vec<serde_json::Value> = lines
+        .iter()
+        .map(|(id, path, lateral_m, from_m)| {
+            let span = path.length_m() - from_m;
+            let n = (span / 5.0).ceil().max(1.0) as usize;
+            let coordinates: Vec<[f64; 2]> = (0..=n)
+                .map(|i| {
+                    let s = (from_m + i as f64 * 5.0).min(path.length_m());
+                    let p = path.offset_point(s, *lateral_m, 0.0);
+                    let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
+                    [(lon * 1e8).round() / 1e8, (lat * 1e8).round() / 1e8]
+                })
+                .collect();
+            serde_json::json!({
+                "type": "Feature",
+                "properties": { "id": id },
+                "geometry": { "type": "LineString", "coordinates": coordinates },
+            })
+        })
+        .collect();
+    serde_json::json!({ "type": "FeatureCollection", "features": features }).to_string()
+}

@@ -23,6 +23,7 @@ use crate::field::{dipoles_field_ut, Dipole};
 use crate::geometry::{add, norm, Rotation, Vec3};
 use crate::gnss::GnssFix;
 use crate::route::{Path, STEP_M};
+pub use crate::truth::NetworkTruth;
 use crate::truth::Truth;
 use crate::world::{Drift, Interference, World};
 use crate::{Model, SimOptions};
@@ -202,52 +203,6 @@ pub struct NetworkInfo {
     pub runs: Vec<RunInfo>,
 }
 
-/// The train's place, every 0.1 s of a run (in `truth.json`).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct NetworkTruth {
-    /// The run's route (`A-X-B`).
-    pub route: String,
-    /// `survey` or `test`.
-    pub kind: String,
-    /// Time of each row, Unix s.
-    pub unix_time_s: Vec<f64>,
-    /// The track of each row.
-    pub track_id: Vec<String>,
-    /// Position along that track, m.
-    pub along_m: Vec<f64>,
-    /// Speed, m/s.
-    pub speed_mps: Vec<f64>,
-    /// Whether the row is in the tunnel (no GNSS).
-    pub in_tunnel: Vec<bool>,
-    /// When the train passes the switch (leaves A for the crossover, or passes the point on
-    /// A or B level with it), Unix s.
-    pub switch_unix_s: Option<f64>,
-}
-
-impl NetworkTruth {
-    /// Distance travelled at each row since the first, m (the speed's magnitude integrated:
-    /// a reversal adds to it).
-    pub fn travelled_m(&self) -> Vec<f64> {
-        let mut travelled = 0.0;
-        (0..self.unix_time_s.len())
-            .map(|i| {
-                if i > 0 {
-                    travelled +=
-                        self.speed_mps[i].abs() * (self.unix_time_s[i] - self.unix_time_s[i - 1]);
-                }
-                travelled
-            })
-            .collect()
-    }
-
-    /// How far the train had travelled when it passed the switch, m.
-    pub fn switch_travelled_m(&self) -> Option<f64> {
-        let at = self.switch_unix_s?;
-        let i = self.unix_time_s.iter().position(|&t| t >= at)?;
-        self.travelled_m().get(i).copied()
-    }
-}
-
 /// The network: tracks and buried objects.
 #[derive(Debug)]
 struct Network {
@@ -349,34 +304,8 @@ impl Network {
             .zip(TRACK_IDS)
             .map(|(path, id)| (id.to_owned(), path, 0.0, 0.0))
             .collect();
-        geojson(&lines)
+        crate::drive::geojson(&lines)
     }
-}
-
-/// A GeoJSON `FeatureCollection` of tracks (CONTRACT §8): each `(id, path, lateral offset to
-/// the right, m, first arc length, m)`, a coordinate every 5 m and at the end.
-pub(crate) fn geojson(lines: &[(String, &Path, f64, f64)]) -> String {
-    let features: Vec<serde_json::Value> = lines
-        .iter()
-        .map(|(id, path, lateral_m, from_m)| {
-            let span = path.length_m() - from_m;
-            let n = (span / 5.0).ceil().max(1.0) as usize;
-            let coordinates: Vec<[f64; 2]> = (0..=n)
-                .map(|i| {
-                    let s = (from_m + i as f64 * 5.0).min(path.length_m());
-                    let p = path.offset_point(s, *lateral_m, 0.0);
-                    let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
-                    [round(lon, 1e8), round(lat, 1e8)]
-                })
-                .collect();
-            serde_json::json!({
-                "type": "Feature",
-                "properties": { "id": id },
-                "geometry": { "type": "LineString", "coordinates": coordinates },
-            })
-        })
-        .collect();
-    serde_json::json!({ "type": "FeatureCollection", "features": features }).to_string()
 }
 
 fn round(x: f64, k: f64) -> f64 {

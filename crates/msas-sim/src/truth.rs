@@ -39,7 +39,7 @@ pub struct Truth {
     pub calibration: Option<CalibrationTruth>,
     /// Network scenario: the train's track and place.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub network: Option<crate::network::NetworkTruth>,
+    pub network: Option<NetworkTruth>,
 }
 
 /// A point on the Earth.
@@ -211,4 +211,50 @@ pub struct CalibrationTruth {
     pub poses: Vec<PoseTruth>,
     /// Reference fluxgate noise, µT.
     pub reference_noise_ut: f64,
+}
+
+/// The train's place, every 0.1 s of a run (in `truth.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NetworkTruth {
+    /// The run's route (`A-X-B`).
+    pub route: String,
+    /// `survey` or `test`.
+    pub kind: String,
+    /// Time of each row, Unix s.
+    pub unix_time_s: Vec<f64>,
+    /// The track of each row.
+    pub track_id: Vec<String>,
+    /// Position along that track, m.
+    pub along_m: Vec<f64>,
+    /// Speed, m/s.
+    pub speed_mps: Vec<f64>,
+    /// Whether the row is in the tunnel (no GNSS).
+    pub in_tunnel: Vec<bool>,
+    /// When the train passes the switch (leaves A for the crossover, or passes the point on
+    /// A or B level with it), Unix s.
+    pub switch_unix_s: Option<f64>,
+}
+
+impl NetworkTruth {
+    /// Distance travelled at each row since the first, m (the speed's magnitude integrated:
+    /// a reversal adds to it).
+    pub fn travelled_m(&self) -> Vec<f64> {
+        let mut travelled = 0.0;
+        (0..self.unix_time_s.len())
+            .map(|i| {
+                if i > 0 {
+                    travelled +=
+                        self.speed_mps[i].abs() * (self.unix_time_s[i] - self.unix_time_s[i - 1]);
+                }
+                travelled
+            })
+            .collect()
+    }
+
+    /// How far the train had travelled when it passed the switch, m.
+    pub fn switch_travelled_m(&self) -> Option<f64> {
+        let at = self.switch_unix_s?;
+        let i = self.unix_time_s.iter().position(|&t| t >= at)?;
+        self.travelled_m().get(i).copied()
+    }
 }

@@ -73,7 +73,7 @@ impl OutputDir {
         columns: &[msas_table::Column],
         rows: impl FnOnce(&mut msas_table::TableWriter) -> msas_table::Result<()>,
     ) -> Result<()> {
-        let partition = crate::export::recording_name(recording)?;
+        let partition = recording_name(recording)?;
         let table_error = |e: msas_table::Error| Error::Data(e.to_string());
         let mut writer =
             msas_table::TableWriter::create(&self.dir, name, &partition, 0, format, columns)
@@ -119,4 +119,15 @@ impl OutputDir {
         self.staged.commit()?;
         Ok(written)
     }
+}
+/// The name a recording goes by in a dataset (its partition) and in a report: its file name
+/// without `.mcap`, checked to be a plain name.
+pub fn recording_name(path: &Path) -> Result<String> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| Error::Input(format!("{}: not a file name", path.display())))?;
+    let name = name.strip_suffix(".mcap").unwrap_or(&name).to_owned();
+    msas_table::check_name(&name).map_err(|e| Error::Input(e.to_string()))?;
+    Ok(name)
 }

@@ -76,17 +76,6 @@ pub struct ExportReport {
     pub warnings: Vec<String>,
 }
 
-/// The partition name of a recording: its file name without `.mcap`.
-pub fn recording_name(path: &Path) -> Result<String> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| Error::Input(format!("{}: not a file name", path.display())))?;
-    let name = name.strip_suffix(".mcap").unwrap_or(&name).to_owned();
-    msas_table::check_name(&name).map_err(|e| Error::Input(e.to_string()))?;
-    Ok(name)
-}
-
 /// Topic patterns, each checked: a malformed one is an error naming it.
 fn patterns(topics: &[String]) -> Result<Vec<glob::Pattern>> {
     topics
@@ -111,7 +100,7 @@ pub fn run(options: &ExportOptions, progress: &mut dyn FnMut(u64, u64)) -> Resul
     let mut names: HashMap<String, PathBuf> = HashMap::new();
     let mut warnings = Vec::new();
     for path in &options.recordings {
-        let name = recording_name(path)?;
+        let name = crate::core::output::recording_name(path)?;
         if let Some(other) = names.insert(name.clone(), path.clone()) {
             return Err(Error::Input(format!(
                 "{} and {} would both be recording={name}: rename one",
