@@ -499,6 +499,8 @@ pub fn tunnel_chart(name: &str, errors: &[(f64, f64, f64)], switch_unix_s: Optio
             .fold(0.0, f64::max);
         chart = chart.with("switch", vec![(s - t0, 0.0), (s - t0, top)], Style::Dashed);
     }
-    chart.y_range = Some((0.0, 2.0));
+    // At least 2 m, and always the largest error: a clipped axis would hide it.
+    let largest = errors.iter().map(|e| e.1).fold(0.0, f64::max);
+    chart.y_range = Some((0.0, (1.1 * largest).clamp(2.0, 50.0)));
     chart.to_svg()
 }

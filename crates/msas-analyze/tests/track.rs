@@ -374,6 +374,7 @@ fn sigma_covers_the_error_without_a_floor() {
     let share = |k: usize| within[k] as f64 / n as f64;
     assert!(n > 5000, "{n} rows");
     let shares = (share(0), share(1), share(2));
+    eprintln!("σ covers 1σ/2σ/3σ {shares:.3?} of {n} rows");
     // The ranges: what a Gaussian error with this σ would give, give or take.
     assert!((0.60..=0.76).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
     assert!((0.90..=0.98).contains(&shares.1), "1σ/2σ/3σ {shares:.3?}");
