@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use crate::localize::runs::LatLon;
+use crate::core::geo::LatLon;
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
 /// signature extraction and localization, neighbouring-train disturbances.

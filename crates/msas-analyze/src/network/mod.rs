@@ -13,8 +13,8 @@ pub mod track;
 
 use serde::{Deserialize, Serialize};
 
+use crate::core::geo::LatLon;
 use crate::error::{Error, Result};
-use crate::localize::runs::LatLon;
 
 /// A line's end lies this close to another line to join it, m (CONTRACT §8).
 pub const JOIN_M: f64 = 1.0;

@@ -156,7 +156,7 @@ pub fn warnings(tracked: &Tracked) -> Vec<String> {
 fn compare(
     network: &Network,
     rows: &[Row],
-    fixes: &[(f64, crate::localize::runs::LatLon)],
+    fixes: &[(f64, crate::core::geo::LatLon)],
 ) -> Vec<(f64, f64, bool)> {
     let plane: Vec<(u64, [f64; 2])> = fixes
         .iter()
@@ -190,7 +190,7 @@ fn compare(
 pub fn against(
     network: &Network,
     rows: &[Row],
-    fixes: &[(f64, crate::localize::runs::LatLon)],
+    fixes: &[(f64, crate::core::geo::LatLon)],
 ) -> Option<Against> {
     let compared = compare(network, rows, fixes);
     let errors: Vec<f64> = compared.iter().map(|c| c.1).collect();
@@ -360,7 +360,7 @@ pub fn write_outputs(
 pub fn errors_over_time(
     network: &Network,
     rows: &[Row],
-    fixes: &[(f64, crate::localize::runs::LatLon)],
+    fixes: &[(f64, crate::core::geo::LatLon)],
 ) -> Vec<(f64, f64)> {
     compare(network, rows, fixes)
         .into_iter()

@@ -11,8 +11,8 @@ use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
 use msas_mcap::Recording;
 
 use super::{Network, Place};
+use crate::core::geo::LatLon;
 use crate::error::{decode, Result};
-use crate::localize::runs::LatLon;
 
 /// Fixes farther than this from every track match nothing, m.
 pub const CANDIDATE_M: f64 = 20.0;

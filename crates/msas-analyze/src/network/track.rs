@@ -34,10 +34,10 @@ use super::field::FieldFilter;
 use super::map::Map;
 use super::Network;
 use crate::core::calfile::CalibrationFile;
+use crate::core::geo::LatLon;
 use crate::core::kinds::SensorId;
 use crate::core::samples::open_recording;
 use crate::error::{decode, Error, Result};
-use crate::localize::runs::LatLon;
 
 /// Length of the magnetic window, m.
 pub const WINDOW_M: f64 = 30.0;
