@@ -52,7 +52,18 @@ fn every_case_equals_scipy_to_1e_9() {
     let g = golden();
     let fs = g["fs"].as_f64().unwrap();
     let x = floats(&g["x"]);
-    for case in g["cases"].as_array().unwrap() {
+    let cases = g["cases"].as_array().unwrap();
+    // Every kind and band of the table is there: an emptied or shortened golden file fails.
+    let kinds: std::collections::BTreeSet<String> = cases
+        .iter()
+        .map(|c| format!("{} {}", c["kind"], c["band"]))
+        .collect();
+    assert!(
+        cases.len() >= 16 && kinds.len() >= 9,
+        "{} cases: {kinds:?}",
+        cases.len()
+    );
+    for case in cases {
         let kind = case["kind"].as_str().unwrap();
         let name = format!(
             "{kind} {} order {} edges {}",
@@ -72,12 +83,13 @@ fn every_case_equals_scipy_to_1e_9() {
                     "lowpass" => Band::LowPass(e[0]),
                     "highpass" => Band::HighPass(e[0]),
                     "bandpass" => Band::BandPass(e[0], e[1]),
-                    _ => Band::BandStop(e[0], e[1]),
+                    "bandstop" => Band::BandStop(e[0], e[1]),
+                    other => panic!("{name}: a band the test does not know: {other}"),
                 };
-                if kind == "butter" {
-                    butter(order, band, fs).unwrap()
-                } else {
-                    cheby2(order, case["rs"].as_f64().unwrap(), band, fs).unwrap()
+                match kind {
+                    "butter" => butter(order, band, fs).unwrap(),
+                    "cheby2" => cheby2(order, case["rs"].as_f64().unwrap(), band, fs).unwrap(),
+                    other => panic!("{name}: a kind the test does not know: {other}"),
                 }
             }
         };
@@ -96,7 +108,9 @@ fn every_case_equals_scipy_to_1e_9() {
 fn cheb2ord_finds_scipys_order_and_natural_frequencies_and_the_design_is_equal() {
     let g = golden();
     let fs = g["fs"].as_f64().unwrap();
-    for case in g["orders"].as_array().unwrap() {
+    let orders = g["orders"].as_array().unwrap();
+    assert!(orders.len() >= 6, "{} order cases", orders.len());
+    for case in orders {
         let band = case["band"].as_str().unwrap();
         let (wp, ws) = (&case["wp"], &case["ws"]);
         let edges = match band {
@@ -108,13 +122,14 @@ fn cheb2ord_finds_scipys_order_and_natural_frequencies_and_the_design_is_equal()
                 pass_hz: wp.as_f64().unwrap(),
                 stop_hz: ws.as_f64().unwrap(),
             },
-            _ => {
+            "bandpass" => {
                 let (p, s) = (floats(wp), floats(ws));
                 Edges::BandPass {
                     pass_hz: (p[0], p[1]),
                     stop_hz: (s[0], s[1]),
                 }
             }
+            other => panic!("cheb2ord: a band the test does not know: {other}"),
         };
         let name = format!("cheb2ord {band} {wp} {ws}");
         let stop_db = case["gstop"].as_f64().unwrap();
@@ -143,7 +158,9 @@ fn welch_equals_scipy_to_1e_9() {
     let g = golden();
     let fs = g["fs"].as_f64().unwrap();
     let x = floats(&g["x"]);
-    for case in g["welch"].as_array().unwrap() {
+    let welch_cases = g["welch"].as_array().unwrap();
+    assert!(welch_cases.len() >= 2, "{} Welch cases", welch_cases.len());
+    for case in welch_cases {
         let nperseg = case["nperseg"].as_u64().unwrap() as usize;
         let (freqs, psd) = welch(&x, fs, nperseg);
         let (want_f, want) = (floats(&case["freqs"]), floats(&case["psd"]));
