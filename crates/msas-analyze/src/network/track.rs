@@ -1688,6 +1688,7 @@ impl Reader {
         let mut newest_ns = 0u64;
         let mut batch = Vec::with_capacity(4096);
         while let Some(m) = messages.next_raw()? {
+            newest_ns = newest_ns.max(m.log_time_ns);
             let (t_ns, event) = match &**m.topic {
                 GNSS_FIX => (m.log_time_ns, Event::Fix(Box::new(decode(path, &m)?))),
                 GNSS_VELOCITY => {
@@ -1707,14 +1708,12 @@ impl Reader {
                     if let Some(c) = &self.cal[k] {
                         b = c.apply(b);
                     }
-                    newest_ns = newest_ns.max(m.log_time_ns);
                     let Some((centre_ns, norm)) = self.field.push(k, m.log_time_ns, b) else {
                         continue;
                     };
                     (centre_ns, Event::Norm(k, norm))
                 }
             };
-            newest_ns = newest_ns.max(m.log_time_ns);
             pending.insert((t_ns, seq), event);
             seq += 1;
             while let Some(entry) = pending.first_entry() {
