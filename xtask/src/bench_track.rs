@@ -277,6 +277,10 @@ pub fn track(args: &[&str]) -> Result<()> {
     let mut figure = None;
     let mut foreign = (0usize, 0usize, 0usize);
     let mut maps = Vec::new();
+    std::fs::create_dir_all(&base)?;
+    let mut cold_csv = String::from(
+        "seed,run,from_unix_s,standing,track,along_m,speed_mps,converged_m,first_locked_m,locked_wrong_rows,last_error_m,last_status\n",
+    );
     for &seed in &args.seeds {
         let dir = base.join(format!(
             "l{}-s{}-{}-seed{seed}",
@@ -385,6 +389,15 @@ pub fn track(args: &[&str]) -> Result<()> {
                 still_starts += usize::from(standing);
                 still_held += usize::from(standing && ok);
                 distances.push(d.unwrap_or(f64::INFINITY));
+                cold_csv.push_str(&cold_start_line(
+                    seed,
+                    mcap,
+                    &network,
+                    &tracked,
+                    &rows[k..],
+                    standing,
+                    d,
+                ));
                 cold_s += s;
                 cold_recorded += to - from;
                 k += 200;
@@ -464,12 +477,59 @@ pub fn track(args: &[&str]) -> Result<()> {
             foreign.1, foreign.0, foreign.2
         );
     }
+    let cold_path = base.join("cold-starts.csv");
+    std::fs::write(&cold_path, cold_csv)?;
+    println!("each cold start: {}", cold_path.display());
     if let Some((name, errors, switch)) = figure {
         let path = base.join("tunnel-error.svg");
         std::fs::write(&path, tunnel_chart(&name, &errors, switch))?;
         println!("the error through the tunnel of {name}: {}", path.display());
     }
     Ok(())
+}
+
+/// One cold start's line of `cold-starts.csv`: where and how fast the train was, how far it
+/// travelled before the estimate held (empty: never), before the first locked row, how many
+/// locked rows were more than 5 m off, and the last row's error and status.
+fn cold_start_line(
+    seed: u64,
+    mcap: &Path,
+    network: &Network,
+    tracked: &[Row],
+    truth: &[TruthRow],
+    standing: bool,
+    converged_m: Option<f64>,
+) -> String {
+    let first = &truth[0];
+    let speed = truth.get(10).map_or(0.0, |t| {
+        (t.travelled_m - first.travelled_m) / (t.unix_time_s - first.unix_time_s)
+    });
+    let paired: Vec<(&Row, &TruthRow)> = pairs(tracked, truth).collect();
+    let err = |r: &Row, t: &TruthRow| {
+        place_error(network, (r.best_track, r.along_m), (t.track, t.along_m))
+    };
+    let first_locked = paired
+        .iter()
+        .find(|(r, _)| r.status.locked())
+        .map(|(_, t)| t.travelled_m - first.travelled_m);
+    let wrong = paired
+        .iter()
+        .filter(|(r, t)| r.status.locked() && err(r, t) > 5.0)
+        .count();
+    let last = paired.last();
+    let opt = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x:.1}"));
+    format!(
+        "{seed},{},{:.1},{standing},{},{:.1},{speed:.1},{},{},{wrong},{},{}\n",
+        (mcap.parent().and_then(Path::file_name))
+            .map_or(String::new(), |s| s.to_string_lossy().into_owned()),
+        first.unix_time_s,
+        network.tracks[first.track].id,
+        first.along_m,
+        opt(converged_m),
+        opt(first_locked),
+        opt(last.map(|(r, t)| err(r, t))),
+        last.map_or("", |(r, _)| r.status.as_str()),
+    )
 }
 
 /// The figure of a run's error through the tunnel: |error| and 2σ against the time in the

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use msas_analyze::network::evaluate::{convergence_m, pairs, score_run, TruthRow};
+use msas_analyze::network::evaluate::{convergence_m, pairs, place_error, score_run, TruthRow};
 use msas_analyze::network::map::{build_map, MapOptions};
 use msas_analyze::network::track::{
     track, track_watched, GnssUse, Row, Status, TrackOptions, Watch,
@@ -18,8 +18,9 @@ use msas_sim::network::{simulate_network, NetworkOptions, NetworkTruth};
 use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
 
-/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`.
-const COLD_START_FLOOR: f64 = 0.7;
+/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 29 of 30 hold on this
+/// world now; the floor leaves room for two more to fail by chance.
+const COLD_START_FLOOR: f64 = 0.9;
 
 struct Scenario {
     _dir: tempfile::TempDir,
@@ -157,8 +158,11 @@ fn through_the_tunnel_the_position_holds_within_the_targets_and_the_switch_is_to
 }
 
 /// The error of each row against the truth at its time, with the truth: along the track
-/// when both are on the same track, else over the track graph (a strict oracle: a row on
-/// the wrong track beside the right one is as far off as the graph says).
+/// when both are on the same track; else, for a row that names a track, over the track
+/// graph (a strict oracle: a row on the wrong track beside the right one is as far off as
+/// the graph says); for a row that names none (just past a switch, before the field tells
+/// the branches apart), the distance to the truth's place, in the plane where that is
+/// shorter.
 fn errors<'a>(
     network: &Network,
     rows: &'a [Row],
@@ -166,10 +170,13 @@ fn errors<'a>(
 ) -> Vec<(&'a Row, &'a TruthRow, f64)> {
     pairs(rows, truth)
         .map(|(r, t)| {
+            let (here, there) = ((r.best_track, r.along_m), (t.track, t.along_m));
             let e = if r.best_track == t.track {
                 (r.along_m - t.along_m).abs()
+            } else if r.track_id.is_none() {
+                place_error(network, here, there)
             } else {
-                network.route_distance_m((r.best_track, r.along_m), (t.track, t.along_m))
+                network.route_distance_m(here, there)
             };
             (r, t, e)
         })
@@ -255,9 +262,15 @@ fn a_stop_in_the_tunnel_holds_the_place_and_says_standstill() {
     let worst = paired
         .iter()
         .filter(|p| p.1.in_tunnel)
-        .map(|p| p.2)
-        .fold(0.0, f64::max);
-    assert!(worst < 5.0, "worst tunnel error {worst:.2} m");
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+        .expect("rows in the tunnel");
+    assert!(
+        worst.2 < 5.0,
+        "worst tunnel error {:.2} m: {:?} against {:?}",
+        worst.2,
+        worst.0,
+        worst.1
+    );
 }
 
 #[test]
@@ -294,6 +307,78 @@ fn a_reversal_is_tracked_backwards_with_a_negative_speed() {
     let sq: f64 = in_tunnel.iter().map(|p| p.2 * p.2).sum();
     let rmse = (sq / in_tunnel.len() as f64).sqrt();
     assert!(rmse < 2.0, "backing through the tunnel: RMSE {rmse:.2} m");
+}
+
+/// Past the switch the train is on the branch or on the straight track, side by side for
+/// the first metres: the filter knows where the train is before it knows which track, and
+/// says so (locked, the track left empty until the field tells them apart), instead of
+/// calling itself lost at every switch.
+#[test]
+fn passing_a_switch_the_filter_stays_locked_while_it_tells_the_tracks_apart() {
+    let s = scenario();
+    let (network, rows, truth) = tracked_with_truth(s, 0);
+    let (_, switch) = truth_rows(&network, &s.tests[0].1);
+    let switch = switch.expect("test-01 takes the crossover");
+    let near: Vec<_> = pairs(&rows, &truth)
+        .filter(|(_, t)| (switch - 10.0..switch + 50.0).contains(&t.travelled_m))
+        .collect();
+    assert!(near.len() >= 20, "{} rows at the switch", near.len());
+    for (r, t) in &near {
+        assert!(r.status.locked(), "at the switch: {r:?} against {t:?}");
+        let e = place_error(&network, (r.best_track, r.along_m), (t.track, t.along_m));
+        assert!(e < 2.0, "{e:.2} m off at the switch: {r:?} against {t:?}");
+    }
+    // 50 m on the branch is named.
+    let named = pairs(&rows, &truth)
+        .filter(|(_, t)| (switch + 50.0..switch + 100.0).contains(&t.travelled_m))
+        .all(|(r, t)| r.track_id.as_deref() == Some(network.tracks[t.track].id.as_str()));
+    assert!(named, "the track is not named 50 m past the switch");
+}
+
+/// Cold starts (no GNSS) where a train leaves a stop: the moment each stop of the test runs
+/// ends (the one in the tunnel, the one before the reversal) and the train passes 1 m/s,
+/// accelerating. A slow window is long in time, so the IMU's bias and the grade bend it; a
+/// fast chance match elsewhere is tempting; and a search held to the speed of wrong
+/// particles keeps them: each held a start like these away from the train.
+#[test]
+fn a_cold_start_leaving_a_stop_finds_the_train() {
+    let s = scenario();
+    let network = network_of(&s.map);
+    let mut starts = 0;
+    for (mcap, truth) in &s.tests {
+        let (rows, _) = truth_rows(&network, truth);
+        for k in 1..rows.len() {
+            let (v0, v1) = (truth.speed_mps[k - 1].abs(), truth.speed_mps[k].abs());
+            let stood = truth.speed_mps[k.saturating_sub(50)..k].contains(&0.0);
+            if !(v0 < 1.0 && v1 >= 1.0 && stood) {
+                continue;
+            }
+            let Some(end) = rows[k..]
+                .iter()
+                .position(|r| r.travelled_m > rows[k].travelled_m + 250.0)
+            else {
+                continue;
+            };
+            let options = TrackOptions {
+                gnss: GnssUse::None,
+                start_unix_s: Some(rows[k].unix_time_s),
+                end_unix_s: Some(rows[k + end].unix_time_s),
+                ..TrackOptions::new(mcap.clone(), s.map.clone())
+            };
+            let (_, tracked) = track(&options, &mut |_| {}).unwrap();
+            let converged = convergence_m(&network, &tracked.rows, &rows, 5.0);
+            starts += 1;
+            assert!(
+                converged.is_some_and(|d| d <= 200.0),
+                "{}: leaving the stop at {:.1} (along {:.0} m on {}), held from {converged:?} m",
+                truth.route,
+                rows[k].unix_time_s,
+                rows[k].along_m,
+                network.tracks[rows[k].track].id
+            );
+        }
+    }
+    assert!(starts >= 2, "{starts} stops left");
 }
 
 #[test]
@@ -383,8 +468,8 @@ fn sigma_covers_the_error_without_a_floor() {
 
 /// Starts every 20 s of both test runs (at speed, standing in the tunnel, backing), each
 /// tracked without GNSS over the next 250 m travelled: the share that holds within 5 m
-/// from 200 m of travel on. The target is 95 %; this is the floor measured now
-/// (docs/analysis.md gives the figures), below which a change has made cold starts worse.
+/// from 200 m of travel on. The target is 95 % (over many worlds: `cargo xtask bench
+/// track`); this is a floor below which a change has made cold starts worse.
 #[test]
 fn a_cold_start_without_gnss_holds_within_5_m_after_200_m() {
     let s = scenario();

@@ -142,19 +142,31 @@ pub fn score_run(
 }
 
 /// How far the train travelled from the first row before the estimate held: from then on
-/// every row within `tolerance_m` on the right track. None if it never did.
+/// every row within `tolerance_m` on the right track. None if it never did. In the first
+/// [`UNDECIDED_AFTER_SWITCH_M`] after the train passed a switch a locked row at the right
+/// place holds whichever track it names: there the straight track and the branch lie side
+/// by side, and the field cannot yet tell them apart (the track is scored from there on, as
+/// in [`score_run`]).
 pub fn convergence_m(
     network: &Network,
     rows: &[Row],
     truth: &[TruthRow],
     tolerance_m: f64,
 ) -> Option<f64> {
+    let after = after_switch_m(network, truth);
+    let index = |t: &TruthRow| {
+        truth
+            .binary_search_by(|x| x.unix_time_s.total_cmp(&t.unix_time_s))
+            .unwrap_or(0)
+    };
     let paired: Vec<(&Row, &TruthRow)> = pairs(rows, truth).collect();
     let start = paired.first()?.1.travelled_m;
     let mut held_from = None;
     for (r, t) in &paired {
-        let good = track_right(network, r, t)
-            && place_error(network, (r.best_track, r.along_m), (t.track, t.along_m)) <= tolerance_m;
+        let near =
+            place_error(network, (r.best_track, r.along_m), (t.track, t.along_m)) <= tolerance_m;
+        let undecided = r.status.locked() && after[index(t)] < UNDECIDED_AFTER_SWITCH_M;
+        let good = near && (track_right(network, r, t) || undecided);
         match (good, held_from) {
             (true, None) => held_from = Some(t.travelled_m - start),
             (false, _) => held_from = None,
@@ -162,4 +174,118 @@ pub fn convergence_m(
         }
     }
     held_from
+}
+
+/// How far past a switch the track is not yet scored, m.
+pub const UNDECIDED_AFTER_SWITCH_M: f64 = 50.0;
+
+/// Per truth row, the distance travelled since the train last passed a junction (onto
+/// another track or past a switch on its own), m; infinite before the first.
+fn after_switch_m(network: &Network, truth: &[TruthRow]) -> Vec<f64> {
+    let mut last = f64::NEG_INFINITY;
+    let mut out = Vec::with_capacity(truth.len());
+    for (i, t) in truth.iter().enumerate() {
+        if let Some(prev) = i.checked_sub(1).map(|k| &truth[k]) {
+            let passed = prev.track != t.track
+                || !network
+                    .junctions_between(t.track, prev.along_m, t.along_m)
+                    .is_empty();
+            if passed {
+                last = t.travelled_m;
+            }
+        }
+        out.push(t.travelled_m - last);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::tests::two_tracks;
+    use crate::network::track::Status;
+
+    /// The train drives A from 0 to 99 m, takes the crossover X (100 m on A) and runs on B
+    /// to 290 m; one truth row per metre, one tracked row per truth row.
+    fn through_the_crossover() -> (Network, Vec<TruthRow>) {
+        let network = two_tracks();
+        let x = network.tracks[2].length_m();
+        let truth = (0..=250)
+            .map(|i| {
+                let d = f64::from(i);
+                let (track, along_m) = if d < 100.0 {
+                    (0, d)
+                } else if d < 100.0 + x {
+                    (2, d - 100.0)
+                } else {
+                    (1, 140.0 + d - 100.0 - x)
+                };
+                TruthRow {
+                    unix_time_s: d,
+                    track,
+                    along_m,
+                    in_tunnel: true,
+                    travelled_m: d,
+                }
+            })
+            .collect();
+        (network, truth)
+    }
+
+    /// The tracked row at the truth's time: on `track` at the truth's place (beside it in
+    /// the plane when that is another track), naming the track or not.
+    fn row(network: &Network, t: &TruthRow, track: usize, named: bool) -> Row {
+        let here = network.tracks[t.track].point(t.along_m);
+        Row {
+            unix_time_s: t.unix_time_s,
+            track_id: named.then(|| network.tracks[track].id.clone()),
+            along_m: network.tracks[track].project(here).along_m,
+            lat: 0.0,
+            lon: 0.0,
+            speed_mps: 1.0,
+            sigma_m: 0.5,
+            gnss_used: false,
+            status: Status::Tracking,
+            probability: vec![0.0; 3],
+            best_track: track,
+        }
+    }
+
+    #[test]
+    fn a_row_that_names_no_track_just_past_a_switch_still_holds() {
+        let (network, truth) = through_the_crossover();
+        // Right everywhere, but for 10 m past the switch: on A beside X, no track named.
+        let rows: Vec<Row> = (truth.iter())
+            .map(|t| {
+                let undecided = t.track == 2 && t.along_m < 10.0;
+                row(&network, t, if undecided { 0 } else { t.track }, !undecided)
+            })
+            .collect();
+        assert_eq!(convergence_m(&network, &rows, &truth, 5.0), Some(0.0));
+    }
+
+    #[test]
+    fn a_wrong_track_after_the_undecided_stretch_is_not_held() {
+        let (network, truth) = through_the_crossover();
+        // Named A beside X: held (the crossover is shorter than the undecided stretch).
+        let beside: Vec<Row> = (truth.iter())
+            .map(|t| row(&network, t, if t.track == 2 { 0 } else { t.track }, true))
+            .collect();
+        assert_eq!(convergence_m(&network, &beside, &truth, 5.0), Some(0.0));
+        // Named A, 4 m beside B, 60-70 m past the crossover's end: held only after it.
+        let wrong: Vec<Row> = (truth.iter())
+            .map(|t| {
+                let on_a = (200.0..=210.0).contains(&t.travelled_m);
+                row(&network, t, if on_a { 0 } else { t.track }, true)
+            })
+            .collect();
+        assert_eq!(convergence_m(&network, &wrong, &truth, 5.0), Some(211.0));
+        // A row that is not locked is never held, switch or not.
+        let mut unsure = beside.clone();
+        for r in &mut unsure {
+            r.status = Status::Lost;
+            r.track_id = None;
+        }
+        assert_eq!(convergence_m(&network, &unsure, &truth, 5.0), None);
+    }
 }

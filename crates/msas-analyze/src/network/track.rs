@@ -41,6 +41,11 @@ use crate::error::{decode, Error, Result};
 
 /// Length of the magnetic window, m.
 pub const WINDOW_M: f64 = 30.0;
+/// The global search's window lasts at least this long, s: the field is low-passed at 7 Hz
+/// ([`super::field`]), so at 60 m/s a 30 m window holds 0.5 s, about seven independent
+/// values, and a chance match somewhere on the network beats the true place; 2.5 s holds
+/// 35 at any speed.
+const SEARCH_WINDOW_S: f64 = 2.5;
 /// Travel between two magnetic updates, m.
 pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
@@ -101,6 +106,12 @@ const INJECTED: f64 = 0.01;
 const CLUSTER_M: f64 = 25.0;
 /// A track is named once its probability is this high.
 pub const NAMED: f64 = 0.8;
+/// Particles on two tracks closer than this are at one place (the straight track and the
+/// branch just past a switch), m: half the narrowest distance between the centre lines of
+/// a double track (3.5 m on old European lines; 4.0 m on new ones and in the simulator).
+const SAME_PLACE_M: f64 = 1.75;
+/// ... when a route over the graph this short joins them, m: a switch behind, not a bridge.
+const BRANCH_ROUTE_M: f64 = 100.0;
 /// The fastest a train goes, m/s (324 km/h): the bound of the speed and of the search.
 pub const MAX_SPEED_MPS: f64 = 90.0;
 /// For this long after leaving a stop the IMU bounds the global search's speeds, s.
@@ -116,6 +127,9 @@ const MIN_SEARCH_SPEED_MPS: f64 = 1.0;
 /// How far past a track's last coordinate a buffer stop may lie, m: the survey's geometry
 /// is good to a few metres.
 const END_SLACK_M: f64 = 2.0;
+/// How far a magnetic window may reach behind a buffer stop, m: the IMU's drift over a
+/// window after a long stop (an uncorrected 0.005 m/s² over 45 s).
+const WINDOW_END_SLACK_M: f64 = 5.0;
 /// Rows every this many ns (0.1 s).
 pub const ROW_NS: u64 = 100_000_000;
 
@@ -297,6 +311,8 @@ struct Particle {
 struct Bin {
     t_s: f64,
     u_mps: f64,
+    /// The time spent moving so far, s: a particle's IMU bias acts on its speed only then.
+    moving_s: f64,
     norm: Vec<f32>,
 }
 
@@ -307,6 +323,28 @@ struct Window {
     backward: Vec<Vec<f32>>,
     tau_s: Vec<f64>,
     a_m: Vec<f64>,
+    /// ∫ (M_now − M(t)) dt from the bin to now, M the time spent moving, s²: a bias b moves
+    /// the bin b times this.
+    moving_s2: Vec<f64>,
+}
+
+/// What the filter's particles say at one time ([`Filter::estimate`]).
+struct Estimate {
+    /// Per track, the weight of the particles on it.
+    prob: Vec<f64>,
+    /// The track that holds the most.
+    best: usize,
+    /// The mean place on it of the cluster around the weighted median, m.
+    along_m: f64,
+    /// The cluster's spread, m.
+    sigma_m: f64,
+    /// Its mean signed speed, m/s.
+    speed_mps: f64,
+    /// Its orientation, +1 or −1.
+    dir: f64,
+    /// The weight of the best track and of the particles on other tracks beside its place
+    /// (the branch just past a switch).
+    place_probability: f64,
 }
 
 /// A switch end as a key: track, place in mm, moving along `along_m`.
@@ -323,6 +361,8 @@ struct Filter<'a> {
     r_ref: Option<f64>,
     /// Per track: the places of its switches, ascending.
     junction_at: Vec<Vec<f64>>,
+    /// Per track: whether its start and its end are buffer stops (no switch there).
+    buffer_stops: Vec<(bool, bool)>,
     /// The best residual, smoothed over a few updates, and the lowest level it has had
     /// (relaxing upward slowly): well above it, the filter may be lost.
     r_fast: Option<f64>,
@@ -360,10 +400,17 @@ impl<'a> Filter<'a> {
         for marks in &mut junction_at {
             marks.sort_by(f64::total_cmp);
         }
+        let buffer_stops = (network.tracks.iter().zip(&junction_at))
+            .map(|(track, marks)| {
+                let near = |at: f64| marks.iter().any(|&m| (m - at).abs() < 1.0);
+                (!near(0.0), !near(track.length_m()))
+            })
+            .collect();
         Filter {
             map,
             network,
             junction_at,
+            buffer_stops,
             particles: Vec::new(),
             target,
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -454,14 +501,26 @@ impl<'a> Filter<'a> {
 
     /// The map cell row at `x` on the particle's track or, behind where it entered, on the
     /// track it came from.
-    fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
-        let (track, along) = match p.hist {
+    fn place_of(&self, p: &Particle, x: f64) -> (usize, f64) {
+        match p.hist {
             Some(h) if h.entered_motion * (x - h.entered_m) < 0.0 => (
                 h.track,
                 h.at_m - h.motion * (h.entered_motion * (h.entered_m - x)),
             ),
             _ => (p.track, x),
-        };
+        }
+    }
+
+    /// Whether a place lies beyond a track's end that has no switch (a buffer stop) by
+    /// more than [`WINDOW_END_SLACK_M`]: no train was ever there.
+    fn beyond_buffer_stop(&self, (track, along): (usize, f64)) -> bool {
+        let (start, end) = self.buffer_stops[track];
+        (start && along < -WINDOW_END_SLACK_M)
+            || (end && along > self.network.tracks[track].length_m() + WINDOW_END_SLACK_M)
+    }
+
+    fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
+        let (track, along) = self.place_of(p, x);
         let cells = &self.map.mean[track];
         let cell = (along / self.map.file.spacing_m).round();
         if cell < 0.0 {
@@ -477,10 +536,18 @@ impl<'a> Filter<'a> {
         let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
         let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
         let mut used = 0;
-        let bins = w.tau_s.iter().zip(&w.a_m).zip(meas).take(MAX_WINDOW_BINS);
-        for ((tau, a), m) in bins {
-            let back = speed_mps * tau - a;
-            if let Some(r) = self.row(p, p.along_m - p.dir * back) {
+        let bins = (w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2).zip(meas)).take(MAX_WINDOW_BINS);
+        for (((tau, a), m2), m) in bins {
+            // The distance behind: the speed now, the IMU's velocity change (the window's
+            // term) and the particle's own bias hypothesis, which acted while it moved.
+            let back = speed_mps * tau - a + p.bias_mps2 * m2;
+            let x = p.along_m - p.dir * back;
+            // A window that reaches behind a buffer stop is not the train's: matched on its
+            // part on the track alone, it would fit better the fewer bins it had left.
+            if self.beyond_buffer_stop(self.place_of(p, x)) {
+                return None;
+            }
+            if let Some(r) = self.row(p, x) {
                 rows[used] = (r, m);
                 used += 1;
             }
@@ -729,8 +796,8 @@ impl<'a> Filter<'a> {
     }
 
     /// The posterior: per track probability, and on the best track (its main direction) the
-    /// mean along, its σ and the mean speed.
-    fn estimate(&self) -> (Vec<f64>, usize, f64, f64, f64, f64) {
+    /// mean along, its σ, the mean speed and how much weight lies at that place.
+    fn estimate(&self) -> Estimate {
         let tracks = self.network.tracks.len();
         let mut prob = vec![0.0; tracks];
         for p in &self.particles {
@@ -786,7 +853,37 @@ impl<'a> Filter<'a> {
         // of the rows at 1 / 2 / 3 σ (an added 0.15 m took 1 σ to 89 %).
         let sigma = var.sqrt();
         let dir = if d >= 0.0 { 1.0 } else { -1.0 };
-        (prob, best, mean, sigma, v, dir)
+        // The weight at the place, whichever track holds it: just past a switch the
+        // particles on the straight track and on the branch lie side by side until the two
+        // part, and the filter knows where the train is before it knows which track. A
+        // parallel track ([`SAME_PLACE_M`] or more away) or one that crosses on a bridge
+        // (no route between them) is another place.
+        let here = self.network.tracks[best].point(mean);
+        let place_probability = self
+            .particles
+            .iter()
+            .filter(|p| {
+                if p.track == best {
+                    return true;
+                }
+                let q = self.network.tracks[p.track].point(p.along_m);
+                super::dist(q, here) <= SAME_PLACE_M
+                    && self
+                        .network
+                        .route_distance_m((best, mean), (p.track, p.along_m))
+                        <= BRANCH_ROUTE_M
+            })
+            .map(|p| p.log_w.exp())
+            .sum();
+        Estimate {
+            prob,
+            best,
+            along_m: mean,
+            sigma_m: sigma,
+            speed_mps: v,
+            dir,
+            place_probability,
+        }
     }
 
     /// The particles' mean speed: its magnitude the weighted mean of theirs, its sign that
@@ -843,7 +940,7 @@ impl<'a> Filter<'a> {
         count: usize,
         speeds_mps: (f64, f64),
     ) -> Vec<Particle> {
-        let mut bands: Vec<(Window, Vec<f64>)> = Vec::new();
+        let mut bands: Vec<(Window, Window, Vec<f64>)> = Vec::new();
         let highest = speeds_mps.1.clamp(MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
         let mut v = speeds_mps.0.clamp(MIN_SEARCH_SPEED_MPS, highest);
         while v <= highest {
@@ -855,15 +952,17 @@ impl<'a> Filter<'a> {
                 v *= 1.05;
             }
             let middle = speeds[speeds.len() / 2];
-            if let Some(w) = window(bins, middle, self.sensors, mirror) {
+            let length_m = WINDOW_M.max(middle * SEARCH_WINDOW_S);
+            if let Some(w) = window(bins, middle, length_m, self.sensors, mirror) {
                 // A thinner window: every other bin.
                 let thin = Window {
                     forward: w.forward.iter().step_by(2).cloned().collect(),
                     backward: w.backward.iter().step_by(2).cloned().collect(),
                     tau_s: w.tau_s.iter().step_by(2).copied().collect(),
                     a_m: w.a_m.iter().step_by(2).copied().collect(),
+                    moving_s2: w.moving_s2.iter().step_by(2).copied().collect(),
                 };
-                bands.push((thin, speeds));
+                bands.push((thin, w, speeds));
             }
         }
         let mut jobs = Vec::new();
@@ -885,23 +984,23 @@ impl<'a> Filter<'a> {
             log_w: 0.0,
             hist: None,
         };
-        let run = |jobs: &[(usize, f64, f64)]| -> Vec<(f64, Particle)> {
+        let run = |jobs: &[(usize, f64, f64)]| -> Vec<(f64, Particle, usize)> {
             let mut out = Vec::with_capacity(jobs.len());
             for &(track, x, dir) in jobs {
-                let mut best = (f64::INFINITY, 0.0);
-                for (w, speeds) in &bands {
+                let mut best = (f64::INFINITY, 0.0, 0);
+                for (band, (w, _, speeds)) in bands.iter().enumerate() {
                     // Driving (speed along the orientation) and backing.
                     for v in speeds.iter().flat_map(|&v| [v, -v]) {
                         let p = candidate(track, x, dir, v);
                         if let Some(r) = self.residual(&p, w, v) {
                             if r < best.0 {
-                                best = (r, v);
+                                best = (r, v, band);
                             }
                         }
                     }
                 }
                 if best.0.is_finite() {
-                    out.push((best.0, candidate(track, x, dir, best.1)));
+                    out.push((best.0, candidate(track, x, dir, best.1), best.2));
                 }
             }
             out
@@ -918,7 +1017,29 @@ impl<'a> Filter<'a> {
         });
         all.sort_by(|x, y| x.0.total_cmp(&y.0));
         all.truncate(count);
-        all.into_iter().map(|(_, p)| p).collect()
+        // The best candidates refined on their band's whole window: the speed between the
+        // grid's 5 % steps (1 % apart) and the place between its metres. A candidate 2.5 %
+        // off in speed drifts 5 m from the train in 200 m, while the particles around it,
+        // all as wrong, agree with each other.
+        all.into_iter()
+            .map(|(_, p, band)| {
+                let w = &bands[band].1;
+                let mut best = (f64::INFINITY, p);
+                for k in -3..=3 {
+                    for dx in [-0.5, 0.0, 0.5] {
+                        let mut q = p;
+                        q.speed_mps = p.speed_mps * (1.0 + 0.01 * f64::from(k));
+                        q.along_m = p.along_m + dx;
+                        if let Some(r) = self.residual(&q, w, q.speed_mps) {
+                            if r < best.0 {
+                                best = (r, q);
+                            }
+                        }
+                    }
+                }
+                best.1
+            })
+            .collect()
     }
 
     /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
@@ -1102,6 +1223,7 @@ fn track_unguarded(
     let mut cur_n = vec![0u32; n];
     let mut bin_start = from_ns - from_ns % BIN_NS;
     let mut u = 0.0f64; // integrated IMU specific force, m/s
+    let mut moving_s = 0.0f64;
     let mut accel_sum = (0.0f64, 0u32);
     let mut accel_sq = 0.0f64;
     let mut last_accel = 0.0;
@@ -1149,6 +1271,9 @@ fn track_unguarded(
             accel_sum = (0.0, 0);
             let a = if imu_topic.is_some() { a - bias } else { 0.0 };
             u += a * dt_s;
+            if !standing {
+                moving_s += dt_s;
+            }
             let norm: Vec<f32> = (0..n)
                 .map(|k| {
                     if cur_n[k] > 0 {
@@ -1164,6 +1289,7 @@ fn track_unguarded(
             bins.push_back(Bin {
                 t_s,
                 u_mps: u,
+                moving_s,
                 norm,
             });
             if bins.len() > MAX_BINS {
@@ -1257,7 +1383,7 @@ fn track_unguarded(
 
             let moving = !standing && (filter.particles.is_empty() || v_now.abs() > 0.5);
             if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
-                if let Some(w) = window(&bins, v_now, n, &mirror) {
+                if let Some(w) = window(&bins, v_now, WINDOW_M, n, &mirror) {
                     if !filter.particles.is_empty() {
                         filter.magnetic_update(&w);
                         last_update_odo = odometry;
@@ -1265,13 +1391,14 @@ fn track_unguarded(
                             filter.resample();
                         }
                     }
-                    let (prob, best, _, sigma, _, _) = if filter.particles.is_empty() {
-                        (vec![0.0], 0, 0.0, f64::INFINITY, 0.0, 1.0)
+                    let (place_probability, sigma) = if filter.particles.is_empty() {
+                        (0.0, f64::INFINITY)
                     } else {
-                        filter.estimate()
+                        let e = filter.estimate();
+                        (e.place_probability, e.sigma_m)
                     };
                     let recent_gnss = t_s - last_gnss_used_s < 5.0;
-                    let settled = prob[best] > 0.95
+                    let settled = place_probability > 0.95
                         && sigma < 5.0
                         && !filter.doubtful()
                         && (recent_gnss || filter.plausible(ever_locked));
@@ -1293,8 +1420,10 @@ fn track_unguarded(
                         if let Some((dv, _)) = since_stop {
                             hi = dv + STOP_SPEED_SLACK_MPS;
                         }
+                        // Particles whose place the field does not confirm know no speed
+                        // either: searched at theirs alone, a wrong start keeps itself.
                         if let Some((m, sd)) = filter.speed_spread() {
-                            if sd < 1.0 {
+                            if sd < 1.0 && filter.plausible(true) {
                                 lo = lo.max(0.7 * m - 1.0);
                                 hi = hi.min(1.3 * m + 1.0);
                             }
@@ -1326,7 +1455,15 @@ fn track_unguarded(
             // Rows.
             while next_row_ns < bin_start && next_row_ns < to_ns {
                 if !filter.particles.is_empty() {
-                    let (prob, best, along, sigma, speed, dir) = filter.estimate();
+                    let Estimate {
+                        prob,
+                        best,
+                        along_m: along,
+                        sigma_m: sigma,
+                        speed_mps: speed,
+                        dir,
+                        place_probability,
+                    } = filter.estimate();
                     // The filter stands at the end of the bin: back to the row's time.
                     let t_row = next_row_ns as f64 / 1e9;
                     let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
@@ -1345,15 +1482,16 @@ fn track_unguarded(
                         0.0
                     };
                     let matched = plausible && (held || plausible_run_m >= PLAUSIBLE_RUN_M);
-                    let sure_now =
-                        prob[best] >= LOCKED && sigma < LOCKED_SIGMA_M && (gnss_recent || matched);
+                    let sure_now = place_probability >= LOCKED
+                        && sigma < LOCKED_SIGMA_M
+                        && (gnss_recent || matched);
                     // A held place is let go after a second of doubt, not at one doubtful
                     // update; it is held again at once.
                     unsure_rows = if sure_now { 0 } else { unsure_rows + 1 };
                     let sure = sure_now
                         || (ever_locked
                             && unsure_rows <= UNSURE_ROWS
-                            && prob[best] >= NAMED
+                            && place_probability >= NAMED
                             && sigma < LOCKED_SIGMA_M);
                     let status = match (sure, standing) {
                         (true, true) => Status::Standstill,
@@ -1570,49 +1708,57 @@ impl Stillness {
     }
 }
 
-/// The window of the last [`WINDOW_M`] travelled (at signed speed `v_now`, the IMU's speed
+/// The window of the last `length_m` travelled (at signed speed `v_now`, the IMU's speed
 /// changes back in time): at most [`MAX_WINDOW_BINS`] bins, picked evenly over the distance
 /// travelled (a stop inside it counts once, not for every bin it lasted), with their time
 /// behind the newest and the IMU's distance term.
-fn window(bins: &Bins, v_now: f64, sensors: usize, mirror: &[Option<usize>]) -> Option<Window> {
+fn window(
+    bins: &Bins,
+    v_now: f64,
+    length_m: f64,
+    sensors: usize,
+    mirror: &[Option<usize>],
+) -> Option<Window> {
     let newest = bins.back()?;
     let v_now = if v_now.abs() < 0.5 {
         0.5f64.copysign(v_now)
     } else {
         v_now
     };
-    let step_m = WINDOW_M / MAX_WINDOW_BINS as f64;
+    let step_m = length_m / MAX_WINDOW_BINS as f64;
     // a_j = ∫ (u_now − u(t)) dt from t_j to now.
     let mut chosen = Vec::new();
     let mut a = 0.0;
+    let mut m2 = 0.0;
     let mut prev = newest;
     let mut path_m = 0.0;
     let mut since_pick_m = f64::INFINITY;
     for b in bins.iter().rev() {
         let dt = prev.t_s - b.t_s;
         a += (newest.u_mps - b.u_mps) * dt;
+        m2 += (newest.moving_s - b.moving_s) * dt;
         // The speed then, as the IMU tells it against the speed now.
         let v_then = v_now - (newest.u_mps - b.u_mps);
         path_m += v_then.abs() * dt;
         since_pick_m += v_then.abs() * dt;
         prev = b;
-        if path_m > WINDOW_M {
+        if path_m > length_m {
             break;
         }
         if since_pick_m >= step_m {
             // The filter stands at the end of the newest bin.
             let tau = newest.t_s + BIN_NS as f64 / 2e9 - b.t_s;
-            chosen.push((b, tau, a));
+            chosen.push((b, tau, a, m2));
             since_pick_m = 0.0;
         }
     }
     if chosen.len() < 10 {
         return None;
     }
-    let forward = chosen.iter().map(|(b, _, _)| b.norm.clone()).collect();
+    let forward = chosen.iter().map(|c| c.0.norm.clone()).collect();
     let backward = chosen
         .iter()
-        .map(|(b, _, _)| {
+        .map(|(b, ..)| {
             (0..sensors)
                 .map(|k| mirror[k].map_or(f32::NAN, |j| b.norm[j]))
                 .collect()
@@ -1623,6 +1769,7 @@ fn window(bins: &Bins, v_now: f64, sensors: usize, mirror: &[Option<usize>]) -> 
         backward,
         tau_s: chosen.iter().map(|c| c.1).collect(),
         a_m: chosen.iter().map(|c| c.2).collect(),
+        moving_s2: chosen.iter().map(|c| c.3).collect(),
     })
 }
 
