@@ -18,8 +18,8 @@ use msas_sim::network::{simulate_network, NetworkOptions, NetworkTruth};
 use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
 
-/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 29 of 30 hold on this
-/// world now; the floor leaves room for two more to fail by chance.
+/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 28 of 30 hold on this
+/// world now (29 with the search's finer first pass, which costs 1.6 times as much).
 const COLD_START_FLOOR: f64 = 0.9;
 
 struct Scenario {

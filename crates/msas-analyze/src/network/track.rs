@@ -17,8 +17,9 @@
 //!   the particles while its weight is above 10⁻⁴, so that a parallel track stays alive until
 //!   the signatures decide.
 //! * **Cold start** (and recovery when lost): a global search of the window over every track,
-//!   direction, position (1 m) and speed (2-40 m/s, 5 % steps), whose best candidates are
-//!   injected as particles (sensor-resetting localization, Lenser & Veloso 2000).
+//!   direction, position (2 m) and speed (1-90 m/s, 5 % steps), whose best candidates are
+//!   refined (1 %, 0.5 m) and injected as particles (sensor-resetting localization, Lenser &
+//!   Veloso 2000).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -35,7 +36,7 @@ use super::map::Map;
 use super::Network;
 use crate::core::calfile::CalibrationFile;
 use crate::core::geo::LatLon;
-use crate::core::kinds::SensorId;
+use crate::core::kinds::{Family, SensorId};
 use crate::core::samples::open_recording;
 use crate::error::{decode, Error, Result};
 
@@ -46,6 +47,10 @@ pub const WINDOW_M: f64 = 30.0;
 /// values, and a chance match somewhere on the network beats the true place; 2.5 s holds
 /// 35 at any speed.
 const SEARCH_WINDOW_S: f64 = 2.5;
+/// The global search's grid of places, m (its best candidates are refined to 0.5 m): the
+/// field is low-passed at 7 Hz and the map built from survey runs at 12-20 m/s, so it
+/// changes over 2-3 m.
+const SEARCH_STEP_M: f64 = 2.0;
 /// Travel between two magnetic updates, m.
 pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
@@ -363,6 +368,11 @@ struct Filter<'a> {
     junction_at: Vec<Vec<f64>>,
     /// Per track: whether its start and its end are buffer stops (no switch there).
     buffer_stops: Vec<(bool, bool)>,
+    /// Every map sensor's index (below [`MAX_SENSORS`]).
+    all_sensors: Vec<usize>,
+    /// The sensors of the global search's first pass: the PNI RM3100s, whose noise is a
+    /// fraction of the KMX62s' (all sensors where fewer than four are PNI).
+    coarse_sensors: Vec<usize>,
     /// The best residual, smoothed over a few updates, and the lowest level it has had
     /// (relaxing upward slowly): well above it, the filter may be lost.
     r_fast: Option<f64>,
@@ -400,6 +410,17 @@ impl<'a> Filter<'a> {
         for marks in &mut junction_at {
             marks.sort_by(f64::total_cmp);
         }
+        let all_sensors: Vec<usize> = (0..map.file.sensors.len().min(MAX_SENSORS)).collect();
+        let pni: Vec<usize> = (all_sensors.iter().copied())
+            .filter(|&k| {
+                SensorId::parse(&map.file.sensors[k]).is_some_and(|s| s.family == Family::Pni)
+            })
+            .collect();
+        let coarse_sensors = if pni.len() >= 4 {
+            pni
+        } else {
+            all_sensors.clone()
+        };
         let buffer_stops = (network.tracks.iter().zip(&junction_at))
             .map(|(track, marks)| {
                 let near = |at: f64| marks.iter().any(|&m| (m - at).abs() < 1.0);
@@ -411,6 +432,8 @@ impl<'a> Filter<'a> {
             network,
             junction_at,
             buffer_stops,
+            all_sensors,
+            coarse_sensors,
             particles: Vec::new(),
             target,
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -532,7 +555,18 @@ impl<'a> Filter<'a> {
 
     /// The fused mean residual of a particle against the window (None without enough data).
     fn residual(&self, p: &Particle, w: &Window, speed_mps: f64) -> Option<f64> {
-        let s = self.sensors.min(MAX_SENSORS);
+        self.residual_over(p, w, speed_mps, &self.all_sensors)
+    }
+
+    /// [`Self::residual`] over some of the sensors (their indices, each below
+    /// [`MAX_SENSORS`]).
+    fn residual_over(
+        &self,
+        p: &Particle,
+        w: &Window,
+        speed_mps: f64,
+        sensors: &[usize],
+    ) -> Option<f64> {
         let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
         let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
         let mut used = 0;
@@ -559,7 +593,7 @@ impl<'a> Filter<'a> {
         let mut sum = [0.0f32; MAX_SENSORS];
         let mut n = [0u32; MAX_SENSORS];
         for (r, m) in rows {
-            for k in 0..s {
+            for &k in sensors {
                 let d = m[k] - r[k];
                 if d.is_finite() {
                     sum[k] += d;
@@ -568,7 +602,7 @@ impl<'a> Filter<'a> {
             }
         }
         let mut offset = [0.0f32; MAX_SENSORS];
-        for k in 0..s {
+        for &k in sensors {
             if n[k] > 0 {
                 offset[k] = sum[k] / n[k] as f32;
             }
@@ -578,7 +612,7 @@ impl<'a> Filter<'a> {
         for (r, m) in rows {
             let mut acc = 0.0f32;
             let mut c = 0u32;
-            for k in 0..s {
+            for &k in sensors {
                 let d = m[k] - r[k] - offset[k];
                 if d.is_finite() {
                     acc += d.abs();
@@ -588,7 +622,7 @@ impl<'a> Filter<'a> {
             total += f64::from(acc);
             count += u64::from(c);
         }
-        (count as usize * 2 >= w.tau_s.len() * s).then(|| total / count as f64)
+        (count as usize * 2 >= w.tau_s.len() * sensors.len()).then(|| total / count as f64)
     }
 
     fn magnetic_update(&mut self, w: &Window) {
@@ -928,11 +962,12 @@ impl<'a> Filter<'a> {
     }
 
     /// The global search: the best candidates over every track, direction of motion,
-    /// position (1 m) and speed ([`MIN_SEARCH_SPEED_MPS`] to [`MAX_SPEED_MPS`], 5 % steps),
-    /// `count` of them, in both orientations and both signs of speed (driving, or backing:
-    /// the array's lateral structure tells the orientation, the IMU the sign). Each band of
-    /// speeds gets a window of [`WINDOW_M`] at its own speed, so that a slow train is matched
-    /// over as many metres as a fast one.
+    /// position ([`SEARCH_STEP_M`]) and speed ([`MIN_SEARCH_SPEED_MPS`] to
+    /// [`MAX_SPEED_MPS`], 5 % steps), `count` of them, in both orientations and both signs of
+    /// speed (driving, or backing: the array's lateral structure tells the orientation, the
+    /// IMU the sign). Each band of speeds gets a window of [`WINDOW_M`] (and at least
+    /// [`SEARCH_WINDOW_S`]) at its own speed, so that a slow train is matched over as many
+    /// metres as a fast one.
     fn search(
         &self,
         bins: &Bins,
@@ -972,7 +1007,7 @@ impl<'a> Filter<'a> {
                 for dir in [1.0, -1.0] {
                     jobs.push((t, x, dir));
                 }
-                x += 1.0;
+                x += SEARCH_STEP_M;
             }
         }
         let candidate = |track, along_m, dir, speed_mps| Particle {
@@ -992,7 +1027,7 @@ impl<'a> Filter<'a> {
                     // Driving (speed along the orientation) and backing.
                     for v in speeds.iter().flat_map(|&v| [v, -v]) {
                         let p = candidate(track, x, dir, v);
-                        if let Some(r) = self.residual(&p, w, v) {
+                        if let Some(r) = self.residual_over(&p, w, v, &self.coarse_sensors) {
                             if r < best.0 {
                                 best = (r, v, band);
                             }
@@ -1016,17 +1051,19 @@ impl<'a> Filter<'a> {
             out
         });
         all.sort_by(|x, y| x.0.total_cmp(&y.0));
-        all.truncate(count);
+        // Refined with every sensor: twice as many as are kept.
+        all.truncate(2 * count);
         // The best candidates refined on their band's whole window: the speed between the
-        // grid's 5 % steps (1 % apart) and the place between its metres. A candidate 2.5 %
+        // grid's 5 % steps (1 % apart) and the place between its points (0.5 m apart). A candidate 2.5 %
         // off in speed drifts 5 m from the train in 200 m, while the particles around it,
         // all as wrong, agree with each other.
-        all.into_iter()
+        let mut refined = all
+            .into_iter()
             .map(|(_, p, band)| {
                 let w = &bands[band].1;
                 let mut best = (f64::INFINITY, p);
                 for k in -3..=3 {
-                    for dx in [-0.5, 0.0, 0.5] {
+                    for dx in [-1.0, -0.5, 0.0, 0.5, 1.0] {
                         let mut q = p;
                         q.speed_mps = p.speed_mps * (1.0 + 0.01 * f64::from(k));
                         q.along_m = p.along_m + dx;
@@ -1037,9 +1074,15 @@ impl<'a> Filter<'a> {
                         }
                     }
                 }
-                best.1
+                (best.0, best.1)
             })
-            .collect()
+            .collect::<Vec<_>>()
+            .into_iter()
+            .filter(|c| c.0.is_finite())
+            .collect::<Vec<_>>();
+        refined.sort_by(|x, y| x.0.total_cmp(&y.0));
+        refined.truncate(count);
+        refined.into_iter().map(|c| c.1).collect()
     }
 
     /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
