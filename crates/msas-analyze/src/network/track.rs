@@ -17,7 +17,7 @@
 //!   the particles while its weight is above 10⁻⁴, so that a parallel track stays alive until
 //!   the signatures decide.
 //! * **Cold start** (and recovery when lost): a global search of the window over every track,
-//!   direction, position (2 m) and speed (1-90 m/s, 5 % steps), whose best candidates are
+//!   direction, position (1 m) and speed (1-90 m/s, 5 % steps), whose best candidates are
 //!   refined (1 %, 0.5 m) and injected as particles (sensor-resetting localization, Lenser &
 //!   Veloso 2000).
 
@@ -47,10 +47,11 @@ pub const WINDOW_M: f64 = 30.0;
 /// values, and a chance match somewhere on the network beats the true place; 2.5 s holds
 /// 35 at any speed.
 const SEARCH_WINDOW_S: f64 = 2.5;
-/// The global search's grid of places, m (its best candidates are refined to 0.5 m): the
+/// The global search's grid of places, m (its best candidates are refined to 0.5 m). The
 /// field is low-passed at 7 Hz and the map built from survey runs at 12-20 m/s, so it
-/// changes over 2-3 m.
-const SEARCH_STEP_M: f64 = 2.0;
+/// changes over 2-3 m, but a 2 m grid took the median distance to a cold start's lock from
+/// 34 to 56 m on seeds 1-3 of the simulated railway, for a search 1.6 times as fast.
+const SEARCH_STEP_M: f64 = 1.0;
 /// Travel between two magnetic updates, m.
 pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
