@@ -337,6 +337,29 @@ fn passing_a_switch_the_filter_stays_locked_while_it_tells_the_tracks_apart() {
     assert!(named, "the track is not named 50 m past the switch");
 }
 
+/// A cold start (no GNSS) at truth row `k`, tracked over the next 250 m travelled: the
+/// distance after which it held within 5 m ([`convergence_m`]). None when the run ends
+/// before 250 m.
+fn cold_start(
+    s: &Scenario,
+    mcap: &Path,
+    network: &Network,
+    rows: &[TruthRow],
+    k: usize,
+) -> Option<Option<f64>> {
+    let end = rows[k..]
+        .iter()
+        .position(|r| r.travelled_m > rows[k].travelled_m + 250.0)?;
+    let options = TrackOptions {
+        gnss: GnssUse::None,
+        start_unix_s: Some(rows[k].unix_time_s),
+        end_unix_s: Some(rows[k + end].unix_time_s),
+        ..TrackOptions::new(mcap.to_path_buf(), s.map.clone())
+    };
+    let (_, tracked) = track(&options, &mut |_| {}).unwrap();
+    Some(convergence_m(network, &tracked.rows, rows, 5.0))
+}
+
 /// Cold starts (no GNSS) where a train leaves a stop: the moment each stop of the test runs
 /// ends (the one in the tunnel, the one before the reversal) and the train passes 1 m/s,
 /// accelerating. A slow window is long in time, so the IMU's bias and the grade bend it; a
@@ -355,20 +378,9 @@ fn a_cold_start_leaving_a_stop_finds_the_train() {
             if !(v0 < 1.0 && v1 >= 1.0 && stood) {
                 continue;
             }
-            let Some(end) = rows[k..]
-                .iter()
-                .position(|r| r.travelled_m > rows[k].travelled_m + 250.0)
-            else {
+            let Some(converged) = cold_start(s, mcap, &network, &rows, k) else {
                 continue;
             };
-            let options = TrackOptions {
-                gnss: GnssUse::None,
-                start_unix_s: Some(rows[k].unix_time_s),
-                end_unix_s: Some(rows[k + end].unix_time_s),
-                ..TrackOptions::new(mcap.clone(), s.map.clone())
-            };
-            let (_, tracked) = track(&options, &mut |_| {}).unwrap();
-            let converged = convergence_m(&network, &tracked.rows, &rows, 5.0);
             starts += 1;
             assert!(
                 converged.is_some_and(|d| d <= 200.0),
@@ -480,20 +492,9 @@ fn a_cold_start_without_gnss_holds_within_5_m_after_200_m() {
     let mut held = 0;
     for (mcap, truth) in &s.tests {
         let (rows, _) = truth_rows(&network, truth);
-        // Starts every 20 s while moving, each tracked over the next 150 m.
+        // Starts every 20 s while moving, each tracked over the next 250 m.
         let mut k = rows.iter().position(|r| r.travelled_m > 20.0).unwrap();
-        while let Some(end) = rows[k..]
-            .iter()
-            .position(|r| r.travelled_m > rows[k].travelled_m + 250.0)
-        {
-            let options = TrackOptions {
-                gnss: GnssUse::None,
-                start_unix_s: Some(rows[k].unix_time_s),
-                end_unix_s: Some(rows[k + end].unix_time_s),
-                ..TrackOptions::new(mcap.clone(), s.map.clone())
-            };
-            let (_, tracked) = track(&options, &mut |_| {}).unwrap();
-            let converged = convergence_m(&network, &tracked.rows, &rows, 5.0);
+        while let Some(converged) = cold_start(s, mcap, &network, &rows, k) {
             starts += 1;
             eprintln!(
                 "cold start at {:.1}: held from {converged:?} m",

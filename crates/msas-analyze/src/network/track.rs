@@ -1075,10 +1075,8 @@ impl<'a> Filter<'a> {
                         }
                     }
                 }
-                (best.0, best.1)
+                best
             })
-            .collect::<Vec<_>>()
-            .into_iter()
             .filter(|c| c.0.is_finite())
             .collect::<Vec<_>>();
         refined.sort_by(|x, y| x.0.total_cmp(&y.0));
