@@ -1,9 +1,9 @@
 //! `cargo xtask fuzz`: the fuzz targets of the recorder (`crates/msas-record/fuzz`: the stream
 //! parser, the CAN decoder, any bytes read as a recording through `msas-mcap`) and of what
 //! the analyses read (`crates/msas-analyze/fuzz`: `map.json`, GeoJSON) for a bounded time
-//! each, with `cargo fuzz` installed into `target/tools` on first use. CI runs the recorder's
-//! three ([`CI_TARGETS`]): an instrumented build of `msas-analyze` (Arrow, Parquet, the
-//! Foxglove SDK) takes longer than CI's budget allows.
+//! each, with `cargo fuzz` installed into `target/tools` on first use. CI runs all five; the
+//! fuzz crates take the libraries without their applications (no command line, serial port
+//! or Foxglove SDK to instrument).
 //!
 //! `cargo fuzz` wants a nightly compiler for its instrumentation flags; with
 //! `RUSTC_BOOTSTRAP=1` the stable toolchain accepts them, and without a sanitizer no nightly
@@ -29,9 +29,6 @@ pub const TARGETS: [(&str, &str); 5] = [
     ("msas-analyze", "geojson"),
 ];
 
-/// The targets CI runs.
-pub const CI_TARGETS: usize = 3;
-
 fn cargo_fuzz(tools: &Path) -> Result<std::path::PathBuf> {
     let bin = tools.join("bin/cargo-fuzz");
     if bin.exists() {
@@ -55,18 +52,9 @@ fn cargo_fuzz(tools: &Path) -> Result<std::path::PathBuf> {
 
 /// Runs every target for `seconds`.
 pub fn run(seconds: u64) -> Result<()> {
-    run_targets(&TARGETS, seconds)
-}
-
-/// Runs CI's targets for `seconds`.
-pub fn run_ci(seconds: u64) -> Result<()> {
-    run_targets(&TARGETS[..CI_TARGETS], seconds)
-}
-
-fn run_targets(targets: &[(&str, &str)], seconds: u64) -> Result<()> {
     let root = root();
     let bin = cargo_fuzz(&root.join("target/tools"))?;
-    for &(krate, target) in targets {
+    for (krate, target) in TARGETS {
         let crate_dir = root.join("crates").join(krate);
         let found = root.join("target/fuzz-corpus").join(target);
         std::fs::create_dir_all(&found)

@@ -16,10 +16,10 @@ use anyhow::{bail, Context as _, Result};
 const HELP: &str = "\
 cargo xtask <task>
 
-  ci                 everything CI runs: fmt --check, clippy -D warnings, the library
-                     without its command line, no import circles, the tests, the
+  ci                 everything CI runs: fmt --check, clippy -D warnings, the libraries
+                     without their applications, no import circles, the tests, the
                      generated-file checks, the interoperability tests and 30 s of
-                     each of the recorder's fuzz targets
+                     each fuzz target
   cycles             fail on an import circle between the top-level modules of any crate
   codegen [--check]  write schemas/msas.dbc and foxglove/msas.layout.json from the default
                      array (--check: fail if stale)
@@ -164,45 +164,92 @@ fn ci() -> Result<()> {
     cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
     cmd(&cargo, &["test", "--workspace", "--doc"])?;
     interop::run()?;
-    fuzz::run_ci(30)
+    fuzz::run(30)
 }
 
-/// The analyses' library builds without its command line, and then neither it nor anything
-/// it depends on brings in clap or indicatif, nor does it depend on anyhow itself.
+/// The application crates whose libraries build without their application feature, and
+/// that feature's name.
+const LIBRARIES: [(&str, &str); 3] = [
+    ("msas-analyze", "cli"),
+    ("msas-record", "app"),
+    ("msas-sim", "cli"),
+];
+
+/// Crates that only an application may bring in: the command line, the terminal, the serial
+/// port and the Foxglove SDK.
+const APPLICATION_ONLY: [&str; 6] = [
+    "clap",
+    "indicatif",
+    "serialport",
+    "ctrlc",
+    "foxglove",
+    "msas-live",
+];
+
+/// Every library crate builds without its application feature, and then neither it nor
+/// anything it depends on brings in [`APPLICATION_ONLY`], nor does it depend on anyhow
+/// itself. The other library crates (msas-wire, msas-mcap, msas-dsp, ...) are checked the
+/// same way with their default features.
 fn library_without_cli(cargo: &str) -> Result<()> {
-    let lib = ["-p", "msas-analyze", "--no-default-features"];
-    cmd(cargo, &[&["check", "--lib"][..], &lib[..]].concat())?;
-    let tree = |depth: &str| -> Result<String> {
-        let args = [
-            &["tree", "-e", "normal", "--prefix", "none", "--depth", depth][..],
-            &lib[..],
-        ]
-        .concat();
-        let out = std::process::Command::new(cargo)
-            .args(args)
-            .current_dir(root())
-            .output()
-            .context("cargo tree")?;
-        if !out.status.success() {
-            bail!(
-                "cargo tree failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+    let metadata = std::process::Command::new(cargo)
+        .args(["metadata", "--format-version", "1", "--no-deps"])
+        .current_dir(root())
+        .output()
+        .context("cargo metadata")?;
+    let metadata: serde_json::Value =
+        serde_json::from_slice(&metadata.stdout).context("cargo metadata's output")?;
+    let members: Vec<String> = metadata["packages"]
+        .as_array()
+        .context("cargo metadata lists no packages")?
+        .iter()
+        .filter_map(|p| p["name"].as_str().map(str::to_owned))
+        .filter(|name| name.starts_with("msas-") && name != "msas-live")
+        .collect();
+    for name in &members {
+        let feature = LIBRARIES.iter().find(|(krate, _)| krate == name);
+        let mut lib = vec!["-p", name.as_str()];
+        if feature.is_some() {
+            lib.push("--no-default-features");
         }
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    };
-    let uses = |text: &str, name: &str| text.lines().any(|l| l.starts_with(&format!("{name} v")));
-    let all = tree("1000")?;
-    let direct = tree("1")?;
-    for name in ["clap", "indicatif"] {
-        if uses(&all, name) {
-            bail!("msas-analyze without its `cli` feature still depends on {name}");
+        cmd(cargo, &[&["check", "--lib"][..], &lib[..]].concat())?;
+        let tree = |depth: &str| -> Result<String> {
+            let args = [
+                &["tree", "-e", "normal", "--prefix", "none", "--depth", depth][..],
+                &lib[..],
+            ]
+            .concat();
+            let out = std::process::Command::new(cargo)
+                .args(args)
+                .current_dir(root())
+                .output()
+                .context("cargo tree")?;
+            if !out.status.success() {
+                bail!(
+                    "cargo tree failed: {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+        };
+        let uses = |text: &str, dep: &str| text.lines().any(|l| l.starts_with(&format!("{dep} v")));
+        let without = match feature {
+            Some((_, f)) => format!(" without its `{f}` feature"),
+            None => String::new(),
+        };
+        let all = tree("1000")?;
+        for dep in APPLICATION_ONLY {
+            if uses(&all, dep) {
+                bail!("{name}{without} still depends on {dep}");
+            }
+        }
+        if uses(&tree("1")?, "anyhow") {
+            bail!("{name}{without} still depends on anyhow");
         }
     }
-    if uses(&direct, "anyhow") {
-        bail!("msas-analyze without its `cli` feature still depends on anyhow");
-    }
-    eprintln!("msas-analyze's library builds without clap, indicatif and anyhow");
+    eprintln!(
+        "the libraries ({}) build without clap, indicatif, the serial port, Ctrl-C, the Foxglove SDK and anyhow",
+        members.join(", ")
+    );
     Ok(())
 }
 

@@ -52,7 +52,7 @@ pub fn send_and_confirm<P: Read + Write + ?Sized>(
         let n = match port.read(&mut buf) {
             Ok(0) => break,
             Ok(n) => n,
-            Err(e) if crate::live::nothing_yet(&e) => continue,
+            Err(e) if nothing_yet(&e) => continue,
             Err(e) => return Err(e),
         };
         pending.extend_from_slice(&buf[..n]);
@@ -69,6 +69,17 @@ pub fn send_and_confirm<P: Read + Write + ?Sized>(
         }
     }
     Ok(false)
+}
+
+/// Whether a read from a port failed only because nothing came in time (the port's timeout,
+/// a signal): try again, the port is still there.
+pub(crate) fn nothing_yet(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::TimedOut
+            | std::io::ErrorKind::Interrupted
+            | std::io::ErrorKind::WouldBlock
+    )
 }
 
 #[cfg(test)]

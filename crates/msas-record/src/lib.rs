@@ -38,12 +38,14 @@
 #![deny(missing_docs)]
 
 pub mod classify;
+#[cfg(feature = "app")]
 pub mod cli;
 pub mod command;
 pub mod convert;
 pub mod gnss;
 pub mod info;
 pub mod line;
+#[cfg(feature = "app")]
 pub mod live;
 pub mod loss;
 pub mod report;

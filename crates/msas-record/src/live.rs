@@ -26,6 +26,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use msas_mcap::{ArrayConfig, WriterOptions};
 
 use crate::classify::{classify, Classified};
+use crate::command::nothing_yet;
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
 use crate::report::Report;
@@ -412,17 +413,6 @@ fn spawn_reader(
             end
         })?;
     Ok((receiver, handle))
-}
-
-/// Whether a read from a port failed only because nothing came in time (the port's timeout,
-/// a signal): try again, the port is still there.
-pub(crate) fn nothing_yet(e: &std::io::Error) -> bool {
-    matches!(
-        e.kind(),
-        std::io::ErrorKind::TimedOut
-            | std::io::ErrorKind::Interrupted
-            | std::io::ErrorKind::WouldBlock
-    )
 }
 
 /// Opens a serial port for recording.

@@ -26,6 +26,7 @@
 pub mod array;
 pub mod calibration;
 pub mod capture;
+#[cfg(feature = "cli")]
 pub mod cli;
 mod consist;
 pub mod drive;

@@ -5,6 +5,7 @@
 
 pub mod evaluate;
 pub mod field;
+#[cfg(feature = "cli")]
 pub mod live;
 pub mod map;
 pub mod output;
