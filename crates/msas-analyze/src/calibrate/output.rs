@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use super::fit::{families, Fit, PosesRow, SensorResult};
 use super::{norm3, CalibrateOptions, CalibrateReport, Pose};
+use crate::core::csv::Table;
 use crate::core::kinds::{Family, SensorId};
 use crate::core::plot::{small_multiples, Chart, Style};
 use crate::core::report::{Figure, Report};
@@ -76,25 +77,32 @@ pub(super) fn write_outputs(
         .map_err(|e| Error::Data(format!("cannot serialise the calibration: {e}")))?;
     write(&options.output, &(json + "\n"), &mut written)?;
 
-    let mut csv = String::from(
-        "sensor,method,poses_used,norm_error_before_max_ut,norm_error_before_rms_ut,norm_error_after_max_ut,norm_error_after_rms_ut,leave_one_out_max_ut,residual_rms_ut\n",
-    );
+    let mut csv = Table::new([
+        "sensor",
+        "method",
+        "poses_used",
+        "norm_error_before_max_ut",
+        "norm_error_before_rms_ut",
+        "norm_error_after_max_ut",
+        "norm_error_after_rms_ut",
+        "leave_one_out_max_ut",
+        "residual_rms_ut",
+    ])?;
     for r in results {
         let opt = |v: Option<f64>| v.map(|x| format!("{x:.6}")).unwrap_or_default();
-        let _ = writeln!(
-            csv,
-            "{},{},{},{:.6},{:.6},{:.6},{:.6},{},{}",
+        csv.row([
             r.id.key(),
-            r.method,
-            r.poses_used,
-            r.norm_error_before_max_ut,
-            r.norm_error_before_rms_ut,
-            r.norm_error_after_max_ut,
-            r.norm_error_after_rms_ut,
+            r.method.to_string(),
+            r.poses_used.to_string(),
+            format!("{:.6}", r.norm_error_before_max_ut),
+            format!("{:.6}", r.norm_error_before_rms_ut),
+            format!("{:.6}", r.norm_error_after_max_ut),
+            format!("{:.6}", r.norm_error_after_rms_ut),
             opt(r.leave_one_out_max_ut),
-            opt(r.residual_rms_ut)
-        );
+            opt(r.residual_rms_ut),
+        ])?;
     }
+    let csv = csv.finish()?;
     write(&sibling(&options.output, ".csv"), &csv, &mut written)?;
 
     // Thesis Figure 3.2: the norm of every sensor over the poses, before and after, one

@@ -23,34 +23,43 @@ pub struct Pose {
 /// Parses `poses.csv`: header `unix_time_s,x_ut,y_ut,z_ut`, one pose a line.
 pub fn read_poses(path: &Path) -> Result<Vec<Pose>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim() == "unix_time_s,x_ut,y_ut,z_ut" => {}
-        _ => {
-            return Err(Error::Input(format!(
-                "{}: the header must be unix_time_s,x_ut,y_ut,z_ut",
-                path.display()
-            )))
-        }
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let header_ok = reader
+        .headers()
+        .is_ok_and(|h| h.iter().eq(["unix_time_s", "x_ut", "y_ut", "z_ut"]));
+    if !header_ok {
+        return Err(Error::Input(format!(
+            "{}: the header must be unix_time_s,x_ut,y_ut,z_ut",
+            path.display()
+        )));
     }
     let mut poses = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
+    for record in reader.records() {
+        let bad = |line: u64, got: &str| {
+            Error::Input(format!(
+                "{}:{line}: expected four numbers, got {got:?}",
+                path.display()
+            ))
+        };
+        let record = record.map_err(|e| {
+            let line = e.position().map_or(0, csv::Position::line);
+            bad(line, &e.to_string())
+        })?;
+        let line = record.position().map_or(0, csv::Position::line);
+        if record.iter().all(str::is_empty) {
             continue;
         }
-        let v: Vec<f64> = line
-            .split(',')
-            .map(|f| f.trim().parse::<f64>())
+        let v: Vec<f64> = record
+            .iter()
+            .map(str::parse::<f64>)
             .collect::<std::result::Result<_, _>>()
             .ok()
             .filter(|v: &Vec<f64>| v.len() == 4 && v.iter().all(|x| x.is_finite()))
-            .ok_or_else(|| {
-                Error::Input(format!(
-                    "{}:{}: expected four numbers, got {line:?}",
-                    path.display(),
-                    i + 1
-                ))
-            })?;
+            .ok_or_else(|| bad(line, &record.iter().collect::<Vec<_>>().join(",")))?;
         poses.push(Pose {
             unix_time_s: v[0],
             reference_ut: Some([v[1], v[2], v[3]]),

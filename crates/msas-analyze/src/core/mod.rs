@@ -1,10 +1,11 @@
 //! What every analysis shares: the names of things ([`kinds`]), opening a recording and the
 //! one pass over its samples ([`samples`]), `calibration.json` ([`calfile`]), places on the
 //! Earth ([`geo`]), statistics
-//! ([`stats`]), the transit detector ([`transit`]), the output folder ([`output`]), SVG
-//! charts ([`plot`]) and `report.html` ([`report`]).
+//! ([`stats`]), the transit detector ([`transit`]), the output folder ([`output`]), CSV
+//! tables ([`csv`]), SVG charts ([`plot`]) and `report.html` ([`report`]).
 
 pub mod calfile;
+pub mod csv;
 pub mod geo;
 pub mod kinds;
 pub(crate) mod output;

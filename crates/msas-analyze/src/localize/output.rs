@@ -13,6 +13,7 @@ use super::{
     DisturbedRow, DisturbedStretch, Exclusion, LocalizeOptions, LocalizeReport, ResultRow,
     RunReport, RESAMPLE_STEP_M,
 };
+use crate::core::csv::Table;
 use crate::core::kinds::{Family, Method};
 use crate::error::{Error, Result};
 
@@ -93,71 +94,98 @@ pub(super) fn write_outputs(
     let json = serde_json::to_string_pretty(&file)
         .map_err(|e| Error::Data(format!("cannot serialise the results: {e}")))?;
     out.write("localization.json", &(json + "\n"))?;
-    let mut csv = String::from("family,method,length_m,threshold_m,accuracy,estimates\n");
+    let mut csv = Table::new([
+        "family",
+        "method",
+        "length_m",
+        "threshold_m",
+        "accuracy",
+        "estimates",
+    ])?;
     for r in &report.results {
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{:.6},{}",
-            r.family, r.method, r.length_m, r.threshold_m, r.accuracy, r.estimates
-        );
+        csv.row([
+            r.family.to_string(),
+            r.method.to_string(),
+            r.length_m.to_string(),
+            r.threshold_m.to_string(),
+            format!("{:.6}", r.accuracy),
+            r.estimates.to_string(),
+        ])?;
     }
-    out.write("localization.csv", &csv)?;
-    let mut est = String::with_capacity(report.estimates.len() * 56);
-    est.push_str("family,method,sensor,length_m,run,true_m,estimate_m,error_m,confidence\n");
+    out.write("localization.csv", &csv.finish()?)?;
+    let mut est = Table::new([
+        "family",
+        "method",
+        "sensor",
+        "length_m",
+        "run",
+        "true_m",
+        "estimate_m",
+        "error_m",
+        "confidence",
+    ])?;
     // Rounded, then printed shortest: the exact fixed-precision formatter is several times
     // slower, and these files have hundreds of thousands of rows.
-    let r1 = |v: f64| (v * 10.0).round() / 10.0;
+    let r1 = |v: f64| ((v * 10.0).round() / 10.0).to_string();
     for e in &report.estimates {
-        let _ = writeln!(
-            est,
-            "{},{},{},{},{},{},{},{},{}",
-            e.family,
-            e.method,
-            e.sensor,
-            e.length_m,
-            e.run,
+        est.row([
+            e.family.to_string(),
+            e.method.to_string(),
+            e.sensor.to_string(),
+            e.length_m.to_string(),
+            e.run.to_string(),
             r1(e.true_m),
             r1(e.estimate_m),
             r1(e.error_m),
-            (e.confidence * 1e4).round() / 1e4
-        );
+            ((e.confidence * 1e4).round() / 1e4).to_string(),
+        ])?;
     }
-    out.write("estimates.csv", &est)?;
-    let mut runs_csv =
-        String::from("run,start_unix_s,end_unix_s,length_m,duration_s,mean_speed_mps\n");
+    out.write("estimates.csv", &est.finish()?)?;
+    let mut runs_csv = Table::new([
+        "run",
+        "start_unix_s",
+        "end_unix_s",
+        "length_m",
+        "duration_s",
+        "mean_speed_mps",
+    ])?;
     for r in &report.runs {
-        let _ = writeln!(
-            runs_csv,
-            "{},{:.3},{:.3},{:.2},{:.2},{:.3}",
-            r.run.number,
-            r.run.start_ns as f64 / 1e9,
-            r.run.end_ns as f64 / 1e9,
-            r.run.length_m,
-            r.duration_s,
-            r.mean_speed_mps
-        );
+        runs_csv.row([
+            r.run.number.to_string(),
+            format!("{:.3}", r.run.start_ns as f64 / 1e9),
+            format!("{:.3}", r.run.end_ns as f64 / 1e9),
+            format!("{:.2}", r.run.length_m),
+            format!("{:.2}", r.duration_s),
+            format!("{:.3}", r.mean_speed_mps),
+        ])?;
     }
-    out.write("runs.csv", &runs_csv)?;
+    out.write("runs.csv", &runs_csv.finish()?)?;
     if let Some(x) = &report.exclusion {
-        let mut csv = String::from(
-            "family,run,from_m,to_m,nearest_element,side,dropped,peak_ratio,coherence\n",
-        );
+        let mut csv = Table::new([
+            "family",
+            "run",
+            "from_m",
+            "to_m",
+            "nearest_element",
+            "side",
+            "dropped",
+            "peak_ratio",
+            "coherence",
+        ])?;
         for s in &x.stretches {
-            let _ = writeln!(
-                csv,
-                "{},{},{:.1},{:.1},{},{},{},{:.2},{:.3}",
-                s.family,
-                s.run,
-                s.from_m,
-                s.to_m,
-                s.nearest_element,
-                s.side.name(),
+            csv.row([
+                s.family.to_string(),
+                s.run.to_string(),
+                format!("{:.1}", s.from_m),
+                format!("{:.1}", s.to_m),
+                s.nearest_element.to_string(),
+                s.side.name().to_owned(),
                 s.dropped.join(" "),
-                s.peak_ratio,
-                s.coherence
-            );
+                format!("{:.2}", s.peak_ratio),
+                format!("{:.3}", s.coherence),
+            ])?;
         }
-        out.write("disturbed.csv", &csv)?;
+        out.write("disturbed.csv", &csv.finish()?)?;
     }
     for (name, svg) in super::plots::plots(report, options) {
         out.figure(&name, &svg, &caption(&name))?;

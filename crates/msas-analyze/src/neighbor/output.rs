@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use super::stream::Kept;
 use super::{NeighborOptions, NeighborReport, Transit};
+use crate::core::csv::Table;
 use crate::core::kinds::{SensorId, Side};
 use crate::core::plot::{Chart, Style};
 use crate::error::{Error, Result};
@@ -57,24 +58,31 @@ pub(super) fn write_outputs(
         };
         data.write(&mut out, &options.recording, format)?;
     }
-    let mut csv = String::from(
-        "transit,start_unix_s,end_unix_s,nearest_element,side,element,peak_ut,normalized\n",
-    );
+    let mut csv = Table::new([
+        "transit",
+        "start_unix_s",
+        "end_unix_s",
+        "nearest_element",
+        "side",
+        "element",
+        "peak_ut",
+        "normalized",
+    ])?;
     for (n, t) in report.transits.iter().enumerate() {
         for (j, e) in report.elements.iter().enumerate() {
-            let _ = writeln!(
-                csv,
-                "{},{:.2},{:.2},{},{},{e},{:.6},{:.6}",
-                n + 1,
-                t.start_unix_s,
-                t.end_unix_s,
-                t.nearest_element,
-                t.side,
-                t.peak_ut[j],
-                t.normalized[j]
-            );
+            csv.row([
+                (n + 1).to_string(),
+                format!("{:.2}", t.start_unix_s),
+                format!("{:.2}", t.end_unix_s),
+                t.nearest_element.to_string(),
+                t.side.to_string(),
+                e.to_string(),
+                format!("{:.6}", t.peak_ut[j]),
+                format!("{:.6}", t.normalized[j]),
+            ])?;
         }
     }
+    let csv = csv.finish()?;
     out.write("transits.csv", &csv)?;
     // Figure 5.2: unfiltered norm with the transit windows.
     let mut chart = Chart::new(

@@ -166,54 +166,59 @@ impl Network {
     /// Reads a GeoJSON `FeatureCollection` of `LineString` features with `properties.id`.
     pub fn from_geojson(text: &str, source: &str) -> Result<Self> {
         let bad = |what: String| Error::Input(format!("{source}: {what}"));
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| bad(format!("not JSON: {e}")))?;
-        let features = value
-            .get("features")
-            .and_then(|f| f.as_array())
-            .ok_or_else(|| bad("not a GeoJSON FeatureCollection (no \"features\")".to_owned()))?;
-        let mut lines: Vec<(String, Vec<LatLon>)> = Vec::new();
-        for (i, f) in features.iter().enumerate() {
-            let geometry = f.get("geometry");
-            let kind = geometry
-                .and_then(|g| g.get("type"))
-                .and_then(|t| t.as_str());
-            if kind != Some("LineString") {
+        let collection = match text.parse::<geojson::GeoJson>() {
+            Ok(geojson::GeoJson::FeatureCollection(c)) => c,
+            Ok(other) => {
+                let kind = match other {
+                    geojson::GeoJson::Geometry(_) => "a Geometry",
+                    _ => "a single Feature",
+                };
                 return Err(bad(format!(
-                    "feature {i} is not a LineString (its geometry type is {})",
-                    kind.unwrap_or("missing")
+                    "not a GeoJSON FeatureCollection (it is {kind})"
                 )));
             }
+            Err(e) if serde_json::from_str::<serde_json::Value>(text).is_err() => {
+                return Err(bad(format!("not JSON: {e}")))
+            }
+            Err(e) => return Err(bad(format!("not GeoJSON: {e}"))),
+        };
+        let mut lines: Vec<(String, Vec<LatLon>)> = Vec::new();
+        for (i, f) in collection.features.iter().enumerate() {
+            let coordinates = match f.geometry.as_ref().map(|g| &g.value) {
+                Some(geojson::GeometryValue::LineString { coordinates }) => coordinates,
+                other => {
+                    return Err(bad(format!(
+                        "feature {i} is not a LineString (its geometry type is {})",
+                        other.map_or("missing", |g| g.type_name())
+                    )))
+                }
+            };
             let id = f
-                .get("properties")
+                .properties
+                .as_ref()
                 .and_then(|p| p.get("id"))
-                .and_then(|id| {
-                    id.as_str()
-                        .map(str::to_owned)
-                        .or_else(|| Some(id.to_string()))
+                .and_then(|id| match id {
+                    serde_json::Value::String(s) => Some(s.clone()),
+                    serde_json::Value::Null => None,
+                    other => Some(other.to_string()),
                 })
-                .filter(|id| !id.is_empty() && id != "null")
+                .filter(|id| !id.is_empty())
                 .ok_or_else(|| bad(format!("feature {i} has no properties.id")))?;
             if lines.iter().any(|(other, _)| *other == id) {
                 return Err(bad(format!("track ID {id:?} is given twice")));
             }
-            let coordinates = geometry
-                .and_then(|g| g.get("coordinates"))
-                .and_then(|c| c.as_array())
-                .ok_or_else(|| bad(format!("track {id:?} has no coordinates")))?;
             let mut points = Vec::with_capacity(coordinates.len());
             for c in coordinates {
-                let lon = c.get(0).and_then(|v| v.as_f64());
-                let lat = c.get(1).and_then(|v| v.as_f64());
-                match (lat, lon) {
-                    (Some(lat), Some(lon))
+                match *c.as_slice() {
+                    [lon, lat, ..]
                         if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) =>
                     {
                         points.push(LatLon { lat, lon });
                     }
                     _ => {
                         return Err(bad(format!(
-                            "track {id:?} has a coordinate that is not [lon, lat]: {c}"
+                            "track {id:?} has a coordinate that is not [lon, lat]: {:?}",
+                            c.as_slice()
                         )))
                     }
                 }
@@ -642,13 +647,22 @@ pub(crate) mod tests {
         for (text, says) in [
             ("{", "not JSON"),
             ("{\"type\":\"FeatureCollection\",\"features\":[]}", "no tracks"),
+            ("{\"features\":[]}", "not GeoJSON"),
             (
-                "{\"features\":[{\"geometry\":{\"type\":\"Point\",\"coordinates\":[1,2]},\"properties\":{\"id\":\"A\"}}]}",
-                "not a LineString",
+                "{\"type\":\"Feature\",\"geometry\":null,\"properties\":null}",
+                "not a GeoJSON FeatureCollection (it is a single Feature)",
             ),
             (
-                "{\"features\":[{\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[1,2],[1,2.001]]},\"properties\":{}}]}",
+                "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"Point\",\"coordinates\":[1,2]},\"properties\":{\"id\":\"A\"}}]}",
+                "not a LineString (its geometry type is Point)",
+            ),
+            (
+                "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[1,2],[1,2.001]]},\"properties\":{}}]}",
                 "no properties.id",
+            ),
+            (
+                "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[1,2],[1,95]]},\"properties\":{\"id\":\"A\"}}]}",
+                "not [lon, lat]",
             ),
         ] {
             let e = Network::from_geojson(text, "t.geojson").unwrap_err().to_string();

@@ -2,7 +2,6 @@
 //! against the GNSS withheld from the filter), `track.mcap` (`/msas/localization`,
 //! `/msas/track`), `probabilities.csv` and the plots.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
@@ -13,6 +12,7 @@ use super::evaluate::{error_stats, place_error};
 use super::placement::match_fixes;
 use super::track::{GnssUse, Row, Status, TrackOptions, Tracked};
 use super::Network;
+use crate::core::csv::Table;
 use crate::core::output::OutputDir;
 use crate::core::plot::{Chart, Style};
 use crate::error::{Error, Result};
@@ -216,33 +216,37 @@ pub fn write_outputs(
     existing: msas_output::Existing,
 ) -> Result<(TrackSummary, Vec<std::path::PathBuf>)> {
     let mut out = OutputDir::create(dir, existing)?;
-    let mut csv =
-        String::from("unix_time_s,track_id,along_m,lat,lon,speed_mps,sigma_m,gnss_used,status\n");
-    let mut probabilities = String::from("unix_time_s");
-    for t in &network.tracks {
-        let _ = write!(probabilities, ",{}", csv_field(&t.id));
-    }
-    probabilities.push('\n');
+    let mut csv = Table::new([
+        "unix_time_s",
+        "track_id",
+        "along_m",
+        "lat",
+        "lon",
+        "speed_mps",
+        "sigma_m",
+        "gnss_used",
+        "status",
+    ])?;
+    let mut probabilities = Table::new(
+        std::iter::once("unix_time_s").chain(network.tracks.iter().map(|t| t.id.as_str())),
+    )?;
     for r in &tracked.rows {
-        let _ = writeln!(
-            csv,
-            "{:.3},{},{:.3},{:.8},{:.8},{:.3},{:.3},{},{}",
-            r.unix_time_s,
-            csv_field(r.track_id.as_deref().unwrap_or("")),
-            r.along_m,
-            r.lat,
-            r.lon,
-            r.speed_mps,
-            r.sigma_m,
-            r.gnss_used,
-            r.status.as_str()
-        );
-        let _ = write!(probabilities, "{:.3}", r.unix_time_s);
-        for p in &r.probability {
-            let _ = write!(probabilities, ",{p:.4}");
-        }
-        probabilities.push('\n');
+        let time = format!("{:.3}", r.unix_time_s);
+        csv.row([
+            time.clone(),
+            r.track_id.clone().unwrap_or_default(),
+            format!("{:.3}", r.along_m),
+            format!("{:.8}", r.lat),
+            format!("{:.8}", r.lon),
+            format!("{:.3}", r.speed_mps),
+            format!("{:.3}", r.sigma_m),
+            r.gnss_used.to_string(),
+            r.status.as_str().to_owned(),
+        ])?;
+        probabilities
+            .row(std::iter::once(time).chain(r.probability.iter().map(|p| format!("{p:.4}"))))?;
     }
+    let (csv, probabilities) = (csv.finish()?, probabilities.finish()?);
     out.write("track.csv", &csv)?;
     out.write("probabilities.csv", &probabilities)?;
     let against_gnss = against(network, &tracked.rows, &tracked.withheld);
@@ -413,38 +417,6 @@ fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {
     Ok(())
 }
 
-/// A CSV field as RFC 4180 writes it: quoted (quotes doubled) when it holds a comma, a
-/// quote or a line end.
-fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
-    if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\"")).into()
-    } else {
-        text.into()
-    }
-}
-
-/// The fields of one RFC 4180 CSV line (a quoted field may hold commas and doubled quotes).
-fn csv_fields(line: &str) -> Vec<String> {
-    let mut fields = Vec::new();
-    let mut field = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                field.push('"');
-                chars.next();
-            }
-            ('"', true) => quoted = false,
-            ('"', false) if field.is_empty() => quoted = true,
-            (',', false) => fields.push(std::mem::take(&mut field)),
-            (c, _) => field.push(c),
-        }
-    }
-    fields.push(field);
-    fields
-}
-
 /// Reads back the rows `track` wrote into `dir` (`track.csv` and `probabilities.csv`).
 pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
     let read = |name: &str| {
@@ -452,25 +424,33 @@ pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
         std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))
     };
     let (track, probabilities) = (read("track.csv")?, read("probabilities.csv")?);
-    let bad = |line: &str| {
+    let (_, track) = crate::core::csv::read(&track, "track.csv")?;
+    let (header, probabilities) = crate::core::csv::read(&probabilities, "probabilities.csv")?;
+    let bad = |line: &[String]| {
         Error::Data(format!(
-            "{}: a row is not of track: {line:?}",
-            dir.display()
+            "{}: a row is not of track: {:?}",
+            dir.display(),
+            line.join(",")
         ))
     };
+    if track.len() != probabilities.len() || header.len() != network.tracks.len() + 1 {
+        return Err(Error::Data(format!(
+            "{}: track.csv and probabilities.csv are not of one tracking on this map",
+            dir.display()
+        )));
+    }
     let mut rows = Vec::new();
-    for (line, p) in track.lines().skip(1).zip(probabilities.lines().skip(1)) {
-        let f = csv_fields(line);
-        let probability: Vec<f64> = csv_fields(p)
+    for (f, p) in track.iter().zip(&probabilities) {
+        let probability: Vec<f64> = p
             .iter()
             .skip(1)
             .map(|x| x.parse().map_err(|_| bad(p)))
             .collect::<Result<_>>()?;
-        if f.len() != 9 || probability.len() != network.tracks.len() {
-            return Err(bad(line));
+        if f.len() != 9 {
+            return Err(bad(f));
         }
-        let status = Status::parse(&f[8]).ok_or_else(|| bad(line))?;
-        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad(line));
+        let status = Status::parse(&f[8]).ok_or_else(|| bad(f))?;
+        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad(f));
         let best_track = (0..probability.len())
             .max_by(|&a, &b| probability[a].total_cmp(&probability[b]))
             .unwrap_or(0);
@@ -494,15 +474,6 @@ pub fn read_rows(dir: &Path, network: &Network) -> Result<Vec<Row>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_track_id_with_a_comma_or_a_quote_is_one_rfc_4180_field() {
-        let ids = ["A", "Loop, east", "the \"old\" line", ""];
-        let line: Vec<String> = ids.iter().map(|id| csv_field(id).into_owned()).collect();
-        let line = line.join(",");
-        assert_eq!(line, "A,\"Loop, east\",\"the \"\"old\"\" line\",");
-        assert_eq!(csv_fields(&line), ids);
-    }
 
     #[test]
     fn the_first_lock_is_the_first_row_that_holds_a_place_and_the_metres_to_it() {
