@@ -111,16 +111,13 @@ pub struct Origin {
     pub altitude_m: f64,
 }
 
-const EARTH_RADIUS_M: f64 = 6_378_137.0;
-
 impl Origin {
-    /// Latitude and longitude of an ENU point (spherical tangent-plane approximation, exact
-    /// to millimetres over the few hundred metres of a route).
+    /// Latitude and longitude of the ground below an ENU point: the place on the WGS 84
+    /// ellipsoid whose east and north in the origin's local tangent plane are the point's
+    /// ([`msas_geo::LocalPlane::from_plane`]; its height is the altitude's business).
     pub fn to_geodetic(&self, enu: Vec3) -> (f64, f64) {
-        let lat = self.latitude_deg + (enu[1] / EARTH_RADIUS_M).to_degrees();
-        let lon = self.longitude_deg
-            + (enu[0] / (EARTH_RADIUS_M * self.latitude_deg.to_radians().cos())).to_degrees();
-        (lat, lon)
+        msas_geo::LocalPlane::new(self.latitude_deg, self.longitude_deg)
+            .from_plane([enu[0], enu[1]])
     }
 }
 

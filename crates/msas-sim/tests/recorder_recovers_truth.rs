@@ -229,10 +229,8 @@ fn gnss_against_truth(
     assert_eq!(fixes.len(), pps.len());
     for (fix, truth) in fixes.iter().zip(&pps) {
         assert_eq!(fix.log_time_ns, truth.utc_s as u64 * 1_000_000_000);
-        let north_m = (fix.message.latitude - truth.lat).to_radians() * 6_378_137.0;
-        let east_m = (fix.message.longitude - truth.lon).to_radians()
-            * 6_378_137.0
-            * truth.lat.to_radians().cos();
+        let [east_m, north_m] = msas_geo::LocalPlane::new(truth.lat, truth.lon)
+            .to_plane(fix.message.latitude, fix.message.longitude);
         let error_m = north_m.hypot(east_m);
         assert!(error_m < 1.0, "fix error {error_m} m at {}", truth.utc_s);
     }

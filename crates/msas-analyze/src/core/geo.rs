@@ -31,12 +31,16 @@ impl LatLon {
             .then_some(LatLon { lat, lon })
     }
 
-    /// East and north of `self` seen from `origin`, m (local tangent plane).
+    /// East and north of `self` seen from `origin`, m: the WGS 84 local tangent plane of
+    /// `origin` ([`msas_geo::LocalPlane::to_plane`]).
     pub fn enu_from(self, origin: LatLon) -> [f64; 2] {
-        const R: f64 = 6_378_137.0;
-        [
-            (self.lon - origin.lon).to_radians() * R * origin.lat.to_radians().cos(),
-            (self.lat - origin.lat).to_radians() * R,
-        ]
+        msas_geo::LocalPlane::new(origin.lat, origin.lon).to_plane(self.lat, self.lon)
+    }
+
+    /// The point whose east and north from `origin` are `plane`, m: the inverse of
+    /// [`enu_from`](Self::enu_from).
+    pub fn from_enu(origin: LatLon, plane: [f64; 2]) -> LatLon {
+        let (lat, lon) = msas_geo::LocalPlane::new(origin.lat, origin.lon).from_plane(plane);
+        LatLon { lat, lon }
     }
 }

@@ -469,12 +469,11 @@ impl Network {
     /// Latitude and longitude of a place on the network.
     pub fn to_geodetic(&self, place: Place) -> LatLon {
         let p = self.tracks[place.0].point(place.1);
-        const R: f64 = 6_378_137.0;
-        let lat0 = self.origin[0];
-        LatLon {
-            lat: lat0 + (p[1] / R).to_degrees(),
-            lon: self.origin[1] + (p[0] / (R * lat0.to_radians().cos())).to_degrees(),
-        }
+        let origin = LatLon {
+            lat: self.origin[0],
+            lon: self.origin[1],
+        };
+        LatLon::from_enu(origin, p)
     }
 
     /// The places the train may continue on when it reaches arc length `at` of `track`
