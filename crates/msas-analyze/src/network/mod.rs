@@ -12,6 +12,7 @@ pub mod output;
 pub mod placement;
 pub mod track;
 
+use petgraph::graph::{NodeIndex, UnGraph};
 use serde::{Deserialize, Serialize};
 
 use crate::core::geo::LatLon;
@@ -138,14 +139,15 @@ pub struct Junction {
     pub b: (usize, f64),
 }
 
-/// The most switches a network may have: the routes between them are an all-pairs table.
-pub const MAX_JUNCTIONS: usize = 500;
+/// The most switches a network may have (a bound on what a file may ask for; routes are
+/// searched per query, so memory grows with the switches, not with their square).
+pub const MAX_JUNCTIONS: usize = 100_000;
 
 /// A place on the network: track index and arc length.
 pub type Place = (usize, f64);
 
 /// The network.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Network {
     /// The local plane's origin.
     pub origin: [f64; 2],
@@ -153,13 +155,23 @@ pub struct Network {
     pub tracks: Vec<TrackLine>,
     /// The switches.
     pub junctions: Vec<Junction>,
-    /// Shortest distances over the graph between junction ends: node `2k` is `junctions[k].a`,
-    /// `2k + 1` is `.b` (the same place, distance 0), m.
+    /// The track graph: node `2k` is `junctions[k].a`, `2k + 1` is `.b` (the same place,
+    /// joined by an edge of 0 m); along each track an edge joins each node to the next, its
+    /// weight their distance, m.
     #[serde(skip)]
-    node_distance_m: Vec<Vec<f64>>,
-    /// The next node on a shortest route from node `u` to node `v`.
+    graph: UnGraph<Place, f64>,
+    /// Per track, its nodes by arc length: (along_m, node).
     #[serde(skip)]
-    node_next: Vec<Vec<usize>>,
+    on_track: Vec<Vec<(f64, NodeIndex)>>,
+}
+
+impl PartialEq for Network {
+    /// Two networks are equal when their tracks and switches are (the graph follows).
+    fn eq(&self, other: &Self) -> bool {
+        self.origin == other.origin
+            && self.tracks == other.tracks
+            && self.junctions == other.junctions
+    }
 }
 
 impl Network {
@@ -285,8 +297,8 @@ impl Network {
             origin,
             tracks,
             junctions,
-            node_distance_m: Vec::new(),
-            node_next: Vec::new(),
+            graph: UnGraph::default(),
+            on_track: Vec::new(),
         };
         network.index();
         network
@@ -347,96 +359,98 @@ impl Network {
         Ok(())
     }
 
-    /// Computes the distances between junction ends (Floyd–Warshall over a few nodes).
+    /// Builds the track graph of the switches (after reading a network or changing it).
     pub fn index(&mut self) {
-        let nodes: Vec<Place> = self.junctions.iter().flat_map(|j| [j.a, j.b]).collect();
-        let n = nodes.len();
-        let mut d = vec![vec![f64::INFINITY; n]; n];
-        let mut next: Vec<Vec<usize>> = (0..n).map(|_| (0..n).collect()).collect();
-        for (u, pu) in nodes.iter().enumerate() {
-            for (v, pv) in nodes.iter().enumerate() {
-                if u == v || u / 2 == v / 2 {
-                    d[u][v] = 0.0;
-                } else if pu.0 == pv.0 {
-                    d[u][v] = (pu.1 - pv.1).abs();
+        let mut graph = UnGraph::with_capacity(2 * self.junctions.len(), 3 * self.junctions.len());
+        let mut on_track: Vec<Vec<(f64, NodeIndex)>> = vec![Vec::new(); self.tracks.len()];
+        for j in &self.junctions {
+            let (a, b) = (graph.add_node(j.a), graph.add_node(j.b));
+            graph.add_edge(a, b, 0.0);
+            for (node, (track, along_m)) in [(a, j.a), (b, j.b)] {
+                if let Some(list) = on_track.get_mut(track) {
+                    list.push((along_m, node));
                 }
             }
         }
-        for k in 0..n {
-            for u in 0..n {
-                for v in 0..n {
-                    let via = d[u][k] + d[k][v];
-                    if via < d[u][v] {
-                        d[u][v] = via;
-                        next[u][v] = next[u][k];
+        for list in &mut on_track {
+            list.sort_by(|x, y| x.0.total_cmp(&y.0));
+            for w in list.windows(2) {
+                graph.add_edge(w[0].1, w[1].1, (w[1].0 - w[0].0).abs());
+            }
+        }
+        self.graph = graph;
+        self.on_track = on_track;
+    }
+
+    /// The nodes a route from `p` leaves by: the nearest switch end on its track behind it
+    /// and ahead of it, with the distance to each.
+    fn exits(&self, p: Place) -> impl Iterator<Item = (NodeIndex, f64)> + '_ {
+        let list = self.on_track.get(p.0).map_or(&[][..], Vec::as_slice);
+        let i = list.partition_point(|n| n.0 < p.1);
+        [i.checked_sub(1), (i < list.len()).then_some(i)]
+            .into_iter()
+            .flatten()
+            .map(move |k| (list[k].1, (p.1 - list[k].0).abs()))
+    }
+
+    /// The shortest route between two places over the switches: its length and its nodes.
+    /// `None` when no track joins them or the direct way along one track is as short.
+    fn shortest(&self, p: Place, q: Place) -> (f64, Option<Vec<NodeIndex>>) {
+        let mut best = if p.0 == q.0 {
+            ((p.1 - q.1).abs(), None)
+        } else {
+            (f64::INFINITY, None)
+        };
+        for (start, to_start) in self.exits(p) {
+            for (goal, from_goal) in self.exits(q) {
+                let found = petgraph::algo::astar(
+                    &self.graph,
+                    start,
+                    |n| n == goal,
+                    |e| *e.weight(),
+                    |_| 0.0,
+                );
+                if let Some((d, path)) = found {
+                    let d = to_start + d + from_goal;
+                    if d < best.0 - 1e-9 {
+                        best = (d, Some(path));
                     }
                 }
             }
         }
-        self.node_distance_m = d;
-        self.node_next = next;
-    }
-
-    fn nodes(&self) -> impl Iterator<Item = (usize, Place)> + '_ {
-        self.junctions.iter().flat_map(|j| [j.a, j.b]).enumerate()
+        best
     }
 
     /// Shortest distance over the track graph between two places, m (infinite when no
     /// track joins them).
     pub fn route_distance_m(&self, p: Place, q: Place) -> f64 {
-        let mut best = if p.0 == q.0 {
-            (p.1 - q.1).abs()
-        } else {
-            f64::INFINITY
-        };
-        for (u, pu) in self.nodes().filter(|(_, n)| n.0 == p.0) {
-            for (v, pv) in self.nodes().filter(|(_, n)| n.0 == q.0) {
-                let d = (p.1 - pu.1).abs() + self.node_distance_m[u][v] + (q.1 - pv.1).abs();
-                best = best.min(d);
-            }
-        }
-        best
+        self.shortest(p, q).0
     }
 
     /// The stretches of track of the shortest route from `p` to `q`, in order: (track, from,
     /// to) with `from > to` where the route runs against `along_m`. Empty when none joins
     /// them.
     pub fn route(&self, p: Place, q: Place) -> Vec<(usize, f64, f64)> {
-        let mut best = if p.0 == q.0 {
-            ((p.1 - q.1).abs(), None)
-        } else {
-            (f64::INFINITY, None)
-        };
-        for (u, pu) in self.nodes().filter(|(_, n)| n.0 == p.0) {
-            for (v, pv) in self.nodes().filter(|(_, n)| n.0 == q.0) {
-                let d = (p.1 - pu.1).abs() + self.node_distance_m[u][v] + (q.1 - pv.1).abs();
-                if d < best.0 - 1e-9 {
-                    best = (d, Some((u, v)));
-                }
-            }
-        }
-        if !best.0.is_finite() {
+        let (d, path) = self.shortest(p, q);
+        if !d.is_finite() {
             return Vec::new();
         }
-        let Some((u, v)) = best.1 else {
+        let Some(path) = path else {
             return vec![(p.0, p.1, q.1)];
         };
-        let nodes: Vec<Place> = self.nodes().map(|(_, n)| n).collect();
-        let mut path = vec![u];
-        while let Some(&last) = path.last() {
-            if last == v || path.len() > nodes.len() {
-                break;
-            }
-            path.push(self.node_next[last][v]);
-        }
-        let mut legs = vec![(p.0, p.1, nodes[u].1)];
+        let place = |n: NodeIndex| self.graph[n];
+        let (Some(&first), Some(&last)) = (path.first(), path.last()) else {
+            return vec![(p.0, p.1, q.1)];
+        };
+        let mut legs = vec![(p.0, p.1, place(first).1)];
         for w in path.windows(2) {
-            let (a, b) = (nodes[w[0]], nodes[w[1]]);
-            if w[0] / 2 != w[1] / 2 {
+            let (a, b) = (place(w[0]), place(w[1]));
+            // Two ends of one switch are one place on two tracks: no stretch between them.
+            if w[0].index() / 2 != w[1].index() / 2 {
                 legs.push((a.0, a.1, b.1));
             }
         }
-        legs.push((q.0, nodes[v].1, q.1));
+        legs.push((q.0, place(last).1, q.1));
         legs.retain(|l| (l.1 - l.2).abs() > 1e-9);
         if legs.is_empty() {
             legs.push((q.0, q.1, q.1));
@@ -626,6 +640,40 @@ pub(crate) mod tests {
         let legs = n.route((0, 90.0), (1, 150.0));
         assert_eq!(legs.iter().map(|l| l.0).collect::<Vec<_>>(), vec![0, 2, 1]);
         assert!((legs[1].2 - x).abs() < 1e-6 && (legs[2].1 - 140.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn routes_on_a_network_of_thousands_of_switches_are_searched_not_tabulated() {
+        // Two 20 km tracks, 4 m apart, and 1 500 crossovers from A at x to B at x + 40 m:
+        // 3 000 switches, 6 000 graph nodes (an all-pairs table would be 2·10¹¹ steps).
+        let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [20_000.0, 0.0]]);
+        let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [20_000.0, -4.0]]);
+        let mut tracks = vec![a, b];
+        let xs: Vec<f64> = (0..1500).map(|k| 10.0 + 13.3 * k as f64).collect();
+        for (k, x) in xs.iter().enumerate() {
+            tracks.push(TrackLine::new(
+                format!("X{k}"),
+                vec![[*x, 0.0], [x + 40.0, -4.0]],
+            ));
+        }
+        let n = Network::from_tracks([48.0, 11.0], tracks);
+        assert_eq!(n.junctions.len(), 3000);
+        let crossing = 40f64.hypot(4.0);
+        // Forwards from A to B: along A, over any crossover, along B.
+        let d = n.route_distance_m((0, 5.0), (1, 19_995.0));
+        assert!((d - (19_995.0 - 5.0 - 40.0 + crossing)).abs() < 1e-6, "{d}");
+        // From B back to A: the best crossover is the one whose two ends bracket the places.
+        let expected = xs
+            .iter()
+            .map(|x| (100.0 - (x + 40.0)).abs() + crossing + (x - 50.0).abs())
+            .fold(f64::INFINITY, f64::min);
+        let d = n.route_distance_m((1, 100.0), (0, 50.0));
+        assert!((d - expected).abs() < 1e-6, "{d} against {expected}");
+        let legs = n.route((1, 100.0), (0, 50.0));
+        let total: f64 = legs.iter().map(|l| (l.2 - l.1).abs()).sum();
+        assert!((total - expected).abs() < 1e-6, "{legs:?}");
+        assert_eq!(legs.first().map(|l| l.0), Some(1));
+        assert_eq!(legs.last().map(|l| l.0), Some(0));
     }
 
     #[test]
