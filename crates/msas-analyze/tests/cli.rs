@@ -44,6 +44,35 @@ fn calibrating_the_committed_session_prints_the_table() {
     assert!(ok, "{stderr}");
     assert!(stdout.contains("e03/kmx   reference      8"), "{stdout}");
     assert!(stdout.contains("thesis Table 3.1"), "{stdout}");
+    // The calibration written is the session's true one (truth.json): every sensor's
+    // correction of a reading of the Earth field's size agrees within 0.3 µT.
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("truth.json")).unwrap()).unwrap();
+    let written: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("calibration.json")).unwrap(),
+    )
+    .unwrap();
+    let sensors = truth["sensors"].as_object().unwrap();
+    let fitted_keys: Vec<&String> = written["sensors"].as_object().unwrap().keys().collect();
+    assert_eq!(fitted_keys, sensors.keys().collect::<Vec<_>>());
+    let apply = |s: &serde_json::Value, m: [f64; 3]| -> Vec<f64> {
+        (0..3)
+            .map(|i| {
+                (0..3)
+                    .map(|j| s["A"][i][j].as_f64().unwrap() * m[j])
+                    .sum::<f64>()
+                    + s["b"][i].as_f64().unwrap()
+            })
+            .collect()
+    };
+    for (key, true_one) in sensors {
+        let fitted = &written["sensors"][key];
+        for m in [[48.0, 0.0, 0.0], [0.0, -48.0, 0.0], [20.0, 20.0, 40.0]] {
+            let (want, got) = (apply(true_one, m), apply(fitted, m));
+            let off = (0..3).map(|i| (want[i] - got[i]).abs()).fold(0.0, f64::max);
+            assert!(off < 0.3, "{key} at {m:?}: {got:?} against {want:?}");
+        }
+    }
     for f in [
         "calibration.json",
         "calibration.csv",
@@ -78,7 +107,25 @@ fn bad_recordings_are_one_line_and_write_nothing() {
 }
 
 #[test]
-fn southern_and_western_coordinates_are_accepted() {
+fn southern_and_western_coordinates_are_parsed_as_negative_degrees() {
+    use clap::Parser as _;
+    use msas_analyze::cli::{Cli, Command};
+    let cli = Cli::try_parse_from([
+        "msas-analyze",
+        "localize",
+        "rec.mcap",
+        "--start",
+        "-33.9,-18.4",
+        "--end",
+        "-33.8,-18.5",
+    ])
+    .unwrap();
+    let Command::Localize { start, end, .. } = cli.command else {
+        panic!("not localize: {:?}", cli.command);
+    };
+    assert_eq!((start.lat, start.lon), (-33.9, -18.4));
+    assert_eq!((end.lat, end.lon), (-33.8, -18.5));
+    // Through the binary, they pass to the recording, which is missing.
     let (ok, _, stderr) = analyze(&[
         "localize".as_ref(),
         "/nonexistent.mcap".as_ref(),

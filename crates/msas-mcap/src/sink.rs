@@ -235,7 +235,9 @@ mod tests {
             timestamp: Timestamp::from_ns(5),
             sentence: "$GPTXT*00".to_owned(),
         };
-        let json_len = serde_json::to_vec(&m).unwrap().len() as u64;
+        // The message as CONTRACT §5 writes it: a Foxglove time, then the sentence.
+        let json = r#"{"timestamp":{"sec":0,"nsec":5},"sentence":"$GPTXT*00"}"#;
+        let json_len = json.len() as u64;
         for t in [30, 10, 20] {
             sink.write(a, t, t, &m).unwrap();
         }

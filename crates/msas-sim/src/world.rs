@@ -303,15 +303,26 @@ mod tests {
 
     #[test]
     fn interference_has_the_rms_asked_for_and_none_when_zero() {
+        // 0.1 µT asked: 95 % of it common to the array, a gradient of 30 % across its 2 m.
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let i = Interference::new(0.1, &mut rng);
-        let n = 200_000;
-        let rms = ((0..n)
-            .map(|k| i.field_ut(k as f64 * 0.005, 0.0)[0].powi(2))
-            .sum::<f64>()
-            / n as f64)
-            .sqrt();
-        assert!((rms - 0.095).abs() < 0.03, "{rms}");
+        // An hour at 50 Hz: every tone (0.3-20 s) many times over.
+        let times: Vec<f64> = (0..180_000).map(|k| k as f64 * 0.02).collect();
+        let rms = |f: &dyn Fn(f64) -> f64| {
+            (times.iter().map(|&t| f(t).powi(2)).sum::<f64>() / times.len() as f64).sqrt()
+        };
+        for axis in 0..3 {
+            let common = rms(&|t| i.field_ut(t, 0.0)[axis]);
+            assert!(
+                (common / 0.095 - 1.0).abs() < 0.05,
+                "axis {axis}: {common} µT"
+            );
+            let across = rms(&|t| i.field_ut(t, 1.0)[axis] - i.field_ut(t, 0.0)[axis]);
+            assert!(
+                (across / 0.015 - 1.0).abs() < 0.1,
+                "axis {axis}: {across} µT/m"
+            );
+        }
         let none = Interference::new(0.0, &mut rng);
         assert_eq!(none.field_ut(12.0, 1.0), [0.0; 3]);
     }

@@ -33,7 +33,31 @@ fn a_calibration_session_writes_capture_truth_and_poses() {
     }
     let poses = std::fs::read_to_string(out.join("poses.csv")).unwrap();
     assert!(poses.starts_with("unix_time_s,x_ut,y_ut,z_ut\n"));
-    assert_eq!(poses.lines().count(), 5);
+    // One reference reading per pose, inside its still period, the pose's true field within
+    // the reference fluxgate's noise (truth.json).
+    let truth: msas_sim::truth::Truth =
+        serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).unwrap()).unwrap();
+    let calibration = truth.calibration.unwrap();
+    let rows: Vec<Vec<f64>> = poses
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(calibration.poses.len(), 4);
+    let tolerance = 5.0 * calibration.reference_noise_ut.max(1e-3);
+    for (row, pose) in rows.iter().zip(&calibration.poses) {
+        assert!(
+            (pose.start_unix_s..=pose.end_unix_s).contains(&row[0]),
+            "{row:?} outside {pose:?}"
+        );
+        for axis in 0..3 {
+            assert!(
+                (row[1 + axis] - pose.field_ut[axis]).abs() < tolerance,
+                "{row:?} against {pose:?}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -135,10 +135,17 @@ fn sensor_noise_is_that_of_thesis_table_2_1() {
                     (got / expected - 1.0).abs() < 0.15,
                     "{family} e{element} axis {axis}: {got} µT, expected {expected}"
                 );
+                // truth.json tells the noise the readings have (quantisation taken out).
+                let key = format!("e{:02}/{family}", element + 1);
+                let told = out.truth.sensors[&key].noise_ut;
+                let measured = (got * got - scale * scale / 12.0).max(0.0).sqrt();
+                assert!(
+                    (measured / told - 1.0).abs() < 0.2,
+                    "{key} axis {axis}: truth.json says {told} µT, the readings {measured} µT"
+                );
             }
         }
     }
-    assert_eq!(out.truth.sensors["e01/pni"].noise_ut, 0.02);
 }
 
 #[test]
