@@ -7,7 +7,6 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _, Result};
-use msas_analyze::network::evaluate::{convergence_m, pairs, place_error, score_run, TruthRow};
 use msas_analyze::network::map::Map;
 use msas_analyze::network::output::read_rows;
 use msas_analyze::network::track::Row;
@@ -16,6 +15,7 @@ use msas_sim::network::{NetworkInfo, NetworkTruth};
 use msas_sim::truth::Truth;
 
 use crate::root;
+use crate::score::{convergence_m, error_m, pairs, score_run, TruthRow};
 
 fn run(program: &str, args: &[&std::ffi::OsStr]) -> Result<f64> {
     let started = Instant::now();
@@ -202,10 +202,7 @@ fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkIn
 /// Every row's error against the truth at its time: (error m, σ m, status locked).
 fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, f64, bool)> {
     pairs(rows, truth)
-        .map(|(r, t)| {
-            let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
-            (e, r.sigma_m, r.status.locked())
-        })
+        .map(|(r, t)| (error_m(network, r, t), r.sigma_m, r.status.locked()))
         .collect()
 }
 
@@ -505,9 +502,7 @@ fn cold_start_line(
         (t.travelled_m - first.travelled_m) / (t.unix_time_s - first.unix_time_s)
     });
     let paired: Vec<(&Row, &TruthRow)> = pairs(tracked, truth).collect();
-    let err = |r: &Row, t: &TruthRow| {
-        place_error(network, (r.best_track, r.along_m), (t.track, t.along_m))
-    };
+    let err = |r: &Row, t: &TruthRow| error_m(network, r, t);
     let first_locked = paired
         .iter()
         .find(|(r, _)| r.status.locked())

@@ -7,6 +7,9 @@ mod docs;
 mod fuzz;
 mod interop;
 mod layout;
+/// The tracking tests' oracle, shared with `crates/msas-analyze/tests/track.rs`.
+#[path = "../../crates/msas-analyze/tests/score/mod.rs"]
+mod score;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};

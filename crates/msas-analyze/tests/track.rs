@@ -8,7 +8,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use msas_analyze::network::evaluate::{convergence_m, pairs, place_error, score_run, TruthRow};
 use msas_analyze::network::map::{build_map, MapOptions};
 use msas_analyze::network::track::{
     track, track_watched, GnssUse, Row, Status, TrackOptions, Watch,
@@ -17,6 +16,9 @@ use msas_analyze::network::Network;
 use msas_sim::network::{simulate_network, NetworkOptions, NetworkTruth};
 use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
+
+mod score;
+use score::{convergence_m, error_m, pairs, score_run, TruthRow};
 
 /// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 26 of 30 hold on this
 /// world now (29 with every sensor in the global search's first pass; over the benchmark's
@@ -159,29 +161,15 @@ fn through_the_tunnel_the_position_holds_within_the_targets_and_the_switch_is_to
     }
 }
 
-/// The error of each row against the truth at its time, with the truth: along the track
-/// when both are on the same track; else, for a row that names a track, over the track
-/// graph (a strict oracle: a row on the wrong track beside the right one is as far off as
-/// the graph says); for a row that names none (just past a switch, before the field tells
-/// the branches apart), the distance to the truth's place, in the plane where that is
-/// shorter.
+/// Each row with the truth at its time and its error ([`score::error_m`], strict: along the
+/// true track, over the graph for a row that names another track).
 fn errors<'a>(
     network: &Network,
     rows: &'a [Row],
     truth: &'a [TruthRow],
 ) -> Vec<(&'a Row, &'a TruthRow, f64)> {
     pairs(rows, truth)
-        .map(|(r, t)| {
-            let (here, there) = ((r.best_track, r.along_m), (t.track, t.along_m));
-            let e = if r.best_track == t.track {
-                (r.along_m - t.along_m).abs()
-            } else if r.track_id.is_none() {
-                place_error(network, here, there)
-            } else {
-                network.route_distance_m(here, there)
-            };
-            (r, t, e)
-        })
+        .map(|(r, t)| (r, t, error_m(network, r, t)))
         .collect()
 }
 
@@ -327,7 +315,7 @@ fn passing_a_switch_the_filter_stays_locked_while_it_tells_the_tracks_apart() {
     assert!(near.len() >= 20, "{} rows at the switch", near.len());
     for (r, t) in &near {
         assert!(r.status.locked(), "at the switch: {r:?} against {t:?}");
-        let e = place_error(&network, (r.best_track, r.along_m), (t.track, t.along_m));
+        let e = error_m(&network, r, t);
         assert!(e < 2.0, "{e:.2} m off at the switch: {r:?} against {t:?}");
     }
     // 50 m on the branch is named.

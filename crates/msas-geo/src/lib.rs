@@ -109,7 +109,8 @@ impl LocalPlane {
             p[1] - self.origin_ecef[1],
             p[2] - self.origin_ecef[2],
         ];
-        self.axes.map(|axis| axis[0] * d[0] + axis[1] * d[1] + axis[2] * d[2])
+        self.axes
+            .map(|axis| axis[0] * d[0] + axis[1] * d[1] + axis[2] * d[2])
     }
 
     /// The geodetic position of east, north and up: (latitude, longitude in degrees,
@@ -167,7 +168,10 @@ mod tests {
             [47.9, 11.3, 0.0],
             [-20561.52155420041, -26315.36782345657, -87.4314896911801],
         ),
-        ([48.5, 11.575, 250.0], [0.0, 40365.64851785303, 122.12902550573926]),
+        (
+            [48.5, 11.575, 250.0],
+            [0.0, 40365.64851785303, 122.12902550573926],
+        ),
     ];
 
     #[test]
@@ -189,7 +193,10 @@ mod tests {
         let plane = LocalPlane::new(48.137, 11.575);
         for ([lat, lon, h], _) in PYMAP3D {
             let (la, lo, he) = plane.geodetic(plane.enu(lat, lon, h));
-            assert!((la - lat).abs() < 1e-11 && (lo - lon).abs() < 1e-11, "{la},{lo}");
+            assert!(
+                (la - lat).abs() < 1e-11 && (lo - lon).abs() < 1e-11,
+                "{la},{lo}"
+            );
             assert!((he - h).abs() < 1e-6, "{he}");
         }
     }
@@ -197,7 +204,12 @@ mod tests {
     #[test]
     fn a_place_laid_in_the_plane_reads_back_where_it_was_laid() {
         let plane = LocalPlane::new(-33.9, 151.2);
-        for p in [[0.0, 0.0], [2500.0, -4.0], [-30_000.0, 45_000.0], [80_000.0, 1.0]] {
+        for p in [
+            [0.0, 0.0],
+            [2500.0, -4.0],
+            [-30_000.0, 45_000.0],
+            [80_000.0, 1.0],
+        ] {
             let (lat, lon) = plane.from_plane(p);
             let back = plane.to_plane(lat, lon);
             assert!(

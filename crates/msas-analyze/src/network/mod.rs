@@ -3,7 +3,6 @@
 //! GNSS fixes onto it ([`placement`]). [`map`] builds the magnetic map of a network from
 //! survey recordings; [`track`] localizes a train on it.
 
-pub mod evaluate;
 pub mod field;
 #[cfg(feature = "cli")]
 pub mod live;

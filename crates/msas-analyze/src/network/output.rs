@@ -8,10 +8,9 @@ use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate
 use msas_mcap::{topics, RecordingWriter, WriterOptions};
 use serde::Serialize;
 
-use super::evaluate::{error_stats, place_error};
 use super::placement::match_fixes;
 use super::track::{GnssUse, Row, Status, TrackOptions, Tracked};
-use super::Network;
+use super::{Network, Place};
 use crate::core::csv::Table;
 use crate::core::output::OutputDir;
 use crate::core::plot::{Chart, Style};
@@ -147,6 +146,34 @@ pub fn warnings(tracked: &Tracked) -> Vec<String> {
         ));
     }
     out
+}
+
+/// How far apart two places are, m: the shorter of the distance over the track graph (the
+/// end of a crossover and the same point of the track it joins are 0 m apart) and the
+/// distance in the plane (just past a switch, a place on the branch and one on the straight
+/// track lie side by side, however far apart over the graph). Whether the track is right is
+/// scored apart. (The summary's comparison with withheld fixes; the tests score strictly.)
+pub fn place_error(network: &Network, a: Place, b: Place) -> f64 {
+    let graph = network.route_distance_m(a, b);
+    let (p, q) = (
+        network.tracks[a.0].point(a.1),
+        network.tracks[b.0].point(b.1),
+    );
+    graph.min(super::dist(p, q))
+}
+
+/// RMSE, 95th percentile and largest of errors, m (None without any).
+pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len();
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    let max = errors.iter().copied().fold(0.0, f64::max);
+    let mut sorted = errors.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let p95 = sorted[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    Some((rmse, p95, max))
 }
 
 /// Each fix map-matched and compared with the row nearest in time (within 0.2 s): its time,

@@ -1,12 +1,19 @@
-//! Scores a tracking against a ground truth (the simulator's `truth.json`, or any other
-//! source of the train's true track and place): the along-track error inside a tunnel, the
-//! track after a switch, whether `sigma_m` is honest, how far a cold start travels before
-//! it holds.
+//! The tracking tests' oracle: a tracking scored against a ground truth (the simulator's
+//! `truth.json`), strictly. It lives outside the crate under test and shares none of its
+//! scoring: the tests and `cargo xtask bench track` include this file.
+//!
+//! The error of a row is along the true track when the row is on it; when the row names
+//! another track, the distance over the track graph (a row on the parallel track, 4 m
+//! beside the train, is as far off as the graph says); only a row that names no track
+//! (just past a switch, before the field tells the branches apart) is scored by the distance
+//! in the plane to the true place, which is what such a row claims.
 
+// Each includer (a test, the benchmark) uses a part of it.
+#![allow(dead_code)]
+
+use msas_analyze::network::track::Row;
+use msas_analyze::network::{Network, Place};
 use serde::Serialize;
-
-use super::track::Row;
-use super::{Network, Place};
 
 /// The true place of the train at one time.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,22 +30,29 @@ pub struct TruthRow {
     pub travelled_m: f64,
 }
 
-/// How far apart two places are, m: the shorter of the distance over the track graph (the
-/// end of a crossover and the same point of the track it joins are 0 m apart) and the
-/// distance in the plane (just past a switch, a place on the branch and one on the straight
-/// track lie side by side, however far apart over the graph). Whether the track is right is
-/// scored apart.
-pub fn place_error(network: &Network, a: Place, b: Place) -> f64 {
-    let graph = network.route_distance_m(a, b);
-    let (p, q) = (
-        network.tracks[a.0].point(a.1),
-        network.tracks[b.0].point(b.1),
-    );
-    graph.min(super::dist(p, q))
+/// The error of a row against the truth at its time, m (see the module's doc).
+pub fn error_m(network: &Network, row: &Row, truth: &TruthRow) -> f64 {
+    let (here, there): (Place, Place) =
+        ((row.best_track, row.along_m), (truth.track, truth.along_m));
+    if row.best_track == truth.track {
+        (row.along_m - truth.along_m).abs()
+    } else if row.track_id.is_none() {
+        plane_error_m(network, row, truth)
+    } else {
+        network.route_distance_m(here, there)
+    }
 }
 
-/// Whether a row names the true track (or a track that is the same place there: the end of
-/// a crossover lies on both tracks).
+/// The distance in the plane from a row's place to the true one, m: what a row claims when
+/// its track is not scored.
+fn plane_error_m(network: &Network, row: &Row, truth: &TruthRow) -> f64 {
+    let p = network.tracks[row.best_track].point(row.along_m);
+    let q = network.tracks[truth.track].point(truth.along_m);
+    (p[0] - q[0]).hypot(p[1] - q[1])
+}
+
+/// Whether a row names the true track, or a track that is the same place there: at the end
+/// of a crossover (within 0.5 m of a switch) it lies on both tracks.
 fn track_right(network: &Network, row: &Row, truth: &TruthRow) -> bool {
     let Some(id) = &row.track_id else {
         return false;
@@ -46,13 +60,23 @@ fn track_right(network: &Network, row: &Row, truth: &TruthRow) -> bool {
     if network.tracks[truth.track].id == *id {
         return true;
     }
-    row.best_track != truth.track
-        && place_error(
-            network,
-            (row.best_track, row.along_m),
-            (truth.track, truth.along_m),
-        ) < 1.0
-        && network.tracks[row.best_track].id == *id
+    network.tracks[row.best_track].id == *id
+        && network.route_distance_m((row.best_track, row.along_m), (truth.track, truth.along_m))
+            < 0.5
+}
+
+/// RMSE, 95th percentile and largest of errors, m (None without any).
+pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len();
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    let max = errors.iter().copied().fold(0.0, f64::max);
+    let mut sorted = errors.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let p95 = sorted[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    Some((rmse, p95, max))
 }
 
 /// The score of one run.
@@ -75,20 +99,6 @@ pub struct RunScore {
     /// Along-track errors of every tunnel row, m.
     #[serde(skip)]
     pub tunnel_errors: Vec<(f64, f64, f64)>,
-}
-
-/// RMSE, 95th percentile and largest of errors, m (None without any).
-pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
-    if errors.is_empty() {
-        return None;
-    }
-    let n = errors.len();
-    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
-    let max = errors.iter().copied().fold(0.0, f64::max);
-    let mut sorted = errors.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let p95 = sorted[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
-    Some((rmse, p95, max))
 }
 
 /// Pairs each row with the truth at the same 0.1 s (both in time order).
@@ -121,7 +131,7 @@ pub fn score_run(
     let mut within = 0usize;
     let mut right = 0usize;
     for (r, t) in pairs(rows, truth) {
-        let e = place_error(network, (r.best_track, r.along_m), (t.track, t.along_m));
+        let e = error_m(network, r, t);
         if t.in_tunnel {
             errors.push(e);
             within += usize::from(e <= 2.0 * r.sigma_m);
@@ -163,9 +173,14 @@ pub fn convergence_m(
     let start = paired.first()?.1.travelled_m;
     let mut held_from = None;
     for (r, t) in &paired {
-        let near =
-            place_error(network, (r.best_track, r.along_m), (t.track, t.along_m)) <= tolerance_m;
         let undecided = r.status.locked() && after[index(t)] < UNDECIDED_AFTER_SWITCH_M;
+        // Where the track is not scored, neither is the way round over the graph to a track
+        // named beside the true one: the place is judged in the plane.
+        let near = if undecided {
+            plane_error_m(network, r, t) <= tolerance_m
+        } else {
+            error_m(network, r, t) <= tolerance_m
+        };
         let good = near && (track_right(network, r, t) || undecided);
         match (good, held_from) {
             (true, None) => held_from = Some(t.travelled_m - start),
@@ -202,8 +217,16 @@ fn after_switch_m(network: &Network, truth: &[TruthRow]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::tests::two_tracks;
-    use crate::network::track::Status;
+    use msas_analyze::network::track::Status;
+    use msas_analyze::network::TrackLine;
+
+    /// A, B 4 m to its right (south), X from A at 100 m to B at 140 m.
+    fn two_tracks() -> Network {
+        let a = TrackLine::new("A".into(), vec![[0.0, 0.0], [300.0, 0.0]]);
+        let b = TrackLine::new("B".into(), vec![[0.0, -4.0], [300.0, -4.0]]);
+        let x = TrackLine::new("X".into(), vec![[100.0, 0.0], [120.0, -2.0], [140.0, -4.0]]);
+        Network::from_tracks([48.0, 11.0], vec![a, b, x])
+    }
 
     /// The train drives A from 0 to 99 m, takes the crossover X (100 m on A) and runs on B
     /// to 290 m; one truth row per metre, one tracked row per truth row.
@@ -287,5 +310,20 @@ mod tests {
             r.track_id = None;
         }
         assert_eq!(convergence_m(&network, &unsure, &truth, 5.0), None);
+    }
+
+    #[test]
+    fn a_row_on_the_parallel_track_is_as_far_off_as_the_graph_says() {
+        let (network, truth) = through_the_crossover();
+        let t = &truth[250]; // on B at 250 - 100 - |X| + 140 m
+        let beside = row(&network, t, 0, true); // named A, 4 m beside it
+        let over_graph = network.route_distance_m((0, beside.along_m), (t.track, t.along_m));
+        assert!(over_graph > 200.0, "{over_graph}");
+        assert_eq!(error_m(&network, &beside, t), over_graph);
+        // The same row naming no track claims only a place: 4 m off.
+        let unnamed = row(&network, t, 0, false);
+        assert!((error_m(&network, &unnamed, t) - 4.0).abs() < 1e-6);
+        let on_b = row(&network, t, 1, true);
+        assert!(error_m(&network, &on_b, t) < 1e-9);
     }
 }
