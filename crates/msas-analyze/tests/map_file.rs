@@ -34,6 +34,7 @@ fn valid(dir: &Path) -> MapFile {
                 file,
                 runs: 2,
                 covered: 1.0,
+                placement_sigma_m: Vec::new(),
             }
         })
         .collect();
@@ -121,6 +122,17 @@ fn every_broken_count_index_name_and_path_is_one_line_naming_it() {
             Box::new(|f| f.lateral_m[1] = 1000.0),
         ),
         ("format", Box::new(|f| f.format = "msas-map 0".into())),
+        (
+            "placement_sigma_m is not",
+            Box::new(|f| f.tracks[0].placement_sigma_m = vec![0.1; 3]),
+        ),
+        (
+            "placement_sigma_m is not",
+            Box::new(|f| {
+                let steps = f.tracks[0].length_m as usize / 10 + 1;
+                f.tracks[0].placement_sigma_m = vec![-1.0; steps];
+            }),
+        ),
     ];
     for (expect, corrupt) in cases {
         let mut file = good.clone();

@@ -30,6 +30,15 @@ use crate::error::{Error, Result};
 
 /// Spacing of the map's cells along a track, m.
 pub const CELL_M: f64 = 0.25;
+/// Spacing of the placement σ along a track, m.
+pub const PLACEMENT_STEP_M: f64 = 10.0;
+/// Length of the stretch over which one run's fine structure is aligned with the others', m.
+const ALIGN_WINDOW_M: f64 = 40.0;
+/// The largest shift the alignment tries, m.
+const ALIGN_MAX_SHIFT_M: f64 = 2.0;
+/// The placement variance is averaged over this many metres either side (with two runs a
+/// single window's estimate rests on one difference).
+const PLACEMENT_SMOOTH_M: f64 = 60.0;
 /// Length of the moving mean that the spread is taken around, m.
 const DETAIL_M: f64 = 25.0;
 /// Gaps in a run's cells up to this long are interpolated, m.
@@ -72,6 +81,23 @@ pub struct MapTrack {
     pub runs: usize,
     /// Share of its cells with data in every sensor, 0-1.
     pub covered: f64,
+    /// How far the map's cells may lie from their true place, m: one value every
+    /// [`PLACEMENT_STEP_M`] from the track's start ([`placement_sigma_m`]). Empty where
+    /// fewer than two runs passed (and in maps of earlier versions): then unknown, taken as 0.
+    #[serde(default)]
+    pub placement_sigma_m: Vec<f64>,
+}
+
+impl MapTrack {
+    /// The placement σ of the map at `along_m`, m (0 where unknown).
+    pub fn placement_sigma_at(&self, along_m: f64) -> f64 {
+        let k = (along_m / PLACEMENT_STEP_M).round();
+        if k.is_nan() || k < 0.0 || self.placement_sigma_m.is_empty() {
+            return 0.0;
+        }
+        let k = (k as usize).min(self.placement_sigma_m.len() - 1);
+        self.placement_sigma_m[k]
+    }
 }
 
 /// `map.json`.
@@ -153,6 +179,17 @@ impl MapFile {
                     t.id,
                     t.cells,
                     line.length_m()
+                ));
+            }
+            let steps = (line.length_m() / PLACEMENT_STEP_M).floor() as usize + 1;
+            let sane = t
+                .placement_sigma_m
+                .iter()
+                .all(|v| v.is_finite() && (0.0..=1000.0).contains(v));
+            if !(t.placement_sigma_m.is_empty() || t.placement_sigma_m.len() == steps) || !sane {
+                return Err(format!(
+                    "track {}: placement_sigma_m is not {steps} values of 0-1000 m",
+                    t.id
                 ));
             }
             let plain = Path::new(&t.file)
@@ -341,6 +378,13 @@ pub fn build_map(
     let done = AtomicUsize::new(0);
     let total = options.recordings.len();
     let runs: Mutex<Vec<(usize, MapRun)>> = Mutex::new(Vec::new());
+    // Per track, each run's fine structure summed over the PNI sensors (f32, NaN where any
+    // is missing): what the placement σ aligns.
+    let profiles: Mutex<Vec<Vec<Vec<f32>>>> = Mutex::new(vec![Vec::new(); cells.len()]);
+    let pni: Vec<bool> = sensors
+        .iter()
+        .map(|s| s.family == crate::core::kinds::Family::Pni)
+        .collect();
     let work = || -> Result<()> {
         loop {
             let k = next.fetch_add(1, Ordering::Relaxed);
@@ -416,10 +460,14 @@ pub fn build_map(
                 let mut sums = sums
                     .lock()
                     .map_err(|_| Error::Data("a map thread failed".into()))?;
+                let mut profiles = profiles
+                    .lock()
+                    .map_err(|_| Error::Data("a map thread failed".into()))?;
                 for (t, (cells_run, acc)) in run.iter().zip(sums.iter_mut()).enumerate() {
                     let n_cells = cells[t];
                     let mut any = 0usize;
-                    for s in 0..n_sensors {
+                    let mut align = vec![0f32; n_cells];
+                    for (s, &is_pni) in pni.iter().enumerate() {
                         let profile: Vec<f64> = (0..n_cells)
                             .map(|c| {
                                 let slot = c * n_sensors + s;
@@ -432,6 +480,11 @@ pub fn build_map(
                             .collect();
                         let profile = fill_gaps(&profile, (FILL_M / CELL_M) as usize);
                         let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
+                        if is_pni {
+                            for (a, d) in align.iter_mut().zip(&detail) {
+                                *a += *d as f32;
+                            }
+                        }
                         let mut with = 0;
                         for c in 0..n_cells {
                             if profile[c].is_finite() && detail[c].is_finite() {
@@ -446,6 +499,7 @@ pub fn build_map(
                         any = any.max(with);
                     }
                     if any > 0 {
+                        profiles[t].push(align);
                         acc.runs_over += 1;
                         covered.push((network.tracks[t].id.clone(), any as f64 * CELL_M));
                     }
@@ -478,6 +532,9 @@ pub fn build_map(
     a?;
     b?;
     let sums = sums
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let profiles = profiles
         .into_inner()
         .map_err(|_| Error::Data("a map thread failed".into()))?;
     let mut runs = runs
@@ -540,6 +597,7 @@ pub fn build_map(
             file,
             runs: acc.runs_over,
             covered: full as f64 / n_cells.max(1) as f64,
+            placement_sigma_m: placement_sigma_m(&profiles[t], network.tracks[t].length_m()),
         });
     }
     let file = MapFile {
@@ -562,6 +620,111 @@ pub fn build_map(
 }
 
 /// Gaps of NaN up to `max` cells long between two values, linearly interpolated.
+/// How far a track's map may lie from the true places, m, every [`PLACEMENT_STEP_M`]: each
+/// run's fine structure `profiles[r]` (per cell) shifted to fit the mean of the others over
+/// [`ALIGN_WINDOW_M`] gives that run's misplacement against them, `s_r`. Runs placed with
+/// independent errors of σ_run give E[s_r²] = σ_run² · n/(n − 1), and the map, their mean,
+/// lies σ_run/√n from the truth. Where the survey had GNSS the shifts are centimetres; in a
+/// tunnel, where its runs were placed by the IMU, decimetres. Empty with fewer than two runs.
+pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
+    let n = profiles.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
+    let cells = profiles.iter().map(Vec::len).min().unwrap_or(0);
+    let half = (ALIGN_WINDOW_M / 2.0 / CELL_M) as isize;
+    let max_shift = (ALIGN_MAX_SHIFT_M / CELL_M) as isize;
+    // Per step, Σ s_r² and the count of runs aligned.
+    let mut sum2 = vec![0.0; steps];
+    let mut count = vec![0usize; steps];
+    for (k, (sum2, count)) in sum2.iter_mut().zip(&mut count).enumerate() {
+        let centre = (k as f64 * PLACEMENT_STEP_M / CELL_M).round() as isize;
+        let (from, to) = (centre - half, centre + half);
+        if from - max_shift < 0 || to + max_shift >= cells as isize {
+            continue;
+        }
+        for r in 0..n {
+            let others = |c: isize| -> f64 {
+                let (mut s, mut m) = (0.0, 0usize);
+                for (q, p) in profiles.iter().enumerate() {
+                    let v = p[c as usize];
+                    if q != r && v.is_finite() {
+                        s += f64::from(v);
+                        m += 1;
+                    }
+                }
+                if m == 0 {
+                    f64::NAN
+                } else {
+                    s / m as f64
+                }
+            };
+            let reference: Vec<f64> = (from - max_shift..=to + max_shift).map(others).collect();
+            let own: Vec<f64> = (from..=to)
+                .map(|c| f64::from(profiles[r][c as usize]))
+                .collect();
+            if own.iter().chain(&reference).any(|v| !v.is_finite()) {
+                continue;
+            }
+            // Squared difference at every whole-cell shift, then a parabola through the
+            // least and its neighbours for the fraction of a cell.
+            let cost: Vec<f64> = (0..=2 * max_shift as usize)
+                .map(|d| {
+                    own.iter()
+                        .zip(&reference[d..])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum()
+                })
+                .collect();
+            let best = (0..cost.len())
+                .min_by(|&a, &b| cost[a].total_cmp(&cost[b]))
+                .unwrap_or(0);
+            if best == 0 || best == cost.len() - 1 {
+                // At the edge of the search: no fit, or a shift larger than any placement.
+                continue;
+            }
+            let (a, b, c) = (cost[best - 1], cost[best], cost[best + 1]);
+            let curvature = a - 2.0 * b + c;
+            let fraction = if curvature > 0.0 {
+                0.5 * (a - c) / curvature
+            } else {
+                0.0
+            };
+            let shift_m = (best as f64 + fraction - max_shift as f64) * CELL_M;
+            *sum2 += shift_m * shift_m;
+            *count += 1;
+        }
+    }
+    // Per step, the variance of the map's place: σ_run² from E[s²] = σ_run² n/(n − 1), and
+    // of the mean of the n runs aligned there, σ_run²/n.
+    let variance: Vec<Option<f64>> = sum2
+        .iter()
+        .zip(&count)
+        .map(|(&s2, &m)| {
+            (m >= 2).then(|| {
+                let runs = m as f64;
+                s2 / runs * (runs - 1.0) / runs / runs
+            })
+        })
+        .collect();
+    let reach = (PLACEMENT_SMOOTH_M / PLACEMENT_STEP_M).round() as usize;
+    (0..steps)
+        .map(|k| {
+            let window = k.saturating_sub(reach)..(k + reach + 1).min(steps);
+            let (v, m) = variance[window]
+                .iter()
+                .flatten()
+                .fold((0.0, 0usize), |(v, m), x| (v + x, m + 1));
+            if m == 0 {
+                0.0
+            } else {
+                (v / m as f64).sqrt()
+            }
+        })
+        .collect()
+}
+
 fn fill_gaps(profile: &[f64], max: usize) -> Vec<f64> {
     let mut out = profile.to_vec();
     let mut last: Option<usize> = None;
@@ -611,6 +774,28 @@ fn detail(profile: &[f64], width: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn two_runs_half_a_metre_apart_put_the_map_a_quarter_metre_from_either() {
+        // A field with fine structure on every metre scale, and two runs of it: one where
+        // it is, one misplaced by 0.5 m. The map, their mean, lies 0.25 m from each, and a
+        // third run that agrees with the first cannot make the mean's σ larger.
+        let length_m = 400.0;
+        let cells = (length_m / CELL_M) as usize + 1;
+        let field = |x: f64| (x / 1.7).sin() + 0.6 * (x / 4.3).cos() + 0.3 * (x / 0.9).sin();
+        let run = |shift_m: f64| -> Vec<f32> {
+            (0..cells)
+                .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
+                .collect()
+        };
+        let two = placement_sigma_m(&[run(0.0), run(0.5)], length_m);
+        assert_eq!(two.len(), 41);
+        let middle = two[20];
+        assert!((middle - 0.25).abs() < 0.02, "{middle}");
+        let agreeing = placement_sigma_m(&[run(0.0), run(0.0)], length_m);
+        assert!(agreeing[20] < 0.01, "{}", agreeing[20]);
+        assert!(placement_sigma_m(&[run(0.0)], length_m).is_empty());
+    }
 
     #[test]
     fn short_gaps_are_filled_and_long_ones_kept() {

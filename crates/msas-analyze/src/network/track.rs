@@ -883,10 +883,12 @@ impl<'a> Filter<'a> {
         } else {
             moments(f64::INFINITY).2
         };
-        // σ is the particles' spread alone, with no floor and no added map error: on the
-        // simulated railway's seed 11, where it was checked, it covers 74.6 / 98.0 / 99.8 %
-        // of the rows at 1 / 2 / 3 σ (an added 0.15 m took 1 σ to 89 %).
-        let sigma = var.sqrt();
+        // σ: the particles' spread and, beside it, how far the map itself may lie from the
+        // true places there (its placement σ, measured from how its survey runs disagree,
+        // [`super::map::placement_sigma_m`]): decimetres in a tunnel the survey crossed on
+        // its IMU, where the spread alone was short of the error; no constant floor.
+        let placement = self.map.file.tracks[best].placement_sigma_at(mean);
+        let sigma = (var + placement * placement).sqrt();
         let dir = if d >= 0.0 { 1.0 } else { -1.0 };
         // The weight at the place, whichever track holds it: just past a switch the
         // particles on the straight track and on the branch lie side by side until the two
