@@ -733,6 +733,73 @@ mod tests {
         assert_eq!(watch.dropped(10), None);
     }
 
+    /// A port that sends `bytes` once, then panics on the next read (a bug in a driver).
+    struct PanicsAfter(std::io::Cursor<Vec<u8>>);
+
+    impl Read for PanicsAfter {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            match self.0.read(buf)? {
+                0 => panic!("the port's driver failed on purpose"),
+                n => Ok(n),
+            }
+        }
+    }
+
+    #[test]
+    fn a_panicking_serial_reader_ends_the_recording_as_data_lost_and_keeps_what_came() {
+        use msas_wire::{encode, nmea};
+        let dir = tempfile::tempdir().unwrap();
+        let mut text =
+            nmea::with_checksum("GPRMC,120000.00,A,4807.03800,N,01131.00000,E,0.0,,050819,,,A");
+        text += "\r\n";
+        for counter in 0..200u16 {
+            let [a, b] = encode::pni_payloads(counter, [760, -57, -1900]);
+            text += &format!(
+                "{}\r{}\r",
+                encode::frame_line(0x061, &a),
+                encode::frame_line(0x081, &b)
+            );
+        }
+        let output = dir.path().join("live.mcap");
+        let options = LiveOptions {
+            array: ArrayConfig::default(),
+            output: output.clone(),
+            raw_capture: None,
+            duration: Some(Duration::from_secs(20)),
+            gnss_wait: Duration::from_secs(5),
+            min_free_bytes: 0,
+            split: Split::default(),
+            can_bitrate: 1e6,
+            source: "test".to_owned(),
+            writer: WriterOptions::default(),
+            foxglove: None,
+            existing: msas_output::Existing::Refuse,
+        };
+        let port = Box::new(PanicsAfter(std::io::Cursor::new(text.into_bytes())));
+        let report = record_live(
+            port,
+            &options,
+            Arc::new(AtomicBool::new(false)),
+            &mut |_| {},
+        )
+        .unwrap();
+        match &report.ending {
+            Ending::DeviceLost(reason) => {
+                assert!(reason.contains("serial reader failed"), "{reason}")
+            }
+            other => panic!("ended {other:?}, not as data lost"),
+        }
+        let recording = msas_mcap::Recording::open(&output).unwrap();
+        let samples = recording
+            .messages::<msas_mcap::messages::MagneticField>(&["/msas/e01/pni"])
+            .unwrap()
+            .count();
+        assert_eq!(
+            samples, 200,
+            "what the port sent before the panic is recorded"
+        );
+    }
+
     #[test]
     fn a_reader_whose_queue_is_full_drops_and_counts_instead_of_blocking() {
         let stop = Arc::new(AtomicBool::new(false));
