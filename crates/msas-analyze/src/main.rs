@@ -81,12 +81,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             force,
             quiet,
         } => {
-            if readings == 0 {
-                anyhow::bail!("--readings must be at least 1");
-            }
-            if field_ut.is_some_and(|f| !(f.is_finite() && f > 0.0)) {
-                anyhow::bail!("--field-ut must be a positive number of µT");
-            }
             let method = match (method, &reference) {
                 (Some(MethodArg::Reference), _) => Method::Reference,
                 (Some(MethodArg::Ellipsoid), _) | (None, None) => Method::Ellipsoid,
@@ -134,21 +128,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             quiet,
         } => {
             let band_m = match band.as_slice() {
-                [a, b] if *a > 0.0 && b > a => (*a, *b),
+                [a, b] => (*a, *b),
                 _ => {
                     anyhow::bail!("--band takes SHORT,LONG spatial periods in metres, SHORT < LONG")
                 }
             };
-            if lengths
-                .iter()
-                .chain(&thresholds)
-                .any(|v| !(v.is_finite() && *v > 0.0))
-            {
-                anyhow::bail!("--lengths and --thresholds take positive numbers of metres");
-            }
-            if !(radius.is_finite() && radius > 0.0) || positions == 0 {
-                anyhow::bail!("--radius must be positive and --positions at least 1");
-            }
             let Some(component) = Component::parse(&component) else {
                 anyhow::bail!("--axis must be norm, x, y or z, not {component:?}");
             };
@@ -193,9 +177,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let Some(axis) = Axis::parse(&axis) else {
                 anyhow::bail!("--axis must be x, y or z, not {axis:?}");
             };
-            if traction_hz.is_some_and(|f| !(f.is_finite() && f > 1.0)) {
-                anyhow::bail!("--traction-hz must be a frequency above 1 Hz");
-            }
             let options = NeighborOptions {
                 recording,
                 calibration,
@@ -286,9 +267,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     Some(p) => outages.push(p),
                     None => anyhow::bail!("--gnss-outage must be START_S,END_S (Unix seconds, start before end), not {o:?}"),
                 }
-            }
-            if !(10..=100_000).contains(&particles) {
-                anyhow::bail!("--particles must be 10 to 100000, not {particles}");
             }
             let options = TrackOptions {
                 calibration,

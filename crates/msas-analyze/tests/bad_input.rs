@@ -166,3 +166,34 @@ fn a_pace_too_slow_to_represent_is_one_line_not_a_panic() {
         assert!(stderr.contains("--rate must be"), "{rate}: {stderr}");
     }
 }
+
+/// A program that calls the analyses' library, not the command line, meets the same checks
+/// of its numbers: an error that names the option, not a panic or a division by zero.
+#[test]
+fn a_library_caller_gets_the_option_checks_the_command_line_has() {
+    use msas_analyze::network::track::{track, TrackOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("rec.mcap");
+    let few = TrackOptions {
+        particles: 0,
+        ..TrackOptions::new(mcap.clone(), dir.path().join("map"))
+    };
+    let e = track(&few, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("--particles must be 10 to 100000, not 0"), "{e}");
+    let backwards = TrackOptions {
+        start_unix_s: Some(20.0),
+        end_unix_s: Some(10.0),
+        ..TrackOptions::new(mcap.clone(), dir.path().join("map"))
+    };
+    let e = track(&backwards, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("is not before --to-s"), "{e}");
+    let s = msas_sim::Scenario::Drive(msas_sim::drive::DriveOptions {
+        route_length_m: 0.0,
+        ..Default::default()
+    });
+    let e = msas_sim::simulate_to_dir(&s, &Default::default(), &dir.path().join("sim"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--length-m must be 20 to 20000 m"), "{e}");
+    assert!(!dir.path().join("sim").exists(), "nothing written");
+}

@@ -74,6 +74,26 @@ pub enum Scenario {
 }
 
 impl Scenario {
+    /// Checks what a caller asks for against what the models support: a route of
+    /// 20-20 000 m, a calibration of at least one pose with a positive still time.
+    pub fn check(&self) -> Result<(), String> {
+        match self {
+            Scenario::Drive(d) if !(20.0..=20_000.0).contains(&d.route_length_m) => Err(format!(
+                "--length-m must be 20 to 20000 m, not {}",
+                d.route_length_m
+            )),
+            Scenario::Calibration(c)
+                if c.poses == 0
+                    || !(c.still_s > 0.0 && c.still_s.is_finite())
+                    || c.turn_s.is_nan()
+                    || c.turn_s < 0.0 =>
+            {
+                Err("calibration needs at least one pose and a positive still time".to_owned())
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// `drive`, `station` or `calibration`.
     pub fn name(&self) -> &'static str {
         match self {
@@ -127,6 +147,9 @@ pub fn simulate(
     capture: impl Write,
     observer: &mut dyn FnMut(u64, &[ElementReading]),
 ) -> io::Result<Output> {
+    scenario
+        .check()
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let array = SimArray::new(&options.array, &mut rng);
     let sensors = array.truth();
@@ -252,6 +275,9 @@ pub fn simulate_to_dir(
     options: &SimOptions,
     dir: &Path,
 ) -> io::Result<(Written, Truth)> {
+    scenario
+        .check()
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
     std::fs::create_dir_all(dir)?;
     let capture = dir.join("capture.txt");
     let file = BufWriter::with_capacity(1 << 20, std::fs::File::create(&capture)?);

@@ -49,9 +49,6 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             pni_drift_ut,
             kmx_drift_ut,
         } => {
-            if !(20.0..=20_000.0).contains(length_m) {
-                anyhow::bail!("--length-m must be 20 to 20000 m, not {length_m}");
-            }
             let vehicle = match vehicle.as_str() {
                 "car" => Vehicle::Car,
                 "train" => Vehicle::Train,
@@ -149,9 +146,6 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             ideal,
             gradient_ut_per_m,
         } => {
-            if *poses == 0 || *still_s <= 0.0 || *turn_s < 0.0 {
-                anyhow::bail!("calibration needs at least one pose and a positive still time");
-            }
             let mut world = if *ideal {
                 SessionWorld::IDEAL
             } else {
@@ -182,6 +176,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     if !cli.quiet {
         eprintln!("simulating {} (seed {}) ...", scenario.name(), cli.seed);
     }
+    // Before anything is written.
+    scenario.check().map_err(anyhow::Error::msg)?;
     let (written, truth) = simulate_to_dir(&scenario, &options, &cli.output)
         .with_context(|| format!("cannot write into {}", cli.output.display()))?;
     if cli.quiet {

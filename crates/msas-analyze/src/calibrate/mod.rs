@@ -61,11 +61,29 @@ pub struct CalibrateReport {
     pub written: Vec<PathBuf>,
 }
 
+impl CalibrateOptions {
+    /// Checks the numbers a caller gives (the command line's `--readings`, `--field-ut`).
+    pub fn check(&self) -> Result<()> {
+        if self.readings_per_pose == 0 {
+            return Err(Error::Input(
+                "--readings (readings per pose) must be at least 1".to_owned(),
+            ));
+        }
+        if self.field_ut.is_some_and(|f| !(f.is_finite() && f > 0.0)) {
+            return Err(Error::Input(
+                "--field-ut (the Earth field) must be a positive number of µT".to_owned(),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Runs a calibration and writes its files.
 pub fn run(
     options: &CalibrateOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CalibrateReport> {
+    options.check()?;
     for path in output::files(&options.output) {
         msas_output::check(&path, options.existing)?;
     }

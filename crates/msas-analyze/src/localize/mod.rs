@@ -228,11 +228,40 @@ pub struct LocalizeReport {
     pub written: Vec<PathBuf>,
 }
 
+impl LocalizeOptions {
+    /// Checks the numbers a caller gives (the command line's `--band`, `--lengths`,
+    /// `--thresholds`, `--radius`, `--positions`).
+    pub fn check(&self) -> Result<()> {
+        let (short, long) = self.band_m;
+        if !(short > 0.0 && long > short && long.is_finite()) {
+            return Err(Error::Input(
+                "--band takes SHORT,LONG spatial periods in metres, SHORT < LONG".to_owned(),
+            ));
+        }
+        if self.lengths_m.is_empty()
+            || self.thresholds_m.is_empty()
+            || (self.lengths_m.iter().chain(&self.thresholds_m))
+                .any(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(Error::Input(
+                "--lengths and --thresholds take positive numbers of metres".to_owned(),
+            ));
+        }
+        if !(self.radius_m.is_finite() && self.radius_m > 0.0) || self.positions == 0 {
+            return Err(Error::Input(
+                "--radius must be positive and --positions at least 1".to_owned(),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Runs the benchmark and writes its files.
 pub fn run(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(&str, u64, u64),
 ) -> Result<LocalizeReport> {
+    options.check()?;
     msas_output::check(&options.output, options.existing)?;
     check_step(options.match_step_m)?;
     check_band(options.band_m, options.match_step_m, f64::INFINITY)?;

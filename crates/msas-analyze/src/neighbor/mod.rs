@@ -117,6 +117,14 @@ pub fn run(
     options: &NeighborOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<NeighborReport> {
+    if options
+        .traction_hz
+        .is_some_and(|f| !(f.is_finite() && f > 1.0))
+    {
+        return Err(Error::Input(
+            "--traction-hz must be a frequency above 1 Hz".to_owned(),
+        ));
+    }
     msas_output::check(&options.output, options.existing)?;
     let mut recording = open_recording(&options.recording)?;
     let sensors = require_magnetometers(&recording, &options.recording)?;

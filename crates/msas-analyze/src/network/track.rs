@@ -1169,6 +1169,7 @@ pub fn track_watched(
     progress: &mut dyn FnMut(f64),
     watch: &mut dyn Watch,
 ) -> Result<(Map, Tracked)> {
+    options.check()?;
     // A panic in the filter or one of its workers is a bug; the caller gets it as an error
     // that says so, not a half-tracked result.
     let run = std::panic::AssertUnwindSafe(|| track_unguarded(options, progress, watch));
@@ -1180,6 +1181,34 @@ pub fn track_watched(
             "the tracker failed ({what}): a bug, please report it with the recording and the map"
         )))
     })
+}
+
+impl TrackOptions {
+    /// Checks the numbers a caller gives (the command line's `--particles`,
+    /// `--gnss-outage`, `--from-s`/`--to-s`).
+    pub fn check(&self) -> Result<()> {
+        if !(10..=100_000).contains(&self.particles) {
+            return Err(Error::Input(format!(
+                "--particles must be 10 to 100000, not {}",
+                self.particles
+            )));
+        }
+        if let Some((a, b)) =
+            (self.outages.iter()).find(|(a, b)| !(a.is_finite() && b.is_finite() && a < b))
+        {
+            return Err(Error::Input(format!(
+                "--gnss-outage must be START_S,END_S (Unix seconds, start before end), not {a},{b}"
+            )));
+        }
+        if let (Some(a), Some(b)) = (self.start_unix_s, self.end_unix_s) {
+            if a.is_nan() || b.is_nan() || a >= b {
+                return Err(Error::Input(format!(
+                    "--from-s {a} is not before --to-s {b}"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 fn track_unguarded(
