@@ -525,6 +525,37 @@ impl Network {
         out
     }
 
+    /// Whether another track lies within `within_m` of `place` in the plane and joins its
+    /// track at a switch within `route_m` behind it: just past a switch, the straight track
+    /// and the branch, which the field cannot yet tell apart. `motion` is the direction of
+    /// travel along the track (+1, −1, or 0 standing: then a switch on either side counts).
+    /// A switch ahead (a branch merging into the track) is not: the train cannot be on it.
+    /// A parallel track farther away, or one that only crosses (no switch near), is not
+    /// beside it.
+    pub fn beside_branch(&self, place: Place, motion: f64, within_m: f64, route_m: f64) -> bool {
+        let here = self.tracks[place.0].point(place.1);
+        self.junctions.iter().any(|j| {
+            let (own, other) = if j.a.0 == place.0 {
+                (j.a, j.b)
+            } else if j.b.0 == place.0 {
+                (j.b, j.a)
+            } else {
+                return false;
+            };
+            if (own.1 - place.1).abs() > route_m || (place.1 - own.1) * motion < 0.0 {
+                return false;
+            }
+            let line = &self.tracks[other.0];
+            let beside = line.project(here);
+            // Beside its line, not beyond its end (before the switch the train is on its
+            // own track, whatever lies a metre ahead).
+            let inside = beside.along_m > 1e-3 && beside.along_m < line.length_m() - 1e-3;
+            inside
+                && beside.distance_m <= within_m
+                && (beside.along_m - other.1).abs() + (own.1 - place.1).abs() <= route_m
+        })
+    }
+
     /// Junction places on `track` strictly between arc lengths `a` and `b` (either order),
     /// in the order met going from `a` to `b`.
     pub fn junctions_between(&self, track: usize, a: f64, b: f64) -> Vec<f64> {
@@ -673,6 +704,28 @@ pub(crate) mod tests {
         assert!((total - expected).abs() < 1e-6, "{legs:?}");
         assert_eq!(legs.first().map(|l| l.0), Some(1));
         assert_eq!(legs.last().map(|l| l.0), Some(0));
+    }
+
+    #[test]
+    fn past_a_switch_the_branch_is_beside_the_straight_track_until_they_part() {
+        let n = two_tracks();
+        // X leaves A at 100 m and reaches B, 4 m away, at 140 m: 0.1 m apart a metre.
+        assert!(n.beside_branch((0, 105.0), 1.0, 1.75, 100.0));
+        assert!(n.beside_branch((2, 5.0), 1.0, 1.75, 100.0));
+        assert!(n.beside_branch((0, 105.0), 0.0, 1.75, 100.0), "standing");
+        assert!(
+            !n.beside_branch((0, 125.0), 1.0, 1.75, 100.0),
+            "2.5 m apart"
+        );
+        // Before the switch the train is on A, however near X's start.
+        assert!(!n.beside_branch((0, 60.0), 1.0, 1.75, 100.0));
+        assert!(!n.beside_branch((0, 99.5), 1.0, 1.75, 100.0));
+        // On B before X merges into it at 140 m the train cannot be on X; past it, going
+        // back west, X is the branch it may have taken.
+        assert!(!n.beside_branch((1, 135.0), 1.0, 1.75, 100.0));
+        assert!(n.beside_branch((1, 135.0), -1.0, 1.75, 100.0));
+        // The parallel track B, 4 m away, is never beside A.
+        assert!(!n.beside_branch((1, 20.0), 1.0, 1.75, 100.0));
     }
 
     #[test]

@@ -1573,9 +1573,19 @@ fn track_unguarded(
                         (false, _) => Status::Searching,
                     };
                     ever_locked |= sure;
+                    // Just past a switch the branch and the straight track lie side by
+                    // side, and whichever the particles favour, the field cannot tell them
+                    // apart yet: the place is given, the track only once they have parted.
+                    let motion = if speed.abs() < 0.1 {
+                        0.0
+                    } else {
+                        (dir * speed).signum()
+                    };
+                    let beside =
+                        network.beside_branch((best, along), motion, SAME_PLACE_M, BRANCH_ROUTE_M);
                     let row = Row {
                         unix_time_s: t_row,
-                        track_id: (sure && prob[best] >= NAMED)
+                        track_id: (sure && prob[best] >= NAMED && !beside)
                             .then(|| network.tracks[best].id.clone()),
                         along_m: along,
                         lat: at.lat,
