@@ -20,10 +20,9 @@ use msas_sim::SimOptions;
 mod score;
 use score::{convergence_m, error_m, pairs, score_run, TruthRow};
 
-/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 26 of 30 hold on this
-/// world now (29 with every sensor in the global search's first pass; over the benchmark's
-/// 210 starts both hold 198, and the PNI-only pass is 1.8 times as fast). The floor is 26:
-/// 30 starts tell a rate to about ±5 %.
+/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 28 of 30 hold on this
+/// world now (scored by the strict oracle; over the benchmark's 210 starts 206 hold). The
+/// floor is 26: 30 starts tell a rate to about ±5 %.
 const COLD_START_FLOOR: f64 = 0.85;
 
 struct Scenario {
