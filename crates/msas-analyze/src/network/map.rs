@@ -635,6 +635,17 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
     let cells = profiles.iter().map(Vec::len).min().unwrap_or(0);
     let half = (ALIGN_WINDOW_M / 2.0 / CELL_M) as isize;
     let max_shift = (ALIGN_MAX_SHIFT_M / CELL_M) as isize;
+    // Per cell, the sum and count of the runs' finite values: a run's leave-one-out
+    // reference is then (sum − its own) / (count − 1), not a pass over every other run.
+    let (mut total, mut finite) = (vec![0.0f64; cells], vec![0usize; cells]);
+    for p in profiles {
+        for (c, v) in p.iter().take(cells).enumerate() {
+            if v.is_finite() {
+                total[c] += f64::from(*v);
+                finite[c] += 1;
+            }
+        }
+    }
     // Per step, Σ s_r² and the count of runs aligned.
     let mut sum2 = vec![0.0; steps];
     let mut count = vec![0usize; steps];
@@ -644,16 +655,15 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
         if from - max_shift < 0 || to + max_shift >= cells as isize {
             continue;
         }
-        for r in 0..n {
+        for run in profiles {
             let others = |c: isize| -> f64 {
-                let (mut s, mut m) = (0.0, 0usize);
-                for (q, p) in profiles.iter().enumerate() {
-                    let v = p[c as usize];
-                    if q != r && v.is_finite() {
-                        s += f64::from(v);
-                        m += 1;
-                    }
-                }
+                let c = c as usize;
+                let own = f64::from(run[c]);
+                let (s, m) = if own.is_finite() {
+                    (total[c] - own, finite[c] - 1)
+                } else {
+                    (total[c], finite[c])
+                };
                 if m == 0 {
                     f64::NAN
                 } else {
@@ -661,9 +671,7 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
                 }
             };
             let reference: Vec<f64> = (from - max_shift..=to + max_shift).map(others).collect();
-            let own: Vec<f64> = (from..=to)
-                .map(|c| f64::from(profiles[r][c as usize]))
-                .collect();
+            let own: Vec<f64> = (from..=to).map(|c| f64::from(run[c as usize])).collect();
             if own.iter().chain(&reference).any(|v| !v.is_finite()) {
                 continue;
             }

@@ -11,6 +11,7 @@
 // Each includer (a test, the benchmark) uses a part of it.
 #![allow(dead_code)]
 
+use msas_analyze::network::output::error_stats;
 use msas_analyze::network::track::Row;
 use msas_analyze::network::{Network, Place};
 use serde::Serialize;
@@ -63,20 +64,6 @@ fn track_right(network: &Network, row: &Row, truth: &TruthRow) -> bool {
     network.tracks[row.best_track].id == *id
         && network.route_distance_m((row.best_track, row.along_m), (truth.track, truth.along_m))
             < 0.5
-}
-
-/// RMSE, 95th percentile and largest of errors, m (None without any).
-pub fn error_stats(errors: &[f64]) -> Option<(f64, f64, f64)> {
-    if errors.is_empty() {
-        return None;
-    }
-    let n = errors.len();
-    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
-    let max = errors.iter().copied().fold(0.0, f64::max);
-    let mut sorted = errors.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let p95 = sorted[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
-    Some((rmse, p95, max))
 }
 
 /// The score of one run.
