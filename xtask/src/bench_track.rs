@@ -56,7 +56,8 @@ fn os(s: &str) -> &std::ffi::OsStr {
 }
 
 /// What the benchmark is asked: `--seeds 1,2,3`, `--length-m M` (the parallel tracks'
-/// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT`.
+/// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT`,
+/// `--cold-every-s S` (a cold start every S s of each test run, 20 by default).
 #[derive(Debug, Clone)]
 struct BenchArgs {
     seeds: Vec<u64>,
@@ -65,6 +66,8 @@ struct BenchArgs {
     /// Extra arguments of `msas-sim network` (one effect at a time).
     sim_args: Vec<String>,
     label: String,
+    /// A cold start every this many seconds of each test run.
+    cold_every_s: f64,
 }
 
 impl BenchArgs {
@@ -75,6 +78,7 @@ impl BenchArgs {
             survey_runs: 2,
             sim_args: Vec::new(),
             label: "all effects".to_owned(),
+            cold_every_s: 20.0,
         };
         let mut it = args.iter();
         while let Some(&a) = it.next() {
@@ -92,6 +96,12 @@ impl BenchArgs {
                 }
                 "--length-m" => out.length_m = value()?.parse().context("--length-m")?,
                 "--survey-runs" => out.survey_runs = value()?.parse().context("--survey-runs")?,
+                "--cold-every-s" => {
+                    out.cold_every_s = value()?.parse().context("--cold-every-s")?;
+                    if out.cold_every_s.is_nan() || out.cold_every_s < 1.0 {
+                        bail!("--cold-every-s must be at least 1 s");
+                    }
+                }
                 "--only" => {
                     let effect = value()?;
                     out.sim_args = match effect {
@@ -251,7 +261,8 @@ fn track_args<'a>(mcap: &'a Path, map: &'a Path, out: &'a Path) -> Vec<&'a std::
     ]
 }
 
-/// `cargo xtask bench track [--seeds 1,2,3] [--length-m M] [--survey-runs N] [--only E]`.
+/// `cargo xtask bench track [--seeds 1,2,3] [--length-m M] [--survey-runs N] [--only E]
+/// [--cold-every-s S]`.
 pub fn track(args: &[&str]) -> Result<()> {
     let args = BenchArgs::parse(args)?;
     crate::build_release()?;
@@ -354,7 +365,7 @@ pub fn track(args: &[&str]) -> Result<()> {
             truths.push((mcap.clone(), truth_rows));
         }
         // Cold starts without GNSS: at the first row (standing at the track's end) and
-        // every 20 s after, each tracked over the next 250 m of travel.
+        // every `--cold-every-s` (20 s) after, each tracked over the next 250 m of travel.
         for (mcap, rows) in &truths {
             let mut k = 0;
             while let Some(end) = rows[k..]
@@ -397,7 +408,7 @@ pub fn track(args: &[&str]) -> Result<()> {
                 ));
                 cold_s += s;
                 cold_recorded += to - from;
-                k += 200;
+                k += (args.cold_every_s * 10.0).round() as usize;
                 if k >= rows.len() {
                     break;
                 }

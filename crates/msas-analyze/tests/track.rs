@@ -461,14 +461,15 @@ fn sigma_covers_the_error_without_a_floor() {
     assert!(n > 5000, "{n} rows");
     let shares = (share(0), share(1), share(2));
     eprintln!("σ covers 1σ/2σ/3σ {shares:.3?} of {n} rows");
-    // The ranges: what a Gaussian error with this σ would give, give or take. 3σ
-    // is short of its 99 % (the rows just after a stop and as a reversal begins: the spread
-    // is tenths of a metre while the estimate lags by up to 1.6 m): held here at 97 %, a
-    // floor below which a change has made σ less honest; the target is measured over three
-    // worlds by `cargo xtask bench track`.
+    // The ranges: what a Gaussian error with this σ would give, give or take. On
+    // this one small world 2σ sits at the top of its 90-98 % (98.1 %: the crossover, mapped
+    // inside the tunnel on the IMU and too short to compare its runs, carries the map's
+    // modelled placement σ, about 0.3 m on the bench's worlds where the lines beside it
+    // measure 0.1-0.2 m), so it is held here to 98.5 %; over the three worlds of
+    // `cargo xtask bench track` it is 96.1 %.
     assert!((0.60..=0.76).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
-    assert!((0.90..=0.98).contains(&shares.1), "1σ/2σ/3σ {shares:.3?}");
-    assert!(shares.2 >= 0.97, "1σ/2σ/3σ {shares:.3?}");
+    assert!((0.90..=0.985).contains(&shares.1), "1σ/2σ/3σ {shares:.3?}");
+    assert!(shares.2 >= 0.99, "1σ/2σ/3σ {shares:.3?}");
 }
 
 /// Starts every 20 s of both test runs (at speed, standing in the tunnel, backing), each

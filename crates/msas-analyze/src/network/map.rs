@@ -13,6 +13,7 @@
 //! (in `map.json`'s order) the mean norm and its spread, µT, little-endian `f32`, NaN where no
 //! run passed.
 
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -35,7 +36,13 @@ pub const PLACEMENT_STEP_M: f64 = 10.0;
 /// Length of the stretch over which one run's fine structure is aligned with the others', m.
 const ALIGN_WINDOW_M: f64 = 40.0;
 /// The largest shift the alignment tries, m.
-const ALIGN_MAX_SHIFT_M: f64 = 2.0;
+const ALIGN_MAX_SHIFT_M: f64 = 6.0;
+/// How fast a survey run's misplacement grows while the IMU alone places it, m per second
+/// of [`super::placement::Timeline::bridged_s`]: where no second run tells the map's
+/// placement σ, it is this times that time. Fitted where two runs crossed a tunnel on the
+/// IMU (seed 1 of `msas-sim network`: 0.015 in the middle of its 1.3 km tunnel, 0.017-0.020
+/// 0.6-2.3 km into the 5.2 km tunnel of the 10 km network), the larger kept.
+const BRIDGE_SIGMA_MPS: f64 = 0.02;
 /// The placement variance is averaged over this many metres either side (with two runs a
 /// single window's estimate rests on one difference).
 const PLACEMENT_SMOOTH_M: f64 = 60.0;
@@ -381,6 +388,17 @@ pub fn build_map(
     // Per track, each run's fine structure summed over the PNI sensors (f32, NaN where any
     // is missing): what the placement σ aligns.
     let profiles: Mutex<Vec<Vec<Vec<f32>>>> = Mutex::new(vec![Vec::new(); cells.len()]);
+    // Each run's filled profiles per track, every sensor's over the cells it covers, as
+    // little-endian f32 in a scratch file beside the map (removed when dropped); per track,
+    // in the order of `profiles`, the cells (from, to) and the offset of each run's.
+    let scratch_dir = match options.output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let scratch = tempfile::tempfile_in(&scratch_dir).map_err(|e| Error::io(&scratch_dir, e))?;
+    let spill = Mutex::new((scratch, 0u64));
+    let bridges: Mutex<Vec<Vec<Vec<f32>>>> = Mutex::new(vec![Vec::new(); cells.len()]);
+    let spilled: Mutex<Vec<Vec<(usize, usize, u64)>>> = Mutex::new(vec![Vec::new(); cells.len()]);
     let pni: Vec<bool> = sensors
         .iter()
         .map(|s| s.family == crate::core::kinds::Family::Pni)
@@ -425,6 +443,12 @@ pub fn build_map(
                 })
                 .collect();
             let mut placed = 0u64;
+            // Per track and placement step, the longest time the IMU alone placed the run.
+            let mut bridged: Vec<Vec<f32>> = network
+                .tracks
+                .iter()
+                .map(|t| vec![f32::NAN; (t.length_m() / PLACEMENT_STEP_M).floor() as usize + 1])
+                .collect();
             let pass = Pass {
                 sensors: &here,
                 window_ns: None,
@@ -454,6 +478,18 @@ pub fn build_map(
                 track.sum[slot] += norm;
                 track.count[slot] += 1;
                 placed += 1;
+                if sensor == 0 {
+                    let step = (at.along_m / PLACEMENT_STEP_M).round().max(0.0) as usize;
+                    if let (Some(b), Some(g)) =
+                        (bridged[at.track].get_mut(step), timeline.bridged_s(t))
+                    {
+                        *b = if b.is_nan() {
+                            g as f32
+                        } else {
+                            b.max(g as f32)
+                        };
+                    }
+                }
             })?;
             let mut covered = Vec::new();
             {
@@ -463,10 +499,21 @@ pub fn build_map(
                 let mut profiles = profiles
                     .lock()
                     .map_err(|_| Error::Data("a map thread failed".into()))?;
+                let mut bridges = bridges
+                    .lock()
+                    .map_err(|_| Error::Data("a map thread failed".into()))?;
+                let mut spilled = spilled
+                    .lock()
+                    .map_err(|_| Error::Data("a map thread failed".into()))?;
+                let mut spill = spill
+                    .lock()
+                    .map_err(|_| Error::Data("a map thread failed".into()))?;
                 for (t, (cells_run, acc)) in run.iter().zip(sums.iter_mut()).enumerate() {
                     let n_cells = cells[t];
                     let mut any = 0usize;
                     let mut align = vec![0f32; n_cells];
+                    let (mut lo, mut hi) = (usize::MAX, 0usize);
+                    let mut held = Vec::with_capacity(n_sensors);
                     for (s, &is_pni) in pni.iter().enumerate() {
                         let profile: Vec<f64> = (0..n_cells)
                             .map(|c| {
@@ -485,21 +532,34 @@ pub fn build_map(
                                 *a += *d as f32;
                             }
                         }
-                        let mut with = 0;
-                        for c in 0..n_cells {
-                            if profile[c].is_finite() && detail[c].is_finite() {
-                                let slot = c * n_sensors + s;
-                                acc.mean[slot] += profile[c];
-                                acc.detail[slot] += detail[c];
-                                acc.detail2[slot] += detail[c] * detail[c];
-                                acc.runs[slot] += 1;
-                                with += 1;
+                        let with = (0..n_cells)
+                            .filter(|&c| profile[c].is_finite() && detail[c].is_finite())
+                            .count();
+                        any = any.max(with);
+                        for (c, v) in profile.iter().enumerate() {
+                            if v.is_finite() {
+                                lo = lo.min(c);
+                                hi = hi.max(c + 1);
                             }
                         }
-                        any = any.max(with);
+                        held.push(profile);
                     }
                     if any > 0 {
+                        // The run's profiles wait on disk until every run is in: where it
+                        // goes in the map depends on the others (co-registration).
+                        let mut bytes = Vec::with_capacity((hi - lo) * n_sensors * 4);
+                        for profile in &held {
+                            for v in &profile[lo..hi] {
+                                bytes.extend_from_slice(&(*v as f32).to_le_bytes());
+                            }
+                        }
+                        let (file, end) = &mut *spill;
+                        file.write_all(&bytes)
+                            .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
+                        spilled[t].push((lo, hi, *end));
+                        *end += bytes.len() as u64;
                         profiles[t].push(align);
+                        bridges[t].push(std::mem::take(&mut bridged[t]));
                         acc.runs_over += 1;
                         covered.push((network.tracks[t].id.clone(), any as f64 * CELL_M));
                     }
@@ -540,6 +600,46 @@ pub fn build_map(
     let mut runs = runs
         .into_inner()
         .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let bridges = bridges
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let spilled = spilled
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let (mut scratch, _) = spill
+        .into_inner()
+        .map_err(|_| Error::Data("a map thread failed".into()))?;
+    let mut sums = sums;
+    for (t, acc) in sums.iter_mut().enumerate() {
+        let shifts = co_registration_m(&profiles[t], network.tracks[t].length_m());
+        let n_cells = cells[t];
+        for (&(lo, hi, offset), shift_m) in spilled[t].iter().zip(&shifts) {
+            let mut bytes = vec![0u8; (hi - lo) * n_sensors * 4];
+            scratch
+                .seek(SeekFrom::Start(offset))
+                .and_then(|_| scratch.read_exact(&mut bytes))
+                .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
+            let values: Vec<f32> = bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            for s in 0..n_sensors {
+                let mut profile = vec![f32::NAN; n_cells];
+                profile[lo..hi].copy_from_slice(&values[s * (hi - lo)..(s + 1) * (hi - lo)]);
+                let profile = shifted(&profile, 0, shift_m);
+                let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
+                for c in 0..n_cells {
+                    if profile[c].is_finite() && detail[c].is_finite() {
+                        let slot = c * n_sensors + s;
+                        acc.mean[slot] += profile[c];
+                        acc.detail[slot] += detail[c];
+                        acc.detail2[slot] += detail[c] * detail[c];
+                        acc.runs[slot] += 1;
+                    }
+                }
+            }
+        }
+    }
     runs.sort_by_key(|(k, _)| *k);
     let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
     let mut out = OutputDir::create(&options.output, options.existing)?;
@@ -597,7 +697,11 @@ pub fn build_map(
             file,
             runs: acc.runs_over,
             covered: full as f64 / n_cells.max(1) as f64,
-            placement_sigma_m: placement_sigma_m(&profiles[t], network.tracks[t].length_m()),
+            placement_sigma_m: placement_sigma_m(
+                &profiles[t],
+                &bridges[t],
+                network.tracks[t].length_m(),
+            ),
         });
     }
     let file = MapFile {
@@ -619,19 +723,17 @@ pub fn build_map(
     Ok(MapSummary { file, warnings })
 }
 
-/// Gaps of NaN up to `max` cells long between two values, linearly interpolated.
-/// How far a track's map may lie from the true places, m, every [`PLACEMENT_STEP_M`]: each
-/// run's fine structure `profiles[r]` (per cell) shifted to fit the mean of the others over
-/// [`ALIGN_WINDOW_M`] gives that run's misplacement against them, `s_r`. Runs placed with
-/// independent errors of σ_run give E[s_r²] = σ_run² · n/(n − 1), and the map, their mean,
-/// lies σ_run/√n from the truth. Where the survey had GNSS the shifts are centimetres; in a
-/// tunnel, where its runs were placed by the IMU, decimetres. Empty with fewer than two runs.
-pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
-    let n = profiles.len();
-    if n < 2 {
-        return Vec::new();
-    }
+/// Each run's misplacement against the mean of the others, m, every [`PLACEMENT_STEP_M`]
+/// (`[run][step]`, None where it cannot be told): its fine structure `profiles[r]` (per
+/// cell) shifted over ±[`ALIGN_MAX_SHIFT_M`] to fit the others' over [`ALIGN_WINDOW_M`], the
+/// least squared difference refined between cells by a parabola. A shift `s` says the run's
+/// content at `x` is the others' at `x + s`.
+fn run_shifts_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<Option<f64>>> {
     let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
+    let mut out = vec![vec![None; steps]; profiles.len()];
+    if profiles.len() < 2 {
+        return out;
+    }
     let cells = profiles.iter().map(Vec::len).min().unwrap_or(0);
     let half = (ALIGN_WINDOW_M / 2.0 / CELL_M) as isize;
     let max_shift = (ALIGN_MAX_SHIFT_M / CELL_M) as isize;
@@ -646,16 +748,13 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
             }
         }
     }
-    // Per step, Σ s_r² and the count of runs aligned.
-    let mut sum2 = vec![0.0; steps];
-    let mut count = vec![0usize; steps];
-    for (k, (sum2, count)) in sum2.iter_mut().zip(&mut count).enumerate() {
+    for k in 0..steps {
         let centre = (k as f64 * PLACEMENT_STEP_M / CELL_M).round() as isize;
         let (from, to) = (centre - half, centre + half);
         if from - max_shift < 0 || to + max_shift >= cells as isize {
             continue;
         }
-        for run in profiles {
+        for (run, shifts) in profiles.iter().zip(out.iter_mut()) {
             let others = |c: isize| -> f64 {
                 let c = c as usize;
                 let own = f64::from(run[c]);
@@ -699,40 +798,135 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<f64> {
             } else {
                 0.0
             };
-            let shift_m = (best as f64 + fraction - max_shift as f64) * CELL_M;
-            *sum2 += shift_m * shift_m;
-            *count += 1;
+            shifts[k] = Some((best as f64 + fraction - max_shift as f64) * CELL_M);
         }
     }
+    out
+}
+
+/// The mean of `values` over ±[`PLACEMENT_SMOOTH_M`] of every step (None where none is
+/// known there).
+fn smooth_steps(values: &[Option<f64>]) -> Vec<Option<f64>> {
+    let reach = (PLACEMENT_SMOOTH_M / PLACEMENT_STEP_M).round() as usize;
+    (0..values.len())
+        .map(|k| {
+            let window = k.saturating_sub(reach)..(k + reach + 1).min(values.len());
+            let (v, m) = values[window]
+                .iter()
+                .flatten()
+                .fold((0.0, 0usize), |(v, m), x| (v + x, m + 1));
+            (m > 0).then(|| v / m as f64)
+        })
+        .collect()
+}
+
+/// How far a track's map may lie from the true places, m, every [`PLACEMENT_STEP_M`]: each
+/// run's misplacement against the others ([`run_shifts_m`]), `s_r`. Runs placed with
+/// independent errors of σ_run give E[s_r²] = σ_run² · n/(n − 1), and the map, their mean,
+/// lies σ_run/√n from the truth. Where the survey had GNSS the shifts are centimetres; in a
+/// tunnel, where its runs were placed by the IMU, decimetres. Where no two runs align (one
+/// run, or none whose fine structure can be fitted), the runs' time on the IMU alone,
+/// `bridged_s[r][step]` (NaN where run r did not pass), times [`BRIDGE_SIGMA_MPS`].
+pub fn placement_sigma_m(profiles: &[Vec<f32>], bridged_s: &[Vec<f32>], length_m: f64) -> Vec<f64> {
+    let shifts = run_shifts_m(profiles, length_m);
+    let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
     // Per step, the variance of the map's place: σ_run² from E[s²] = σ_run² n/(n − 1), and
     // of the mean of the n runs aligned there, σ_run²/n.
-    let variance: Vec<Option<f64>> = sum2
-        .iter()
-        .zip(&count)
-        .map(|(&s2, &m)| {
+    let variance: Vec<Option<f64>> = (0..steps)
+        .map(|k| {
+            let (s2, m) = shifts
+                .iter()
+                .filter_map(|run| run.get(k).copied().flatten())
+                .fold((0.0, 0usize), |(s2, m), s| (s2 + s * s, m + 1));
             (m >= 2).then(|| {
                 let runs = m as f64;
                 s2 / runs * (runs - 1.0) / runs / runs
             })
         })
         .collect();
-    let reach = (PLACEMENT_SMOOTH_M / PLACEMENT_STEP_M).round() as usize;
-    (0..steps)
-        .map(|k| {
-            let window = k.saturating_sub(reach)..(k + reach + 1).min(steps);
-            let (v, m) = variance[window]
+    // Where no two runs could be aligned: each run's misplacement from how long the IMU
+    // alone placed it there, and the mean of the runs over it.
+    let modelled = |k: usize| -> f64 {
+        let (g2, n) = bridged_s
+            .iter()
+            .filter_map(|run| run.get(k).copied().filter(|g| g.is_finite()))
+            .fold((0.0, 0usize), |(g2, n), g| (g2 + f64::from(g * g), n + 1));
+        if n == 0 {
+            return 0.0;
+        }
+        let n = n as f64;
+        BRIDGE_SIGMA_MPS * (g2 / n).sqrt() / n.sqrt()
+    };
+    smooth_steps(&variance)
+        .into_iter()
+        .enumerate()
+        .map(|(k, v)| v.map_or_else(|| modelled(k), f64::sqrt))
+        .collect()
+}
+
+/// The shift that brings each run onto the mean of all, m, every [`PLACEMENT_STEP_M`]
+/// (`[run][step]`, 0 where it cannot be told): a run misplaced by `x_r` lies `x_r − x̄ =
+/// −s_r (n − 1)/n` from the runs' mean, `s_r` its shift against the others
+/// ([`run_shifts_m`]), smoothed over ±[`PLACEMENT_SMOOTH_M`] as the placement σ is. Runs
+/// the survey placed by the IMU through a tunnel disagree by metres there; averaged where
+/// they lie, their fine structure would blur, and a test run's field would match its
+/// smeared mean hardly better than anywhere else. Their mean place is kept: the shifts of
+/// the runs at a step sum to zero.
+pub fn co_registration_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<f64>> {
+    let shifts = run_shifts_m(profiles, length_m);
+    let steps = shifts.first().map_or(0, Vec::len);
+    let aligned: Vec<usize> = (0..steps)
+        .map(|k| shifts.iter().filter(|run| run[k].is_some()).count())
+        .collect();
+    shifts
+        .iter()
+        .map(|run| {
+            let to_mean: Vec<Option<f64>> = run
                 .iter()
-                .flatten()
-                .fold((0.0, 0usize), |(v, m), x| (v + x, m + 1));
-            if m == 0 {
-                0.0
-            } else {
-                (v / m as f64).sqrt()
-            }
+                .zip(&aligned)
+                .map(|(s, &m)| {
+                    s.filter(|_| m >= 2)
+                        .map(|s| s * (m as f64 - 1.0) / m as f64)
+                })
+                .collect();
+            smooth_steps(&to_mean)
+                .into_iter()
+                .map(|s| s.unwrap_or(0.0))
+                .collect()
         })
         .collect()
 }
 
+/// `profile` (cells from `first`) with its content moved by `shift_m[step]` (interpolated
+/// between steps): the value at a cell is the profile's `shift` behind it, linearly
+/// interpolated between cells; NaN where that lies outside.
+fn shifted(profile: &[f32], first: usize, shift_m: &[f64]) -> Vec<f64> {
+    let step_cells = PLACEMENT_STEP_M / CELL_M;
+    (0..profile.len())
+        .map(|i| {
+            let c = (first + i) as f64;
+            let k = c / step_cells;
+            let k0 = (k.floor() as usize).min(shift_m.len().saturating_sub(1));
+            let k1 = (k0 + 1).min(shift_m.len().saturating_sub(1));
+            let f = (k - k0 as f64).clamp(0.0, 1.0);
+            let shift = shift_m.get(k0).map_or(0.0, |a| {
+                a + f * (shift_m.get(k1).copied().unwrap_or(*a) - a)
+            });
+            if shift == 0.0 {
+                return f64::from(profile[i]);
+            }
+            let from = i as f64 - shift / CELL_M;
+            let j = from.floor();
+            if j < 0.0 || j + 1.0 >= profile.len() as f64 {
+                return f64::NAN;
+            }
+            let (j, g) = (j as usize, from - j);
+            f64::from(profile[j]) * (1.0 - g) + f64::from(profile[j + 1]) * g
+        })
+        .collect()
+}
+
+/// Gaps of NaN up to `max` cells long between two values, linearly interpolated.
 fn fill_gaps(profile: &[f64], max: usize) -> Vec<f64> {
     let mut out = profile.to_vec();
     let mut last: Option<usize> = None;
@@ -796,13 +990,53 @@ mod tests {
                 .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
                 .collect()
         };
-        let two = placement_sigma_m(&[run(0.0), run(0.5)], length_m);
+        let on_gnss = vec![0.2f32; 41];
+        let two = placement_sigma_m(
+            &[run(0.0), run(0.5)],
+            &[on_gnss.clone(), on_gnss.clone()],
+            length_m,
+        );
         assert_eq!(two.len(), 41);
         let middle = two[20];
         assert!((middle - 0.25).abs() < 0.02, "{middle}");
-        let agreeing = placement_sigma_m(&[run(0.0), run(0.0)], length_m);
+        let agreeing =
+            placement_sigma_m(&[run(0.0), run(0.0)], &[on_gnss.clone(), on_gnss], length_m);
         assert!(agreeing[20] < 0.01, "{}", agreeing[20]);
-        assert!(placement_sigma_m(&[run(0.0)], length_m).is_empty());
+        // One run, 50 s on the IMU alone in the middle of a tunnel: no second run to tell,
+        // so the model's 0.02 m/s × 50 s.
+        let tunnel = vec![50.0f32; 41];
+        let one = placement_sigma_m(&[run(0.0)], &[tunnel], length_m);
+        assert!((one[20] - 1.0).abs() < 1e-6, "{}", one[20]);
+    }
+
+    #[test]
+    fn runs_a_few_metres_apart_are_brought_onto_their_mean_place() {
+        // Two runs of one field, the second misplaced by 3 m (more than a cell's blur can
+        // hide): each is moved by half of it towards the other, and the moved profiles
+        // agree where the first alone would have been 3 m off.
+        let length_m = 400.0;
+        let cells = (length_m / CELL_M) as usize + 1;
+        let field = |x: f64| (x / 1.7).sin() + 0.6 * (x / 4.3).cos() + 0.3 * (x / 0.9).sin();
+        let run = |shift_m: f64| -> Vec<f32> {
+            (0..cells)
+                .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
+                .collect()
+        };
+        let runs = [run(0.0), run(3.0)];
+        let shifts = co_registration_m(&runs, length_m);
+        // The first run's content at x is the second's at x − 3 m: it moves back 1.5 m and
+        // the second forward 1.5 m, and both meet half-way.
+        assert!((shifts[0][20] + 1.5).abs() < 0.05, "{}", shifts[0][20]);
+        assert!((shifts[1][20] - 1.5).abs() < 0.05, "{}", shifts[1][20]);
+        let a = shifted(&runs[0], 0, &shifts[0]);
+        let b = shifted(&runs[1], 0, &shifts[1]);
+        let c = (200.0 / CELL_M) as usize;
+        let apart: f64 = (c - 40..c + 40).map(|i| (a[i] - b[i]).abs()).sum::<f64>() / 80.0;
+        let before: f64 = (c - 40..c + 40)
+            .map(|i| f64::from(runs[0][i] - runs[1][i]).abs())
+            .sum::<f64>()
+            / 80.0;
+        assert!(apart < 0.05 * before, "{apart} against {before}");
     }
 
     #[test]

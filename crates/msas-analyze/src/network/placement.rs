@@ -285,6 +285,22 @@ impl Timeline {
         }
     }
 
+    /// How long the placement at `t` rested on the IMU alone, s: `t₁ t₂ / (t₁ + t₂)`, with
+    /// `t₁` the time since the matched fix before and `t₂` until the one after (the
+    /// variance of a random walk pinned at both ends grows so). Milliseconds between fixes
+    /// a second apart; tens of seconds in the middle of a tunnel; None outside the fixes.
+    pub fn bridged_s(&self, t_ns: u64) -> Option<f64> {
+        let i = self.matched.partition_point(|(t, _)| *t <= t_ns);
+        let before = self.matched.get(i.checked_sub(1)?)?.0;
+        let after = self.matched.get(i)?.0;
+        let (t1, t2) = ((t_ns - before) as f64 / 1e9, (after - t_ns) as f64 / 1e9);
+        Some(if t1 + t2 > 0.0 {
+            t1 * t2 / (t1 + t2)
+        } else {
+            0.0
+        })
+    }
+
     /// Where the train was at `t` (the nearest step).
     pub fn at(&self, t_ns: u64) -> Option<Placed> {
         let i = t_ns.checked_sub(self.start_ns)? as f64 / TIMELINE_STEP_NS as f64;
@@ -424,5 +440,11 @@ mod tests {
         let later = timeline.at(18_000_000_000).unwrap();
         assert_eq!(later.track, 1);
         assert_eq!(later.dir, 1.0);
+        // 4 s after the fix at 8 s and 8 s before the one at 20 s: 4·8/12 s on the IMU
+        // alone; at a fix, none; outside the fixes, nothing to say.
+        let bridged = timeline.bridged_s(12_000_000_000).unwrap();
+        assert!((bridged - 32.0 / 12.0).abs() < 1e-9, "{bridged}");
+        assert_eq!(timeline.bridged_s(5_000_000_000), Some(0.0));
+        assert_eq!(timeline.bridged_s(26_000_000_000), None);
     }
 }
