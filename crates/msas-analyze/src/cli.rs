@@ -185,8 +185,9 @@ pub enum Command {
     /// The magnetic map of a track network (CONTRACT §8): every survey recording placed on
     /// the tracks of tracks.geojson by map matching its GNSS fixes over the track graph, and
     /// per track every sensor's field norm against along_m (0.25 m cells), averaged over the
-    /// runs, with their run-to-run spread and how far the map may lie from the true places
-    /// (its placement σ, from how the runs disagree; two runs or more). Writes
+    /// runs once each is shifted onto their mean place, with their run-to-run spread and how
+    /// far the map may lie from the true places (its placement σ: from how the runs
+    /// disagree, or where no two compare, from how long the IMU alone placed them). Writes
     /// MAPDIR/map.json and MAPDIR/track-NNN.f32.
     Map {
         /// The survey recordings.

@@ -512,8 +512,15 @@ pub fn build_map(
                     let n_cells = cells[t];
                     let mut any = 0usize;
                     let mut align = vec![0f32; n_cells];
-                    let (mut lo, mut hi) = (usize::MAX, 0usize);
-                    let mut held = Vec::with_capacity(n_sensors);
+                    // The cells the run passed (gaps are filled only between them).
+                    let passed = |c: &usize| {
+                        cells_run.count[c * n_sensors..(c + 1) * n_sensors]
+                            .iter()
+                            .any(|&k| k > 0)
+                    };
+                    let lo = (0..n_cells).find(passed).unwrap_or(0);
+                    let hi = (lo..n_cells).rev().find(passed).map_or(lo, |c| c + 1);
+                    let mut bytes = Vec::with_capacity((hi - lo) * n_sensors * 4);
                     for (s, &is_pni) in pni.iter().enumerate() {
                         let profile: Vec<f64> = (0..n_cells)
                             .map(|c| {
@@ -536,23 +543,13 @@ pub fn build_map(
                             .filter(|&c| profile[c].is_finite() && detail[c].is_finite())
                             .count();
                         any = any.max(with);
-                        for (c, v) in profile.iter().enumerate() {
-                            if v.is_finite() {
-                                lo = lo.min(c);
-                                hi = hi.max(c + 1);
-                            }
+                        for v in &profile[lo..hi] {
+                            bytes.extend_from_slice(&(*v as f32).to_le_bytes());
                         }
-                        held.push(profile);
                     }
                     if any > 0 {
                         // The run's profiles wait on disk until every run is in: where it
                         // goes in the map depends on the others (co-registration).
-                        let mut bytes = Vec::with_capacity((hi - lo) * n_sensors * 4);
-                        for profile in &held {
-                            for v in &profile[lo..hi] {
-                                bytes.extend_from_slice(&(*v as f32).to_le_bytes());
-                            }
-                        }
                         let (file, end) = &mut *spill;
                         file.write_all(&bytes)
                             .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
@@ -610,8 +607,15 @@ pub fn build_map(
         .into_inner()
         .map_err(|_| Error::Data("a map thread failed".into()))?;
     let mut sums = sums;
+    // Per track, each run's shift against the others: what co-registers the runs and what
+    // the placement σ is measured from.
+    let run_shifts: Vec<Vec<Vec<Option<f64>>>> = profiles
+        .iter()
+        .zip(&network.tracks)
+        .map(|(p, track)| run_shifts_m(p, track.length_m()))
+        .collect();
     for (t, acc) in sums.iter_mut().enumerate() {
-        let shifts = co_registration_m(&profiles[t], network.tracks[t].length_m());
+        let shifts = co_registration_m(&run_shifts[t]);
         let n_cells = cells[t];
         for (&(lo, hi, offset), shift_m) in spilled[t].iter().zip(&shifts) {
             let mut bytes = vec![0u8; (hi - lo) * n_sensors * 4];
@@ -626,7 +630,7 @@ pub fn build_map(
             for s in 0..n_sensors {
                 let mut profile = vec![f32::NAN; n_cells];
                 profile[lo..hi].copy_from_slice(&values[s * (hi - lo)..(s + 1) * (hi - lo)]);
-                let profile = shifted(&profile, 0, shift_m);
+                let profile = shifted(&profile, shift_m);
                 let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
                 for c in 0..n_cells {
                     if profile[c].is_finite() && detail[c].is_finite() {
@@ -698,7 +702,7 @@ pub fn build_map(
             runs: acc.runs_over,
             covered: full as f64 / n_cells.max(1) as f64,
             placement_sigma_m: placement_sigma_m(
-                &profiles[t],
+                &run_shifts[t],
                 &bridges[t],
                 network.tracks[t].length_m(),
             ),
@@ -728,7 +732,7 @@ pub fn build_map(
 /// cell) shifted over ±[`ALIGN_MAX_SHIFT_M`] to fit the others' over [`ALIGN_WINDOW_M`], the
 /// least squared difference refined between cells by a parabola. A shift `s` says the run's
 /// content at `x` is the others' at `x + s`.
-fn run_shifts_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<Option<f64>>> {
+pub fn run_shifts_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<Option<f64>>> {
     let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
     let mut out = vec![vec![None; steps]; profiles.len()];
     if profiles.len() < 2 {
@@ -827,8 +831,11 @@ fn smooth_steps(values: &[Option<f64>]) -> Vec<Option<f64>> {
 /// tunnel, where its runs were placed by the IMU, decimetres. Where no two runs align (one
 /// run, or none whose fine structure can be fitted), the runs' time on the IMU alone,
 /// `bridged_s[r][step]` (NaN where run r did not pass), times [`BRIDGE_SIGMA_MPS`].
-pub fn placement_sigma_m(profiles: &[Vec<f32>], bridged_s: &[Vec<f32>], length_m: f64) -> Vec<f64> {
-    let shifts = run_shifts_m(profiles, length_m);
+pub fn placement_sigma_m(
+    shifts: &[Vec<Option<f64>>],
+    bridged_s: &[Vec<f32>],
+    length_m: f64,
+) -> Vec<f64> {
     let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
     // Per step, the variance of the map's place: σ_run² from E[s²] = σ_run² n/(n − 1), and
     // of the mean of the n runs aligned there, σ_run²/n.
@@ -872,8 +879,7 @@ pub fn placement_sigma_m(profiles: &[Vec<f32>], bridged_s: &[Vec<f32>], length_m
 /// they lie, their fine structure would blur, and a test run's field would match its
 /// smeared mean hardly better than anywhere else. Their mean place is kept: the shifts of
 /// the runs at a step sum to zero.
-pub fn co_registration_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<f64>> {
-    let shifts = run_shifts_m(profiles, length_m);
+pub fn co_registration_m(shifts: &[Vec<Option<f64>>]) -> Vec<Vec<f64>> {
     let steps = shifts.first().map_or(0, Vec::len);
     let aligned: Vec<usize> = (0..steps)
         .map(|k| shifts.iter().filter(|run| run[k].is_some()).count())
@@ -897,15 +903,14 @@ pub fn co_registration_m(profiles: &[Vec<f32>], length_m: f64) -> Vec<Vec<f64>> 
         .collect()
 }
 
-/// `profile` (cells from `first`) with its content moved by `shift_m[step]` (interpolated
+/// `profile` (cells from the track's start) with its content moved by `shift_m[step]` (interpolated
 /// between steps): the value at a cell is the profile's `shift` behind it, linearly
 /// interpolated between cells; NaN where that lies outside.
-fn shifted(profile: &[f32], first: usize, shift_m: &[f64]) -> Vec<f64> {
+fn shifted(profile: &[f32], shift_m: &[f64]) -> Vec<f64> {
     let step_cells = PLACEMENT_STEP_M / CELL_M;
     (0..profile.len())
         .map(|i| {
-            let c = (first + i) as f64;
-            let k = c / step_cells;
+            let k = i as f64 / step_cells;
             let k0 = (k.floor() as usize).min(shift_m.len().saturating_sub(1));
             let k1 = (k0 + 1).min(shift_m.len().saturating_sub(1));
             let f = (k - k0 as f64).clamp(0.0, 1.0);
@@ -977,35 +982,42 @@ fn detail(profile: &[f64], width: usize) -> Vec<f64> {
 mod tests {
     use super::*;
 
+    /// One run's profile of a field with fine structure on every metre scale, over
+    /// `length_m`, misplaced by `shift_m`.
+    fn run_of_field(length_m: f64, shift_m: f64) -> Vec<f32> {
+        let field = |x: f64| (x / 1.7).sin() + 0.6 * (x / 4.3).cos() + 0.3 * (x / 0.9).sin();
+        let cells = (length_m / CELL_M) as usize + 1;
+        (0..cells)
+            .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
+            .collect()
+    }
+
     #[test]
     fn two_runs_half_a_metre_apart_put_the_map_a_quarter_metre_from_either() {
         // A field with fine structure on every metre scale, and two runs of it: one where
         // it is, one misplaced by 0.5 m. The map, their mean, lies 0.25 m from each, and a
         // third run that agrees with the first cannot make the mean's σ larger.
         let length_m = 400.0;
-        let cells = (length_m / CELL_M) as usize + 1;
-        let field = |x: f64| (x / 1.7).sin() + 0.6 * (x / 4.3).cos() + 0.3 * (x / 0.9).sin();
-        let run = |shift_m: f64| -> Vec<f32> {
-            (0..cells)
-                .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
-                .collect()
-        };
+        let run = |shift_m: f64| run_of_field(length_m, shift_m);
         let on_gnss = vec![0.2f32; 41];
         let two = placement_sigma_m(
-            &[run(0.0), run(0.5)],
+            &run_shifts_m(&[run(0.0), run(0.5)], length_m),
             &[on_gnss.clone(), on_gnss.clone()],
             length_m,
         );
         assert_eq!(two.len(), 41);
         let middle = two[20];
         assert!((middle - 0.25).abs() < 0.02, "{middle}");
-        let agreeing =
-            placement_sigma_m(&[run(0.0), run(0.0)], &[on_gnss.clone(), on_gnss], length_m);
+        let agreeing = placement_sigma_m(
+            &run_shifts_m(&[run(0.0), run(0.0)], length_m),
+            &[on_gnss.clone(), on_gnss],
+            length_m,
+        );
         assert!(agreeing[20] < 0.01, "{}", agreeing[20]);
         // One run, 50 s on the IMU alone in the middle of a tunnel: no second run to tell,
         // so the model's 0.02 m/s × 50 s.
         let tunnel = vec![50.0f32; 41];
-        let one = placement_sigma_m(&[run(0.0)], &[tunnel], length_m);
+        let one = placement_sigma_m(&run_shifts_m(&[run(0.0)], length_m), &[tunnel], length_m);
         assert!((one[20] - 1.0).abs() < 1e-6, "{}", one[20]);
     }
 
@@ -1015,21 +1027,15 @@ mod tests {
         // hide): each is moved by half of it towards the other, and the moved profiles
         // agree where the first alone would have been 3 m off.
         let length_m = 400.0;
-        let cells = (length_m / CELL_M) as usize + 1;
-        let field = |x: f64| (x / 1.7).sin() + 0.6 * (x / 4.3).cos() + 0.3 * (x / 0.9).sin();
-        let run = |shift_m: f64| -> Vec<f32> {
-            (0..cells)
-                .map(|c| field(c as f64 * CELL_M + shift_m) as f32)
-                .collect()
-        };
+        let run = |shift_m: f64| run_of_field(length_m, shift_m);
         let runs = [run(0.0), run(3.0)];
-        let shifts = co_registration_m(&runs, length_m);
+        let shifts = co_registration_m(&run_shifts_m(&runs, length_m));
         // The first run's content at x is the second's at x − 3 m: it moves back 1.5 m and
         // the second forward 1.5 m, and both meet half-way.
         assert!((shifts[0][20] + 1.5).abs() < 0.05, "{}", shifts[0][20]);
         assert!((shifts[1][20] - 1.5).abs() < 0.05, "{}", shifts[1][20]);
-        let a = shifted(&runs[0], 0, &shifts[0]);
-        let b = shifted(&runs[1], 0, &shifts[1]);
+        let a = shifted(&runs[0], &shifts[0]);
+        let b = shifted(&runs[1], &shifts[1]);
         let c = (200.0 / CELL_M) as usize;
         let apart: f64 = (c - 40..c + 40).map(|i| (a[i] - b[i]).abs()).sum::<f64>() / 80.0;
         let before: f64 = (c - 40..c + 40)
