@@ -26,7 +26,6 @@ use score::{convergence_m, error_m, pairs, score_run, TruthRow};
 const COLD_START_FLOOR: f64 = 0.85;
 
 struct Scenario {
-    _dir: tempfile::TempDir,
     map: PathBuf,
     tests: Vec<(PathBuf, NetworkTruth)>,
 }
@@ -50,8 +49,16 @@ fn other_network() -> &'static Scenario {
     })
 }
 
+/// Simulated into Cargo's scratch directory for integration tests, one folder per seed
+/// made afresh each run: a world held in a `static` is never dropped, so a temporary
+/// directory of its own would be left behind (600 MB) by every run of this suite.
 fn simulated(sim_options: &SimOptions) -> Scenario {
-    let dir = tempfile::tempdir().unwrap();
+    let dir =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("track-world-{}", sim_options.seed));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    std::fs::create_dir_all(&dir).unwrap();
     let options = NetworkOptions {
         length_m: 1500.0,
         switch_m: 700.0,
@@ -60,7 +67,7 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
         test_runs: 2,
         ..NetworkOptions::default()
     };
-    let sim = dir.path().join("sim");
+    let sim = dir.join("sim");
     let written = simulate_network(&options, sim_options, &sim, &mut |_, _| {}).unwrap();
     let mut surveys = Vec::new();
     let mut tests = Vec::new();
@@ -82,7 +89,7 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
             tests.push((mcap, truth.network.unwrap()));
         }
     }
-    let map = dir.path().join("map");
+    let map = dir.join("map");
     build_map(
         &MapOptions {
             recordings: surveys,
@@ -94,11 +101,7 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
         &|_, _| {},
     )
     .unwrap();
-    Scenario {
-        _dir: dir,
-        map,
-        tests,
-    }
+    Scenario { map, tests }
 }
 
 fn truth_rows(network: &Network, truth: &NetworkTruth) -> (Vec<TruthRow>, Option<f64>) {
