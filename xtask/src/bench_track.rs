@@ -55,8 +55,22 @@ fn os(s: &str) -> &std::ffi::OsStr {
     std::ffi::OsStr::new(s)
 }
 
+/// The world's effects, each with the `msas-sim network` arguments that turn it off.
+const EFFECTS: [(&str, &[&str]); 9] = [
+    ("stop", &["--stop-s", "none"]),
+    ("reversal", &["--reversal-m", "none"]),
+    ("traction", &["--traction-a", "none"]),
+    ("receiver", &["--receiver-sigma-m", "none"]),
+    ("grade", &["--grade-permille", "none"]),
+    ("play", &["--play-m", "none"]),
+    ("roll", &["--roll-deg", "none"]),
+    ("vehicle", &["--survey-vehicle", "same"]),
+    ("passing", &["--passing-trains", "0"]),
+];
+
 /// What the benchmark is asked: `--seeds 1,2,3`, `--length-m M` (the parallel tracks'
-/// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT`,
+/// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT` (that
+/// effect alone, or `none`), `--without EFFECT` (every effect but that one),
 /// `--cold-every-s S` (a cold start every S s of each test run, 20 by default).
 #[derive(Debug, Clone)]
 struct BenchArgs {
@@ -102,28 +116,22 @@ impl BenchArgs {
                         bail!("--cold-every-s must be at least 1 s");
                     }
                 }
-                "--only" => {
+                "--only" | "--without" => {
                     let effect = value()?;
-                    out.sim_args = match effect {
-                        "none" => vec![
-                            "--stop-s",
-                            "none",
-                            "--reversal-m",
-                            "none",
-                            "--traction-a",
-                            "none",
-                        ],
-                        "stop" => vec!["--reversal-m", "none", "--traction-a", "none"],
-                        "reversal" => vec!["--stop-s", "none", "--traction-a", "none"],
-                        "traction" => vec!["--stop-s", "none", "--reversal-m", "none"],
-                        other => {
-                            bail!("--only takes none, stop, reversal or traction, not {other:?}")
-                        }
+                    let known = EFFECTS.iter().any(|(name, _)| *name == effect);
+                    if !(known || a == "--only" && effect == "none") {
+                        bail!(
+                            "{a} takes {}{}, not {effect:?}",
+                            if a == "--only" { "none, " } else { "" },
+                            EFFECTS.map(|e| e.0).join(", ")
+                        );
                     }
-                    .into_iter()
-                    .map(str::to_owned)
-                    .collect();
-                    out.label = format!("only {effect}");
+                    out.sim_args = EFFECTS
+                        .iter()
+                        .filter(|(name, _)| (*name == effect) != (a == "--only"))
+                        .flat_map(|(_, off)| off.iter().map(|s| (*s).to_owned()))
+                        .collect();
+                    out.label = format!("{} {effect}", a.trim_start_matches("--"));
                 }
                 other => bail!("bench track: unknown argument {other:?}"),
             }

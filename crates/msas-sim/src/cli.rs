@@ -154,7 +154,37 @@ pub enum Command {
         /// field).
         #[arg(long, default_value = "200,1000", value_name = "LOW,HIGH|none")]
         traction_a: String,
-        /// The kind world: no interference, no sensor drift, exact GNSS speed but for noise.
+        /// The test runs' receiver: σ of its position error per axis, m, drawn per run from
+        /// LOW-HIGH, correlated over 30-120 s, up to three times worse 100-300 m before a
+        /// portal, no fix for 2-8 s after leaving the tunnel ("none": 0.25 m, white).
+        #[arg(long, default_value = "1.5,3", value_name = "LOW,HIGH|none")]
+        receiver_sigma_m: String,
+        /// The line's steepest gradient, ‰: stretches of 300-800 m, each within ±this
+        /// ("none": level).
+        #[arg(long, default_value = "12.5", value_name = "PERMILLE|none")]
+        grade_permille: String,
+        /// The car body's lateral play, m, drawn per run from LOW-HIGH, with the wheelsets'
+        /// hunting (±5 mm at 8-16 m) ("none": rigid, on the track's centre).
+        #[arg(long, default_value = "0.02,0.04", value_name = "LOW,HIGH|none")]
+        play_m: String,
+        /// The car body's roll, degrees, drawn per run from LOW-HIGH ("none": level).
+        #[arg(long, default_value = "1,2", value_name = "LOW,HIGH|none")]
+        roll_deg: String,
+        /// Who drives the survey runs: "other" (a measuring car: its own field and wheelset
+        /// remanence, the array 2-5 cm higher and up to 2 cm aside; the test train's wheels
+        /// worn by up to 4 cm) or "same" (the test train, new wheels).
+        #[arg(long, default_value = "other", value_name = "other|same")]
+        survey_vehicle: String,
+        /// Trains passing on the other track during each test run.
+        #[arg(long, default_value_t = 2, value_name = "N")]
+        passing_trains: u32,
+        /// Write tracks.geojson without the rails' heights (plane coordinates only, as
+        /// OpenStreetMap's): a tracker must then learn the gradient from its IMU.
+        #[arg(long)]
+        no_heights: bool,
+        /// The kind world: no interference, no sensor drift, exact GNSS speed but for noise;
+        /// no traction, grade, play, roll, passing trains, other survey vehicle or ordinary
+        /// receiver.
         #[arg(long)]
         ideal: bool,
     },

@@ -792,17 +792,31 @@ pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
 /// A GeoJSON `FeatureCollection` of tracks (CONTRACT §8): each `(id, path, lateral offset to
 /// the right, m, first arc length, m)`, a coordinate every 5 m and at the end.
 pub(crate) fn geojson(lines: &[(String, &Path, f64, f64)]) -> String {
+    geojson_with_heights(lines, &|_, _| None)
+}
+
+/// [`geojson`] with the rails' height as a third coordinate where `height_m(line, s)` gives
+/// one (line index, arc length).
+pub(crate) fn geojson_with_heights(
+    lines: &[(String, &Path, f64, f64)],
+    height_m: &dyn Fn(usize, f64) -> Option<f64>,
+) -> String {
     let features: Vec<serde_json::Value> = lines
         .iter()
-        .map(|(id, path, lateral_m, from_m)| {
+        .enumerate()
+        .map(|(line, (id, path, lateral_m, from_m))| {
             let span = path.length_m() - from_m;
             let n = (span / 5.0).ceil().max(1.0) as usize;
-            let coordinates: Vec<[f64; 2]> = (0..=n)
+            let coordinates: Vec<Vec<f64>> = (0..=n)
                 .map(|i| {
                     let s = (from_m + i as f64 * 5.0).min(path.length_m());
                     let p = path.offset_point(s, *lateral_m, 0.0);
                     let (lat, lon) = ORIGIN.to_geodetic([p[0], p[1], 0.0]);
-                    [(lon * 1e8).round() / 1e8, (lat * 1e8).round() / 1e8]
+                    let mut c = vec![(lon * 1e8).round() / 1e8, (lat * 1e8).round() / 1e8];
+                    if let Some(h) = height_m(line, s) {
+                        c.push((h * 1e3).round() / 1e3);
+                    }
+                    c
                 })
                 .collect();
             serde_json::json!({

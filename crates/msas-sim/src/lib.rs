@@ -35,6 +35,7 @@ pub mod fixtures;
 pub mod geometry;
 pub mod gnss;
 pub mod network;
+mod railway;
 pub mod route;
 pub mod sensors;
 pub mod station;

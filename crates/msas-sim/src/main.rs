@@ -220,6 +220,15 @@ fn pair(name: &str, text: &str) -> anyhow::Result<(f64, f64)> {
     parsed.ok_or_else(|| anyhow::anyhow!("{name} must be two numbers A,B, not {text:?}"))
 }
 
+/// A pair, or `None` for "none" and in the ideal world.
+fn optional_pair(name: &str, text: &str, ideal: bool) -> anyhow::Result<Option<(f64, f64)>> {
+    if text == "none" || ideal {
+        Ok(None)
+    } else {
+        pair(name, text).map(Some)
+    }
+}
+
 fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<()> {
     let Command::Network {
         length_m,
@@ -233,6 +242,13 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         stop_s,
         reversal_m,
         traction_a,
+        receiver_sigma_m,
+        grade_permille,
+        play_m,
+        roll_deg,
+        survey_vehicle,
+        passing_trains,
+        no_heights,
         ideal,
     } = &cli.scenario
     else {
@@ -264,11 +280,26 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
                 anyhow::anyhow!("--reversal-m: {reversal_m:?} is not a distance in m or none")
             })?)
         },
-        traction_a: if traction_a == "none" || *ideal {
+        traction_a: optional_pair("--traction-a", traction_a, *ideal)?,
+        receiver_sigma_m: optional_pair("--receiver-sigma-m", receiver_sigma_m, *ideal)?,
+        grade_permille: if grade_permille == "none" || *ideal {
             None
         } else {
-            Some(pair("--traction-a", traction_a)?)
+            Some(grade_permille.parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "--grade-permille: {grade_permille:?} is not a gradient in ‰ or none"
+                )
+            })?)
         },
+        play_m: optional_pair("--play-m", play_m, *ideal)?,
+        roll_deg: optional_pair("--roll-deg", roll_deg, *ideal)?,
+        other_survey_vehicle: match survey_vehicle.as_str() {
+            "other" => !*ideal,
+            "same" => false,
+            other => anyhow::bail!("--survey-vehicle takes other or same, not {other:?}"),
+        },
+        passing_trains: if *ideal { 0 } else { *passing_trains },
+        heights: !*no_heights,
     };
     options.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let sim = SimOptions {

@@ -22,6 +22,7 @@ use crate::drive::{normal, one_object, OBJECTS, ORIGIN, SENSOR_HEIGHT_M, STANDAR
 use crate::field::{dipoles_field_ut, Dipole};
 use crate::geometry::{add, norm, Rotation, Vec3};
 use crate::gnss::GnssFix;
+use crate::railway::{rolled, Body, Grade, Passing, ReceiverErrors, Vehicle};
 use crate::route::{Path, STEP_M};
 pub use crate::truth::NetworkTruth;
 use crate::truth::Truth;
@@ -61,6 +62,31 @@ pub struct NetworkOptions {
     /// load (issue figures for a 15 kV 16.7 Hz or 25 kV 50 Hz train: 200-1 000 A), at the
     /// array configuration's traction frequency; `None` for a world without.
     pub traction_a: Option<(f64, f64)>,
+    /// The test runs' receiver: the σ of its position error per axis, m, drawn per run from
+    /// this range, correlated over 30-120 s, up to three times worse 100-300 m before a
+    /// portal and silent for 2-8 s after the train leaves the tunnel; `None`: the drive's
+    /// receiver (0.25 m, white).
+    pub receiver_sigma_m: Option<(f64, f64)>,
+    /// The line's steepest gradient, ‰ (stretches of 300-800 m, each drawn within ±this);
+    /// `None`: level.
+    pub grade_permille: Option<f64>,
+    /// The car body's lateral play, m, its amplitude drawn per run from this range, with the
+    /// wheelsets' hunting (±5 mm at 8-16 m); `None`: a rigid body on the track's centre.
+    pub play_m: Option<(f64, f64)>,
+    /// The car body's roll, degrees, its amplitude drawn per run from this range; `None`:
+    /// level.
+    pub roll_deg: Option<(f64, f64)>,
+    /// The survey runs are driven by another vehicle than the test runs (a measuring car:
+    /// its own field and wheelset remanence, the array 2-5 cm higher and up to 2 cm to the
+    /// side) and the test train's wheels are worn by up to 4 cm; `false`: one vehicle, new
+    /// wheels.
+    pub other_survey_vehicle: bool,
+    /// Trains passing on the other track during each test run.
+    pub passing_trains: u32,
+    /// `tracks.geojson` gives the rails' heights (a third coordinate, m), as an
+    /// infrastructure manager's track data do; `false`: plane coordinates only, as
+    /// OpenStreetMap's.
+    pub heights: bool,
 }
 
 impl Default for NetworkOptions {
@@ -78,6 +104,13 @@ impl Default for NetworkOptions {
             stop_s: Some((30.0, 120.0)),
             reversal_m: Some(650.0),
             traction_a: Some((200.0, 1000.0)),
+            receiver_sigma_m: Some((1.5, 3.0)),
+            grade_permille: Some(12.5),
+            play_m: Some((0.02, 0.04)),
+            roll_deg: Some((1.0, 2.0)),
+            other_survey_vehicle: true,
+            passing_trains: 2,
+            heights: true,
         }
     }
 }
@@ -143,6 +176,38 @@ impl NetworkOptions {
                     "traction currents must be 0 to 5000 A, low to high, not {lo}-{hi}"
                 ));
             }
+        }
+        if let Some((lo, hi)) = self.receiver_sigma_m {
+            if !(0.0 < lo && lo <= hi && hi <= 50.0) {
+                return Err(format!(
+                    "the receiver's σ must be 0 to 50 m, low to high, not {lo}-{hi}"
+                ));
+            }
+        }
+        if let Some(g) = self.grade_permille {
+            if !(0.0..=40.0).contains(&g) {
+                return Err(format!("the grade must be 0 to 40 ‰, not {g}"));
+            }
+        }
+        if let Some((lo, hi)) = self.play_m {
+            if !(0.0 <= lo && lo <= hi && hi <= 0.5) {
+                return Err(format!(
+                    "the body's play must be 0 to 0.5 m, low to high, not {lo}-{hi}"
+                ));
+            }
+        }
+        if let Some((lo, hi)) = self.roll_deg {
+            if !(0.0 <= lo && lo <= hi && hi <= 10.0) {
+                return Err(format!(
+                    "the body's roll must be 0 to 10°, low to high, not {lo}-{hi}"
+                ));
+            }
+        }
+        if self.passing_trains > 20 {
+            return Err(format!(
+                "at most 20 passing trains per run, not {}",
+                self.passing_trains
+            ));
         }
         if self.survey_runs == 0 {
             return Err("a map needs at least one survey run per route".to_owned());
@@ -213,6 +278,9 @@ struct Network {
     dipoles: Vec<Dipole>,
     earth_ut: Vec3,
     switch_on_b_m: f64,
+    grade: Grade,
+    /// Whether `tracks.geojson` gives the rails' heights.
+    heights: bool,
 }
 
 /// Dipoles within this east distance of a sensor are summed, m.
@@ -272,12 +340,18 @@ impl Network {
             }
         }
         dipoles.sort_by(|p, q| p.position_m[0].total_cmp(&q.position_m[0]));
+        let grade = match options.grade_permille {
+            Some(g) => Grade::new(options.length_m, g, rng),
+            None => Grade::level(),
+        };
         Network {
             tracks: vec![a, b, x],
             on_a_m: vec![0.0, 0.0, s0],
             dipoles,
             earth_ut: earth,
             switch_on_b_m,
+            grade,
+            heights: options.heights,
         }
     }
 
@@ -304,7 +378,11 @@ impl Network {
             .zip(TRACK_IDS)
             .map(|(path, id)| (id.to_owned(), path, 0.0, 0.0))
             .collect();
-        crate::drive::geojson(&lines)
+        let heights = |track: usize, s: f64| {
+            self.heights
+                .then(|| self.grade.height_m(self.on_a_m[track] + s))
+        };
+        crate::drive::geojson_with_heights(&lines, &heights)
     }
 }
 
@@ -331,6 +409,8 @@ struct State {
     along_m: f64,
     speed_mps: f64,
     accel_mps2: f64,
+    /// Signed distance driven since the start (backing counts back), m.
+    odometer_m: f64,
 }
 
 /// Which receiver a run carries.
@@ -360,6 +440,16 @@ struct Run<'a> {
     accel_bias_mps2: f64,
     traction: Option<Traction>,
     vibration: Vibration,
+    /// The car body's play and roll this run.
+    body: Body,
+    /// The vehicle that carries the array this run.
+    vehicle: Vehicle,
+    /// An ordinary receiver's errors (`None`: the drive's receiver, or survey-grade).
+    receiver_errors: Option<ReceiverErrors>,
+    /// Trains passing on the other track.
+    passing: Vec<Passing>,
+    /// Distance between the parallel tracks, m.
+    spacing_m: f64,
 }
 
 /// The car body's vibration as the Xsens feels it: white noise through a 2nd-order
@@ -465,21 +555,39 @@ impl Traction {
     }
 }
 
-/// The train's own steel and equipment ahead of the array (body axes, FRD).
-const TRAIN_DIPOLE: Dipole = Dipole {
-    position_m: [2.5, 0.0, -0.6],
-    moment_am2: [150.0, 0.0, 100.0],
-};
-
 impl Run<'_> {
     fn track_of(&self, st: &State) -> usize {
         self.legs[st.leg].track
     }
 
+    fn on_a_m(&self, st: &State) -> f64 {
+        self.network.on_a_m[self.track_of(st)] + st.along_m
+    }
+
     fn in_tunnel(&self, st: &State) -> bool {
+        (self.tunnel_m.0..=self.tunnel_m.1).contains(&self.on_a_m(st))
+    }
+
+    /// The passing trains' field at the element `lateral_m` right of the track's centre at
+    /// sample `index`, body axes, µT: only on A or B, on the track the train met it.
+    fn passing_ut(&self, index: usize, st: &State, lateral_m: f64) -> Vec3 {
         let track = self.track_of(st);
-        let on_a = self.network.on_a_m[track] + st.along_m;
-        (self.tunnel_m.0..=self.tunnel_m.1).contains(&on_a)
+        let other_m = match track {
+            0 => self.spacing_m,
+            1 => -self.spacing_m,
+            _ => return [0.0; 3],
+        };
+        self.passing.iter().fold([0.0; 3], |acc, p| {
+            let met = &self.states[p.meet_index];
+            if self.track_of(met) != track {
+                return acc;
+            }
+            let dt_s = (index as f64 - p.meet_index as f64) / self.hz;
+            add(
+                acc,
+                p.field_ut(dt_s, st.along_m - met.along_m, other_m, lateral_m),
+            )
+        })
     }
 
     fn pose(&self, st: &State, lateral_m: f64) -> (Vec3, f64) {
@@ -593,6 +701,7 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
             along_m,
             speed_mps: 0.0,
             accel_mps2: 0.0,
+            odometer_m: 0.0,
         }
     };
     let mut states = Vec::new();
@@ -622,6 +731,7 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
                 along_m,
                 speed_mps: v,
                 accel_mps2: (v - v_prev) * hz,
+                odometer_m: 0.0,
             });
             v_prev = v;
             d += v.abs() / hz;
@@ -636,6 +746,11 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
     while (states.len() as f64) < whole {
         states.push(still(at));
     }
+    let mut odometer_m = 0.0;
+    for st in &mut states {
+        st.odometer_m = odometer_m;
+        odometer_m += st.speed_mps / hz;
+    }
     states
 }
 
@@ -646,29 +761,37 @@ impl Model for Run<'_> {
 
     fn reading(&mut self, index: u64, rng: &mut ChaCha8Rng) -> Vec<ElementReading> {
         let st = self.states[index as usize];
-        let (_, heading) = self.pose(&st, 0.0);
+        let path = &self.network.tracks[self.track_of(&st)];
+        let heading = path.pose(st.along_m).1;
         let body = Rotation::from_heading(heading);
         let t_s = index as f64 / self.hz;
         let (common, gradient) = self.interference.at(t_s);
+        let shift_m = self.vehicle.lateral_m + self.body.lateral_m(st.odometer_m);
+        let roll_rad = self.body.roll_rad(st.odometer_m);
         let fields: Vec<Vec3> = self
             .array
             .elements
             .iter()
             .map(|e| {
-                let (p, _) = self.pose(&st, e.lateral_m);
+                // Rolled right side down, an element right of the centre sinks.
+                let lateral_m = e.lateral_m + shift_m;
+                let height_m = SENSOR_HEIGHT_M + self.vehicle.height_m - lateral_m * roll_rad.sin();
+                let p = path.offset_point(st.along_m, lateral_m, height_m);
                 let world = add(self.network.earth_ut, self.network.anomaly_ut(p));
                 let b = add(
-                    body.to_body(world),
-                    TRAIN_DIPOLE.field_ut([0.0, e.lateral_m, 0.0]),
+                    rolled(body.to_body(world), roll_rad),
+                    self.vehicle.own_field_ut(e.lateral_m, st.odometer_m),
                 );
                 let traction = self.traction.map_or([0.0; 3], |tr| {
                     let i_a = tr.current_a(t_s, st.speed_mps, st.accel_mps2);
-                    Traction::field_ut(i_a, e.lateral_m)
+                    Traction::field_ut(i_a, lateral_m)
                 });
-                std::array::from_fn(|i| b[i] + common[i] + e.lateral_m * gradient[i] + traction[i])
+                let passing = self.passing_ut(index as usize, &st, lateral_m);
+                std::array::from_fn(|i| {
+                    b[i] + common[i] + e.lateral_m * gradient[i] + traction[i] + passing[i]
+                })
             })
             .collect();
-        let path = &self.network.tracks[self.track_of(&st)];
         let (_, h0) = path.pose(st.along_m - 0.5);
         let (_, h1) = path.pose(st.along_m + 0.5);
         let dh = (h1 - h0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
@@ -679,11 +802,20 @@ impl Model for Run<'_> {
         let moving = (st.speed_mps.abs() / 0.5).min(1.0);
         let vibration = 0.015 + moving * (0.1 + 0.2 * (st.speed_mps.abs() / 40.0).min(1.0));
         let shake = self.vibration.next(rng);
-        let force = [
-            st.accel_mps2 + self.accel_bias_mps2 + vibration * shake[0],
-            st.speed_mps * st.speed_mps * dh + vibration * shake[1],
-            -STANDARD_GRAVITY_MPS2 + vibration * shake[2],
-        ];
+        // Climbing a gradient, the accelerometer feels g·sin θ backwards on top of the
+        // acceleration (the specific force is a − g).
+        let grade = self.network.grade.at(self.on_a_m(&st));
+        let force = rolled(
+            [
+                st.accel_mps2
+                    + self.accel_bias_mps2
+                    + STANDARD_GRAVITY_MPS2 * grade
+                    + vibration * shake[0],
+                st.speed_mps * st.speed_mps * dh + vibration * shake[1],
+                -STANDARD_GRAVITY_MPS2 + vibration * shake[2],
+            ],
+            roll_rad,
+        );
         Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng)
     }
 
@@ -692,6 +824,19 @@ impl Model for Run<'_> {
         let st = self.states.get(index)?;
         if self.in_tunnel(st) {
             return None;
+        }
+        if let Some(errors) = &self.receiver_errors {
+            // Leaving the tunnel, the receiver needs a few seconds to find the satellites.
+            let back = errors.reacquire_s.ceil() as usize;
+            let hz = self.hz as usize;
+            if (1..=back).any(|k| {
+                index
+                    .checked_sub(k * hz)
+                    .and_then(|i| self.states.get(i))
+                    .is_some_and(|s| self.in_tunnel(s))
+            }) {
+                return None;
+            }
         }
         let (p, heading) = self.pose(st, 0.0);
         let (sigma, max, speed_noise, lag_s, scale) = match self.receiver {
@@ -704,8 +849,20 @@ impl Model for Run<'_> {
                 self.speed_scale,
             ),
         };
-        let mut error = || (sigma * normal(rng)).clamp(-max, max);
-        let (east, north) = (p[0] + error(), p[1] + error());
+        let (east, north) = match (&self.receiver_errors, self.receiver) {
+            (Some(errors), Receiver::Ordinary) => {
+                let on_a = self.on_a_m(st);
+                let portal_m = (on_a - self.tunnel_m.0)
+                    .abs()
+                    .min((on_a - self.tunnel_m.1).abs());
+                let e = errors.error_m(second as usize, portal_m, rng);
+                (p[0] + e[0], p[1] + e[1])
+            }
+            _ => {
+                let mut error = || (sigma * normal(rng)).clamp(-max, max);
+                (p[0] + error(), p[1] + error())
+            }
+        };
         let (lat, lon) = ORIGIN.to_geodetic([east, north, 0.0]);
         let then = &self.states[index.saturating_sub((lag_s * self.hz).round() as usize)];
         let speed = (then.speed_mps.abs() * scale + speed_noise * normal(rng)).max(0.0);
@@ -752,6 +909,12 @@ pub fn simulate_network(
     let mut rng = ChaCha8Rng::seed_from_u64(sim.seed);
     let array = SimArray::new(&sim.array, &mut rng);
     let network = Network::new(options, &mut rng);
+    let test_train = Vehicle::test_train(0.0, &mut rng);
+    let survey_vehicle = if options.other_survey_vehicle {
+        Vehicle::other(&mut rng)
+    } else {
+        test_train.clone()
+    };
     let tracks_path = dir.join("tracks.geojson");
     std::fs::write(&tracks_path, network.geojson() + "\n")?;
     let (la, lb, lx) = (
@@ -837,6 +1000,40 @@ pub fn simulate_network(
             current_a,
             phase: run_rng.random_range(0.0..std::f64::consts::TAU),
         });
+        let body = match (options.play_m, options.roll_deg) {
+            (None, None) => Body::rigid(),
+            (play, roll) => Body::new(
+                play.map_or(0.0, |(lo, hi)| run_rng.random_range(lo..=hi)),
+                roll.map_or(0.0, |(lo, hi)| run_rng.random_range(lo..=hi).to_radians()),
+                &mut run_rng,
+            ),
+        };
+        let vehicle = if test_index.is_some() {
+            let mut train = test_train.clone();
+            if options.other_survey_vehicle {
+                train.height_m = -run_rng.random_range(0.0..0.04);
+            }
+            train
+        } else {
+            survey_vehicle.clone()
+        };
+        let seconds = (states.len() as f64 / hz).ceil() as usize + 1;
+        let receiver_errors = options
+            .receiver_sigma_m
+            .filter(|_| test_index.is_some())
+            .map(|sigma| ReceiverErrors::new(seconds, sigma, &mut run_rng));
+        let mut passing = Vec::new();
+        if test_index.is_some() {
+            for _ in 0..options.passing_trains {
+                // Met somewhere on A or B (not on the crossover), moving or standing.
+                let meet = (0..100)
+                    .map(|_| run_rng.random_range(0..states.len()))
+                    .find(|&i| legs[states[i].leg].track != 2);
+                if let Some(meet) = meet {
+                    passing.push(Passing::random(meet, &mut run_rng));
+                }
+            }
+        }
         let mut run = Run {
             network: &network,
             array: array.clone(),
@@ -857,6 +1054,11 @@ pub fn simulate_network(
             accel_bias_mps2,
             traction,
             vibration: Vibration::new(hz)?,
+            body,
+            vehicle,
+            receiver_errors,
+            passing,
+            spacing_m: options.spacing_m,
         };
         let folder = dir.join(name);
         std::fs::create_dir_all(&folder)?;
