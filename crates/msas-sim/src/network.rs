@@ -1009,13 +1009,13 @@ pub fn simulate_network(
             ),
         };
         let vehicle = if test_index.is_some() {
-            let mut train = test_train.clone();
+            let mut train = test_train.on_another_run(&mut run_rng);
             if options.other_survey_vehicle {
                 train.height_m = -run_rng.random_range(0.0..0.04);
             }
             train
         } else {
-            survey_vehicle.clone()
+            survey_vehicle.on_another_run(&mut run_rng)
         };
         let seconds = (states.len() as f64 / hz).ceil() as usize + 1;
         let receiver_errors = options

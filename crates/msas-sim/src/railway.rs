@@ -275,6 +275,15 @@ impl Vehicle {
         }
     }
 
+    /// The same vehicle on another run: its wheels stand at another angle at the start (a
+    /// wheelset's angle at a place is the run's own, as wheels slip and runs start
+    /// anywhere).
+    pub fn on_another_run(&self, rng: &mut ChaCha8Rng) -> Self {
+        let mut out = self.clone();
+        out.remanence.1 = rng.random_range(0.0..std::f64::consts::TAU);
+        out
+    }
+
     /// The vehicle's own field at the element `lateral_m` from the array's centre after
     /// `odometer_m` (signed: backing turns the wheels back), body axes, µT.
     pub fn own_field_ut(&self, lateral_m: f64, odometer_m: f64) -> Vec3 {
