@@ -29,6 +29,11 @@ pub struct TrackLine {
     pub points: Vec<[f64; 2]>,
     /// Arc length at every point, m.
     pub along_m: Vec<f64>,
+    /// The rail's height at every point, m, where the network gives it (a third GeoJSON
+    /// coordinate): the line's gradient, whose share of gravity the IMU's forward force
+    /// holds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heights_m: Option<Vec<f64>>,
 }
 
 /// Where a point lies relative to a track.
@@ -43,12 +48,24 @@ pub struct Projection {
 impl TrackLine {
     /// A track from its points (east, north); repeated points are dropped.
     pub fn new(id: String, points: Vec<[f64; 2]>) -> Self {
+        TrackLine::with_heights(id, points, None)
+    }
+
+    /// A track from its points (east, north) and, if known, the rail's height at each, m;
+    /// repeated points are dropped with their heights.
+    pub fn with_heights(id: String, points: Vec<[f64; 2]>, heights_m: Option<Vec<f64>>) -> Self {
         let mut kept: Vec<[f64; 2]> = Vec::with_capacity(points.len());
-        for p in points {
+        let mut kept_heights = Vec::new();
+        for (i, p) in points.into_iter().enumerate() {
             if kept.last().is_none_or(|q| dist(*q, p) > 1e-6) {
                 kept.push(p);
+                if let Some(h) = heights_m.as_ref().and_then(|h| h.get(i)) {
+                    kept_heights.push(*h);
+                }
             }
         }
+        let heights_m =
+            (heights_m.is_some() && kept_heights.len() == kept.len()).then_some(kept_heights);
         let mut along_m = Vec::with_capacity(kept.len());
         let mut s = 0.0;
         for (i, p) in kept.iter().enumerate() {
@@ -61,6 +78,25 @@ impl TrackLine {
             id,
             points: kept,
             along_m,
+            heights_m,
+        }
+    }
+
+    /// The line's gradient at arc length `s`, rise per metre toward increasing `along_m` (the
+    /// segment's; 0 where the network gives no heights).
+    pub fn grade(&self, s_m: f64) -> f64 {
+        let Some(h) = &self.heights_m else {
+            return 0.0;
+        };
+        if self.points.len() < 2 || h.len() != self.points.len() {
+            return 0.0;
+        }
+        let i = self.segment(s_m);
+        let len = self.along_m[i + 1] - self.along_m[i];
+        if len > 1e-6 {
+            (h[i + 1] - h[i]) / len
+        } else {
+            0.0
         }
     }
 
@@ -193,7 +229,7 @@ impl Network {
             }
             Err(e) => return Err(bad(format!("not GeoJSON: {e}"))),
         };
-        let mut lines: Vec<(String, Vec<LatLon>)> = Vec::new();
+        let mut lines: Vec<(String, Vec<LatLon>, Option<Vec<f64>>)> = Vec::new();
         for (i, f) in collection.features.iter().enumerate() {
             let coordinates = match f.geometry.as_ref().map(|g| &g.value) {
                 Some(geojson::GeometryValue::LineString { coordinates }) => coordinates,
@@ -215,16 +251,25 @@ impl Network {
                 })
                 .filter(|id| !id.is_empty())
                 .ok_or_else(|| bad(format!("feature {i} has no properties.id")))?;
-            if lines.iter().any(|(other, _)| *other == id) {
+            if lines.iter().any(|(other, _, _)| *other == id) {
                 return Err(bad(format!("track ID {id:?} is given twice")));
             }
             let mut points = Vec::with_capacity(coordinates.len());
+            let mut heights = Vec::with_capacity(coordinates.len());
             for c in coordinates {
                 match *c.as_slice() {
                     [lon, lat, ..]
                         if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) =>
                     {
                         points.push(LatLon { lat, lon });
+                        if let Some(&h) = c.as_slice().get(2) {
+                            if !(-1000.0..=9000.0).contains(&h) {
+                                return Err(bad(format!(
+                                    "track {id:?} has a height that is not one in m: {h}"
+                                )));
+                            }
+                            heights.push(h);
+                        }
                     }
                     _ => {
                         return Err(bad(format!(
@@ -237,7 +282,17 @@ impl Network {
             if points.len() < 2 {
                 return Err(bad(format!("track {id:?} has fewer than two coordinates")));
             }
-            lines.push((id, points));
+            let heights = match heights.len() {
+                0 => None,
+                n if n == points.len() => Some(heights),
+                n => {
+                    return Err(bad(format!(
+                        "track {id:?} gives a height for {n} of its {} coordinates (all or none)",
+                        points.len()
+                    )))
+                }
+            };
+            lines.push((id, points, heights));
         }
         if lines.is_empty() {
             return Err(bad("holds no tracks".to_owned()));
@@ -245,8 +300,12 @@ impl Network {
         let origin = lines[0].1[0];
         let tracks = lines
             .into_iter()
-            .map(|(id, points)| {
-                TrackLine::new(id, points.iter().map(|p| p.enu_from(origin)).collect())
+            .map(|(id, points, heights)| {
+                TrackLine::with_heights(
+                    id,
+                    points.iter().map(|p| p.enu_from(origin)).collect(),
+                    heights,
+                )
             })
             .collect();
         let network = Network::from_tracks([origin.lat, origin.lon], tracks);
@@ -329,6 +388,16 @@ impl Network {
                 .chain(&t.along_m)
                 .all(|v| v.is_finite());
             let growing = t.along_m[0] == 0.0 && t.along_m.windows(2).all(|w| w[1] >= w[0]);
+            if let Some(h) = &t.heights_m {
+                if h.len() != t.points.len() || !h.iter().all(|v| v.is_finite()) {
+                    return Err(format!(
+                        "track {}: {} heights for {} points (one each, finite)",
+                        t.id,
+                        h.len(),
+                        t.points.len()
+                    ));
+                }
+            }
             if !finite || !growing || t.length_m() <= 0.0 || t.length_m() > 1e7 {
                 return Err(format!(
                     "track {}: its points or arc lengths are not a line",

@@ -14,6 +14,11 @@ use super::{Network, Place};
 use crate::core::geo::LatLon;
 use crate::error::{decode, Result};
 
+/// Standard gravity, m/s².
+const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+/// Placements with the gradient taken out of the IMU at the place found before.
+const GRADE_PASSES: usize = 4;
+
 /// Fixes farther than this from every track match nothing, m.
 pub const CANDIDATE_M: f64 = 20.0;
 /// The log-likelihood price of a transition that no route explains.
@@ -233,50 +238,47 @@ impl Timeline {
             };
         };
         let steps = ((last - first) / TIMELINE_STEP_NS + 1) as usize;
-        let mut out = vec![None; steps];
         // The IMU's velocity change since the start, at every step.
-        let speed_change = integrate_accel(&motion.accel, first, steps);
-        for w in matched.windows(2) {
-            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
-            let legs = network.route(p0, p1);
-            if legs.is_empty() {
-                continue;
-            }
-            let total: f64 = legs.iter().map(|l| (l.2 - l.1).abs()).sum();
-            let (i0, i1) = (
-                ((t0 - first) / TIMELINE_STEP_NS) as usize,
-                (((t1 - first) / TIMELINE_STEP_NS) as usize).min(steps - 1),
+        let mut out = place_between(
+            network,
+            motion,
+            &matched,
+            &integrate_accel(&motion.accel, first, steps),
+            first,
+            steps,
+        );
+        // Where the network gives the rails' heights, the gradient's share of gravity is
+        // taken out of the IMU's forward force at the place found, and the train placed
+        // again: a gradient that changes inside a tunnel would otherwise misplace it by
+        // metres (a change of 10 ‰ is 0.1 m/s²).
+        // Each pass places the gradient better, and with it the train: a few passes settle
+        // (the first is off by as much as the gradient misplaced the run).
+        let graded =
+            network.tracks.iter().any(|t| t.heights_m.is_some()) && !motion.accel.is_empty();
+        for _ in 0..if graded { GRADE_PASSES } else { 0 } {
+            let timeline = Timeline {
+                start_ns: first,
+                places: out,
+                matched: Vec::new(),
+            };
+            let level: Vec<(u64, f64)> = motion
+                .accel
+                .iter()
+                .map(|&(t, a)| {
+                    let g = timeline
+                        .at(t)
+                        .map_or(0.0, |p| p.dir * network.tracks[p.track].grade(p.along_m));
+                    (t, a - STANDARD_GRAVITY_MPS2 * g)
+                })
+                .collect();
+            out = place_between(
+                network,
+                motion,
+                &matched,
+                &integrate_accel(&level, first, steps),
+                first,
+                steps,
             );
-            // Distance travelled at each step since t0, by the speed.
-            let dt_s = TIMELINE_STEP_NS as f64 / 1e9;
-            let gap_s = (t1 - t0) as f64 / 1e9;
-            let v0 = motion.speed_at(t0).unwrap_or(0.0);
-            let v1 = motion.speed_at(t1).unwrap_or(0.0);
-            let imu = gap_s > LONG_GAP_S && !motion.accel.is_empty();
-            let mut travelled = Vec::with_capacity(i1 - i0 + 1);
-            let mut c = 0.0;
-            for i in i0..=i1 {
-                travelled.push(c);
-                let t = first + i as u64 * TIMELINE_STEP_NS;
-                let v = if imu {
-                    // The IMU's speed from v0, its drift removed so that it ends at v1.
-                    let f = (i - i0) as f64 / (i1 - i0).max(1) as f64;
-                    let raw_end = v0 + speed_change[i1] - speed_change[i0];
-                    v0 + speed_change[i] - speed_change[i0] - f * (raw_end - v1)
-                } else {
-                    motion.speed_at(t).unwrap_or(0.0)
-                };
-                c += v.max(0.0) * dt_s;
-            }
-            let end = travelled.last().copied().unwrap_or(0.0);
-            for (k, i) in (i0..=i1).enumerate() {
-                let f = if end > 1e-6 {
-                    travelled[k] / end
-                } else {
-                    (i - i0) as f64 / (i1 - i0).max(1) as f64
-                };
-                out[i] = Some(walk(&legs, f * total));
-            }
         }
         Timeline {
             start_ns: first,
@@ -317,6 +319,64 @@ impl Timeline {
             _ => Some(a),
         }
     }
+}
+
+/// The place at every step between each pair of matched fixes: on the route that joins them,
+/// by the distance travelled (the GNSS speed, or across a gap longer than [`LONG_GAP_S`] the
+/// IMU's, `speed_change` its velocity change since `first` at every step, pinned to the GNSS
+/// speeds at both ends).
+fn place_between(
+    network: &Network,
+    motion: &Motion,
+    matched: &[(u64, Place)],
+    speed_change: &[f64],
+    first: u64,
+    steps: usize,
+) -> Vec<Option<Placed>> {
+    let mut out = vec![None; steps];
+    for w in matched.windows(2) {
+        let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+        let legs = network.route(p0, p1);
+        if legs.is_empty() {
+            continue;
+        }
+        let total: f64 = legs.iter().map(|l| (l.2 - l.1).abs()).sum();
+        let (i0, i1) = (
+            ((t0 - first) / TIMELINE_STEP_NS) as usize,
+            (((t1 - first) / TIMELINE_STEP_NS) as usize).min(steps - 1),
+        );
+        // Distance travelled at each step since t0, by the speed.
+        let dt_s = TIMELINE_STEP_NS as f64 / 1e9;
+        let gap_s = (t1 - t0) as f64 / 1e9;
+        let v0 = motion.speed_at(t0).unwrap_or(0.0);
+        let v1 = motion.speed_at(t1).unwrap_or(0.0);
+        let imu = gap_s > LONG_GAP_S && !motion.accel.is_empty();
+        let mut travelled = Vec::with_capacity(i1 - i0 + 1);
+        let mut c = 0.0;
+        for i in i0..=i1 {
+            travelled.push(c);
+            let t = first + i as u64 * TIMELINE_STEP_NS;
+            let v = if imu {
+                // The IMU's speed from v0, its drift removed so that it ends at v1.
+                let f = (i - i0) as f64 / (i1 - i0).max(1) as f64;
+                let raw_end = v0 + speed_change[i1] - speed_change[i0];
+                v0 + speed_change[i] - speed_change[i0] - f * (raw_end - v1)
+            } else {
+                motion.speed_at(t).unwrap_or(0.0)
+            };
+            c += v.max(0.0) * dt_s;
+        }
+        let end = travelled.last().copied().unwrap_or(0.0);
+        for (k, i) in (i0..=i1).enumerate() {
+            let f = if end > 1e-6 {
+                travelled[k] / end
+            } else {
+                (i - i0) as f64 / (i1 - i0).max(1) as f64
+            };
+            out[i] = Some(walk(&legs, f * total));
+        }
+    }
+    out
 }
 
 /// The place `d` metres along a route of legs.
@@ -446,5 +506,68 @@ mod tests {
         assert!((bridged - 32.0 / 12.0).abs() < 1e-9, "{bridged}");
         assert_eq!(timeline.bridged_s(5_000_000_000), Some(0.0));
         assert_eq!(timeline.bridged_s(26_000_000_000), None);
+    }
+
+    /// One straight 3 km track over a summit: level to 1 000 m, +10 ‰ to 1 500 m, −10 ‰ to
+    /// 2 000 m, level after; its heights given or not.
+    fn summit(heights: bool) -> Network {
+        let grade = |x: f64| match x {
+            x if (1000.0..1500.0).contains(&x) => 0.01,
+            x if (1500.0..2000.0).contains(&x) => -0.01,
+            _ => 0.0,
+        };
+        let mut h = 0.0;
+        let mut points = Vec::new();
+        let mut height = Vec::new();
+        for k in 0..=300 {
+            let x = 10.0 * f64::from(k);
+            points.push([x, 0.0]);
+            height.push(h);
+            h += 10.0 * grade(x + 5.0);
+        }
+        let a =
+            super::super::TrackLine::with_heights("A".into(), points, heights.then_some(height));
+        Network::from_tracks([48.0, 11.0], vec![a])
+    }
+
+    #[test]
+    fn a_gradient_that_changes_in_a_tunnel_is_taken_out_of_the_imu_where_the_heights_are_known() {
+        // 15 m/s throughout; fixes to 600 m and from 2 400 m; between them, 120 s in a tunnel
+        // with only the IMU, which feels g·sin θ over the summit.
+        let speed = 15.0;
+        let along_at = |t_s: f64| speed * t_s;
+        let motion = |network: &Network| {
+            let mut motion = Motion::default();
+            for k in 0..=200u64 {
+                let along = along_at(k as f64);
+                if along <= 600.0 || along >= 2400.0 {
+                    let t = k * 1_000_000_000;
+                    motion.fixes.push((t, network.to_geodetic((0, along))));
+                    motion.speeds.push((t, speed));
+                }
+            }
+            for k in 0..=20_000u64 {
+                let t_s = k as f64 / 100.0;
+                let along = along_at(t_s);
+                let force = STANDARD_GRAVITY_MPS2 * summit(true).tracks[0].grade(along);
+                motion.accel.push((k * 10_000_000, force));
+            }
+            motion
+        };
+        let worst = |network: &Network| {
+            let timeline = Timeline::new(network, &motion(network), 1.0);
+            (40..160)
+                .map(|k| {
+                    let t = k as u64 * 1_000_000_000;
+                    (timeline.at(t).unwrap().along_m - along_at(k as f64)).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let known = worst(&summit(true));
+        let unknown = worst(&summit(false));
+        // The summit's 0.1 m/s² over 33 s each way would misplace the run by tens of metres;
+        // with the heights the IMU's force is the train's acceleration again.
+        assert!(known < 0.3, "{known} m off with the heights");
+        assert!(unknown > 10.0, "{unknown} m off without them");
     }
 }

@@ -68,8 +68,27 @@ pub const ACCEL_NOISE_MPS2: f64 = 0.08;
 const BIAS_SIGMA_MPS2: f64 = 0.05;
 /// Random walk of the IMU bias, m/s² per √s.
 const BIAS_WALK_MPS2: f64 = 0.002;
-/// GNSS position noise, m (1 σ).
-pub const GNSS_SIGMA_M: f64 = 1.5;
+/// GNSS position noise, m (1 σ per axis): an ordinary receiver's (u-blox M8: 2.5 m CEP in
+/// the open, 2.1 m per axis; more near walls and portals).
+pub const GNSS_SIGMA_M: f64 = 2.5;
+/// How long an ordinary receiver's position errors last, s (multipath and the ionosphere:
+/// 30-120 s): fixes within this time share their error, so together they count as one
+/// ([`Filter::gnss_update`]).
+const GNSS_CORRELATION_S: f64 = 60.0;
+/// Standard gravity, m/s².
+const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+/// The range of a sensor's learned gain ([`Filter::learn_gain`]): the fields of the shallow
+/// objects (0.4-1.5 m below an array 0.35 m above the rail) fall as the cube of the
+/// distance, so an array 10 cm higher or lower than the survey's sees them 25-40 % weaker or
+/// stronger; 0.6-1.6 holds that and more.
+const GAIN_RANGE: (f64, f64) = (0.6, 1.6);
+/// The share of a new window's gain that enters the learned one: about 20 updates (60 m)
+/// to settle.
+const GAIN_SMOOTHING: f64 = 0.05;
+/// The gains are learned only where the place is sure to within this, m.
+const GAIN_SIGMA_M: f64 = 1.0;
+/// A window whose mapped deviations' mean square is below this teaches no gain, µT².
+const GAIN_MIN_POWER_UT2: f64 = 0.01;
 /// A GNSS fix this far from every track is not used, m: it cannot be on the network.
 pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
 /// Spread of the particles' IMU bias after a standstill measured it, m/s² (1 σ).
@@ -96,8 +115,13 @@ const PLAUSIBLE_RUN_M: f64 = 25.0;
 const GNSS_TRUSTED_S: f64 = 10.0;
 /// A held place is let go after this many rows of doubt (1 s).
 const UNSURE_ROWS: usize = 10;
-/// A GNSS fix this far from every particle starts the filter again from it, m.
+/// GNSS fixes this far from every particle start the filter again from the last of them, m,
+/// once [`GNSS_RESTART_FIXES`] come in a row.
 const GNSS_RESTART_M: f64 = 10.0;
+/// Fixes in a row far from every particle that restart the filter: an ordinary receiver's
+/// fixes near a portal scatter by up to 9 m for a second or two (multipath), while a
+/// filter that is really elsewhere stays far from every fix.
+const GNSS_RESTART_FIXES: u32 = 3;
 /// GNSS speed noise, m/s.
 const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
 /// Weight of one magnetic update.
@@ -308,6 +332,10 @@ struct Particle {
     speed_mps: f64,
     /// Its hypothesis of the IMU's forward bias, m/s².
     bias_mps2: f64,
+    /// The gradient ahead of the vehicle (rise per metre) whose share of gravity the
+    /// tracker's IMU bias already holds for this particle: the gradient where it stood when
+    /// a standstill measured the bias, or 0 where the bias was measured without gradient.
+    grade_ref: f64,
     log_w: f64,
     hist: Option<Hist>,
 }
@@ -382,6 +410,25 @@ struct Filter<'a> {
     /// [`DECOYS`]), smoothed like `r_fast`: what a place that is not the train's scores.
     r_decoy: Option<f64>,
     sensors: usize,
+    /// Whether the network gives the rails' heights (and so the gradient).
+    has_heights: bool,
+    /// Whether the IMU bias was last measured standing, gradient and all.
+    bias_holds_grade: bool,
+    /// Per map sensor, the factor between the field's deviations this vehicle measures and
+    /// those of the map ([`Filter::learn_gain`]): an array mounted higher or lower than the
+    /// survey's, or worn wheels, see the buried objects' fields larger or smaller.
+    gain: [f32; MAX_SENSORS],
+}
+
+/// The share of gravity that the gradient ahead of particle `p`'s vehicle puts into the
+/// IMU's forward force beyond what the bias already holds for it, m/s² (0 where the network
+/// gives no heights).
+fn grade_accel(network: &Network, has_heights: bool, p: &Particle) -> f64 {
+    if !has_heights {
+        return 0.0;
+    }
+    let grade = p.dir * network.tracks[p.track].grade(p.along_m);
+    STANDARD_GRAVITY_MPS2 * (grade - p.grade_ref)
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -444,6 +491,14 @@ impl<'a> Filter<'a> {
             r_good: f64::INFINITY,
             r_decoy: None,
             sensors: map.file.sensors.len(),
+            has_heights: map
+                .file
+                .network
+                .tracks
+                .iter()
+                .any(|t| t.heights_m.is_some()),
+            bias_holds_grade: false,
+            gain: [1.0; MAX_SENSORS],
         }
     }
 
@@ -456,7 +511,8 @@ impl<'a> Filter<'a> {
             let walk = normal(&mut self.rng);
             let p = &mut self.particles[k];
             p.bias_mps2 += sd_bias * walk;
-            p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2) * dt_s + sd * noise)
+            let grade = grade_accel(self.network, self.has_heights, p);
+            p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2 - grade) * dt_s + sd * noise)
                 .clamp(-MAX_SPEED_MPS, MAX_SPEED_MPS);
             let from = p.along_m;
             let to = from + p.dir * p.speed_mps * dt_s;
@@ -568,34 +624,14 @@ impl<'a> Filter<'a> {
         speed_mps: f64,
         sensors: &[usize],
     ) -> Option<f64> {
-        let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
-        let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
-        let mut used = 0;
-        let bins = (w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2).zip(meas)).take(MAX_WINDOW_BINS);
-        for (((tau, a), m2), m) in bins {
-            // The distance behind: the speed now, the IMU's velocity change (the window's
-            // term) and the particle's own bias hypothesis, which acted while it moved.
-            let back = speed_mps * tau - a + p.bias_mps2 * m2;
-            let x = p.along_m - p.dir * back;
-            // A window that reaches behind a buffer stop is not the train's: matched on its
-            // part on the track alone, it would fit better the fewer bins it had left.
-            if self.beyond_buffer_stop(self.place_of(p, x)) {
-                return None;
-            }
-            if let Some(r) = self.row(p, x) {
-                rows[used] = (r, m);
-                used += 1;
-            }
-        }
-        if used * 2 < w.tau_s.len() {
-            return None;
-        }
+        let (rows, used) = self.placed_rows(p, w, speed_mps)?;
         let rows = &rows[..used];
         let mut sum = [0.0f32; MAX_SENSORS];
         let mut n = [0u32; MAX_SENSORS];
+        let gain = &self.gain;
         for (r, m) in rows {
             for &k in sensors {
-                let d = m[k] - r[k];
+                let d = m[k] - gain[k] * r[k];
                 if d.is_finite() {
                     sum[k] += d;
                     n[k] += 1;
@@ -614,7 +650,7 @@ impl<'a> Filter<'a> {
             let mut acc = 0.0f32;
             let mut c = 0u32;
             for &k in sensors {
-                let d = m[k] - r[k] - offset[k];
+                let d = m[k] - gain[k] * r[k] - offset[k];
                 if d.is_finite() {
                     acc += d.abs();
                     c += 1;
@@ -624,6 +660,95 @@ impl<'a> Filter<'a> {
             count += u64::from(c);
         }
         (count as usize * 2 >= w.tau_s.len() * sensors.len()).then(|| total / count as f64)
+    }
+
+    /// The window's bins placed behind particle `p` at `speed_mps`, each beside its map row:
+    /// (map, measured) per bin, and how many; None when the window leaves the map or reaches
+    /// behind a buffer stop.
+    #[allow(clippy::type_complexity)]
+    fn placed_rows<'w>(
+        &'w self,
+        p: &Particle,
+        w: &'w Window,
+        speed_mps: f64,
+    ) -> Option<([(&'w [f32], &'w [f32]); MAX_WINDOW_BINS], usize)> {
+        let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
+        // The gradient's change since the bias was measured acts like a bias of its own (a
+        // window's 30 m see no change of it worth the name).
+        let grade = grade_accel(self.network, self.has_heights, p);
+        let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
+        let mut used = 0;
+        let bins = (w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2).zip(meas)).take(MAX_WINDOW_BINS);
+        for (((tau, a), m2), m) in bins {
+            // The distance behind: the speed now, the IMU's velocity change (the window's
+            // term) and the particle's own bias hypothesis, which acted while it moved.
+            let back = speed_mps * tau - a + (p.bias_mps2 + grade) * m2;
+            let x = p.along_m - p.dir * back;
+            // A window that reaches behind a buffer stop is not the train's: matched on its
+            // part on the track alone, it would fit better the fewer bins it had left.
+            if self.beyond_buffer_stop(self.place_of(p, x)) {
+                return None;
+            }
+            if let Some(r) = self.row(p, x) {
+                rows[used] = (r, m);
+                used += 1;
+            }
+        }
+        if used * 2 < w.tau_s.len() {
+            return None;
+        }
+        Some((rows, used))
+    }
+
+    /// Learns each sensor's [`Filter::gain`] from the window at the heaviest particle: the
+    /// least-squares factor between the measured and the mapped deviations from their
+    /// window means, smoothed over updates ([`GAIN_SMOOTHING`]) and kept within
+    /// [`GAIN_RANGE`]. Called only while the place is sure, so that a wrong place cannot
+    /// teach it.
+    fn learn_gain(&mut self, w: &Window) {
+        let Some(best) = self
+            .particles
+            .iter()
+            .max_by(|a, b| a.log_w.total_cmp(&b.log_w))
+            .copied()
+        else {
+            return;
+        };
+        let Some((rows, used)) = self.placed_rows(&best, w, best.speed_mps) else {
+            return;
+        };
+        let rows = &rows[..used];
+        let mut learned = self.gain;
+        for k in 0..self.sensors.min(MAX_SENSORS) {
+            let (mut sm, mut sr, mut n) = (0.0f64, 0.0f64, 0u32);
+            for (r, m) in rows {
+                if r[k].is_finite() && m[k].is_finite() {
+                    sm += f64::from(m[k]);
+                    sr += f64::from(r[k]);
+                    n += 1;
+                }
+            }
+            if (n as usize) * 2 < rows.len() || n < 8 {
+                continue;
+            }
+            let (mm, mr) = (sm / f64::from(n), sr / f64::from(n));
+            let (mut cross, mut power) = (0.0f64, 0.0f64);
+            for (r, m) in rows {
+                if r[k].is_finite() && m[k].is_finite() {
+                    let dr = f64::from(r[k]) - mr;
+                    cross += (f64::from(m[k]) - mm) * dr;
+                    power += dr * dr;
+                }
+            }
+            // A window whose map is nearly flat for this sensor says nothing of its gain.
+            if power < GAIN_MIN_POWER_UT2 * f64::from(n) {
+                continue;
+            }
+            let g = (cross / power).clamp(GAIN_RANGE.0, GAIN_RANGE.1);
+            let old = f64::from(self.gain[k]);
+            learned[k] = (old + GAIN_SMOOTHING * (g - old)) as f32;
+        }
+        self.gain = learned;
     }
 
     fn magnetic_update(&mut self, w: &Window) {
@@ -740,11 +865,16 @@ impl<'a> Filter<'a> {
             .fold(f64::INFINITY, f64::min)
     }
 
-    fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>) {
+    /// A fix at `plane` (and the receiver's speed), `since_s` after the last fix used: the
+    /// position's log-likelihood tempered by `since_s` / [`GNSS_CORRELATION_S`], so that a
+    /// receiver's errors, which last tens of seconds, count once per correlation time and
+    /// not once per fix.
+    fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>, since_s: f64) {
+        let weight = (since_s / GNSS_CORRELATION_S).clamp(0.0, 1.0);
         for p in &mut self.particles {
             let q = self.network.tracks[p.track].point(p.along_m);
             let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
-            p.log_w -= (0.5 * d2 / (GNSS_SIGMA_M * GNSS_SIGMA_M)).min(12.5);
+            p.log_w -= weight * (0.5 * d2 / (GNSS_SIGMA_M * GNSS_SIGMA_M)).min(12.5);
             if let Some(v) = speed {
                 let dv = p.speed_mps.abs() - v;
                 p.log_w -=
@@ -923,6 +1053,25 @@ impl<'a> Filter<'a> {
         }
     }
 
+    /// What the gradient adds to the IMU's forward force beyond what its bias holds, where
+    /// the particles are (their weighted mean of [`grade_accel`]), m/s².
+    fn grade_force_mps2(&self) -> f64 {
+        if !self.has_heights {
+            return 0.0;
+        }
+        let (mut w, mut g) = (0.0, 0.0);
+        for p in &self.particles {
+            let wp = p.log_w.exp();
+            w += wp;
+            g += wp * grade_accel(self.network, true, p);
+        }
+        if w > 0.0 {
+            g / w
+        } else {
+            0.0
+        }
+    }
+
     /// The particles' mean speed: its magnitude the weighted mean of theirs, its sign that
     /// of their weighted mean (a cold start holds both orientations of every candidate, whose
     /// signed speeds cancel).
@@ -1019,6 +1168,7 @@ impl<'a> Filter<'a> {
             dir,
             speed_mps,
             bias_mps2: 0.0,
+            grade_ref: 0.0,
             log_w: 0.0,
             hist: None,
         };
@@ -1103,6 +1253,7 @@ impl<'a> Filter<'a> {
             p.along_m += 0.5 * normal(&mut self.rng);
             p.speed_mps *= 1.0 + 0.02 * normal(&mut self.rng);
             p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut self.rng);
+            p.grade_ref = self.fresh_grade_ref(&p);
             p.log_w = each;
             self.particles.push(p);
         }
@@ -1128,17 +1279,39 @@ impl<'a> Filter<'a> {
             let variant = (i / places.len()) % 4;
             let dir = if variant % 2 == 0 { 1.0 } else { -1.0 };
             let sign = if variant < 2 { 1.0 } else { -1.0 };
-            self.particles.push(Particle {
+            let mut p = Particle {
                 track: t,
                 along_m: a + 2.0 * normal(&mut self.rng),
                 dir,
                 speed_mps: sign * (speed + 0.3 * normal(&mut self.rng)).max(0.0),
                 bias_mps2: BIAS_SIGMA_MPS2 * normal(&mut self.rng),
+                grade_ref: 0.0,
                 log_w: 0.0,
                 hist: None,
-            });
+            };
+            p.grade_ref = self.fresh_grade_ref(&p);
+            self.particles.push(p);
         }
         self.normalise();
+    }
+
+    /// A new particle's [`Particle::grade_ref`]: where the bias was measured standing
+    /// before the filter knew the place, the gradient at the particle's own place (a start
+    /// lies near the stop); else none.
+    fn fresh_grade_ref(&self, p: &Particle) -> f64 {
+        if self.bias_holds_grade {
+            p.dir * self.network.tracks[p.track].grade(p.along_m)
+        } else {
+            0.0
+        }
+    }
+
+    /// A standstill measured the IMU's bias with the gradient where each particle stands.
+    fn bias_measured_standing(&mut self) {
+        self.bias_holds_grade = true;
+        for p in &mut self.particles {
+            p.grade_ref = p.dir * self.network.tracks[p.track].grade(p.along_m);
+        }
     }
 }
 
@@ -1296,11 +1469,17 @@ fn track_unguarded(
     let mut cur_n = vec![0u32; n];
     let mut bin_start = from_ns - from_ns % BIN_NS;
     let mut u = 0.0f64; // integrated IMU specific force, m/s
+    let mut u_level = 0.0f64; // the same, the gradient's share taken out
     let mut moving_s = 0.0f64;
     let mut accel_sum = (0.0f64, 0u32);
     let mut accel_sq = 0.0f64;
     let mut last_accel = 0.0;
     let mut bias = 0.0f64;
+    // GNSS fixes in a row far from every particle.
+    let mut far_fixes = 0u32;
+    // The last row was sure of its place to within [`GAIN_SIGMA_M`]: the sensors' gains
+    // may be learned there.
+    let mut place_sure = false;
     let mut bias_ref: Option<(f64, f64, f64)> = None; // (t, gnss speed, u) at the last GNSS speed
     let mut odometry = 0.0f64;
     let mut last_update_odo = f64::NEG_INFINITY;
@@ -1344,6 +1523,9 @@ fn track_unguarded(
             accel_sum = (0.0, 0);
             let a = if imu_topic.is_some() { a - bias } else { 0.0 };
             u += a * dt_s;
+            // The same less the gradient's share where the particles are: what the GNSS
+            // speed measures the bias against.
+            u_level += (a - filter.grade_force_mps2()) * dt_s;
             if !standing {
                 moving_s += dt_s;
             }
@@ -1391,6 +1573,7 @@ fn track_unguarded(
                     for p in &mut filter.particles {
                         p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
                     }
+                    filter.bias_measured_standing();
                 }
                 bias_ref = None;
             }
@@ -1404,16 +1587,30 @@ fn track_unguarded(
                     // train is (another line, a receiver's fault): not used, counted.
                     off_network_fixes += 1;
                 } else {
-                    // No particle near the fix (a start, or the train has left the tracks
+                    // No particle near the fixes (a start, or the train has left the tracks
                     // the particles are on, as a car turning onto the other lane): start
-                    // from it.
+                    // from them.
                     if filter.nearest_m(plane) > GNSS_RESTART_M {
-                        filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                        far_fixes += 1;
                     } else {
-                        filter.gnss_update(plane, speed);
+                        far_fixes = 0;
                     }
-                    last_gnss_used_s = ft;
-                    used_fixes += 1;
+                    let used = if filter.particles.is_empty() || far_fixes >= GNSS_RESTART_FIXES {
+                        filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                        far_fixes = 0;
+                        true
+                    } else if far_fixes == 0 {
+                        filter.gnss_update(plane, speed, ft - last_gnss_used_s);
+                        true
+                    } else {
+                        // One far fix: held back until the next ones tell whether the
+                        // receiver or the filter is astray.
+                        false
+                    };
+                    if used {
+                        last_gnss_used_s = ft;
+                        used_fixes += 1;
+                    }
                 }
             }
             if let Some((st, v)) = pending_speed.take() {
@@ -1433,12 +1630,12 @@ fn track_unguarded(
                     // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
                     (Some(v), Some((t0, v0, u0))) => {
                         if st - t0 >= 10.0 && imu_topic.is_some() {
-                            let err = ((u - u0) - (v - v0)) / (st - t0);
+                            let err = ((u_level - u0) - (v - v0)) / (st - t0);
                             bias += 0.5 * err;
-                            bias_ref = Some((st, v, u));
+                            bias_ref = Some((st, v, u_level));
                         }
                     }
-                    (Some(v), None) => bias_ref = Some((st, v, u)),
+                    (Some(v), None) => bias_ref = Some((st, v, u_level)),
                 }
             }
             // The filter's speed after this step (a guess of 15 m/s before it has particles).
@@ -1459,6 +1656,9 @@ fn track_unguarded(
                 if let Some(w) = window(&bins, v_now, WINDOW_M, n, &mirror) {
                     if !filter.particles.is_empty() {
                         filter.magnetic_update(&w);
+                        if place_sure {
+                            filter.learn_gain(&w);
+                        }
                         last_update_odo = odometry;
                         if filter.ess() < filter.particles.len() as f64 / 2.0 {
                             filter.resample();
@@ -1511,10 +1711,13 @@ fn track_unguarded(
                                 .take(options.particles)
                                 .copied()
                                 .collect();
-                            for p in &mut filter.particles {
+                            for k in 0..filter.particles.len() {
+                                let mut p = filter.particles[k];
                                 p.along_m += 0.5 * normal(&mut filter.rng);
                                 p.speed_mps *= 1.0 + 0.02 * normal(&mut filter.rng);
                                 p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
+                                p.grade_ref = filter.fresh_grade_ref(&p);
+                                filter.particles[k] = p;
                             }
                             filter.normalise();
                         } else {
@@ -1573,6 +1776,7 @@ fn track_unguarded(
                         (false, _) => Status::Searching,
                     };
                     ever_locked |= sure;
+                    place_sure = sure_now && sigma < GAIN_SIGMA_M;
                     // Just past a switch the branch and the straight track lie side by
                     // side, and whichever the particles favour, the field cannot tell them
                     // apart yet: the place is given, the track only once they have parted.
