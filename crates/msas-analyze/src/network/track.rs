@@ -113,8 +113,13 @@ const PLAUSIBLE_RUN_M: f64 = 25.0;
 /// After the last GNSS fix used, the place is held without the field's confirmation for
 /// this long, s (a portal, a U-turn at the end of a lane).
 const GNSS_TRUSTED_S: f64 = 10.0;
-/// A held place is let go after this many rows of doubt (1 s).
+/// A held place is let go after this many rows of doubt (1 s) ...
 const UNSURE_ROWS: usize = 10;
+/// ... once the train has also moved this far in doubt, m (a second at 15 m/s). Braking
+/// into a stop or leaving one, a window of 30 m spans ten seconds and more, over which the
+/// environment's field changes in time, and the true place matches hardly better than the
+/// decoys; the IMU carries the place over such metres.
+const UNSURE_M: f64 = 15.0;
 /// GNSS fixes this far from every particle start the filter again from the last of them, m,
 /// once [`GNSS_RESTART_FIXES`] come in a row.
 const GNSS_RESTART_M: f64 = 10.0;
@@ -1462,6 +1467,8 @@ fn track_unguarded(
     let mut left_stop: Option<(f64, f64, f64)> = None;
     let mut ever_locked = false;
     let mut unsure_rows = usize::MAX / 2;
+    // The distance travelled since the place was last sure, m.
+    let mut unsure_m = f64::INFINITY;
     let mut plausible_run_m = 0.0f64;
     let mut off_network_fixes = 0usize;
     let mut used_fixes = 0usize;
@@ -1595,7 +1602,11 @@ fn track_unguarded(
                     } else {
                         far_fixes = 0;
                     }
-                    let used = if filter.particles.is_empty() || far_fixes >= GNSS_RESTART_FIXES {
+                    // A field that confirms the particles' place outvotes a receiver that
+                    // disagrees with it (multipath near a portal can put three fixes in a
+                    // row 10 m off): only a place the field does not confirm restarts.
+                    let restart = far_fixes >= GNSS_RESTART_FIXES && !filter.plausible(true);
+                    let used = if filter.particles.is_empty() || restart {
                         filter.start_at_fix(plane, speed.unwrap_or(0.0));
                         far_fixes = 0;
                         true
@@ -1603,8 +1614,8 @@ fn track_unguarded(
                         filter.gnss_update(plane, speed, ft - last_gnss_used_s);
                         true
                     } else {
-                        // One far fix: held back until the next ones tell whether the
-                        // receiver or the filter is astray.
+                        // A far fix: held back until the next ones, or the field, tell
+                        // whether the receiver or the filter is astray.
                         false
                     };
                     if used {
@@ -1764,9 +1775,14 @@ fn track_unguarded(
                     // A held place is let go after a second of doubt, not at one doubtful
                     // update; it is held again at once.
                     unsure_rows = if sure_now { 0 } else { unsure_rows + 1 };
+                    unsure_m = if sure_now {
+                        0.0
+                    } else {
+                        unsure_m + speed.abs() * ROW_NS as f64 / 1e9
+                    };
                     let sure = sure_now
                         || (ever_locked
-                            && unsure_rows <= UNSURE_ROWS
+                            && (unsure_rows <= UNSURE_ROWS || unsure_m < UNSURE_M)
                             && place_probability >= NAMED
                             && sigma < LOCKED_SIGMA_M);
                     let status = match (sure, standing) {
