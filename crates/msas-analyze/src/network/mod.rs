@@ -832,9 +832,33 @@ pub(crate) mod tests {
                 "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[1,2],[1,95]]},\"properties\":{\"id\":\"A\"}}]}",
                 "not [lon, lat]",
             ),
+            (
+                "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[11,48,500],[11.001,48]]},\"properties\":{\"id\":\"A\"}}]}",
+                "gives a height for 1 of its 2 coordinates",
+            ),
+            (
+                "{\"type\":\"FeatureCollection\",\"features\":[{\"type\":\"Feature\",\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[11,48,1e6],[11.001,48,0]]},\"properties\":{\"id\":\"A\"}}]}",
+                "a height that is not one in m",
+            ),
         ] {
             let e = Network::from_geojson(text, "t.geojson").unwrap_err().to_string();
             assert!(e.contains(says) && e.starts_with("t.geojson"), "{e}");
         }
+    }
+
+    #[test]
+    fn the_rails_heights_give_the_gradient_along_the_line() {
+        // 1 000 m east at 48° N (1° of longitude is 74.5 km there), rising 10 m over the
+        // first half and level after.
+        let text = r#"{"type":"FeatureCollection","features":[{"type":"Feature",
+            "geometry":{"type":"LineString","coordinates":[[11,48,500],[11.0067,48,510],[11.0134,48,510]]},
+            "properties":{"id":"A"}}]}"#;
+        let n = Network::from_geojson(text, "t.geojson").unwrap();
+        let a = &n.tracks[0];
+        let half = a.along_m[1];
+        assert!((a.grade(half / 2.0) - 10.0 / half).abs() < 1e-9);
+        assert_eq!(a.grade(half + 100.0), 0.0);
+        // Without heights a line is level.
+        assert_eq!(two_tracks().tracks[0].grade(50.0), 0.0);
     }
 }
