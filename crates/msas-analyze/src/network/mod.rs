@@ -20,6 +20,9 @@ use crate::error::{Error, Result};
 /// A line's end lies this close to another line to join it, m (CONTRACT §8).
 pub const JOIN_M: f64 = 1.0;
 
+/// Standard gravity, m/s²: a gradient θ puts g·θ into the IMU's forward force.
+pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
+
 /// One track: a polyline in the local plane, by arc length.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackLine {

@@ -10,12 +10,9 @@ use msas_mcap::messages::{GnssVelocity, Imu, LocationFix};
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
 use msas_mcap::Recording;
 
-use super::{Network, Place};
+use super::{Network, Place, STANDARD_GRAVITY_MPS2};
 use crate::core::geo::LatLon;
 use crate::error::{decode, Result};
-
-/// Standard gravity, m/s².
-const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
 /// Placements with the gradient taken out of the IMU at the place found before.
 const GRADE_PASSES: usize = 4;
 

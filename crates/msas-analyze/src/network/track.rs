@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use super::field::FieldFilter;
 use super::map::Map;
-use super::Network;
+use super::{Network, STANDARD_GRAVITY_MPS2};
 use crate::core::calfile::CalibrationFile;
 use crate::core::geo::LatLon;
 use crate::core::kinds::{Family, SensorId};
@@ -75,8 +75,6 @@ pub const GNSS_SIGMA_M: f64 = 2.5;
 /// 30-120 s): fixes within this time share their error, so together they count as one
 /// ([`Filter::gnss_update`]).
 const GNSS_CORRELATION_S: f64 = 60.0;
-/// Standard gravity, m/s².
-const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
 /// The range of a sensor's learned gain ([`Filter::learn_gain`]): the fields of the shallow
 /// objects (0.4-1.5 m below an array 0.35 m above the rail) fall as the cube of the
 /// distance, so an array 10 cm higher or lower than the survey's sees them 25-40 % weaker or
@@ -432,8 +430,12 @@ fn grade_accel(network: &Network, has_heights: bool, p: &Particle) -> f64 {
     if !has_heights {
         return 0.0;
     }
-    let grade = p.dir * network.tracks[p.track].grade(p.along_m);
-    STANDARD_GRAVITY_MPS2 * (grade - p.grade_ref)
+    STANDARD_GRAVITY_MPS2 * (grade_ahead(network, p) - p.grade_ref)
+}
+
+/// The gradient ahead of particle `p`'s vehicle (its orientation's), rise per metre.
+fn grade_ahead(network: &Network, p: &Particle) -> f64 {
+    p.dir * network.tracks[p.track].grade(p.along_m)
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -1305,7 +1307,7 @@ impl<'a> Filter<'a> {
     /// lies near the stop); else none.
     fn fresh_grade_ref(&self, p: &Particle) -> f64 {
         if self.bias_holds_grade {
-            p.dir * self.network.tracks[p.track].grade(p.along_m)
+            grade_ahead(self.network, p)
         } else {
             0.0
         }
@@ -1315,7 +1317,7 @@ impl<'a> Filter<'a> {
     fn bias_measured_standing(&mut self) {
         self.bias_holds_grade = true;
         for p in &mut self.particles {
-            p.grade_ref = p.dir * self.network.tracks[p.track].grade(p.along_m);
+            p.grade_ref = grade_ahead(self.network, p);
         }
     }
 }
