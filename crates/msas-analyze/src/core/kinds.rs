@@ -29,6 +29,15 @@ impl Family {
         }
     }
 
+    /// White noise of one sample, µT, per axis: the "noise level" of thesis Table 2.1
+    /// (±20 nT RM3100, ±500 nT KMX62), taken as 1 σ.
+    pub fn noise_ut(self) -> f64 {
+        match self {
+            Family::Pni => 0.020,
+            Family::Kmx => 0.500,
+        }
+    }
+
     /// The recording's sensor kind.
     pub fn kind(self) -> SensorKind {
         match self {

@@ -44,6 +44,25 @@ const NOTCH_Q: f64 = 5.0;
 /// samples is a gap.
 const GAP_PERIODS: u64 = 3;
 
+/// How much of a sensor's white sample noise reaches one of the tracker's bins: σ_bin /
+/// σ_sample for the low-pass of an `fs_hz` array followed by the mean of `per_bin` outputs
+/// `decimation` samples apart, √Σ c² of the combined filter's coefficients `c` (0.25 at
+/// 200 Hz, 5, 2: the 7 Hz low-pass keeps 7 % of the noise's power, and the two outputs of
+/// a bin, 25 ms apart, are strongly correlated).
+pub fn bin_noise_gain(fs_hz: f64, decimation: usize, per_bin: usize) -> Result<f64> {
+    let numtaps = ((ANTIALIAS_S * fs_hz).round() as usize) | 1;
+    let taps = firwin_lowpass(numtaps, ANTIALIAS_HZ, fs_hz)
+        .map_err(|e| Error::Input(format!("the tracker's low-pass: {e}")))?;
+    let per_bin = per_bin.max(1);
+    let mut c = vec![0.0; taps.len() + decimation * (per_bin - 1)];
+    for j in 0..per_bin {
+        for (i, h) in taps.iter().enumerate() {
+            c[i + j * decimation] += h / per_bin as f64;
+        }
+    }
+    Ok(c.iter().map(|x| x * x).sum::<f64>().sqrt())
+}
+
 /// One sensor's filter state.
 #[derive(Debug, Clone)]
 struct SensorFilter {
@@ -156,6 +175,38 @@ mod tests {
 
     fn norm(b: [f64; 3]) -> f64 {
         (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt()
+    }
+
+    #[test]
+    fn bin_noise_matches_white_noise_through_the_filter_and_the_bins() {
+        // Independent truth: white noise through the same chain, its spread measured.
+        let config = ArrayConfig::default();
+        let mut filter = FieldFilter::new(1, &config, 5).unwrap();
+        let mut rng = 12345u64;
+        let mut uniform = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((rng >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let period = config.sample_period_ns();
+        let mut outs = Vec::new();
+        for i in 0..200_000u64 {
+            // Box-Muller, one axis noisy on a strong steady field: the norm's noise is the
+            // noisy axis's.
+            let z = (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+            if let Some((_, norm)) = filter.push(0, i * period, [50.0 + 0.1 * z, 0.0, 0.0]) {
+                outs.push(norm - 50.0);
+            }
+        }
+        let bins: Vec<f64> = outs.chunks_exact(2).map(|c| (c[0] + c[1]) / 2.0).collect();
+        let sd = (bins.iter().map(|x| x * x).sum::<f64>() / bins.len() as f64).sqrt() / 0.1;
+        let gain = bin_noise_gain(f64::from(config.sync_hz), 5, 2).unwrap();
+        assert!(
+            (sd / gain - 1.0).abs() < 0.03,
+            "measured {sd}, computed {gain}"
+        );
+        assert!((0.2..0.3).contains(&gain), "{gain}");
     }
 
     #[test]

@@ -8,10 +8,14 @@
 //! * **Magnetic measurement**: the field norm of every sensor over the last [`WINDOW_M`]
 //!   (50 ms bins), placed by each particle on its own track behind it (its speed now, the
 //!   IMU's speed changes back in time), compared with the map with the thesis's L1 distance
-//!   after removing each sensor's mean (offsets and slow drift do not count); the fused mean
-//!   residual `R` becomes a likelihood `exp(−λ (R − R_min) / R_ref)`, `R_ref` the running
-//!   level of the best residual (a Laplace likelihood whose scale the data set), every
-//!   [`UPDATE_M`] of travel.
+//!   after removing each sensor's mean (offsets and slow drift do not count), every
+//!   [`UPDATE_M`] of travel. Its likelihood has the measurement's own scale: per bin the
+//!   variance of the sensor family's noise, of the map's run-to-run spread there and of a
+//!   model error learned where the place is sure; per sensor a multivariate Student-t
+//!   ([`STUDENT_NU`]) over the window's independent values ([`CORRELATION_M`]), so that
+//!   one sensor that fits nowhere cannot decide; the sensors' sum tempered by how many see
+//!   the same error ([`SENSOR_REDUNDANCY`]) and by the windows' overlap. The fused mean L1
+//!   residual `R` is what the status and the searches compare with random places.
 //! * **GNSS** where present and used: position (σ [`GNSS_SIGMA_M`]) and speed (σ 0.2 m/s).
 //! * **Resampling** per hypothesis (track and direction): each keeps at least a twentieth of
 //!   the particles while its weight is above 10⁻⁴, so that a parallel track stays alive until
@@ -22,6 +26,7 @@
 //!   Veloso 2000).
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::PathBuf;
 
 use msas_mcap::messages::LocationFix;
@@ -89,8 +94,11 @@ const GAIN_SIGMA_M: f64 = 1.0;
 const GAIN_MIN_POWER_UT2: f64 = 0.01;
 /// A GNSS fix this far from every track is not used, m: it cannot be on the network.
 pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
-/// Spread of the particles' IMU bias after a standstill measured it, m/s² (1 σ).
-const STILL_BIAS_SIGMA_MPS2: f64 = 0.005;
+/// Spread of the particles' IMU bias after a standstill measured it, m/s² (1 σ). A stop
+/// measures the bias to a few mm/s² but not what changes as the train leaves (the body's
+/// pitch under traction, the gradient ahead): with 0.005 every particle left seed 2's
+/// tunnel stop 0.2 m/s too slow, 2.4 m off at σ 0.6 m, and the filter lost the place.
+const STILL_BIAS_SIGMA_MPS2: f64 = 0.02;
 /// Places of the network a window is also compared at, each update, for [`PLAUSIBLE`].
 const DECOYS: usize = 64;
 /// A match is plausible while its residual is below this share of the decoys' median: on
@@ -127,10 +135,41 @@ const GNSS_RESTART_M: f64 = 10.0;
 const GNSS_RESTART_FIXES: u32 = 3;
 /// GNSS speed noise, m/s.
 const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
-/// Weight of one magnetic update.
-const LAMBDA: f64 = 4.5;
+/// Degrees of freedom of the Student-t of each sensor's window: the variance of a
+/// sensor's residual is not known exactly (a passing train, a disturbed sensor, a place
+/// where the map is off) and is integrated over a scaled inverse-χ² prior with this many
+/// degrees of freedom (Gelman et al., *Bayesian Data Analysis*, §17.2), so that a sensor
+/// that does not fit at all costs the logarithm of its misfit, not its square. 4 is the
+/// usual robust choice (Lange, Little & Taylor 1989).
+const STUDENT_NU: f64 = 4.0;
 /// A hypothesis' share of the particles while it is alive.
 const MIN_SHARE: f64 = 0.05;
+/// The distance over which a sensor's residual stays correlated, m: the autocorrelation
+/// of the map's fine structure falls to 1/e within 1.25 m on the simulated railway (all
+/// sensors, seed 1; the sensors ride 0.35 m above the rails, and the 7 Hz low-pass
+/// resolves 1.4 m at 20 m/s), so a window of 30 m holds about 24 independent values per
+/// sensor, not its 48 bins.
+const CORRELATION_M: f64 = 1.25;
+/// How many sensors see one and the same error: the whole array rides on one car body,
+/// so the map's own misplacement, the body's play and roll and the survey vehicle's steel
+/// disturb the elements alike; the sensors' log-likelihoods are summed and divided by it.
+/// Fitted on simulator seeds 11-12 to the 2σ coverage; reported on seeds 1-3.
+const SENSOR_REDUNDANCY: f64 = 5.0;
+/// The model's error of a sensor's residual before the tracker has measured it
+/// ([`Filter::learn_noise`]), µT (1 σ), PNI and KMX: what the map's spread and the
+/// sensor's noise do not hold (the test vehicle's own steel, its mounting and roll, the
+/// map's resolution). About what the tracker learns on simulator seeds 11-12 (0.12-0.6
+/// PNI, 0.3-0.75 KMX over a run).
+const MODEL_PRIOR_UT: [f64; 2] = [0.25, 0.35];
+/// The least model error a sensor is given, µT.
+const MODEL_FLOOR_UT: f64 = 0.01;
+/// How fast the model error is learned, per update at a sure place.
+const NOISE_SMOOTHING: f64 = 0.02;
+/// The map's run-to-run spread is taken as its RMS over this many metres either side of a
+/// cell: two or three runs give one cell's spread with one or two degrees of freedom.
+const SPREAD_SMOOTHING_M: f64 = 2.0;
+/// The inverse variances are rebuilt at most once per this many updates (30 m).
+const REBUILD_UPDATES: u32 = 10;
 /// Below this weight a hypothesis dies.
 const ALIVE: f64 = 1e-4;
 /// The weight of the particles a global search injects into a running filter.
@@ -363,6 +402,8 @@ struct Window {
     /// ∫ (M_now − M(t)) dt from the bin to now, M the time spent moving, s²: a bias b moves
     /// the bin b times this.
     moving_s2: Vec<f64>,
+    /// The path between two of its bins, m.
+    spacing_m: f64,
 }
 
 /// What the filter's particles say at one time ([`Filter::estimate`]).
@@ -395,16 +436,15 @@ struct Filter<'a> {
     rng: ChaCha8Rng,
     /// Per junction node and direction (+1, −1): the continuations.
     continuations: HashMap<SwitchEnd, Vec<(usize, f64, f64)>>,
-    r_ref: Option<f64>,
     /// Per track: the places of its switches, ascending.
     junction_at: Vec<Vec<f64>>,
     /// Per track: whether its start and its end are buffer stops (no switch there).
     buffer_stops: Vec<(bool, bool)>,
     /// Every map sensor's index (below [`MAX_SENSORS`]).
-    all_sensors: Vec<usize>,
+    all_sensors: Range<usize>,
     /// The sensors of the global search's first pass: the PNI RM3100s, whose noise is a
     /// fraction of the KMX62s' (all sensors where fewer than four are PNI).
-    coarse_sensors: Vec<usize>,
+    coarse_sensors: Range<usize>,
     /// The best residual, smoothed over a few updates, and the lowest level it has had
     /// (relaxing upward slowly): well above it, the filter may be lost.
     r_fast: Option<f64>,
@@ -421,6 +461,23 @@ struct Filter<'a> {
     /// those of the map ([`Filter::learn_gain`]): an array mounted higher or lower than the
     /// survey's, or worn wheels, see the buried objects' fields larger or smaller.
     gain: [f32; MAX_SENSORS],
+    /// Per map sensor, the variance of its noise in one bin, µT² (its family's
+    /// [`Family::noise_ut`] through the low-pass and the bins).
+    noise_var: [f64; MAX_SENSORS],
+    /// Per map sensor, the variance of what neither the noise nor the map's spread holds,
+    /// µT² ([`Filter::learn_noise`]).
+    model_var: [f64; MAX_SENSORS],
+    /// The `model_var` that [`Filter::inv_var`] was built with.
+    built_var: [f64; MAX_SENSORS],
+    /// Per track, in the map's layout: the variance of a measured bin around the map's
+    /// mean but for the model's error, µT² (noise and the map's spread).
+    base_var: Vec<Vec<f32>>,
+    /// Updates learned since [`Filter::inv_var`] was last built.
+    updates_since_build: u32,
+    /// Per track, per cell: for each sensor 1 / the variance of a measured bin around the
+    /// map's mean, 1/µT² (noise, the map's spread and the model's error), then for each
+    /// its logarithm (twice the map's layout).
+    inv_var: Vec<Vec<f32>>,
 }
 
 /// The share of gravity that the gradient ahead of particle `p`'s vehicle puts into the
@@ -443,7 +500,9 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 impl<'a> Filter<'a> {
-    fn new(map: &'a Map, target: usize, seed: u64) -> Self {
+    /// A filter of `target` particles on `map`; `bin_noise_gain` is what share of a
+    /// sample's noise reaches a bin ([`super::field::bin_noise_gain`]).
+    fn new(map: &'a Map, target: usize, seed: u64, bin_noise_gain: f64) -> Self {
         let network = &map.file.network;
         let mut continuations = HashMap::new();
         for j in &network.junctions {
@@ -465,16 +524,17 @@ impl<'a> Filter<'a> {
         for marks in &mut junction_at {
             marks.sort_by(f64::total_cmp);
         }
-        let all_sensors: Vec<usize> = (0..map.file.sensors.len().min(MAX_SENSORS)).collect();
-        let pni: Vec<usize> = (all_sensors.iter().copied())
+        let all_sensors = 0..map.file.sensors.len().min(MAX_SENSORS);
+        let pni: Vec<usize> = all_sensors
+            .clone()
             .filter(|&k| {
                 SensorId::parse(&map.file.sensors[k]).is_some_and(|s| s.family == Family::Pni)
             })
             .collect();
-        let coarse_sensors = if pni.len() >= 4 {
-            pni
-        } else {
-            all_sensors.clone()
+        // A map lists its PNIs first (CONTRACT §8), so they are one range of indices.
+        let coarse_sensors = match (pni.first(), pni.last()) {
+            (Some(&a), Some(&b)) if pni.len() >= 4 && b + 1 - a == pni.len() => a..b + 1,
+            _ => all_sensors.clone(),
         };
         let buffer_stops = (network.tracks.iter().zip(&junction_at))
             .map(|(track, marks)| {
@@ -482,7 +542,15 @@ impl<'a> Filter<'a> {
                 (!near(0.0), !near(track.length_m()))
             })
             .collect();
-        Filter {
+        let mut noise_var = [0.0; MAX_SENSORS];
+        let mut model_var = [0.0; MAX_SENSORS];
+        for k in all_sensors.clone() {
+            let family = SensorId::parse(&map.file.sensors[k]).map_or(Family::Kmx, |s| s.family);
+            noise_var[k] = (family.noise_ut() * bin_noise_gain).powi(2);
+            let prior = MODEL_PRIOR_UT[usize::from(family == Family::Kmx)];
+            model_var[k] = prior * prior;
+        }
+        let mut filter = Filter {
             map,
             network,
             junction_at,
@@ -493,7 +561,6 @@ impl<'a> Filter<'a> {
             target,
             rng: ChaCha8Rng::seed_from_u64(seed),
             continuations,
-            r_ref: None,
             r_fast: None,
             r_good: f64::INFINITY,
             r_decoy: None,
@@ -506,7 +573,79 @@ impl<'a> Filter<'a> {
                 .any(|t| t.heights_m.is_some()),
             bias_holds_grade: false,
             gain: [1.0; MAX_SENSORS],
+            noise_var,
+            model_var,
+            built_var: model_var,
+            base_var: Vec::new(),
+            updates_since_build: 0,
+            inv_var: Vec::new(),
+        };
+        filter.base_var = filter.base_variances();
+        filter.inv_var = filter
+            .base_var
+            .iter()
+            .map(|b| vec![0.0; 2 * b.len()])
+            .collect();
+        filter.build_inv_var();
+        filter
+    }
+
+    /// [`Filter::base_var`] from the map's spread (smoothed over [`SPREAD_SMOOTHING_M`],
+    /// and counted `1 + 1/runs` times: a new run differs from the mean of `runs`) and each
+    /// sensor's noise.
+    fn base_variances(&self) -> Vec<Vec<f32>> {
+        let n = self.sensors;
+        let half = (SPREAD_SMOOTHING_M / self.map.file.spacing_m).round() as usize;
+        let mut tables = Vec::with_capacity(self.map.spread.len());
+        for (t, spread) in self.map.spread.iter().enumerate() {
+            let runs = self.map.file.tracks.get(t).map_or(1, |m| m.runs).max(1) as f64;
+            let cells = spread.len() / n.max(1);
+            let mut table = vec![0.0f32; spread.len()];
+            // Running sums of the finite spreads² along the track.
+            let mut sum = vec![0.0f64; cells + 1];
+            let mut count = vec![0u32; cells + 1];
+            for k in 0..n.min(MAX_SENSORS) {
+                for c in 0..cells {
+                    let v = f64::from(spread[c * n + k]);
+                    let ok = v.is_finite();
+                    sum[c + 1] = sum[c] + if ok { v * v } else { 0.0 };
+                    count[c + 1] = count[c] + u32::from(ok);
+                }
+                for c in 0..cells {
+                    let (lo, hi) = (c.saturating_sub(half), (c + half + 1).min(cells));
+                    let m = count[hi] - count[lo];
+                    let map_var = if m > 0 {
+                        (sum[hi] - sum[lo]) / f64::from(m) * (1.0 + 1.0 / runs)
+                    } else {
+                        0.0
+                    };
+                    table[c * n + k] = (self.noise_var[k] + map_var) as f32;
+                }
+            }
+            tables.push(table);
         }
+        tables
+    }
+
+    /// [`Filter::inv_var`] from [`Filter::base_var`] and each sensor's model error.
+    fn build_inv_var(&mut self) {
+        let n = self.sensors;
+        let model: Vec<f32> = (0..n)
+            .map(|k| self.model_var[k.min(MAX_SENSORS - 1)] as f32)
+            .collect();
+        for (base, inv) in self.base_var.iter().zip(&mut self.inv_var) {
+            for (b, i) in base
+                .chunks_exact(n.max(1))
+                .zip(inv.chunks_exact_mut(2 * n.max(1)))
+            {
+                let (i, log_i) = i.split_at_mut(n);
+                for (((b, i), log_i), m) in b.iter().zip(i).zip(log_i).zip(&model) {
+                    *i = 1.0 / (b + m);
+                    *log_i = i.ln();
+                }
+            }
+        }
+        self.built_var = self.model_var;
     }
 
     fn step(&mut self, accel_mps2: f64, dt_s: f64) {
@@ -606,20 +745,24 @@ impl<'a> Filter<'a> {
             || (end && along > self.network.tracks[track].length_m() + WINDOW_END_SLACK_M)
     }
 
-    fn row(&self, p: &Particle, x: f64) -> Option<&'a [f32]> {
+    /// The map's row at `x` behind particle `p` and the row of its inverse variances and
+    /// their logarithms ([`Filter::inv_var`]).
+    fn row(&self, p: &Particle, x: f64) -> Option<(&'a [f32], &[f32])> {
         let (track, along) = self.place_of(p, x);
-        let cells = &self.map.mean[track];
         let cell = (along / self.map.file.spacing_m).round();
         if cell < 0.0 {
             return None;
         }
-        let cell = cell as usize;
-        cells.get(cell * self.sensors..(cell + 1) * self.sensors)
+        let (cell, n) = (cell as usize, self.sensors);
+        Some((
+            self.map.mean[track].get(cell * n..(cell + 1) * n)?,
+            self.inv_var[track].get(2 * cell * n..2 * (cell + 1) * n)?,
+        ))
     }
 
     /// The fused mean residual of a particle against the window (None without enough data).
     fn residual(&self, p: &Particle, w: &Window, speed_mps: f64) -> Option<f64> {
-        self.residual_over(p, w, speed_mps, &self.all_sensors)
+        self.residual_over(p, w, speed_mps, self.all_sensors.clone())
     }
 
     /// [`Self::residual`] over some of the sensors (their indices, each below
@@ -629,44 +772,115 @@ impl<'a> Filter<'a> {
         p: &Particle,
         w: &Window,
         speed_mps: f64,
-        sensors: &[usize],
+        sensors: Range<usize>,
     ) -> Option<f64> {
+        self.score::<false>(p, w, speed_mps, sensors).map(|s| s.0)
+    }
+
+    /// The fused mean residual of a particle and its magnetic log-likelihood: per sensor,
+    /// the deviations of the window from the map (after the sensor's window mean, the
+    /// offsets and slow drift, is taken out and its gain applied), weighed by the inverse
+    /// variances of [`Filter::inv_var`], scored as a multivariate Student-t
+    /// ([`STUDENT_NU`]) in as many dimensions as the window holds independent values
+    /// ([`CORRELATION_M`]); the sensors' sum divided by [`SENSOR_REDUNDANCY`] and by how
+    /// many updates see each metre of the window ([`WINDOW_M`] / [`UPDATE_M`]). The
+    /// log-likelihood is left 0 unless `likelihood`.
+    fn score<const LIKELIHOOD: bool>(
+        &self,
+        p: &Particle,
+        w: &Window,
+        speed_mps: f64,
+        sensors: Range<usize>,
+    ) -> Option<(f64, f64)> {
         let (rows, used) = self.placed_rows(p, w, speed_mps)?;
         let rows = &rows[..used];
+        let ks = sensors.start.min(MAX_SENSORS)..sensors.end.min(MAX_SENSORS);
+        let width = ks.len();
+        let gain = &self.gain[ks.clone()];
+        // Per sensor: Σd, the count, and Σ iv·d², Σ iv·d, Σ iv (the weighted square about
+        // the window mean follows from them), Σ ln iv (the variances' own cost).
         let mut sum = [0.0f32; MAX_SENSORS];
-        let mut n = [0u32; MAX_SENSORS];
-        let gain = &self.gain;
-        for (r, m) in rows {
-            for &k in sensors {
-                let d = m[k] - gain[k] * r[k];
-                if d.is_finite() {
-                    sum[k] += d;
-                    n[k] += 1;
-                }
+        let mut n = [0.0f32; MAX_SENSORS];
+        for (r, _, m) in rows {
+            let (r, m) = (&r[ks.clone()], &m[ks.clone()]);
+            // Branch-free over slices of one length, so that the loop runs on vectors: a
+            // missing value adds 0.
+            let acc = sum[..width].iter_mut().zip(&mut n[..width]);
+            for ((sum, n), ((r, m), g)) in acc.zip(r.iter().zip(m).zip(gain)) {
+                let d = m - g * r;
+                let ok = d.is_finite();
+                *sum += if ok { d } else { 0.0 };
+                *n += if ok { 1.0 } else { 0.0 };
             }
         }
         let mut offset = [0.0f32; MAX_SENSORS];
-        for &k in sensors {
-            if n[k] > 0 {
-                offset[k] = sum[k] / n[k] as f32;
+        for k in 0..width {
+            if n[k] > 0.0 {
+                offset[k] = sum[k] / n[k];
             }
         }
         let mut total = 0.0f64;
         let mut count = 0u64;
-        for (r, m) in rows {
+        // Per sensor for the likelihood: Σ iv·d² and Σ ln iv (the variances' own cost).
+        let mut chi2 = [0.0f32; MAX_SENSORS];
+        let mut logs = [0.0f32; MAX_SENSORS];
+        let n_all = self.sensors;
+        for (r, iv, m) in rows {
+            let (r, m) = (&r[ks.clone()], &m[ks.clone()]);
             let mut acc = 0.0f32;
             let mut c = 0u32;
-            for &k in sensors {
-                let d = m[k] - gain[k] * r[k] - offset[k];
-                if d.is_finite() {
+            let values = r.iter().zip(m).zip(gain).zip(&offset[..width]);
+            if LIKELIHOOD {
+                let log_iv = &iv[n_all + ks.start..n_all + ks.end];
+                let iv = &iv[ks.clone()];
+                let sums = chi2[..width].iter_mut().zip(&mut logs[..width]);
+                for ((chi2, logs), ((((r, m), g), o), (iv, log_iv))) in
+                    sums.zip(values.zip(iv.iter().zip(log_iv)))
+                {
+                    let d = m - g * r - o;
+                    let ok = d.is_finite();
+                    let d = if ok { d } else { 0.0 };
                     acc += d.abs();
-                    c += 1;
+                    c += u32::from(ok);
+                    *chi2 += if ok { iv * d * d } else { 0.0 };
+                    *logs += if ok { *log_iv } else { 0.0 };
+                }
+            } else {
+                for (((r, m), g), o) in values {
+                    let d = m - g * r - o;
+                    let ok = d.is_finite();
+                    acc += if ok { d.abs() } else { 0.0 };
+                    c += u32::from(ok);
                 }
             }
             total += f64::from(acc);
             count += u64::from(c);
         }
-        (count as usize * 2 >= w.tau_s.len() * sensors.len()).then(|| total / count as f64)
+        if (count as usize) * 2 < w.tau_s.len() * width {
+            return None;
+        }
+        let mut log_l = 0.0;
+        if LIKELIHOOD {
+            // The window's independent values (the same for every particle: a window
+            // that lost bins off the map is scored as if it had them all, at its mean),
+            // and the share of the window that is new.
+            let bins = w.tau_s.len() as f64;
+            let dims = bins * (w.spacing_m / CORRELATION_M).min(1.0);
+            let new = (UPDATE_M / (w.spacing_m * bins)).min(1.0);
+            for k in 0..width {
+                if n[k] < 2.0 {
+                    continue;
+                }
+                let chi2 = f64::from(chi2[k]);
+                let q = chi2 / f64::from(n[k]) * dims;
+                // −½ ln|Σ| − (ν + d)/2 · ln(1 + q/ν): a place whose map is uncertain
+                // explains any window a little, and pays for it.
+                log_l += 0.5 * f64::from(logs[k]) / f64::from(n[k]) * dims
+                    - 0.5 * (STUDENT_NU + dims) * (q / STUDENT_NU).ln_1p();
+            }
+            log_l *= new / SENSOR_REDUNDANCY;
+        }
+        Some((total / count as f64, log_l))
     }
 
     /// The window's bins placed behind particle `p` at `speed_mps`, each beside its map row:
@@ -678,12 +892,13 @@ impl<'a> Filter<'a> {
         p: &Particle,
         w: &'w Window,
         speed_mps: f64,
-    ) -> Option<([(&'w [f32], &'w [f32]); MAX_WINDOW_BINS], usize)> {
+    ) -> Option<([(&'w [f32], &'w [f32], &'w [f32]); MAX_WINDOW_BINS], usize)> {
         let meas = if p.dir > 0.0 { &w.forward } else { &w.backward };
         // The gradient's change since the bias was measured acts like a bias of its own (a
         // window's 30 m see no change of it worth the name).
         let grade = grade_accel(self.network, self.has_heights, p);
-        let mut rows: [(&[f32], &[f32]); MAX_WINDOW_BINS] = [(&[], &[]); MAX_WINDOW_BINS];
+        let mut rows: [(&[f32], &[f32], &[f32]); MAX_WINDOW_BINS] =
+            [(&[], &[], &[]); MAX_WINDOW_BINS];
         let mut used = 0;
         let bins = (w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2).zip(meas)).take(MAX_WINDOW_BINS);
         for (((tau, a), m2), m) in bins {
@@ -696,8 +911,8 @@ impl<'a> Filter<'a> {
             if self.beyond_buffer_stop(self.place_of(p, x)) {
                 return None;
             }
-            if let Some(r) = self.row(p, x) {
-                rows[used] = (r, m);
+            if let Some((r, iv)) = self.row(p, x) {
+                rows[used] = (r, iv, m);
                 used += 1;
             }
         }
@@ -707,12 +922,14 @@ impl<'a> Filter<'a> {
         Some((rows, used))
     }
 
-    /// Learns each sensor's [`Filter::gain`] from the window at the heaviest particle: the
-    /// least-squares factor between the measured and the mapped deviations from their
-    /// window means, smoothed over updates ([`GAIN_SMOOTHING`]) and kept within
-    /// [`GAIN_RANGE`]. Called only while the place is sure, so that a wrong place cannot
-    /// teach it.
-    fn learn_gain(&mut self, w: &Window) {
+    /// Learns each sensor's [`Filter::gain`] and its model error ([`Filter::model_var`])
+    /// from the window at the heaviest particle. The gain: the least-squares factor between
+    /// the measured and the mapped deviations from their window means, smoothed over
+    /// updates ([`GAIN_SMOOTHING`]) and kept within [`GAIN_RANGE`]. The model error: how
+    /// much the mean square deviation left exceeds what the noise and the map's spread
+    /// hold ([`NOISE_SMOOTHING`], at least [`MODEL_FLOOR_UT`]). Called only while the
+    /// place is sure, so that a wrong place cannot teach it.
+    fn learn_noise(&mut self, w: &Window) {
         let Some(best) = self
             .particles
             .iter()
@@ -726,9 +943,10 @@ impl<'a> Filter<'a> {
         };
         let rows = &rows[..used];
         let mut learned = self.gain;
+        let mut model = self.model_var;
         for k in 0..self.sensors.min(MAX_SENSORS) {
             let (mut sm, mut sr, mut n) = (0.0f64, 0.0f64, 0u32);
-            for (r, m) in rows {
+            for (r, _, m) in rows {
                 if r[k].is_finite() && m[k].is_finite() {
                     sm += f64::from(m[k]);
                     sr += f64::from(r[k]);
@@ -740,13 +958,23 @@ impl<'a> Filter<'a> {
             }
             let (mm, mr) = (sm / f64::from(n), sr / f64::from(n));
             let (mut cross, mut power) = (0.0f64, 0.0f64);
-            for (r, m) in rows {
+            let (mut square, mut expected) = (0.0f64, 0.0f64);
+            let g_now = f64::from(self.gain[k]);
+            for (r, iv, m) in rows {
                 if r[k].is_finite() && m[k].is_finite() {
                     let dr = f64::from(r[k]) - mr;
-                    cross += (f64::from(m[k]) - mm) * dr;
+                    let dm = f64::from(m[k]) - mm;
+                    cross += dm * dr;
                     power += dr * dr;
+                    square += (dm - g_now * dr).powi(2);
+                    expected += 1.0 / f64::from(iv[k]);
                 }
             }
+            let excess = (square - expected) / f64::from(n) + self.model_var[k];
+            // A passing train or a disturbed window moves it by little: each window's word
+            // is capped at four times the variance learned so far.
+            let target = excess.clamp(MODEL_FLOOR_UT * MODEL_FLOOR_UT, 4.0 * self.model_var[k]);
+            model[k] += NOISE_SMOOTHING * (target - model[k]);
             // A window whose map is nearly flat for this sensor says nothing of its gain.
             if power < GAIN_MIN_POWER_UT2 * f64::from(n) {
                 continue;
@@ -756,14 +984,24 @@ impl<'a> Filter<'a> {
             learned[k] = (old + GAIN_SMOOTHING * (g - old)) as f32;
         }
         self.gain = learned;
+        self.model_var = model;
+        // The table follows once a sensor's model error has moved by a fifth.
+        let moved = (0..self.sensors.min(MAX_SENSORS))
+            .any(|k| (self.model_var[k] / self.built_var[k] - 1.0).abs() > 0.2);
+        self.updates_since_build += 1;
+        let moved = moved && self.updates_since_build >= REBUILD_UPDATES;
+        if moved {
+            self.build_inv_var();
+            self.updates_since_build = 0;
+        }
     }
 
     fn magnetic_update(&mut self, w: &Window) {
-        let residuals: Vec<Option<f64>> = {
+        let scores: Vec<Option<(f64, f64)>> = {
             let this = &*self;
-            let work = |ps: &[Particle]| -> Vec<Option<f64>> {
+            let work = |ps: &[Particle]| -> Vec<Option<(f64, f64)>> {
                 ps.iter()
-                    .map(|p| this.residual(p, w, p.speed_mps))
+                    .map(|p| this.score::<true>(p, w, p.speed_mps, this.all_sensors.clone()))
                     .collect()
             };
             let (a, b) = self.particles.split_at(self.particles.len() / 2);
@@ -779,6 +1017,7 @@ impl<'a> Filter<'a> {
                 out
             })
         };
+        let residuals: Vec<Option<f64>> = scores.iter().map(|s| s.map(|s| s.0)).collect();
         let best = residuals
             .iter()
             .flatten()
@@ -787,20 +1026,20 @@ impl<'a> Filter<'a> {
         if !best.is_finite() {
             return;
         }
-        let r_ref = match self.r_ref {
-            Some(r) => 0.95 * r + 0.05 * best,
-            None => best,
-        };
-        self.r_ref = Some(r_ref);
         let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
         if let Some(decoy) = self.decoy_residual(w, &residuals) {
             self.r_decoy = Some(self.r_decoy.map_or(decoy, |r| 0.7 * r + 0.3 * decoy));
         }
-        for (p, r) in self.particles.iter_mut().zip(&residuals) {
-            let r = r.unwrap_or(best + r_ref);
-            p.log_w -= LAMBDA * (r - best) / r_ref.max(1e-6);
+        // A particle whose window leaves the map scores as the worst one that did not.
+        let worst = scores
+            .iter()
+            .flatten()
+            .map(|s| s.1)
+            .fold(f64::INFINITY, f64::min);
+        for (p, s) in self.particles.iter_mut().zip(&scores) {
+            p.log_w += s.map_or(worst, |s| s.1);
         }
         self.normalise();
     }
@@ -1155,6 +1394,7 @@ impl<'a> Filter<'a> {
                     tau_s: w.tau_s.iter().step_by(2).copied().collect(),
                     a_m: w.a_m.iter().step_by(2).copied().collect(),
                     moving_s2: w.moving_s2.iter().step_by(2).copied().collect(),
+                    spacing_m: 2.0 * w.spacing_m,
                 };
                 bands.push((thin, w, speeds));
             }
@@ -1187,7 +1427,7 @@ impl<'a> Filter<'a> {
                     // Driving (speed along the orientation) and backing.
                     for v in speeds.iter().flat_map(|&v| [v, -v]) {
                         let p = candidate(track, x, dir, v);
-                        if let Some(r) = self.residual_over(&p, w, v, &self.coarse_sensors) {
+                        if let Some(r) = self.residual_over(&p, w, v, self.coarse_sensors.clone()) {
                             if r < best.0 {
                                 best = (r, v, band);
                             }
@@ -1460,7 +1700,10 @@ fn track_unguarded(
     topics.extend(imu_topic.clone());
     let network = &map.file.network;
     let n = map_sensors.len();
-    let mut filter = Filter::new(&map, options.particles, options.seed);
+    let per_bin = BIN_NS / (FIELD_DECIMATION as u64 * array.sample_period_ns().max(1));
+    let noise_gain =
+        super::field::bin_noise_gain(f64::from(array.sync_hz), FIELD_DECIMATION, per_bin as usize)?;
+    let mut filter = Filter::new(&map, options.particles, options.seed, noise_gain);
     let mut bins = Bins::new();
     let mut stillness = Stillness::new(imu_topic.is_some());
     let mut standing = false;
@@ -1468,6 +1711,8 @@ fn track_unguarded(
     // When the train last left a stop: time, the IMU's integrated force then, metres since.
     let mut left_stop: Option<(f64, f64, f64)> = None;
     let mut ever_locked = false;
+    // Whether the last row held a place (with its grace of doubt, [`UNSURE_M`]).
+    let mut was_sure = false;
     let mut unsure_rows = usize::MAX / 2;
     // The distance travelled since the place was last sure, m.
     let mut unsure_m = f64::INFINITY;
@@ -1670,7 +1915,7 @@ fn track_unguarded(
                     if !filter.particles.is_empty() {
                         filter.magnetic_update(&w);
                         if place_sure {
-                            filter.learn_gain(&w);
+                            filter.learn_noise(&w);
                         }
                         last_update_odo = odometry;
                         if filter.ess() < filter.particles.len() as f64 / 2.0 {
@@ -1761,7 +2006,9 @@ fn track_unguarded(
                     // With a GNSS fix in the last seconds the place is known; then the field
                     // must match it.
                     let gnss_recent = t_row - last_gnss_used_s < GNSS_TRUSTED_S;
-                    let held = ever_locked && unsure_rows == 0;
+                    // A place still held through a moment of doubt keeps the looser test: one
+                    // row whose weight dipped below [`LOCKED`] does not make the place new.
+                    let held = ever_locked && was_sure;
                     // A new place is taken on the field's word only once it has matched for
                     // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
                     let plausible = filter.plausible(held);
@@ -1794,6 +2041,7 @@ fn track_unguarded(
                         (false, _) => Status::Searching,
                     };
                     ever_locked |= sure;
+                    was_sure = sure;
                     place_sure = sure_now && sigma < GAIN_SIGMA_M;
                     // Just past a switch the branch and the straight track lie side by
                     // side, and whichever the particles favour, the field cannot tell them
@@ -2075,6 +2323,7 @@ fn window(
         tau_s: chosen.iter().map(|c| c.1).collect(),
         a_m: chosen.iter().map(|c| c.2).collect(),
         moving_s2: chosen.iter().map(|c| c.3).collect(),
+        spacing_m: path_m.min(length_m) / chosen.len() as f64,
     })
 }
 
@@ -2187,5 +2436,160 @@ impl Reader {
             let _ = sender.send(batch);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::network::map::{MapFile, MapTrack, CELL_M, FORMAT};
+    use crate::network::TrackLine;
+
+    const SENSORS: usize = 4;
+    const LENGTH_M: f64 = 400.0;
+
+    /// A fine structure of about 1 µT that decorrelates within a metre or two, different
+    /// per sensor (a sum of sines of incommensurate wavelengths).
+    fn field(sensor: usize, x: f64) -> f64 {
+        let k = sensor as f64;
+        0.6 * (x / 1.3 + k).sin()
+            + 0.5 * (x / 2.9 + 2.0 * k).sin()
+            + 0.4 * (x / 0.7 + 3.0 * k).sin()
+    }
+
+    /// One straight track of [`LENGTH_M`], mapped by three runs with a spread of 0.1 µT
+    /// (0.5 µT between `spread_from_m` and `spread_to_m`).
+    fn map(spread: (f64, f64, f64)) -> Map {
+        let track = TrackLine::new("A".into(), vec![[0.0, 0.0], [LENGTH_M, 0.0]]);
+        let network = Network::from_tracks([48.0, 11.0], vec![track]);
+        let cells = (LENGTH_M / CELL_M) as usize + 1;
+        let (mut mean, mut spreads) = (Vec::new(), Vec::new());
+        for c in 0..cells {
+            let x = c as f64 * CELL_M;
+            let s = if (spread.1..spread.2).contains(&x) {
+                spread.0
+            } else {
+                0.1
+            };
+            for k in 0..SENSORS {
+                mean.push(field(k, x) as f32);
+                spreads.push(s as f32);
+            }
+        }
+        let file = MapFile {
+            format: FORMAT.into(),
+            spacing_m: CELL_M,
+            sensors: (1..=SENSORS).map(|e| format!("e{e:02}/pni")).collect(),
+            lateral_m: vec![0.0; SENSORS],
+            tracks: vec![MapTrack {
+                id: "A".into(),
+                length_m: LENGTH_M,
+                cells,
+                file: "track-000.f32".into(),
+                runs: 3,
+                covered: 1.0,
+                placement_sigma_m: Vec::new(),
+            }],
+            runs: Vec::new(),
+            calibration: None,
+            network,
+        };
+        Map {
+            file,
+            mean: vec![mean],
+            spread: vec![spreads],
+        }
+    }
+
+    /// The window of a train at `at_m` moving forward at 10 m/s: 30 m of bins 0.5 m apart,
+    /// newest first, the field plus `disturb(sensor, x)`.
+    fn window(at_m: f64, disturb: impl Fn(usize, f64) -> f64) -> Window {
+        let (speed, spacing) = (10.0, 0.5);
+        let bins = (WINDOW_M / spacing) as usize;
+        let mut forward = Vec::new();
+        let mut tau_s = Vec::new();
+        for b in 0..bins {
+            let x = at_m - b as f64 * spacing;
+            forward.push(
+                (0..SENSORS)
+                    .map(|k| (field(k, x) + disturb(k, x)) as f32)
+                    .collect(),
+            );
+            tau_s.push(b as f64 * spacing / speed);
+        }
+        Window {
+            backward: forward.clone(),
+            forward,
+            a_m: vec![0.0; bins],
+            moving_s2: vec![0.0; bins],
+            tau_s,
+            spacing_m: spacing,
+        }
+    }
+
+    fn particle(along_m: f64) -> Particle {
+        Particle {
+            track: 0,
+            along_m,
+            dir: 1.0,
+            speed_mps: 10.0,
+            bias_mps2: 0.0,
+            grade_ref: 0.0,
+            log_w: 0.0,
+            hist: None,
+        }
+    }
+
+    fn log_l(filter: &Filter, w: &Window, along_m: f64) -> f64 {
+        let p = particle(along_m);
+        filter
+            .score::<true>(&p, w, p.speed_mps, filter.all_sensors.clone())
+            .unwrap()
+            .1
+    }
+
+    #[test]
+    fn the_true_place_is_the_likeliest_and_a_metre_off_is_far_less_likely() {
+        let map = map((0.1, 0.0, 0.0));
+        let filter = Filter::new(&map, 100, 1, 0.25);
+        let w = window(200.0, |_, _| 0.0);
+        let at = log_l(&filter, &w, 200.0);
+        for off_m in [-1.0, 1.0, 5.0, 40.0] {
+            assert!(
+                at > log_l(&filter, &w, 200.0 + off_m) + 1.0,
+                "{off_m} m off"
+            );
+        }
+    }
+
+    #[test]
+    fn one_sensor_that_fits_nowhere_does_not_decide_the_place() {
+        // Sensor 0 carries a disturbance of 20 µT that no place of the map explains (a
+        // broken element, a passing train's field at one end of the array). Its square
+        // error would differ between places by far more than the other three sensors'
+        // whole evidence; the Student-t counts its logarithm, and the three decide.
+        let map = map((0.1, 0.0, 0.0));
+        let filter = Filter::new(&map, 100, 1, 0.25);
+        let w = window(
+            200.0,
+            |k, x| if k == 0 { 20.0 * (x / 3.7).sin() } else { 0.0 },
+        );
+        let at = log_l(&filter, &w, 200.0);
+        for off_m in [-3.0, 2.0, 7.0, 60.0] {
+            assert!(at > log_l(&filter, &w, 200.0 + off_m), "{off_m} m off");
+        }
+    }
+
+    #[test]
+    fn a_place_whose_map_is_uncertain_pays_for_what_it_explains() {
+        // The field of 200 m measured with 0.3 µT of noise; cells 300-340 m have a spread
+        // of 3 µT: without the variances' own cost (−½ ln|Σ|) any window would fit there
+        // better than at its true place.
+        let map = map((3.0, 300.0, 340.0));
+        let filter = Filter::new(&map, 100, 1, 0.25);
+        let noise = |k: usize, x: f64| 0.3 * ((7.3 * x + k as f64).sin() * 1e3).sin();
+        let w = window(200.0, noise);
+        assert!(log_l(&filter, &w, 200.0) > log_l(&filter, &w, 335.0) + 1.0);
     }
 }
