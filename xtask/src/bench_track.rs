@@ -71,7 +71,8 @@ const EFFECTS: [(&str, &[&str]); 9] = [
 /// What the benchmark is asked: `--seeds 1,2,3`, `--length-m M` (the parallel tracks'
 /// length; the switch and the tunnel scale with it), `--survey-runs N`, `--only EFFECT` (that
 /// effect alone, or `none`), `--without EFFECT` (every effect but that one),
-/// `--cold-every-s S` (a cold start every S s of each test run, 20 by default).
+/// `--cold-every-s S` (a cold start every S s of each test run, 20 by default), `--speed-mps
+/// LOW,HIGH` (the test runs' speeds), `--dc-traction-a LOW,HIGH` (a DC line).
 #[derive(Debug, Clone)]
 struct BenchArgs {
     seeds: Vec<u64>,
@@ -110,6 +111,19 @@ impl BenchArgs {
                 }
                 "--length-m" => out.length_m = value()?.parse().context("--length-m")?,
                 "--survey-runs" => out.survey_runs = value()?.parse().context("--survey-runs")?,
+                // The test runs' cruising speeds (`msas-sim network --speed-mps`): 40,56 for
+                // a line run at up to 200 km/h.
+                // A DC line (`msas-sim network --dc-traction-a`): 1000,4000.
+                "--dc-traction-a" => {
+                    let current = value()?.to_owned();
+                    out.label = format!("{}, DC traction {current} A", out.label);
+                    out.sim_args.extend(["--dc-traction-a".to_owned(), current]);
+                }
+                "--speed-mps" => {
+                    let speeds = value()?.to_owned();
+                    out.label = format!("{}, test runs at {speeds} m/s", out.label);
+                    out.sim_args.extend(["--speed-mps".to_owned(), speeds]);
+                }
                 "--cold-every-s" => {
                     out.cold_every_s = value()?.parse().context("--cold-every-s")?;
                     if out.cold_every_s.is_nan() || out.cold_every_s < 1.0 {
@@ -126,11 +140,12 @@ impl BenchArgs {
                             EFFECTS.map(|e| e.0).join(", ")
                         );
                     }
-                    out.sim_args = EFFECTS
-                        .iter()
-                        .filter(|(name, _)| (*name == effect) != (a == "--only"))
-                        .flat_map(|(_, off)| off.iter().map(|s| (*s).to_owned()))
-                        .collect();
+                    out.sim_args.extend(
+                        EFFECTS
+                            .iter()
+                            .filter(|(name, _)| (*name == effect) != (a == "--only"))
+                            .flat_map(|(_, off)| off.iter().map(|s| (*s).to_owned())),
+                    );
                     out.label = format!("{} {effect}", a.trim_start_matches("--"));
                 }
                 other => bail!("bench track: unknown argument {other:?}"),

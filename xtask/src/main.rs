@@ -42,7 +42,7 @@ cargo xtask <task>
   bench export [--minutes N]
                      export of a simulated N-minute drive (60) to Parquet and CSV
   bench filter       zero-phase filtering of 66 × 25 min at 200 Hz, ours and scipy's
-  bench track [--seeds 1,2,3] [--length-m 2500] [--survey-runs 2] [--only none|stop|reversal|traction]
+  bench track [--seeds 1,2,3] [--length-m 2500] [--survey-runs 2] [--speed-mps LOW,HIGH] [--dc-traction-a LOW,HIGH] [--only none|stop|reversal|traction]
                      [--cold-every-s 20]
                      the tracker on simulated railway networks: tunnel error with the stop and
                      the reversed leg, track after the switch, sigma's coverage, confident

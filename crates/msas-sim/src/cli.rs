@@ -32,7 +32,7 @@ pub struct Cli {
     /// Write into an output folder that is not empty (its files are replaced).
     #[arg(long, global = true)]
     pub force: bool,
-    /// Nothing on stderr but errors.
+    /// Nothing on stderr but warnings and errors (no progress, no summary).
     #[arg(short, long, global = true)]
     pub quiet: bool,
 }
@@ -105,9 +105,9 @@ pub enum Command {
         #[arg(long, default_value_t = 4)]
         trains: usize,
         /// RMS per axis of the environment's time-varying interference, µT (periods 0.3-20 s,
-        /// mostly common to the array: stray currents, signalling, traffic) [default: 0.09,
-        /// fitted so that the filtered PNI floor is the thesis's 0.05 µT (§5.2); 0 is a quiet
-        /// platform].
+        /// mostly common to the array: stray currents, signalling, traffic; the default is
+        /// fitted so that the filtered PNI floor is the thesis's 0.05 µT, §5.2; 0 is a quiet
+        /// platform).
         #[arg(long, default_value_t = 0.09, value_name = "UT")]
         interference_ut: f64,
     },
@@ -154,6 +154,11 @@ pub enum Command {
         /// field).
         #[arg(long, default_value = "200,1000", value_name = "LOW,HIGH|none")]
         traction_a: String,
+        /// A DC line instead (1.5 or 3 kV): the trains' current, A, from standing to full
+        /// load, steady, 80 % of it back in the rails (e.g. 1000,4000); replaces the AC
+        /// traction.
+        #[arg(long, default_value = "none", value_name = "LOW,HIGH|none")]
+        dc_traction_a: String,
         /// The test runs' receiver: σ of its position error per axis, m, drawn per run from
         /// LOW-HIGH, correlated over 30-120 s, up to three times worse 100-300 m before a
         /// portal, no fix for 2-8 s after leaving the tunnel ("none": 0.25 m, white).

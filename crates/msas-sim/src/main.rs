@@ -242,6 +242,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         stop_s,
         reversal_m,
         traction_a,
+        dc_traction_a,
         receiver_sigma_m,
         grade_permille,
         play_m,
@@ -281,6 +282,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
             })?)
         },
         traction_a: optional_pair("--traction-a", traction_a, *ideal)?,
+        dc_traction_a: optional_pair("--dc-traction-a", dc_traction_a, *ideal)?,
         receiver_sigma_m: optional_pair("--receiver-sigma-m", receiver_sigma_m, *ideal)?,
         grade_permille: if grade_permille == "none" || *ideal {
             None

@@ -62,6 +62,10 @@ pub struct NetworkOptions {
     /// load (issue figures for a 15 kV 16.7 Hz or 25 kV 50 Hz train: 200-1 000 A), at the
     /// array configuration's traction frequency; `None` for a world without.
     pub traction_a: Option<(f64, f64)>,
+    /// A DC line instead (1.5 or 3 kV: issue figures 1-4 kA from standing to full load):
+    /// the trains' current, A, most of it returning in the rails ([`DC_RAIL_SHARE`]); given,
+    /// it replaces the AC traction. `None`: an AC line (or none, above).
+    pub dc_traction_a: Option<(f64, f64)>,
     /// The test runs' receiver: the σ of its position error per axis, m, drawn per run from
     /// this range, correlated over 30-120 s, up to three times worse 100-300 m before a
     /// portal and silent for 2-8 s after the train leaves the tunnel; `None`: the drive's
@@ -104,6 +108,7 @@ impl Default for NetworkOptions {
             stop_s: Some((30.0, 120.0)),
             reversal_m: Some(650.0),
             traction_a: Some((200.0, 1000.0)),
+            dc_traction_a: None,
             receiver_sigma_m: Some((1.5, 3.0)),
             grade_permille: Some(12.5),
             play_m: Some((0.02, 0.04)),
@@ -170,8 +175,8 @@ impl NetworkOptions {
                 ));
             }
         }
-        if let Some((lo, hi)) = self.traction_a {
-            if !(0.0 <= lo && lo <= hi && hi <= 5000.0) {
+        for (lo, hi) in self.traction_a.iter().chain(&self.dc_traction_a) {
+            if !(0.0 <= *lo && lo <= hi && *hi <= 5000.0) {
                 return Err(format!(
                     "traction currents must be 0 to 5000 A, low to high, not {lo}-{hi}"
                 ));
@@ -494,16 +499,19 @@ impl Vibration {
     }
 }
 
-/// A train's AC traction current and the field it makes at the array.
+/// A train's traction current and the field it makes at the array.
 ///
 /// The current flows forward in the contact wire, 5.5 m above the rails over the track's
-/// centre, and [`RAIL_SHARE`] of it back in the two rails (1.5 m gauge); the rest returns
-/// through the earth, too far and too spread out to matter. Each conductor is a straight line
+/// centre, and a share of it back in the two rails (1.5 m gauge): [`RAIL_SHARE`] of an AC
+/// current, whose return the earth and the return conductors take by induction, and
+/// [`DC_RAIL_SHARE`] of a DC one, which leaks from the rails into the earth only through
+/// their insulation; the rest returns too far and too spread out to matter. Each conductor is a straight line
 /// along the track, so its field at a sensor is 0.2 µT·m/A · I / r, round the conductor; in the
 /// body frame (x forward) it has no x part. The current follows the load: the auxiliaries'
 /// share standing, full at the highest acceleration or at the top speed.
 #[derive(Debug, Clone, Copy)]
 struct Traction {
+    /// The supply frequency, Hz; 0 for a DC line.
     hz: f64,
     current_a: (f64, f64),
     phase: f64,
@@ -520,6 +528,11 @@ const HALF_GAUGE_M: f64 = 0.75;
 /// earth and the return conductors).
 const RAIL_SHARE: f64 = 0.2;
 
+/// The share of a DC line's return current in the rails near the train: the rest leaks
+/// into the earth as stray current, which EN 50122-2 keeps small by insulating the rails;
+/// 0.8 near the train, where the leakage has had no length of track to add up (assumed).
+const DC_RAIL_SHARE: f64 = 0.8;
+
 /// µT per A at 1 m from a line current: μ₀ / 2π.
 const LINE_UT_M_PER_A: f64 = 0.2;
 
@@ -531,12 +544,26 @@ impl Traction {
         let load = (0.5 * (accel_mps2.max(0.0) / 0.6) + 0.5 * (speed_mps.abs() / 40.0).powi(2))
             .clamp(0.0, 1.0)
             * moving;
-        (lo + (hi - lo) * load) * (std::f64::consts::TAU * self.hz * t_s + self.phase).sin()
+        let current = lo + (hi - lo) * load;
+        if self.hz == 0.0 {
+            current
+        } else {
+            current * (std::f64::consts::TAU * self.hz * t_s + self.phase).sin()
+        }
+    }
+
+    /// The share of the current that returns in the rails.
+    fn rail_share(&self) -> f64 {
+        if self.hz == 0.0 {
+            DC_RAIL_SHARE
+        } else {
+            RAIL_SHARE
+        }
     }
 
     /// The field of current `i_a` at a sensor `lateral_m` right of the track's centre,
     /// [`SENSOR_HEIGHT_M`] above the rails, body axes (FRD), µT.
-    fn field_ut(i_a: f64, lateral_m: f64) -> Vec3 {
+    fn field_ut(i_a: f64, lateral_m: f64, rail_share: f64) -> Vec3 {
         // A conductor along x at (y, z) carrying `i` forward: B = k·i·(0, −Δz, Δy)/r².
         let line = |y: f64, z: f64, i: f64| -> Vec3 {
             let (dy, dz) = (lateral_m - y, -SENSOR_HEIGHT_M - z);
@@ -550,7 +577,7 @@ impl Traction {
         // z is down from the rail head: the wire above (negative), the rails at 0, the
         // sensors SENSOR_HEIGHT_M above the rails.
         let wire = line(0.0, -CONTACT_WIRE_M, i_a);
-        let rail = |side: f64| line(side * HALF_GAUGE_M, 0.0, -0.5 * RAIL_SHARE * i_a);
+        let rail = |side: f64| line(side * HALF_GAUGE_M, 0.0, -0.5 * rail_share * i_a);
         add(add(wire, rail(1.0)), rail(-1.0))
     }
 }
@@ -784,7 +811,7 @@ impl Model for Run<'_> {
                 );
                 let traction = self.traction.map_or([0.0; 3], |tr| {
                     let i_a = tr.current_a(t_s, st.speed_mps, st.accel_mps2);
-                    Traction::field_ut(i_a, lateral_m)
+                    Traction::field_ut(i_a, lateral_m, tr.rail_share())
                 });
                 let passing = self.passing_ut(index as usize, &st, lateral_m);
                 std::array::from_fn(|i| {
@@ -995,8 +1022,14 @@ pub fn simulate_network(
         let interference = Interference::new(world.interference_ut, &mut run_rng);
         let drift = Drift::new(&world, array.elements.len(), hz, &mut run_rng);
         let accel_bias_mps2 = 0.02 * normal(&mut run_rng);
-        let traction = options.traction_a.map(|current_a| Traction {
-            hz: sim.array.traction_hz,
+        // A DC line's current replaces the AC one (a line is electrified one way).
+        let traction = match (options.dc_traction_a, options.traction_a) {
+            (Some(current_a), _) => Some((0.0, current_a)),
+            (None, Some(current_a)) => Some((sim.array.traction_hz, current_a)),
+            (None, None) => None,
+        }
+        .map(|(hz, current_a)| Traction {
+            hz,
             current_a,
             phase: run_rng.random_range(0.0..std::f64::consts::TAU),
         });
@@ -1145,12 +1178,12 @@ mod tests {
         let magnitude = |b: Vec3| norm(b);
         // At 1000 A: the centre element 59 µT (the wire 39, the rails 24 each side), the one
         // above a rail 98 µT; both scale with the current; nothing along the track.
-        let centre = Traction::field_ut(1000.0, 0.0);
-        let above_rail = Traction::field_ut(1000.0, 0.8);
+        let centre = Traction::field_ut(1000.0, 0.0, RAIL_SHARE);
+        let above_rail = Traction::field_ut(1000.0, 0.8, RAIL_SHARE);
         assert_eq!(centre[0], 0.0);
         assert!((magnitude(centre) - 59.3).abs() < 0.5, "{centre:?}");
         assert!((magnitude(above_rail) - 97.8).abs() < 0.5, "{above_rail:?}");
-        let low = Traction::field_ut(200.0, 0.8);
+        let low = Traction::field_ut(200.0, 0.8, RAIL_SHARE);
         assert!((magnitude(low) * 5.0 - magnitude(above_rail)).abs() < 1e-9);
         let traction = Traction {
             hz: 16.7,
@@ -1168,6 +1201,37 @@ mod tests {
         assert!((amplitude(40.0, 0.6) - 1000.0).abs() < 2.0);
         let cruising = amplitude(20.0, 0.0);
         assert!(cruising > 250.0 && cruising < 400.0, "{cruising}");
+    }
+
+    #[test]
+    fn a_dc_line_s_field_is_steady_hundreds_of_micro_tesla_and_follows_the_load() {
+        // 4 kA at full load, 80 % of it back in the rails: at the centre element the wire's
+        // 0.2·4000/(5.5 − h) and the rails' pull the same way across the track (y), the
+        // rails' vertical parts cancel; above a rail the rail's own field dominates.
+        let dc = Traction {
+            hz: 0.0,
+            current_a: (1000.0, 4000.0),
+            phase: 1.0,
+        };
+        let h = SENSOR_HEIGHT_M;
+        let r2 = HALF_GAUGE_M * HALF_GAUGE_M + h * h;
+        let wire = 0.2 * 4000.0 / (CONTACT_WIRE_M - h);
+        let rails = 2.0 * 0.2 * 0.4 * 4000.0 * h / r2;
+        let centre = Traction::field_ut(4000.0, 0.0, dc.rail_share());
+        assert!(
+            (centre[1].abs() - (wire + rails)).abs() < 1e-6,
+            "{centre:?}"
+        );
+        assert!(centre[2].abs() < 1e-9 && centre[0] == 0.0, "{centre:?}");
+        let above_rail = norm(Traction::field_ut(4000.0, 0.75, dc.rail_share()));
+        assert!(
+            above_rail > 2.0 * norm(centre),
+            "{above_rail} vs {centre:?}"
+        );
+        // Steady: the same at any instant; the load sets it.
+        assert_eq!(dc.current_a(0.0, 0.0, 0.0), 1000.0);
+        assert_eq!(dc.current_a(0.013, 0.0, 0.0), 1000.0);
+        assert!((dc.current_a(0.5, 40.0, 0.6) - 4000.0).abs() < 1e-9);
     }
 
     #[test]

@@ -74,6 +74,26 @@ fn bad_faults_are_one_line() {
 }
 
 #[test]
+fn a_dc_current_out_of_range_is_one_line_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("net");
+    let out_s = out.to_str().unwrap();
+    for (value, says) in [
+        (
+            "4000,1000",
+            "traction currents must be 0 to 5000 A, low to high, not 4000-1000",
+        ),
+        ("1000", "--dc-traction-a"),
+    ] {
+        let (ok, stderr) = sim(&["network", "--dc-traction-a", value, "-o", out_s]);
+        assert!(!ok);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(says), "{says}: {stderr}");
+        assert!(!out.exists());
+    }
+}
+
+#[test]
 fn an_unwritable_output_is_one_line() {
     let (ok, stderr) = sim(&["calibration", "--poses", "2", "-o", "/proc/msas-sim-cannot"]);
     assert!(!ok);
@@ -132,4 +152,33 @@ fn a_usage_error_exits_with_2() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+/// Each option's help gives its default once: a default written into the text besides the
+/// one clap prints reads as two.
+#[test]
+fn every_subcommand_help_states_each_default_once() {
+    for sub in ["drive", "station", "network", "calibration"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_msas-sim"))
+            .args([sub, "--help"])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        let help = String::from_utf8_lossy(&out.stdout);
+        // An option's block starts at its name (indented less than its text).
+        let mut blocks: Vec<String> = Vec::new();
+        for line in help.lines() {
+            let indent = line.len() - line.trim_start().len();
+            if indent < 8 && line.trim_start().starts_with('-') || blocks.is_empty() {
+                blocks.push(String::new());
+            }
+            let block = blocks.last_mut().unwrap();
+            block.push_str(line);
+            block.push('\n');
+        }
+        assert!(blocks.len() > 3, "{help}");
+        for option in &blocks {
+            assert!(option.matches("default:").count() <= 1, "{sub}: {option}");
+        }
+    }
 }
