@@ -559,4 +559,35 @@ fn a_30_s_gnss_outage_on_the_car_drive_stays_under_3_m_and_is_measured_against_t
     assert!(error.fixes >= 29, "{error:?}");
     assert!(error.rmse_m < 3.0, "{error:?}");
     assert!(error.track_agreement >= 0.95, "{error:?}");
+    // Seconds since the start where Unix seconds are meant are refused, with the span and
+    // the time they would be; so is a span that ends before the recording begins.
+    let map_dir = options.map.clone();
+    let recording = options.recording.clone();
+    let start_s = truth.start_unix_ns as f64 / 1e9;
+    for (from, to, says) in [
+        (
+            Some(30.0),
+            None,
+            format!("30 s after the start is {:.1}", start_s + 30.0),
+        ),
+        (
+            None,
+            Some(60.0),
+            "--to-s 60 lies outside the recording".to_owned(),
+        ),
+        (
+            Some(start_s + 1e5),
+            None,
+            format!("lies outside the recording, Unix {start_s:.1}-"),
+        ),
+    ] {
+        let asked = TrackOptions {
+            start_unix_s: from,
+            end_unix_s: to,
+            ..TrackOptions::new(recording.clone(), map_dir.clone())
+        };
+        let e = track(&asked, &mut |_| {}).err().unwrap().to_string();
+        assert!(e.contains(&says), "{says}: {e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
 }

@@ -27,7 +27,7 @@
 
 use std::collections::HashMap;
 use std::ops::Range;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use msas_mcap::messages::LocationFix;
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
@@ -99,8 +99,13 @@ pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
 /// pitch under traction, the gradient ahead): with 0.005 every particle left seed 2's
 /// tunnel stop 0.2 m/s too slow, 2.4 m off at σ 0.6 m, and the filter lost the place.
 const STILL_BIAS_SIGMA_MPS2: f64 = 0.02;
-/// Places of the network a window is also compared at, each update, for [`PLAUSIBLE`].
+/// Places of the network a window is also compared at, every [`DECOY_EVERY`] updates, for
+/// [`PLAUSIBLE`].
 const DECOYS: usize = 64;
+/// The decoys are scored every this many updates (9 m), smoothed as if every update had
+/// scored them: random places of a large network miss every cache, and on the 10 km network
+/// scoring them at each update took a third of the tracker's time.
+const DECOY_EVERY: u32 = 3;
 /// A match is plausible while its residual is below this share of the decoys' median: on
 /// the simulated railway (seed 11) a true match scores 0.18-0.29 (p10-p99) and a recording
 /// of another network (seed 977) 0.49 at its best.
@@ -452,6 +457,8 @@ struct Filter<'a> {
     /// The same window's residual at random places of the network (the median of
     /// [`DECOYS`]), smoothed like `r_fast`: what a place that is not the train's scores.
     r_decoy: Option<f64>,
+    /// Updates since the decoys were last scored.
+    updates_since_decoy: u32,
     sensors: usize,
     /// Whether the network gives the rails' heights (and so the gradient).
     has_heights: bool,
@@ -564,6 +571,7 @@ impl<'a> Filter<'a> {
             r_fast: None,
             r_good: f64::INFINITY,
             r_decoy: None,
+            updates_since_decoy: 0,
             sensors: map.file.sensors.len(),
             has_heights: map
                 .file
@@ -1029,8 +1037,17 @@ impl<'a> Filter<'a> {
         let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
-        if let Some(decoy) = self.decoy_residual(w, &residuals) {
-            self.r_decoy = Some(self.r_decoy.map_or(decoy, |r| 0.7 * r + 0.3 * decoy));
+        self.updates_since_decoy += 1;
+        if self.r_decoy.is_none() || self.updates_since_decoy >= DECOY_EVERY {
+            if let Some(decoy) = self.decoy_residual(w, &residuals) {
+                // 0.7 per update, as `r_fast`: 0.7^DECOY_EVERY per scoring.
+                let keep = 0.7f64.powi(DECOY_EVERY as i32);
+                self.r_decoy = Some(
+                    self.r_decoy
+                        .map_or(decoy, |r| keep * r + (1.0 - keep) * decoy),
+                );
+                self.updates_since_decoy = 0;
+            }
         }
         // A particle whose window leaves the map scores as the worst one that did not.
         let worst = scores
@@ -1631,6 +1648,42 @@ impl TrackOptions {
     }
 }
 
+/// The time options given lie within the recording's span (`first_ns`-`last_ns`; `--to-s`
+/// may lie past its end): a time outside it is an error naming the span, and one that reads as seconds since the start
+/// (smaller than the recording is long) says what it would be in Unix seconds.
+fn check_span(
+    recording: &Path,
+    (first_ns, last_ns): (u64, u64),
+    times: [(&str, Option<f64>); 2],
+) -> Result<()> {
+    let (first_s, last_s) = (first_ns as f64 / 1e9, last_ns as f64 / 1e9);
+    for (option, value) in times {
+        let Some(t) = value else { continue };
+        // A span may end past the recording's end (it then runs to the end), not start there.
+        let inside = match option {
+            "--to-s" => t > first_s,
+            _ => (first_s..=last_s).contains(&t),
+        };
+        if inside {
+            continue;
+        }
+        let hint = if (0.0..=last_s - first_s).contains(&t) {
+            format!(
+                "; the times are Unix seconds: {t} s after the start is {:.1}",
+                first_s + t
+            )
+        } else {
+            String::new()
+        };
+        return Err(Error::Input(format!(
+            "{}: {option} {t} lies outside the recording, Unix {first_s:.1}-{last_s:.1} s ({:.1} s long){hint}",
+            recording.display(),
+            last_s - first_s
+        )));
+    }
+    Ok(())
+}
+
 fn track_unguarded(
     options: &TrackOptions,
     progress: &mut dyn FnMut(f64),
@@ -1678,6 +1731,14 @@ fn track_unguarded(
         .first()
         .map(|&e| sensor_topic(e, SensorKind::Imu));
     let (first_ns, last_ns) = recording.time_span_ns().unwrap_or((0, 0));
+    check_span(
+        &options.recording,
+        (first_ns, last_ns),
+        [
+            ("--from-s", options.start_unix_s),
+            ("--to-s", options.end_unix_s),
+        ],
+    )?;
     let from_ns = options
         .start_unix_s
         .map_or(first_ns, |s| ((s * 1e9) as u64).max(first_ns));
@@ -1929,9 +1990,13 @@ fn track_unguarded(
                         (e.place_probability, e.sigma_m)
                     };
                     let recent_gnss = t_s - last_gnss_used_s < 5.0;
+                    // A place held on the last row whose field still matches far better
+                    // than elsewhere is disturbed, not lost: a search there only injects
+                    // candidates that cost the held place its weight for an update.
+                    let doubt = filter.doubtful() && !(was_sure && filter.plausible(true));
                     let settled = place_probability > 0.95
                         && sigma < 5.0
-                        && !filter.doubtful()
+                        && !doubt
                         && (recent_gnss || filter.plausible(ever_locked));
                     // Leaving a stop, the IMU bounds the speed (a train does not leave a
                     // stop at 50 m/s) and a window needs metres travelled since.
