@@ -374,7 +374,9 @@ pub fn thesis() -> Result<()> {
     crate::build_release()?;
     let root_dir = root().join("target/bench/thesis");
     // (label, thesis figure, family, method, length, within m)
-    let rows: [(&str, &str, &str, &str, f64, f64); 9] = [
+    // The thesis's mode is the exact one (the most frequent 0.1 m cell); `l1-mode`, which
+    // groups sensors within 1 m, is ours and has no thesis figure.
+    let rows: [(&str, &str, &str, &str, f64, f64); 10] = [
         (
             "PNI l1-single, 25 m, within 2.5 m",
             "just over 80 %",
@@ -384,24 +386,32 @@ pub fn thesis() -> Result<()> {
             2.5,
         ),
         (
-            "PNI l1-mode, 25 m, within 2.5 m",
+            "PNI l1-mode-exact (the thesis's mode), 25 m, within 2.5 m",
             "96 %",
-            "pni",
-            "l1-mode",
-            25.0,
-            2.5,
-        ),
-        (
-            "PNI l1-mode-exact, 25 m, within 2.5 m",
-            "",
             "pni",
             "l1-mode-exact",
             25.0,
             2.5,
         ),
         (
-            "PNI l1-mode, 30 m, within 2.5 m",
+            "PNI l1-mode (ours: sensors within 1 m), 25 m, within 2.5 m",
+            "",
+            "pni",
+            "l1-mode",
+            25.0,
+            2.5,
+        ),
+        (
+            "PNI l1-mode-exact (the thesis's mode), 30 m, within 2.5 m",
             "≥ 98 %",
+            "pni",
+            "l1-mode-exact",
+            30.0,
+            2.5,
+        ),
+        (
+            "PNI l1-mode (ours), 30 m, within 2.5 m",
+            "",
             "pni",
             "l1-mode",
             30.0,
@@ -416,7 +426,7 @@ pub fn thesis() -> Result<()> {
             2.5,
         ),
         (
-            "KMX l1-mode, 25 m, within 2.5 m",
+            "KMX l1-mode (ours), 25 m, within 2.5 m",
             "",
             "kmx",
             "l1-mode",

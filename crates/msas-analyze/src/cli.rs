@@ -9,7 +9,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use crate::core::geo::LatLon;
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
-/// signature extraction and localization, neighbouring-train disturbances.
+/// signature extraction and the localization benchmark, neighbouring-train disturbances,
+/// the magnetic map of a track network and the tracker on it, export to Parquet or CSV.
 ///
 /// Exit status: 0 done; 1 an error (one line says what), nothing written in place of the
 /// output; 2 a usage error (unknown option, missing or malformed argument).
@@ -64,7 +65,8 @@ pub enum Command {
         /// Replace an existing OUTPUT (and its CSV, figures and report beside it).
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -144,7 +146,8 @@ pub enum Command {
         /// not write stay); without it such a folder is refused before any work.
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -178,7 +181,8 @@ pub enum Command {
         /// not write stay); without it such a folder is refused before any work.
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -206,7 +210,8 @@ pub enum Command {
         /// not write stay); without it such a folder is refused before any work.
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -264,7 +269,8 @@ pub enum Command {
         /// not write stay); without it such a folder is refused before any work.
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -294,7 +300,8 @@ pub enum Command {
         /// it such a recording is refused before any work. Other recordings are never touched.
         #[arg(long)]
         force: bool,
-        /// No progress bar.
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },

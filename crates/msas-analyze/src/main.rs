@@ -102,8 +102,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             })?;
             warn_all(&report.warnings);
             print!("{}", calibrate::table(&report));
-            for path in &report.written {
-                eprintln!("wrote {}", path.display());
+            if !quiet {
+                for path in &report.written {
+                    eprintln!("wrote {}", path.display());
+                }
             }
             Ok(())
         }
@@ -157,11 +159,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let report = with_bar(quiet, "reading", |p| localize::run(&options, p))?;
             print!("{}", localize::output::table(&report, &thresholds));
-            eprintln!(
-                "wrote {} files into {}",
-                report.written.len(),
-                options.output.display()
-            );
+            if !quiet {
+                eprintln!(
+                    "wrote {} files into {}",
+                    report.written.len(),
+                    options.output.display()
+                );
+            }
             Ok(())
         }
         Command::NeighborTrain {
@@ -191,11 +195,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             })?;
             warn_all(&report.warnings);
             print!("{}", neighbor::table(&report));
-            eprintln!(
-                "wrote {} files into {}",
-                report.written.len(),
-                options.output.display()
-            );
+            if !quiet {
+                eprintln!(
+                    "wrote {} files into {}",
+                    report.written.len(),
+                    options.output.display()
+                );
+            }
             Ok(())
         }
         Command::Map {
@@ -222,13 +228,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let summary = summary?;
             warn_all(&summary.warnings);
             print!("{}", network::map_table(&summary.file));
-            eprintln!(
-                "map of {} tracks from {} runs in {:.1} s: {}",
-                summary.file.tracks.len(),
-                summary.file.runs.len(),
-                started.elapsed().as_secs_f64(),
-                options.output.display()
-            );
+            if !quiet {
+                eprintln!(
+                    "map of {} tracks from {} runs in {:.1} s: {}",
+                    summary.file.tracks.len(),
+                    summary.file.runs.len(),
+                    started.elapsed().as_secs_f64(),
+                    options.output.display()
+                );
+            }
             Ok(())
         }
         Command::Track {
@@ -328,13 +336,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 output::write_outputs(&options, &map.file.network, &tracked, &output, existing)?;
             print!("{}", network::track_table(&summary));
             let elapsed = started.elapsed().as_secs_f64();
-            eprintln!(
-                "tracked {:.1} min in {elapsed:.1} s ({:.0}x real time); wrote {} files into {}",
-                tracked.span_s / 60.0,
-                tracked.span_s / elapsed.max(1e-9),
-                files.len() + 1,
-                output.display()
-            );
+            if !quiet {
+                eprintln!(
+                    "tracked {:.1} min in {elapsed:.1} s ({:.0}x real time); wrote {} files into {}",
+                    tracked.span_s / 60.0,
+                    tracked.span_s / elapsed.max(1e-9),
+                    files.len() + 1,
+                    output.display()
+                );
+            }
             Ok(())
         }
         Command::Export {
@@ -362,13 +372,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             warn_all(&report.warnings);
             print!("{}", export::table(&report));
             let elapsed_s = started.elapsed().as_secs_f64();
-            eprintln!(
-                "exported {} messages ({:.1} min recorded) in {elapsed_s:.1} s ({:.0}x real time) into {}",
-                report.messages,
-                report.recorded_s / 60.0,
-                report.recorded_s / elapsed_s.max(1e-9),
-                options.output.display()
-            );
+            if !quiet {
+                eprintln!(
+                    "exported {} messages ({:.1} min recorded) in {elapsed_s:.1} s ({:.0}x real time) into {}",
+                    report.messages,
+                    report.recorded_s / 60.0,
+                    report.recorded_s / elapsed_s.max(1e-9),
+                    options.output.display()
+                );
+            }
             Ok(())
         }
     }

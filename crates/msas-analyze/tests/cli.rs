@@ -42,6 +42,11 @@ fn calibrating_the_committed_session_prints_the_table() {
         "--quiet".as_ref(),
     ]);
     assert!(ok, "{stderr}");
+    // --quiet: the summary on stdout, nothing on stderr but warnings.
+    assert!(
+        stderr.lines().all(|l| l.starts_with("warning: ")),
+        "{stderr}"
+    );
     assert!(stdout.contains("e03/kmx   reference      8"), "{stdout}");
     assert!(stdout.contains("thesis Table 3.1"), "{stdout}");
     // The calibration written is the session's true one (truth.json): every sensor's
@@ -95,6 +100,10 @@ fn bad_recordings_are_one_line_and_write_nothing() {
         (
             "/nonexistent.mcap".as_ref(),
             "/nonexistent.mcap: No such file",
+        ),
+        (
+            dir.path().as_os_str(),
+            "is a folder, not a recording (give its files: ",
         ),
     ] {
         let (ok, _, stderr) =
@@ -454,4 +463,38 @@ fn an_existing_output_is_refused_before_any_work_and_replaced_only_with_force() 
         contents(&results).into_iter().collect::<Vec<_>>(),
         vec![("notes.txt".to_owned(), b"mine\n".to_vec())]
     );
+}
+
+#[test]
+fn the_help_summary_names_every_command() {
+    let (ok, stdout, stderr) = analyze(&["--help".as_ref()]);
+    assert!(ok, "{stderr}");
+    let summary = stdout.split("Usage:").next().unwrap().to_lowercase();
+    for job in [
+        "calibration",
+        "localization",
+        "neighbouring-train",
+        "map",
+        "track",
+        "export",
+    ] {
+        assert!(
+            summary.contains(job),
+            "the summary leaves out {job}: {summary}"
+        );
+    }
+    // And every subcommand is listed with its line.
+    for command in [
+        "calibrate",
+        "localize",
+        "neighbor-train",
+        "map",
+        "track",
+        "export",
+    ] {
+        assert!(
+            stdout.lines().any(|l| l.trim_start().starts_with(command)),
+            "{command} is not listed: {stdout}"
+        );
+    }
 }

@@ -418,6 +418,38 @@ fn bad_inputs_give_the_documented_errors() {
         },
         "never comes within 10 m of the end point",
     );
+    // Latitude and longitude given the wrong way round: the error says which point is meant.
+    let o = options(&d, vec![10.0]);
+    let swapped = LatLon {
+        lat: o.start.lon,
+        lon: o.start.lat,
+    };
+    fails(
+        LocalizeOptions {
+            start: swapped,
+            ..options(&d, vec![10.0])
+        },
+        &format!(
+            "(LAT and LON swapped? {:.6},{:.6} is on the track)",
+            o.start.lat, o.start.lon
+        ),
+    );
+    // The start and the end swapped benchmark the return legs, and the summary says so.
+    let report = run(
+        &LocalizeOptions {
+            start: o.end,
+            end: o.start,
+            ..options(&d, vec![10.0])
+        },
+        &mut |_, _, _| {},
+    )
+    .unwrap();
+    assert_eq!(report.other_way_runs, 2);
+    let table = msas_analyze::localize::output::table(&report, &[2.5]);
+    assert!(
+        table.contains("runs from --start to --end; 2 the other way not benchmarked (swap"),
+        "{table}"
+    );
     fails(
         LocalizeOptions {
             reference_run: 3,

@@ -31,6 +31,23 @@ fn analysed(
         existing: msas_output::Existing::Refuse,
     };
     let report = run(&options, &mut |_, _| {}).unwrap();
+    // The summary is for people: transit starts in seconds since the recording's start
+    // (the simulator's own start time), and that start as a UTC date in the heading.
+    let start_s = truth.start_unix_ns as f64 / 1e9;
+    assert!((report.start_unix_s - start_s).abs() < 0.01);
+    let table = msas_analyze::neighbor::table(&report);
+    assert!(
+        table.starts_with("transits, start in s since the start, 20"),
+        "{table}"
+    );
+    for (n, t) in report.transits.iter().enumerate() {
+        let row = table
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(&(n + 1).to_string()))
+            .unwrap();
+        let shown: f64 = row.split_whitespace().nth(1).unwrap().parse().unwrap();
+        assert!((shown - (t.start_unix_s - start_s)).abs() < 0.06, "{row}");
+    }
     (dir, options, report, truth.station.unwrap())
 }
 

@@ -59,6 +59,15 @@ pub struct Decoded<T> {
 impl Recording {
     /// Opens a recording and reads its summary section.
     pub fn open(path: &Path) -> Result<Self> {
+        if path.is_dir() {
+            return Err(Error::NotMsas {
+                path: path.to_owned(),
+                reason: format!(
+                    "is a folder, not a recording (give its files: {}/*.mcap)",
+                    path.display()
+                ),
+            });
+        }
         let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
         let mut magic = [0u8; 8];
         let not_mcap = || Error::NotMsas {

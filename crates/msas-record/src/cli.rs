@@ -60,7 +60,8 @@ pub struct Cli {
     pub force: bool,
     #[command(flatten)]
     pub live: LiveArgs,
-    /// Print no progress bar and no summary table.
+    /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+    /// no summary table).
     #[arg(short, long, global = true)]
     pub quiet: bool,
 }

@@ -1,6 +1,7 @@
 //! `msas-record info REC.mcap`: what a user checks first after a day on the train, from a
 //! recording alone: its time span and time base, each sensor's sample count and losses, how
-//! much of it GNSS covers, and the recorder's final counts (the `msas.recording` metadata).
+//! much of it GNSS covers and where (the first and last fix, the extent, the points where the
+//! route heads back), and the recorder's final counts (the `msas.recording` metadata).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -40,6 +41,72 @@ pub struct GnssCoverage {
     pub covered_share: f64,
     /// The longest stretch without a fix, s (from the start, between fixes, or to the end).
     pub longest_gap_s: f64,
+    /// The first fix, the place to give `msas-analyze localize --start` and the like.
+    pub first_fix: Option<Place>,
+    /// The last fix.
+    pub last_fix: Option<Place>,
+    /// The fixes' extent: south-west and north-east corners.
+    pub extent: Option<[Place; 2]>,
+    /// Where the recording heads back: the farthest point of each leg before the route
+    /// comes [`TURN_BACK_M`] back towards where the leg began (the ends of repeated runs),
+    /// at most [`MAX_TURNS`].
+    pub turns: Vec<Place>,
+}
+
+/// A fix's place and time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Place {
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+    /// Seconds since the recording's first message.
+    pub t_s: f64,
+}
+
+/// How far a route must come back towards the start of its leg for the leg's farthest point
+/// to count as a turn, m: more than a standing receiver wanders.
+pub const TURN_BACK_M: f64 = 30.0;
+
+/// Turns kept (a recording driving back and forth all day has hundreds).
+pub const MAX_TURNS: usize = 1000;
+
+/// Finds [`GnssCoverage::turns`] as the fixes come, in bounded memory.
+#[derive(Debug, Default)]
+struct Turns {
+    anchor: Option<Place>,
+    farthest: Option<(Place, f64)>,
+    turns: Vec<Place>,
+}
+
+impl Turns {
+    fn push(&mut self, p: Place) {
+        let Some(anchor) = self.anchor else {
+            self.anchor = Some(p);
+            return;
+        };
+        let d = distance_m(anchor, p);
+        match self.farthest {
+            Some((_, far_m)) if d <= far_m - TURN_BACK_M => {
+                if let Some((turn, _)) = self.farthest.take() {
+                    if self.turns.len() < MAX_TURNS {
+                        self.turns.push(turn);
+                    }
+                    self.anchor = Some(turn);
+                    self.farthest = Some((p, distance_m(turn, p)));
+                }
+            }
+            Some((_, far_m)) if d <= far_m => {}
+            _ => self.farthest = Some((p, d)),
+        }
+    }
+}
+
+/// The distance between two places, m (a local plane: recordings span kilometres).
+fn distance_m(a: Place, b: Place) -> f64 {
+    let north = (b.lat - a.lat) * 111_132.0;
+    let east = (b.lon - a.lon) * 111_320.0 * (0.5 * (a.lat + b.lat)).to_radians().cos();
+    north.hypot(east)
 }
 
 /// What `info` reports.
@@ -141,6 +208,10 @@ fn gnss_coverage(
             velocities,
             covered_share: 0.0,
             longest_gap_s: 0.0,
+            first_fix: None,
+            last_fix: None,
+            extent: None,
+            turns: Vec::new(),
         });
     };
     // Seconds with a fix, counted as the fixes come in time order: nothing is sized by the
@@ -148,9 +219,26 @@ fn gnss_coverage(
     let seconds = (last - first) / 1_000_000_000 + 1;
     let (mut covered, mut last_second) = (0u64, None);
     let (mut previous, mut longest) = (first, 0u64);
+    let (mut first_fix, mut last_fix, mut extent) = (None, None, None::<[Place; 2]>);
+    let mut turns = Turns::default();
     if fixes > 0 {
         for m in recording.messages::<LocationFix>(&[GNSS_FIX])? {
-            let t = m?.log_time_ns;
+            let m = m?;
+            let t = m.log_time_ns;
+            let (lat, lon) = (m.message.latitude, m.message.longitude);
+            if lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0 {
+                let place = Place {
+                    lat,
+                    lon,
+                    t_s: t.saturating_sub(first) as f64 / 1e9,
+                };
+                first_fix.get_or_insert(place);
+                last_fix = Some(place);
+                turns.push(place);
+                let [sw, ne] = extent.get_or_insert([place, place]);
+                (sw.lat, sw.lon) = (sw.lat.min(lat), sw.lon.min(lon));
+                (ne.lat, ne.lon) = (ne.lat.max(lat), ne.lon.max(lon));
+            }
             let second = t.saturating_sub(first) / 1_000_000_000;
             if second < seconds && last_second != Some(second) {
                 covered += 1;
@@ -166,6 +254,10 @@ fn gnss_coverage(
         velocities,
         covered_share: covered as f64 / seconds as f64,
         longest_gap_s: longest as f64 / 1e9,
+        first_fix,
+        last_fix,
+        extent,
+        turns: turns.turns,
     })
 }
 
@@ -199,6 +291,36 @@ impl Info {
             100.0 * self.gnss.covered_share,
             self.gnss.longest_gap_s
         );
+        let at = |p: &Place| format!("{:.6},{:.6} at {:.1} s", p.lat, p.lon, p.t_s);
+        if let (Some(a), Some(b)) = (&self.gnss.first_fix, &self.gnss.last_fix) {
+            let _ = writeln!(out, "  first fix   {} (LAT,LON)", at(a));
+            let _ = writeln!(out, "  last fix    {}", at(b));
+        }
+        if let Some([sw, ne]) = &self.gnss.extent {
+            let _ = writeln!(
+                out,
+                "  extent      {:.6},{:.6} to {:.6},{:.6} (south-west to north-east)",
+                sw.lat, sw.lon, ne.lat, ne.lon
+            );
+        }
+        if !self.gnss.turns.is_empty() {
+            const SHOWN: usize = 10;
+            let _ = writeln!(
+                out,
+                "  turns       {} (where the route heads back: run ends for --start/--end)",
+                self.gnss.turns.len()
+            );
+            for p in self.gnss.turns.iter().take(SHOWN) {
+                let _ = writeln!(out, "              {}", at(p));
+            }
+            if self.gnss.turns.len() > SHOWN {
+                let _ = writeln!(
+                    out,
+                    "              … {} more in --json",
+                    self.gnss.turns.len() - SHOWN
+                );
+            }
+        }
         let _ = writeln!(
             out,
             "\n  {:<12} {:>10} {:>8} {:>8}",

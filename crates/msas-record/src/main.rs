@@ -280,16 +280,20 @@ fn record_live(
     let result = live::record_live(Box::new(port), &options, stop, &mut |s: Status| {
         if let (Some((address, _, _)), false) = (&s.live_view, announced) {
             announced = true;
-            if !quiet {
-                bar.suspend(|| {
-                    eprintln!(
-                        "live view on ws://{address} (Foxglove: Open connection, Foxglove WebSocket)"
-                    )
-                });
-            }
+            // Where to connect is said even with --quiet: without it the view is unusable.
+            bar.suspend(|| {
+                eprintln!(
+                    "live view on ws://{address} (Foxglove: Open connection, Foxglove WebSocket)"
+                )
+            });
         }
         for w in &s.warnings {
-            bar.println(format!("warning: {w}"));
+            // A hidden bar (--quiet) prints nothing: warnings go to stderr all the same.
+            if quiet {
+                eprintln!("warning: {w}");
+            } else {
+                bar.println(format!("warning: {w}"));
+            }
         }
         bar.set_message(status_line(&s));
         bar.tick();

@@ -39,7 +39,7 @@ fn info_reports_the_counts_the_recorder_printed() {
         },
         ..SimOptions::default()
     };
-    let (written, _) = simulate_to_dir(&scenario, &sim, dir.path()).unwrap();
+    let (written, truth) = simulate_to_dir(&scenario, &sim, dir.path()).unwrap();
     let mcap = dir.path().join("drive.mcap");
     let report =
         msas_record::convert_file(&written.capture, &mcap, &Default::default(), &mut |_| {})
@@ -93,6 +93,30 @@ fn info_reports_the_counts_the_recorder_printed() {
     let duration = v["duration_s"].as_f64().unwrap();
     let expect = 1.0 - 20.0 / duration.ceil();
     assert!((covered - expect).abs() < 0.03, "{covered} vs {expect}");
+    // Where: the route's ends (the simulator's truth) lie in the extent, and the far end,
+    // where every run heads back, is among the turns, within the receiver's error.
+    let metres = |p: &serde_json::Value, lat: f64, lon: f64| {
+        let north = (p["lat"].as_f64().unwrap() - lat) * 111_132.0;
+        let east = (p["lon"].as_f64().unwrap() - lon) * 111_320.0 * lat.to_radians().cos();
+        north.hypot(east)
+    };
+    let route = &truth.drive.as_ref().unwrap().paths[0];
+    let [sw, ne] = [&v["gnss"]["extent"][0], &v["gnss"]["extent"][1]];
+    for end in [route.start, route.end] {
+        let (lat, lon) = (end.lat, end.lon);
+        let inside = sw["lat"].as_f64().unwrap() <= lat + 1e-4
+            && sw["lon"].as_f64().unwrap() <= lon + 1e-4
+            && ne["lat"].as_f64().unwrap() >= lat - 1e-4
+            && ne["lon"].as_f64().unwrap() >= lon - 1e-4;
+        assert!(inside, "{end:?} outside {sw} - {ne}");
+    }
+    let turns = v["gnss"]["turns"].as_array().unwrap();
+    assert!(
+        (turns.iter()).any(|t| metres(t, route.end.lat, route.end.lon) < 15.0),
+        "no turn near the route's end {:?}: {turns:?}",
+        route.end
+    );
+    assert!(v["gnss"]["first_fix"]["t_s"].as_f64().unwrap() < 2.0);
     // The table says the same.
     let (ok, table, _) = info(&[mcap.as_os_str()]);
     assert!(ok);
@@ -109,6 +133,8 @@ fn info_reports_the_counts_the_recorder_printed() {
         "{table}"
     );
     assert_eq!(line("e03/pni").map(|_| ()), Some(()), "{table}");
+    assert!(table.contains("first fix"), "{table}");
+    assert!(table.contains("turns"), "{table}");
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! one pass over its samples ([`samples`]), `calibration.json` ([`calfile`]), places on the
 //! Earth ([`geo`]), statistics
 //! ([`stats`]), the transit detector ([`transit`]), the output folder ([`output`]), CSV
-//! tables ([`csv`]), SVG charts ([`plot`]) and `report.html` ([`report`]).
+//! tables ([`csv`]), SVG charts ([`plot`]), `report.html` ([`report`]) and times for people
+//! ([`time`]).
 
 pub mod calfile;
 pub mod csv;
@@ -13,4 +14,5 @@ pub mod plot;
 pub mod report;
 pub mod samples;
 pub mod stats;
+pub mod time;
 pub mod transit;

@@ -224,6 +224,8 @@ pub struct LocalizeReport {
     pub lengths_m: Vec<f64>,
     /// With `--exclude-disturbed`, what was left out and what it changed.
     pub exclusion: Option<Exclusion>,
+    /// Passages from the end point to the start point (not benchmarked: the return legs).
+    pub other_way_runs: usize,
     /// Files written.
     pub written: Vec<PathBuf>,
 }
@@ -268,10 +270,19 @@ pub fn run(
     let recording = open_recording(&options.recording)?;
     let track = Track::read(&options.recording)?;
     let runs = find_runs(&track, options.start, options.end, options.radius_m)?;
+    // The passages from the end point to the start point: the legs a swapped --start and
+    // --end would benchmark instead, said so that nobody takes one for the other.
+    let other_way_runs =
+        find_runs(&track, options.end, options.start, options.radius_m).map_or(0, |r| r.len());
     if runs.len() < 2 {
         return Err(Error::Data(format!(
-            "{} run(s) from the start to the end point: the benchmark needs at least two",
-            runs.len()
+            "{} run(s) from the start to the end point: the benchmark needs at least two{}",
+            runs.len(),
+            if other_way_runs >= 2 {
+                format!(" ({other_way_runs} from the end to the start: --start and --end swapped?)")
+            } else {
+                String::new()
+            }
         )));
     }
     if options.reference_run == 0 || options.reference_run > runs.len() {
@@ -376,6 +387,7 @@ pub fn run(
         warnings,
         lengths_m: lengths,
         exclusion,
+        other_way_runs,
         written: Vec::new(),
     };
     report.written = output::write_outputs(options, &report, &sig, &runs)?;

@@ -323,6 +323,17 @@ pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
             r.run.number, r.run.length_m, r.duration_s, r.mean_speed_mps
         );
     }
+    let _ = writeln!(
+        out,
+        "{} runs from --start to --end; {} the other way not benchmarked{}",
+        report.runs.len(),
+        report.other_way_runs,
+        if report.other_way_runs > 0 {
+            " (swap --start and --end for those)"
+        } else {
+            ""
+        }
+    );
     for family in Family::ALL {
         for &threshold in thresholds {
             if !report.results.iter().any(|r| r.family == family) {

@@ -175,6 +175,39 @@ fn closest_approach(track: &Track, lo: usize, hi: usize, point: LatLon) -> (u64,
     best
 }
 
+/// What to tell a user whose point the track never passes: how near it comes, and, where the
+/// point with latitude and longitude swapped lies on the track, that they are swapped.
+fn never_near_hint(track: &Track, point: LatLon, radius_m: f64) -> String {
+    let nearest = |p: LatLon| {
+        (track.fix.iter())
+            .map(|f| {
+                let d = f.enu_from(p);
+                d[0].hypot(d[1])
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let swapped = LatLon {
+        lat: point.lon,
+        lon: point.lat,
+    };
+    if swapped.lat.abs() <= 90.0 && nearest(swapped) <= radius_m {
+        return format!(
+            " (LAT and LON swapped? {:.6},{:.6} is on the track)",
+            swapped.lat, swapped.lon
+        );
+    }
+    let d = nearest(point);
+    if d.is_finite() {
+        let first = track.fix[0];
+        format!(
+            " (nearest {d:.0} m; the first fix is {:.6},{:.6}; `msas-record info` lists the fixes' extent)",
+            first.lat, first.lon
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// Finds the runs: a visit within `radius_m` of the start point followed directly by a visit
 /// to the end point. Passages the other way, or that leave the start and come back to it
 /// without reaching the end, are not runs.
@@ -209,17 +242,15 @@ pub fn find_runs(track: &Track, start: LatLon, end: LatLon, radius_m: f64) -> Re
             _ => visits.push((n, i, i)),
         }
     }
-    if !visits.iter().any(|v| v.0 == Near::Start) {
-        return Err(Error::Data(format!(
-            "the track never comes within {radius_m} m of the start point {:.6},{:.6}",
-            start.lat, start.lon
-        )));
-    }
-    if !visits.iter().any(|v| v.0 == Near::End) {
-        return Err(Error::Data(format!(
-            "the track never comes within {radius_m} m of the end point {:.6},{:.6}",
-            end.lat, end.lon
-        )));
+    for (kind, name, point) in [(Near::Start, "start", start), (Near::End, "end", end)] {
+        if !visits.iter().any(|v| v.0 == kind) {
+            return Err(Error::Data(format!(
+                "the track never comes within {radius_m} m of the {name} point {:.6},{:.6}{}",
+                point.lat,
+                point.lon,
+                never_near_hint(track, point, radius_m)
+            )));
+        }
     }
     let mut runs = Vec::new();
     for w in visits.windows(2) {

@@ -106,6 +106,8 @@ pub struct NeighborReport {
     pub elements: Vec<u8>,
     /// Traction frequency used, Hz.
     pub traction_hz: f64,
+    /// The recording's first message, Unix s: the table's times count from it.
+    pub start_unix_s: f64,
     /// Sensors that delivered less than 99 % of their samples, and the like.
     pub warnings: Vec<String>,
     /// Files written.
@@ -336,6 +338,7 @@ pub fn run(
         incoherent_rejected: incoherent,
         elements,
         traction_hz,
+        start_unix_s: t0,
         warnings: coverage.warnings(&sensors, 0.99, "the recording"),
         written: Vec::new(),
     };

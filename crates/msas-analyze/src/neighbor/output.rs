@@ -87,7 +87,7 @@ pub(super) fn write_outputs(
     // Figure 5.2: unfiltered norm with the transit windows.
     let mut chart = Chart::new(
         "Unfiltered field norm (1 s means) and transits",
-        "time (s)",
+        crate::core::time::since_start(t0),
         "|B| (µT)",
     );
     for &i in members {
@@ -155,7 +155,11 @@ pub(super) fn write_outputs(
     }
     // Figure 5.5: the filtered axis of every element during each transit.
     for (n, (start, filtered)) in stretches.iter().enumerate() {
-        let mut chart = Chart::new(format!("Transit {} (filtered)", n + 1), "time (s)", "µT");
+        let mut chart = Chart::new(
+            format!("Transit {} (filtered)", n + 1),
+            crate::core::time::since_start(t0),
+            "µT",
+        );
         for (&i, y) in members.iter().zip(filtered) {
             let points = (0..y.len())
                 .step_by(4)
@@ -343,6 +347,11 @@ pub fn table(report: &NeighborReport) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
+        "transits, start in {} (transits.csv: Unix seconds)",
+        crate::core::time::since_start(report.start_unix_s)
+    );
+    let _ = writeln!(
+        out,
         "{:>3} {:>12} {:>8} {:>6} {:>8} {:>10} {:>9}",
         "#", "start (s)", "length", "side", "nearest", "peak µT", "far/near"
     );
@@ -357,7 +366,7 @@ pub fn table(report: &NeighborReport) -> String {
             out,
             "{:>3} {:>12.1} {:>7.1}s {:>6} {:>8} {:>10.3} {:>9.3}",
             n + 1,
-            t.start_unix_s,
+            t.start_unix_s - report.start_unix_s,
             t.end_unix_s - t.start_unix_s,
             t.side,
             t.nearest_element,

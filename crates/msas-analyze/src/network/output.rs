@@ -319,7 +319,7 @@ pub fn write_outputs(
     let t0 = tracked.rows.first().map_or(0.0, |r| r.unix_time_s);
     let sigma = Chart::new(
         "Along-track uncertainty",
-        "time since start, s",
+        crate::core::time::since_start(t0),
         "sigma_m, m",
     )
     .with(
@@ -336,7 +336,11 @@ pub fn write_outputs(
         &sigma.to_svg(),
         "The filter's 1-σ along-track uncertainty",
     )?;
-    let mut prob = Chart::new("Track probabilities", "time since start, s", "probability");
+    let mut prob = Chart::new(
+        "Track probabilities",
+        crate::core::time::since_start(t0),
+        "probability",
+    );
     for (k, t) in network.tracks.iter().enumerate() {
         prob = prob.with(
             t.id.clone(),
@@ -358,7 +362,7 @@ pub fn write_outputs(
         let errors = errors_over_time(network, &tracked.rows, &tracked.withheld);
         let chart = Chart::new(
             "Error against the withheld GNSS",
-            "time since start, s",
+            crate::core::time::since_start(t0),
             "error, m",
         )
         .with(
