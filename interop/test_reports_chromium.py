@@ -71,11 +71,23 @@ def reports(tmp_path_factory):
     subprocess.run([ANALYZE, "localize", str(drive), "--start", start, "--end", end, "--lengths", "10,20",
                     "-o", str(d / "loc"), "-q"], check=True, capture_output=True)
     pages["localize"] = d / "loc" / "report.html"
+    # track: a small network, mapped from one survey run, a test run tracked on it.
+    net = d / "net"
+    subprocess.run([SIM, "network", "--length-m", "800", "--switch-m", "300", "--tunnel-m", "200,600",
+                    "--survey-runs", "1", "--test-runs", "1", "-o", str(net), "--quiet"],
+                   check=True, capture_output=True)
+    survey = record(net / "survey-01" / "capture.txt", d / "survey.mcap")
+    test = record(net / "test-01" / "capture.txt", d / "test.mcap")
+    subprocess.run([ANALYZE, "map", str(survey), "--tracks", str(net / "tracks.geojson"),
+                    "-o", str(d / "map"), "-q"], check=True, capture_output=True)
+    subprocess.run([ANALYZE, "track", str(test), "--map", str(d / "map"), "-o", str(d / "track"), "-q"],
+                   check=True, capture_output=True)
+    pages["track"] = d / "track" / "report.html"
     return pages
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (cargo xtask interop installs it)")
-@pytest.mark.parametrize("command", ["calibrate", "neighbor-train", "localize"])
+@pytest.mark.parametrize("command", ["calibrate", "neighbor-train", "localize", "track"])
 def test_the_report_renders_in_chromium_with_its_figures(reports, command, tmp_path):
     page = reports[command]
     assert page.exists(), page

@@ -361,10 +361,30 @@ fn the_result_files_say_what_the_report_says() {
         assert!(d.out.join(target).exists(), "report links {target}");
     }
     assert!(html.contains("Thesis Figure 4.4") && html.contains("l1-mode"));
+    // PNI against KMX: a method has one colour in both families (PNI solid, KMX dashed).
+    let pairs = std::fs::read_to_string(d.out.join("pni-vs-kmx-4m.svg")).unwrap();
+    let colours = |dashed: bool| -> Vec<String> {
+        pairs
+            .lines()
+            .filter(|l| l.starts_with("<polyline") && l.contains("stroke-dasharray") == dashed)
+            .map(|l| {
+                l.split("stroke=\"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap()
+                    .to_owned()
+            })
+            .collect()
+    };
+    assert_eq!(colours(false).len(), 4, "{pairs}");
+    assert_eq!(colours(false), colours(true));
     // The figures are charts with data, not empty pages.
     for name in [
         "accuracy-vs-length-pni-2.5m.svg",
-        "error-along-route-kmx.svg",
+        "error-along-route-kmx-l1.svg",
+        "error-along-route-pni-xcorr.svg",
         "pni-vs-kmx-4m.svg",
     ] {
         let svg = std::fs::read_to_string(d.out.join(name)).unwrap();

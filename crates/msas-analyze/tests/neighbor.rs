@@ -118,6 +118,7 @@ fn transits_decay_and_noise_floors_match_the_truth() {
         "neighbor-train.json",
         "transits.csv",
         "norm-unfiltered.svg",
+        "detection.svg",
         "spectrum-before.svg",
         "spectrum-after.svg",
         "transit-1.svg",
@@ -126,6 +127,13 @@ fn transits_decay_and_noise_floors_match_the_truth() {
     ] {
         assert!(options.output.join(name).exists(), "{name}");
     }
+    // The detection figure shades every transit and draws every element of the family.
+    let detection = std::fs::read_to_string(options.output.join("detection.svg")).unwrap();
+    assert_eq!(
+        detection.matches("<polyline").count(),
+        report.elements.len()
+    );
+    assert!(detection.contains(">transit<"));
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(options.output.join("neighbor-train.json")).unwrap(),
     )

@@ -119,7 +119,7 @@ pub(super) fn write_outputs(
         ("-norm-before.svg", "Field norm before calibration", false),
         ("-norm-after.svg", "Field norm after calibration", true),
     ] {
-        let panels: Vec<Chart> = elements
+        let mut panels: Vec<Chart> = elements
             .iter()
             .map(|&element| {
                 let mut chart = Chart::new(format!("element {element}"), "pose", "|B| (µT)");
@@ -147,6 +147,20 @@ pub(super) fn write_outputs(
                 chart
             })
             .collect();
+        // One scale for every panel, so that a sensor far off shows as far off.
+        let values = panels
+            .iter()
+            .flat_map(|c| c.series.iter().flat_map(|s| s.points.iter().map(|p| p.1)))
+            .filter(|v| v.is_finite());
+        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        if lo < hi {
+            let margin = 0.05 * (hi - lo);
+            for panel in &mut panels {
+                panel.y_range = Some((lo - margin, hi + margin));
+            }
+        }
         write(
             &sibling(&options.output, suffix),
             &small_multiples(title, &panels, 3),

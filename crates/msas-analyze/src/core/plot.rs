@@ -23,6 +23,9 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Drawing style.
     pub style: Style,
+    /// The palette's colour (an index), else the series' place in the chart: series of one
+    /// thing drawn twice (a method for two families) share a colour.
+    pub colour: Option<usize>,
 }
 
 /// A chart.
@@ -49,6 +52,9 @@ pub struct Chart {
     pub bands: Vec<(f64, f64)>,
     /// The legend entry of the bands.
     pub bands_label: String,
+    /// One metre (unit) per pixel on both axes, as a map needs: the shorter extent is
+    /// widened about its middle (linear axes only).
+    pub equal_aspect: bool,
 }
 
 const PALETTE: [&str; 12] = [
@@ -175,6 +181,7 @@ impl Chart {
             log_x: false,
             bands: Vec::new(),
             bands_label: String::new(),
+            equal_aspect: false,
         }
     }
 
@@ -184,7 +191,23 @@ impl Chart {
             label: label.into(),
             points,
             style,
+            colour: None,
         });
+        self
+    }
+
+    /// [`Chart::with`] in the palette's colour `colour`.
+    pub fn with_colour(
+        mut self,
+        label: impl Into<String>,
+        points: Vec<(f64, f64)>,
+        style: Style,
+        colour: usize,
+    ) -> Self {
+        self = self.with(label, points, style);
+        if let Some(s) = self.series.last_mut() {
+            s.colour = Some(colour);
+        }
         self
     }
 
@@ -237,6 +260,12 @@ impl Chart {
         }
         let plot_w = WIDTH - LEFT - RIGHT;
         let plot_h = HEIGHT - TOP - BOTTOM;
+        if self.equal_aspect && !self.log_x && !self.log_y {
+            let per_px = ((x1 - x0) / plot_w).max((y1 - y0) / plot_h);
+            let (xm, ym) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+            (x0, x1) = (xm - 0.5 * per_px * plot_w, xm + 0.5 * per_px * plot_w);
+            (y0, y1) = (ym - 0.5 * per_px * plot_h, ym + 0.5 * per_px * plot_h);
+        }
         let px = |x: f64| LEFT + (x - x0) / (x1 - x0) * plot_w;
         let py = |y: f64| TOP + plot_h - (y - y0) / (y1 - y0) * plot_h;
         let mut svg = String::new();
@@ -320,7 +349,7 @@ impl Chart {
         }
         let (top_y, bottom_y) = (TOP, TOP + plot_h);
         for (i, s) in self.series.iter().enumerate() {
-            let colour = PALETTE[i % PALETTE.len()];
+            let colour = PALETTE[s.colour.unwrap_or(i) % PALETTE.len()];
             let points: Vec<(f64, f64)> = s
                 .points
                 .iter()
@@ -403,13 +432,19 @@ impl Chart {
     }
 }
 
+/// How much a panel of [`small_multiples`] is shrunk from a full chart.
+const PANEL_SCALE: f64 = 0.7;
+
+/// The font size of a panel's text before it is shrunk: 12 px when drawn.
+const PANEL_FONT: u32 = 17;
+
 /// Charts side by side in one SVG, `columns` a row, under one title (small multiples). Each
-/// panel keeps its own axes and legend.
+/// panel keeps its own axes and legend; give them one `y_range` to compare them.
 pub fn small_multiples(title: &str, charts: &[Chart], columns: usize) -> String {
     let columns = columns.max(1);
     let rows = charts.len().div_ceil(columns).max(1);
-    let scale = 0.5;
-    let (cell_w, cell_h) = (WIDTH * scale, HEIGHT * scale);
+    let scale = PANEL_SCALE;
+    let (cell_w, cell_h) = ((WIDTH * scale).round(), (HEIGHT * scale).round());
     let (width, height) = (cell_w * columns as f64, 40.0 + cell_h * rows as f64);
     let mut svg = String::new();
     let _ = writeln!(
@@ -428,9 +463,16 @@ pub fn small_multiples(title: &str, charts: &[Chart], columns: usize) -> String 
             cell_w * (k % columns) as f64,
             40.0 + cell_h * (k / columns) as f64,
         );
-        // Each panel its own clip path, and placed in its cell.
+        // Each panel its own clip path, and placed in its cell; its text drawn larger by
+        // as much as the panel is shrunk, so that it reads at the size of a full chart's.
         let panel = chart
             .to_svg()
+            .replacen(
+                r#"font-size="12">"#,
+                &format!(r#"font-size="{PANEL_FONT}">"#),
+                1,
+            )
+            .replacen(r#"y="28" font-size="16""#, r#"y="30" font-size="21""#, 1)
             .replace(r#"id="plot""#, &format!(r#"id="plot{k}""#))
             .replace("url(#plot)", &format!("url(#plot{k})"))
             .replacen(
@@ -506,9 +548,43 @@ mod tests {
             );
         }
         assert!(!svg.contains("url(#plot)"));
-        // Three rows of two cells of 450 × 260 under a 40 px title.
+        // Three rows of two cells of 630 × 364 under a 40 px title, the panels' text drawn
+        // at 17 × 0.7 ≈ 12 px.
         assert!(
-            svg.starts_with(r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="820""#)
+            svg.starts_with(
+                r#"<svg xmlns="http://www.w3.org/2000/svg" width="1260" height="1132""#
+            ),
+            "{}",
+            &svg[..120]
+        );
+        assert_eq!(svg.matches(r#"font-size="17">"#).count(), 5);
+    }
+
+    #[test]
+    fn an_equal_aspect_chart_draws_a_metre_as_long_across_as_up() {
+        let mut chart = Chart::new("map", "east (m)", "north (m)").with(
+            "fixes",
+            vec![(0.0, 0.0), (1000.0, 10.0)],
+            Style::Points,
+        );
+        chart.equal_aspect = true;
+        let svg = chart.to_svg();
+        let at = |name: &str| -> Vec<f64> {
+            svg.lines()
+                .filter(|l| l.starts_with("<circle clip-path"))
+                .map(|l| {
+                    let v = l.split(&format!(" {name}=\"")).nth(1).unwrap();
+                    v[..v.find('"').unwrap()].parse().unwrap()
+                })
+                .collect()
+        };
+        let (cx, cy) = (at("cx"), at("cy"));
+        assert_eq!(cx.len(), 2);
+        let across = (cx[1] - cx[0]) / 1000.0;
+        let up = (cy[0] - cy[1]) / 10.0;
+        assert!(
+            (across - up).abs() < 0.03 * across,
+            "{across} px/m across, {up} up"
         );
     }
 

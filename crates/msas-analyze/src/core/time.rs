@@ -22,14 +22,14 @@ mod tests {
 
     #[test]
     fn a_unix_time_reads_as_its_utc_date_and_a_relative_one_as_seconds() {
-        // 2019-08-05 12:00:00 UTC: 17 748 days after 1970-01-01, and 12 h.
+        // 2019-08-05 12:00:00 UTC: 18 113 days after 1970-01-01, and 12 h.
         assert_eq!(
-            utc(17_748.0 * 86_400.0 + 43_200.0 + 0.7),
+            utc(18_113.0 * 86_400.0 + 43_200.0 + 0.7),
             "2019-08-05T12:00:00Z"
         );
         assert_eq!(utc(12.5), "12.5 s");
         assert_eq!(
-            since_start(17_748.0 * 86_400.0),
+            since_start(18_113.0 * 86_400.0),
             "s since the start, 2019-08-05T00:00:00Z"
         );
     }

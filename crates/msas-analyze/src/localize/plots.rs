@@ -15,12 +15,17 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
         .filter(|f| report.results.iter().any(|r| r.family == *f))
         .collect();
     let l25 = headline_length(&report.lengths_m);
-    for &family in &families {
-        // Figure 4.4: error along the route.
+    for (&family, (kind, l1)) in families
+        .iter()
+        .flat_map(|f| [(f, ("l1", true)), (f, ("xcorr", false))])
+    {
+        // Figure 4.4: error along the route; the L1 methods and the correlations each a
+        // figure of their own (eleven point clouds on one axis hide one another).
         let mut chart = Chart::new(
             format!(
-                "{} localization error along the route, {l25} m signatures",
-                family.name().to_uppercase()
+                "{} localization error along the route, {l25} m signatures, {} methods",
+                family.name().to_uppercase(),
+                if l1 { "L1" } else { "correlation" }
             ),
             "position along the route (m)",
             "error (m); beyond ±10 m marked on the edge",
@@ -38,7 +43,10 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
         }
         // Every method in the legend; the single sensors first, so the fused estimates are
         // drawn over them.
-        for method in Method::ALL {
+        for (colour, method) in Method::ALL.into_iter().enumerate() {
+            if method.is_l1() != l1 {
+                continue;
+            }
             let points = report
                 .estimates
                 .iter()
@@ -50,9 +58,14 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
             } else {
                 format!("{method} (each sensor)")
             };
-            chart = chart.with(name, points, Style::Points);
+            chart = chart.with_colour(name, points, Style::Points, colour);
         }
-        out.push((format!("error-along-route-{family}.svg"), chart.to_svg()));
+        out.push((
+            format!("error-along-route-{family}-{kind}.svg"),
+            chart.to_svg(),
+        ));
+    }
+    for &family in &families {
         // Figures 4.5 (2.5 m) and accuracy at every threshold asked for.
         for &threshold in &options.thresholds_m {
             let mut chart = Chart::new(
@@ -120,20 +133,24 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
                 "correct estimates (%)",
             );
             chart.y_range = Some((0.0, 100.0));
+            // A method in one colour for both families: PNI solid, KMX dashed.
             for family in Family::ALL {
-                for method in [
+                for (colour, method) in [
                     Method::L1Single,
                     Method::L1Median,
                     Method::L1Mode,
                     Method::L1Joint,
-                ] {
+                ]
+                .into_iter()
+                .enumerate()
+                {
                     let points = accuracy_by_length(report, family, method, threshold);
                     let style = if family == Family::Pni {
                         Style::Line
                     } else {
                         Style::Dashed
                     };
-                    chart = chart.with(format!("{family} {method}"), points, style);
+                    chart = chart.with_colour(format!("{family} {method}"), points, style, colour);
                 }
             }
             out.push((format!("pni-vs-kmx-{threshold}m.svg"), chart.to_svg()));

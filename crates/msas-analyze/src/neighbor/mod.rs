@@ -108,10 +108,18 @@ pub struct NeighborReport {
     pub traction_hz: f64,
     /// The recording's first message, Unix s: the table's times count from it.
     pub start_unix_s: f64,
+    /// The axis analysed (`x`, `y`, `z`): the noise floors and the traction current are
+    /// that axis's.
+    pub axis: &'static str,
     /// Sensors that delivered less than 99 % of their samples, and the like.
     pub warnings: Vec<String>,
     /// Files written.
     pub written: Vec<PathBuf>,
+}
+
+/// Samples between two values of the moving RMS the detector reads (0.1 s).
+pub(super) fn detect_step(fs: f64) -> usize {
+    (fs / 10.0).max(1.0) as usize
 }
 
 /// Runs the analysis and writes its files.
@@ -170,7 +178,7 @@ pub fn run(
         n,
         fs,
     };
-    let step = (fs / 10.0).max(1.0) as usize;
+    let step = detect_step(fs);
     let axis = options.axis.index();
     let chain = stream::Chain {
         calibration: calibration.as_ref(),
@@ -339,6 +347,7 @@ pub fn run(
         elements,
         traction_hz,
         start_unix_s: t0,
+        axis: options.axis.name(),
         warnings: coverage.warnings(&sensors, 0.99, "the recording"),
         written: Vec::new(),
     };

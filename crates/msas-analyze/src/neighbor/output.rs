@@ -84,11 +84,17 @@ pub(super) fn write_outputs(
     }
     let csv = csv.finish()?;
     out.write("transits.csv", &csv)?;
-    // Figure 5.2: unfiltered norm with the transit windows.
+    // Figure 5.2: the unfiltered norm with the transit windows. Each sensor's norm sits
+    // 50-70 µT apart from the others' (its own offsets and the steel around it), so the
+    // 1-2 µT of a transit vanish on one axis holding them all: each is drawn as its
+    // deviation from its own moving median, which a transit of seconds does not move.
     let mut chart = Chart::new(
-        "Unfiltered field norm (1 s means) and transits",
+        format!(
+            "Unfiltered field norm (1 s means) less its {}-s moving median, and transits",
+            2 * NORM_MEDIAN_HALF_S + 1
+        ),
         crate::core::time::since_start(t0),
-        "|B| (µT)",
+        "|B| − moving median (µT)",
     );
     for &i in members {
         let points: Vec<(f64, f64)> = kept[i]
@@ -98,7 +104,11 @@ pub(super) fn write_outputs(
             .filter(|(_, (_, c))| *c > 0)
             .map(|(s, (sum, c))| (s as f64, sum / f64::from(*c)))
             .collect();
-        chart = chart.with(sensors[i].key(), points, Style::Line);
+        chart = chart.with(
+            sensors[i].key(),
+            less_moving_median(&points, NORM_MEDIAN_HALF_S),
+            Style::Line,
+        );
     }
     // The transits as shaded stretches with a legend entry, not unlabelled lines.
     chart.bands = (report.transits.iter())
@@ -108,7 +118,34 @@ pub(super) fn write_outputs(
     out.figure(
         "norm-unfiltered.svg",
         &chart.to_svg(),
-        "Thesis Figure 5.2: the unfiltered field norm, transits shaded",
+        "Thesis Figure 5.2: the unfiltered field norm (each sensor less its moving median), transits shaded",
+    )?;
+    // Beside Figure 5.2, what finds the transits: the filtered axis's moving RMS of the
+    // detection family (its largest each second), on its own axis, transits shaded.
+    let step = super::detect_step(fs);
+    let per_s = (fs as usize / step).max(1);
+    let mut chart = Chart::new(
+        format!(
+            "Filtered {} axis, moving RMS over 0.5 s (largest each second), and transits",
+            report.axis
+        ),
+        crate::core::time::since_start(t0),
+        "RMS (µT)",
+    );
+    for &i in members {
+        let points = (kept[i].rms_detect.chunks(per_s).enumerate())
+            .map(|(s, c)| (s as f64, c.iter().copied().fold(f64::NAN, f64::max)))
+            .collect();
+        chart = chart.with(sensors[i].key(), points, Style::Line);
+    }
+    chart.bands = (report.transits.iter())
+        .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
+        .collect();
+    chart.bands_label = "transit".to_owned();
+    out.figure(
+        "detection.svg",
+        &chart.to_svg(),
+        "The signal the transits are found in: each element's filtered axis, its moving RMS",
     )?;
     // Figures 5.3 and 5.4: spectra of the nearest element of the first transit (or the last).
     let probe = report
@@ -240,6 +277,24 @@ pub(super) fn write_outputs(
         &report.warnings,
     )?;
     out.finish()
+}
+
+/// Half the window of Figure 5.2's moving median, s: a transit lasts 2-20 s.
+const NORM_MEDIAN_HALF_S: usize = 30;
+
+/// Each point less the median of the points within `half` places either side.
+fn less_moving_median(points: &[(f64, f64)], half: usize) -> Vec<(f64, f64)> {
+    let mut window = Vec::with_capacity(2 * half + 1);
+    (0..points.len())
+        .map(|k| {
+            window.clear();
+            let (lo, hi) = (k.saturating_sub(half), (k + half + 1).min(points.len()));
+            window.extend(points[lo..hi].iter().map(|p| p.1));
+            window.sort_by(f64::total_cmp);
+            let median = window[window.len() / 2];
+            (points[k].0, points[k].1 - median)
+        })
+        .collect()
 }
 
 /// The data behind the figures, as tables (CONTRACT §10).
@@ -377,13 +432,15 @@ pub fn table(report: &NeighborReport) -> String {
     for (family, v) in &report.noise_floor_ut {
         let _ = writeln!(
             out,
-            "noise floor {family}: {v:.4} µT (filtered, outside transits)"
+            "noise floor {family}: {v:.4} µT on the {} axis (filtered, outside transits)",
+            report.axis
         );
     }
     for (family, v) in &report.traction_ut {
         let _ = writeln!(
             out,
-            "traction current {family}: {v:.3} µT RMS at {} Hz and harmonics (unfiltered)",
+            "traction current {family}: {v:.3} µT RMS on the {} axis at {} Hz and harmonics (unfiltered; the other axes carry their own)",
+            report.axis,
             report.traction_hz
         );
     }
@@ -395,4 +452,26 @@ pub fn table(report: &NeighborReport) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_transit_of_seconds_stands_out_of_its_moving_median_and_the_level_does_not() {
+        // 60 µT with a slow drift, and a 1.5 µT transit of 5 s at 100-104 s.
+        let points: Vec<(f64, f64)> = (0..200)
+            .map(|s| {
+                let t = f64::from(s);
+                let transit = if (100..105).contains(&s) { 1.5 } else { 0.0 };
+                (t, 60.0 + 0.01 * t + transit)
+            })
+            .collect();
+        let d = less_moving_median(&points, NORM_MEDIAN_HALF_S);
+        assert_eq!(d.len(), points.len());
+        assert!((d[102].1 - 1.5).abs() < 0.05, "{:?}", d[102]);
+        assert!(d[50].1.abs() < 0.05 && d[150].1.abs() < 0.05);
+        assert_eq!(d[102].0, 102.0);
+    }
 }

@@ -120,6 +120,13 @@ pub fn first_lock(rows: &[Row]) -> Option<(usize, f64, f64)> {
 /// matched, a run that ends without a place.
 pub fn warnings(tracked: &Tracked) -> Vec<String> {
     let mut out = Vec::new();
+    if let Some(field) = tracked.mean_field_ut.filter(|f| *f > STRONG_FIELD_UT) {
+        out.push(format!(
+            "the sensors saw {field:.0} µT on average, far above the Earth's field (25-66 µT): \
+             a DC traction current or steel beside the array dominates it, and the tracker \
+             cannot tell places apart there (its estimates are not to be trusted)"
+        ));
+    }
     let fixes = tracked.used_fixes + tracked.off_network_fixes;
     if tracked.off_network_fixes > 0 && tracked.off_network_fixes * 2 >= fixes {
         out.push(format!(
@@ -147,6 +154,10 @@ pub fn warnings(tracked: &Tracked) -> Vec<String> {
     }
     out
 }
+
+/// A field norm above this, µT, is not the Earth's (at most 66 µT) plus a train's steel:
+/// on a DC line, 1-4 kA put hundreds of µT on the array (docs/simulator.md).
+const STRONG_FIELD_UT: f64 = 150.0;
 
 /// How far apart two places are, m: the shorter of the distance over the track graph (the
 /// end of a crossover and the same point of the track it joins are 0 m apart) and the
@@ -317,10 +328,11 @@ pub fn write_outputs(
     write_mcap(&out.file("track.mcap"), &tracked.rows)?;
     // Plots: σ and speed along the recording, the track probabilities.
     let t0 = tracked.rows.first().map_or(0.0, |r| r.unix_time_s);
-    let sigma = Chart::new(
+    // σ spans 0.1 m while tracking to kilometres while searching: a logarithmic axis.
+    let mut sigma = Chart::new(
         "Along-track uncertainty",
         crate::core::time::since_start(t0),
-        "sigma_m, m",
+        "sigma_m, m (logarithmic)",
     )
     .with(
         "1-σ",
@@ -331,10 +343,16 @@ pub fn write_outputs(
             .collect(),
         Style::Line,
     );
+    sigma.log_y = true;
     out.figure(
         "sigma.svg",
         &sigma.to_svg(),
         "The filter's 1-σ along-track uncertainty",
+    )?;
+    out.figure(
+        "map.svg",
+        &map_view(network, tracked).to_svg(),
+        "The network, the GNSS fixes and the estimate (one a second) coloured by its σ",
     )?;
     let mut prob = Chart::new(
         "Track probabilities",
@@ -387,8 +405,104 @@ pub fn write_outputs(
             "Along-track error against the GNSS withheld from the filter",
         )?;
     }
+    let settings = vec![
+        ("recording".to_owned(), summary.recording.clone()),
+        ("map".to_owned(), summary.map.clone()),
+        (
+            "GNSS".to_owned(),
+            format!("{:?}", summary.gnss).to_lowercase(),
+        ),
+        (
+            "calibration".to_owned(),
+            summary
+                .calibration
+                .clone()
+                .unwrap_or_else(|| "none".to_owned()),
+        ),
+        ("particles".to_owned(), summary.particles.to_string()),
+        ("seed".to_owned(), summary.seed.to_string()),
+        ("start".to_owned(), crate::core::time::utc(t0)),
+    ];
+    out.report(
+        "msas-analyze track",
+        settings,
+        super::track_table(&summary),
+        &summary.warnings,
+    )?;
     let files = out.finish()?;
     Ok((summary, files))
+}
+
+/// The map view: every track, the estimate once a second coloured by its σ (rows that hold
+/// no place, searching or lost, apart), and over them the GNSS fixes given to the filter
+/// and those withheld.
+fn map_view(network: &Network, tracked: &Tracked) -> Chart {
+    let mut chart = Chart::new(
+        "Map: the estimate coloured by σ",
+        "east of the network's origin (m)",
+        "north (m)",
+    );
+    chart.equal_aspect = true;
+    for t in &network.tracks {
+        let step = (t.length_m() / 400.0).max(1.0);
+        let points = (0..=(t.length_m() / step).ceil() as usize)
+            .map(|k| {
+                let p = t.point((k as f64 * step).min(t.length_m()));
+                (p[0], p[1])
+            })
+            .collect();
+        chart = chart.with_colour(format!("track {}", t.id), points, Style::Line, 7);
+    }
+    // (label, colour, holds): σ classes of the rows that hold a place, then the others.
+    let classes: [(&str, usize, fn(&Row) -> bool); 4] = [
+        ("estimate, σ ≤ 1 m", 2, |r| {
+            r.status.locked() && r.sigma_m <= 1.0
+        }),
+        ("estimate, σ 1-5 m", 1, |r| {
+            r.status.locked() && r.sigma_m > 1.0 && r.sigma_m <= 5.0
+        }),
+        ("estimate, σ > 5 m", 3, |r| {
+            r.status.locked() && r.sigma_m > 5.0
+        }),
+        ("no place held", 5, |r| !r.status.locked()),
+    ];
+    let to_plane = |r: &Row| {
+        let p = network.to_plane(crate::core::geo::LatLon {
+            lat: r.lat,
+            lon: r.lon,
+        });
+        (p[0], p[1])
+    };
+    for (label, colour, holds) in classes {
+        let points: Vec<(f64, f64)> = (tracked.rows.iter().step_by(10))
+            .filter(|r| holds(r))
+            .map(to_plane)
+            .collect();
+        if !points.is_empty() {
+            chart = chart.with_colour(label, points, Style::Points, colour);
+        }
+    }
+    let plane = |fixes: &[(f64, crate::core::geo::LatLon)]| -> Vec<(f64, f64)> {
+        fixes
+            .iter()
+            .map(|(_, f)| {
+                let p = network.to_plane(*f);
+                (p[0], p[1])
+            })
+            .collect()
+    };
+    if !tracked.given.is_empty() {
+        chart = chart.with_colour("GNSS fix", plane(&tracked.given), Style::Points, 0);
+    }
+    if !tracked.withheld.is_empty() {
+        chart = chart.with_colour(
+            "GNSS fix withheld",
+            plane(&tracked.withheld),
+            Style::Points,
+            9,
+        );
+    }
+    chart
 }
 
 /// The error at each withheld fix: (Unix s, m).
@@ -534,5 +648,24 @@ mod tests {
             "{s} s {m} m"
         );
         assert!(first_lock(&rows[..2]).is_none());
+    }
+
+    #[test]
+    fn a_field_far_above_the_earth_s_is_warned_of_and_an_ordinary_one_is_not() {
+        let tracked = |mean_field_ut| Tracked {
+            rows: Vec::new(),
+            withheld: Vec::new(),
+            given: Vec::new(),
+            mean_field_ut,
+            samples: 0,
+            span_s: 0.0,
+            searches: 0,
+            used_fixes: 0,
+            off_network_fixes: 0,
+        };
+        let says = |w: &[String]| w.iter().any(|w| w.contains("far above the Earth's field"));
+        assert!(says(&warnings(&tracked(Some(420.0)))));
+        assert!(!says(&warnings(&tracked(Some(52.0)))));
+        assert!(!says(&warnings(&tracked(None))));
     }
 }

@@ -99,6 +99,9 @@ pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
 /// pitch under traction, the gradient ahead): with 0.005 every particle left seed 2's
 /// tunnel stop 0.2 m/s too slow, 2.4 m off at σ 0.6 m, and the filter lost the place.
 const STILL_BIAS_SIGMA_MPS2: f64 = 0.02;
+/// Candidates are seeded at a GNSS fix, while the field does not match the place, at most
+/// once in this many seconds.
+const FIX_SEED_EVERY_S: f64 = 2.0;
 /// Places of the network a window is also compared at, every [`DECOY_EVERY`] updates, for
 /// [`PLAUSIBLE`].
 const DECOYS: usize = 64;
@@ -343,6 +346,12 @@ pub struct Tracked {
     pub rows: Vec<Row>,
     /// The GNSS fixes withheld from the filter: time, Unix s, and position.
     pub withheld: Vec<(f64, LatLon)>,
+    /// The GNSS fixes given to the filter (whether it used them or not), as `withheld`.
+    pub given: Vec<(f64, LatLon)>,
+    /// The field norm the sensors saw, µT: the mean over the bins of the median sensor's
+    /// (None without bins). Far above the Earth's 25-66 µT, something else dominates the
+    /// field (a DC traction current, steel beside the array) and the signatures drown.
+    pub mean_field_ut: Option<f64>,
     /// Samples read.
     pub samples: u64,
     /// Seconds of recording tracked.
@@ -1527,6 +1536,17 @@ impl<'a> Filter<'a> {
     /// Particles around the places of a fix on every track within 20 m, both directions of
     /// motion, both orientations.
     fn start_at_fix(&mut self, plane: [f64; 2], speed: f64) {
+        let fresh = self.seeds_at_fix(plane, speed, self.target);
+        if fresh.is_empty() {
+            return;
+        }
+        self.particles = fresh;
+        self.normalise();
+    }
+
+    /// `count` particles at a fix: on every track within 20 m of it, both orientations and
+    /// signs of speed, at the receiver's speed.
+    fn seeds_at_fix(&mut self, plane: [f64; 2], speed: f64, count: usize) -> Vec<Particle> {
         let mut places = Vec::new();
         for (t, track) in self.network.tracks.iter().enumerate() {
             let q = track.project(plane);
@@ -1534,11 +1554,11 @@ impl<'a> Filter<'a> {
                 places.push((t, q.along_m));
             }
         }
+        let mut out = Vec::with_capacity(count);
         if places.is_empty() {
-            return;
+            return out;
         }
-        self.particles.clear();
-        for i in 0..self.target {
+        for i in 0..count {
             let (t, a) = places[i % places.len()];
             let variant = (i / places.len()) % 4;
             let dir = if variant % 2 == 0 { 1.0 } else { -1.0 };
@@ -1554,9 +1574,9 @@ impl<'a> Filter<'a> {
                 hist: None,
             };
             p.grade_ref = self.fresh_grade_ref(&p);
-            self.particles.push(p);
+            out.push(p);
         }
-        self.normalise();
+        out
     }
 
     /// A new particle's [`Particle::grade_ref`]: where the bias was measured standing
@@ -1805,6 +1825,9 @@ fn track_unguarded(
     let mut pending_speed: Option<(f64, f64)> = None;
     let mut rows = Vec::new();
     let mut withheld = Vec::new();
+    let mut given = Vec::new();
+    let (mut field_sum_ut, mut field_bins) = (0.0f64, 0u64);
+    let mut last_fix_seed_s = f64::NEG_INFINITY;
     let mut next_row_ns = from_ns.div_ceil(ROW_NS) * ROW_NS;
     let mut samples = 0u64;
     let span = (to_ns.min(last_ns) - from_ns).max(1) as f64;
@@ -1855,6 +1878,13 @@ fn track_unguarded(
                 .collect();
             cur_sum.iter_mut().for_each(|x| *x = 0.0);
             cur_n.iter_mut().for_each(|x| *x = 0);
+            let mut finite: Vec<f32> = norm.iter().copied().filter(|v| v.is_finite()).collect();
+            if !finite.is_empty() {
+                let mid = finite.len() / 2;
+                let (_, median, _) = finite.select_nth_unstable_by(mid, f32::total_cmp);
+                field_sum_ut += f64::from(*median);
+                field_bins += 1;
+            }
             stillness.push(&norm, accel_n, a + bias, std::mem::take(&mut accel_sq));
             bins.push_back(Bin {
                 t_s,
@@ -1919,6 +1949,23 @@ fn track_unguarded(
                         far_fixes = 0;
                         true
                     } else if far_fixes == 0 {
+                        // The field no longer matches the place and the receiver is near: the
+                        // train may be on a track beside the particles' that no switch joins
+                        // (a car turning into the other lane, 3.5 m off, explained within the
+                        // receiver's error by a reversal on its own lane). Candidates at the
+                        // fix on every track there let the field decide.
+                        if filter.doubtful()
+                            && !filter.plausible(true)
+                            && ft - last_fix_seed_s >= FIX_SEED_EVERY_S
+                        {
+                            let fresh = filter.seeds_at_fix(
+                                plane,
+                                speed.unwrap_or(0.0),
+                                options.particles / 4,
+                            );
+                            filter.inject(&fresh, 0.3);
+                            last_fix_seed_s = ft;
+                        }
                         filter.gnss_update(plane, speed, ft - last_gnss_used_s);
                         true
                     } else {
@@ -2146,6 +2193,7 @@ fn track_unguarded(
                 if options.withheld(t_s) {
                     withheld.push((t_s, fix));
                 } else {
+                    given.push((t_s, fix));
                     pending_fix = Some((t_s, network.to_plane(fix)));
                 }
             }
@@ -2187,6 +2235,8 @@ fn track_unguarded(
         Tracked {
             rows,
             withheld,
+            given,
+            mean_field_ut: (field_bins > 0).then(|| field_sum_ut / field_bins as f64),
             samples,
             span_s: span / 1e9,
             searches,
