@@ -133,7 +133,11 @@ pub(super) fn write_outputs(
         "RMS (µT)",
     );
     for &i in members {
+        // The first and last 10 s hold the filters' transients, which the detector does
+        // not search either.
+        let seconds = kept[i].rms_detect.len().div_ceil(per_s);
         let points = (kept[i].rms_detect.chunks(per_s).enumerate())
+            .filter(|(s, _)| *s >= SETTLE_S && s + SETTLE_S < seconds)
             .map(|(s, c)| (s as f64, c.iter().copied().fold(f64::NAN, f64::max)))
             .collect();
         chart = chart.with(sensors[i].key(), points, Style::Line);
@@ -278,6 +282,9 @@ pub(super) fn write_outputs(
     )?;
     out.finish()
 }
+
+/// Seconds at either end of the detection figure left out: the filters' transients.
+const SETTLE_S: usize = 10;
 
 /// Half the window of Figure 5.2's moving median, s: a transit lasts 2-20 s.
 const NORM_MEDIAN_HALF_S: usize = 30;

@@ -433,6 +433,9 @@ pub fn write_outputs(
     Ok((summary, files))
 }
 
+/// A class of rows on the map view: its legend label, its palette colour, which rows.
+type RowClass = (&'static str, usize, fn(&Row) -> bool);
+
 /// The map view: every track, the estimate once a second coloured by its σ (rows that hold
 /// no place, searching or lost, apart), and over them the GNSS fixes given to the filter
 /// and those withheld.
@@ -454,7 +457,7 @@ fn map_view(network: &Network, tracked: &Tracked) -> Chart {
         chart = chart.with_colour(format!("track {}", t.id), points, Style::Line, 7);
     }
     // (label, colour, holds): σ classes of the rows that hold a place, then the others.
-    let classes: [(&str, usize, fn(&Row) -> bool); 4] = [
+    let classes: [RowClass; 4] = [
         ("estimate, σ ≤ 1 m", 2, |r| {
             r.status.locked() && r.sigma_m <= 1.0
         }),
