@@ -163,7 +163,7 @@ pub(super) fn write_outputs(
         }
         write(
             &sibling(&options.output, suffix),
-            &small_multiples(title, &panels, 3),
+            &small_multiples(title, &panels, 2),
             &mut written,
         )?;
     }
