@@ -110,11 +110,7 @@ pub(super) fn write_outputs(
             Style::Line,
         );
     }
-    // The transits as shaded stretches with a legend entry, not unlabelled lines.
-    chart.bands = (report.transits.iter())
-        .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
-        .collect();
-    chart.bands_label = "transit".to_owned();
+    shade_transits(&mut chart, report, t0);
     out.figure(
         "norm-unfiltered.svg",
         &chart.to_svg(),
@@ -142,10 +138,7 @@ pub(super) fn write_outputs(
             .collect();
         chart = chart.with(sensors[i].key(), points, Style::Line);
     }
-    chart.bands = (report.transits.iter())
-        .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
-        .collect();
-    chart.bands_label = "transit".to_owned();
+    shade_transits(&mut chart, report, t0);
     out.figure(
         "detection.svg",
         &chart.to_svg(),
@@ -281,6 +274,15 @@ pub(super) fn write_outputs(
         &report.warnings,
     )?;
     out.finish()
+}
+
+/// The transits as shaded stretches of a time chart (seconds since `t0`) with a legend
+/// entry, not unlabelled lines.
+fn shade_transits(chart: &mut Chart, report: &NeighborReport, t0: f64) {
+    chart.bands = (report.transits.iter())
+        .map(|t| (t.start_unix_s - t0, t.end_unix_s - t0))
+        .collect();
+    chart.bands_label = "transit".to_owned();
 }
 
 /// Seconds at either end of the detection figure left out: the filters' transients.
