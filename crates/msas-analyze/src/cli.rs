@@ -121,6 +121,16 @@ pub enum Command {
         /// whole run.
         #[arg(long)]
         causal: bool,
+        /// Keep each run's own GNSS distance instead of scaling it to the reference run's
+        /// length (the scaling spreads the receiver's speed error evenly over the run; it is
+        /// off with --causal, which cannot know where a run ends).
+        #[arg(long)]
+        no_scale: bool,
+        /// The band-pass: `raised-cosine` (an FFT filter with sharp edges: nothing outside
+        /// the band) or `butterworth` (2nd order, forwards and backwards, as scipy's butter +
+        /// sosfiltfilt).
+        #[arg(long, default_value = "raised-cosine", value_name = "SHAPE")]
+        filter: String,
         /// What the signature is made of: the field norm, or one axis (x, y, z); the same
         /// option as neighbor-train's --axis (--component is the older name).
         #[arg(

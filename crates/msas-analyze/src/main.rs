@@ -9,6 +9,7 @@ use msas_analyze::calibrate::{self, CalibrateOptions};
 use msas_analyze::cli::{Cli, Command, MethodArg};
 use msas_analyze::core::kinds::Axis;
 use msas_analyze::export::{self, ExportOptions};
+use msas_analyze::localize::signatures::FilterShape;
 use msas_analyze::localize::{self, Component, LocalizeOptions};
 use msas_analyze::neighbor::{self, NeighborOptions};
 use msas_analyze::network::map::{self, MapOptions};
@@ -122,6 +123,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             positions,
             match_step,
             causal,
+            no_scale,
+            filter,
             component,
             exclude_disturbed,
             export,
@@ -151,6 +154,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 positions,
                 match_step_m: match_step,
                 causal,
+                scale_to_reference: !no_scale,
+                filter: FilterShape::parse(&filter).ok_or_else(|| {
+                    anyhow::anyhow!("--filter must be butterworth or raised-cosine, not {filter:?}")
+                })?,
                 component,
                 exclude_disturbed,
                 export: export.map(|f| f.format()),

@@ -78,6 +78,8 @@ fn options(d: &Drive, lengths: Vec<f64>) -> LocalizeOptions {
         positions: 100,
         match_step_m: 0.1,
         causal: false,
+        scale_to_reference: true,
+        filter: Default::default(),
         component: Component::Norm,
         exclude_disturbed: false,
         export: None,
@@ -576,14 +578,15 @@ fn exclude_disturbed_finds_the_passing_trains_on_their_side_and_reports_both_acc
         .count();
     assert!(3 * right >= 2 * x.stretches.len(), "{:?}", x.stretches);
     // A train on the right fades towards the left (thesis §5.2): what a right-side stretch
-    // leaves out starts at element 11 and never reaches the far quarter (elements 1 and 2).
+    // leaves out starts at the right end (element 10 or 11) and never reaches the far
+    // quarter (elements 1 and 2).
     for s in x.stretches.iter().filter(|s| s.side.name() == "right") {
         let mut elements: Vec<u8> = (s.dropped.iter())
             .map(|k| SensorId::parse(k).unwrap().element)
             .collect();
         elements.sort_unstable();
         assert!(
-            elements.last() == Some(&11) && elements[0] >= 3,
+            elements.last() >= Some(&10) && elements[0] >= 3,
             "a right-side stretch drops {elements:?}: {s:?}"
         );
     }

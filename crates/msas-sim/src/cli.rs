@@ -47,9 +47,14 @@ pub enum Command {
         /// Route length, m.
         #[arg(long, default_value_t = 360.0)]
         length_m: f64,
-        /// Vehicle: car or train.
+        /// Vehicle: car, train, or walk (a person walking the sensors at 0.5-0.9 m/s: give
+        /// a short --length-m, 30-60 m).
         #[arg(long, default_value = "car")]
         vehicle: String,
+        /// The magnetometers that send, comma-separated: `e06/pni` one sensor, `e06` both of
+        /// an element, `pni` a family [default: all]. The IMU sends when its element does.
+        #[arg(long, value_name = "LIST")]
+        sensors: Option<String>,
         /// The route forks after about 130 m; every third run takes the branch.
         #[arg(long)]
         fork: bool,

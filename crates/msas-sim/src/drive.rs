@@ -24,6 +24,26 @@ pub enum Vehicle {
     Car,
     /// A train: keeps to its rails, 12–20 m/s.
     Train,
+    /// A person walking the sensors along the route: 0.5–0.9 m/s.
+    Walk,
+}
+
+impl Vehicle {
+    /// `car`, `train` or `walk`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Vehicle::Car => "car",
+            Vehicle::Train => "train",
+            Vehicle::Walk => "walk",
+        }
+    }
+
+    /// The vehicle of a name.
+    pub fn parse(name: &str) -> Option<Vehicle> {
+        [Vehicle::Car, Vehicle::Train, Vehicle::Walk]
+            .into_iter()
+            .find(|v| v.name() == name)
+    }
 }
 
 /// Parameters of a drive.
@@ -43,6 +63,9 @@ pub struct DriveOptions {
     /// How hard the world is: run-to-run offsets, the GNSS speed's errors, interference,
     /// traffic ([`World::CAR`] by default; [`World::ideal`] for the kind world).
     pub world: World,
+    /// The magnetometers that send, as `(element, family)`; `None`: all of them. The IMU
+    /// sends only when its element is among them.
+    pub sensors: Option<Vec<(u8, crate::sensors::Family)>>,
 }
 
 impl Default for DriveOptions {
@@ -54,6 +77,7 @@ impl Default for DriveOptions {
             fork: false,
             passing_trains: 0,
             world: World::CAR,
+            sensors: None,
         }
     }
 }
@@ -119,6 +143,7 @@ pub struct Drive {
     interference: Interference,
     oncoming: Vec<Oncoming>,
     drift: Option<Drift>,
+    sensors: Option<Vec<(u8, crate::sensors::Family)>>,
 }
 
 pub(crate) fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -253,6 +278,7 @@ impl Drive {
         let (accel, cruise_range) = match options.vehicle {
             Vehicle::Car => (1.2, 7.0..11.0),
             Vehicle::Train => (0.6, 12.0..20.0),
+            Vehicle::Walk => (0.5, 0.5..0.9),
         };
         let mut states = Vec::new();
         let mut runs = Vec::new();
@@ -379,6 +405,11 @@ impl Drive {
                 position_m: [2.5, 0.0, -0.6],
                 moment_am2: [150.0, 0.0, 100.0],
             },
+            // A trolley's frame and the walker's phone: tenths of a µT at the sensors.
+            Vehicle::Walk => Dipole {
+                position_m: [0.8, 0.0, -0.2],
+                moment_am2: [0.3, 0.05, 0.2],
+            },
         };
         let interference = Interference::new(world.interference_ut, rng);
         let mut oncoming = Vec::new();
@@ -402,6 +433,7 @@ impl Drive {
         let mut drive = Drive {
             world,
             drift,
+            sensors: options.sensors.clone(),
             interference,
             oncoming,
             array,
@@ -636,11 +668,7 @@ impl Drive {
             LatLon { lat, lon }
         };
         DriveTruth {
-            vehicle: match self.vehicle {
-                Vehicle::Car => "car",
-                Vehicle::Train => "train",
-            }
-            .to_owned(),
+            vehicle: self.vehicle.name().to_owned(),
             paths: self
                 .paths
                 .iter()
@@ -751,13 +779,30 @@ impl Model for Drive {
         let vibration = match self.vehicle {
             Vehicle::Car => 0.05,
             Vehicle::Train => 0.02,
+            // The gait.
+            Vehicle::Walk => 0.3,
         };
         let force = [
             st.accel_mps2 + vibration * normal(rng),
             curvature_accel + vibration * normal(rng),
             -STANDARD_GRAVITY_MPS2 + vibration * normal(rng),
         ];
-        Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng)
+        let mut readings = Drift::read(self.drift.as_mut(), &self.array, &fields, force, rng);
+        if let Some(kept) = &self.sensors {
+            let has = |element: u8, family| kept.contains(&(element, family));
+            for r in &mut readings {
+                if !has(r.element, crate::sensors::Family::Pni) {
+                    r.pni = None;
+                }
+                if !has(r.element, crate::sensors::Family::Kmx) {
+                    r.kmx = None;
+                }
+                if r.pni.is_none() && r.kmx.is_none() {
+                    r.xsens_accel = None;
+                }
+            }
+        }
+        readings
     }
 
     fn fix(&self, second: u64, rng: &mut ChaCha8Rng) -> Option<GnssFix> {

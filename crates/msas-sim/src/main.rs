@@ -10,6 +10,7 @@ use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
 use msas_sim::drive::{DriveOptions, Vehicle};
 use msas_sim::network::{simulate_network, NetworkOptions};
+use msas_sim::sensors::Family;
 use msas_sim::station::StationOptions;
 use msas_sim::world::World;
 use msas_sim::{simulate_to_dir, Scenario, SimOptions};
@@ -37,6 +38,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             runs,
             length_m,
             vehicle,
+            sensors,
             fork,
             passing_trains,
             ideal,
@@ -49,16 +51,14 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             pni_drift_ut,
             kmx_drift_ut,
         } => {
-            let vehicle = match vehicle.as_str() {
-                "car" => Vehicle::Car,
-                "train" => Vehicle::Train,
-                other => anyhow::bail!("--vehicle must be car or train, not {other:?}"),
-            };
+            let vehicle = Vehicle::parse(vehicle).ok_or_else(|| {
+                anyhow::anyhow!("--vehicle must be car, train or walk, not {vehicle:?}")
+            })?;
             let train = vehicle == Vehicle::Train;
-            let mut world = if *ideal {
-                World::ideal(train)
-            } else {
-                World::default_for(train)
+            let mut world = match (*ideal, vehicle) {
+                (true, _) => World::ideal(train),
+                (false, Vehicle::Walk) => World::WALK,
+                (false, _) => World::default_for(train),
             };
             for (name, value, knob, max) in [
                 (
@@ -127,6 +127,10 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
                 fork: *fork,
                 passing_trains: *passing_trains,
                 world,
+                sensors: sensors
+                    .as_deref()
+                    .map(|list| sensor_subset(list, array.elements))
+                    .transpose()?,
             })
         }
         Command::Station {
@@ -357,4 +361,42 @@ fn refuse_a_full_folder(cli: &Cli) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The magnetometers of a `--sensors` list (`e06/pni`, `e06`, `pni`), checked against the
+/// array's elements.
+fn sensor_subset(list: &str, elements: u8) -> anyhow::Result<Vec<(u8, Family)>> {
+    let family = |name: &str| match name {
+        "pni" => Some(Family::Pni),
+        "kmx" => Some(Family::Kmx),
+        _ => None,
+    };
+    let mut out = Vec::new();
+    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let bad = || {
+            anyhow::anyhow!(
+                "--sensors: {item:?} is not eNN/pni, eNN/kmx, eNN, pni or kmx with an element 1 to {elements}"
+            )
+        };
+        if let Some(f) = family(item) {
+            out.extend((1..=elements).map(|e| (e, f)));
+            continue;
+        }
+        let (element, families) = match item.split_once('/') {
+            Some((e, f)) => (e, vec![family(f).ok_or_else(bad)?]),
+            None => (item, vec![Family::Pni, Family::Kmx]),
+        };
+        let number: u8 = element
+            .strip_prefix('e')
+            .and_then(|n| n.parse().ok())
+            .filter(|n| (1..=elements).contains(n))
+            .ok_or_else(bad)?;
+        out.extend(families.into_iter().map(|f| (number, f)));
+    }
+    if out.is_empty() {
+        anyhow::bail!("--sensors names no sensor");
+    }
+    out.sort_by_key(|&(e, f)| (e, f == Family::Kmx));
+    out.dedup();
+    Ok(out)
 }

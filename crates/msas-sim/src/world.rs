@@ -83,6 +83,19 @@ impl World {
         ..World::CAR
     };
 
+    /// A person walking the route with the sensors on a trolley or a pole (short routes at
+    /// 0.5-0.9 m/s): the same receiver and environment as the car, a narrower path than a
+    /// lane (0.1 m, at most 0.3 m: walking a marked line), no traffic (a footpath). At
+    /// walking pace the interference's 0.3-20 s periods fall at 0.2-18 m, inside the
+    /// signature's band, and the receiver's 0.05 m/s speed noise is 7 % of the speed.
+    pub const WALK: World = World {
+        lateral_spread_m: 0.1,
+        lateral_max_m: 0.3,
+        weave_m: 0.05,
+        vehicles_per_km: 0.0,
+        ..World::CAR
+    };
+
     /// The kind world: runs in the same place to within 0.15 m, GNSS speed exact but for
     /// 0.03 m/s of noise, no interference, no traffic.
     pub fn ideal(train: bool) -> World {

@@ -182,3 +182,32 @@ fn every_subcommand_help_states_each_default_once() {
         }
     }
 }
+
+#[test]
+fn a_bad_sensor_list_or_vehicle_is_one_line_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim");
+    for (args, expect) in [
+        (
+            &["--sensors", "e12/pni"][..],
+            "--sensors: \"e12/pni\" is not",
+        ),
+        (
+            &["--sensors", "e06/abc"][..],
+            "--sensors: \"e06/abc\" is not",
+        ),
+        (&["--sensors", ","][..], "--sensors names no sensor"),
+        (
+            &["--vehicle", "bike"][..],
+            "--vehicle must be car, train or walk",
+        ),
+    ] {
+        let mut all = vec!["drive", "-o", out.to_str().unwrap()];
+        all.extend_from_slice(args);
+        let (ok, stderr) = sim(&all);
+        assert!(!ok);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expect), "{stderr}");
+        assert!(!out.exists());
+    }
+}

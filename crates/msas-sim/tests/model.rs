@@ -245,3 +245,41 @@ fn a_station_on_an_array_the_thesis_filters_do_not_fit_is_an_error_not_a_zero_fl
         "{error}"
     );
 }
+
+#[test]
+fn a_walk_goes_at_walking_pace_and_only_the_chosen_sensors_send() {
+    use msas_sim::drive::Vehicle;
+    use msas_sim::sensors::Family;
+    let (out, readings) = collect(Scenario::Drive(DriveOptions {
+        runs: 3,
+        route_length_m: 40.0,
+        vehicle: Vehicle::Walk,
+        world: msas_sim::world::World::WALK,
+        sensors: Some(vec![(6, Family::Pni), (8, Family::Kmx)]),
+        ..DriveOptions::default()
+    }));
+    let drive = out.truth.drive.unwrap();
+    assert_eq!(drive.vehicle, "walk");
+    assert_eq!(drive.runs.len(), 3);
+    for run in &drive.runs {
+        assert!((0.4..0.9).contains(&run.mean_speed_mps), "{run:?}");
+    }
+    // Every sample: element 6's PNI and its IMU, element 8's KMX, nothing else.
+    for sample in &readings {
+        let sending: Vec<(u8, bool, bool, bool)> = (sample.iter())
+            .filter(|r| r.pni.is_some() || r.kmx.is_some() || r.xsens_accel.is_some())
+            .map(|r| {
+                (
+                    r.element,
+                    r.pni.is_some(),
+                    r.kmx.is_some(),
+                    r.xsens_accel.is_some(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            sending,
+            vec![(6, true, false, true), (8, false, true, false)]
+        );
+    }
+}

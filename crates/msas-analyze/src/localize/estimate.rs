@@ -18,7 +18,7 @@ use super::matching::{
     argmax, argmin, confidence, exact_mode, mode, query_stats, window_stats, Scorer, WindowScores,
 };
 use super::runs::Run;
-use super::signatures::{causal_query, BandPass, Signatures};
+use super::signatures::{causal_query, BandPass, FilterShape, Signatures};
 use super::Estimate;
 use crate::core::kinds::{Family, Method, SensorId};
 use crate::core::stats::median;
@@ -52,6 +52,8 @@ pub struct Matching<'a> {
     /// Each position's signature filtered from the data up to it only (`--causal`), with
     /// this band.
     pub causal: Option<(f64, f64)>,
+    /// The band-pass's shape.
+    pub filter: FilterShape,
 }
 
 /// Estimates of every run but the reference, with the exclusions applied, and (when asked)
@@ -147,7 +149,7 @@ fn worker(
         .collect();
     let mut filter = m
         .causal
-        .map(|band| BandPass::new(super::RESAMPLE_STEP_M, band));
+        .map(|band| BandPass::with_shape(super::RESAMPLE_STEP_M, band, m.filter));
     for &r in part {
         let here: Vec<usize> = (0..members.len())
             .filter(|&k| sig.usable(r, members[k]))

@@ -76,6 +76,8 @@ pub struct LocalizeOptions {
     pub thresholds_m: Vec<f64>,
     /// Spatial periods kept, m.
     pub band_m: (f64, f64),
+    /// The band-pass's shape.
+    pub filter: signatures::FilterShape,
     /// Estimates per non-reference run.
     pub positions: usize,
     /// Signature component.
@@ -88,6 +90,10 @@ pub struct LocalizeOptions {
     /// Each position's signature from the data up to that point only (what a live system
     /// sees), instead of from the whole run.
     pub causal: bool,
+    /// Each run's GNSS distance scaled to the reference run's length (see
+    /// [`signatures::scale_to_reference`]); off with `--causal`, which cannot know a run's
+    /// length before its end.
+    pub scale_to_reference: bool,
     /// Also write the data behind the figures as tables (the signatures), in this format.
     pub export: Option<msas_table::Format>,
     /// Output folder.
@@ -151,6 +157,9 @@ pub struct RunReport {
     pub duration_s: f64,
     /// Mean speed, m/s.
     pub mean_speed_mps: f64,
+    /// The factor its GNSS distance was scaled by to the reference run's length (1 without
+    /// scaling).
+    pub distance_scale: f64,
 }
 
 /// A stretch of a run that `--exclude-disturbed` found disturbed.
@@ -355,6 +364,7 @@ pub fn run(
         exclusions: &exclusions,
         keep_all_sensors: options.exclude_disturbed,
         causal: options.causal.then_some(options.band_m),
+        filter: options.filter,
     };
     let (estimates, all_sensors) = estimate::estimate_all(&matching, &mut |done, parts| {
         progress("matching", done, parts)
@@ -371,14 +381,27 @@ pub fn run(
         ),
         stretches,
     });
-    let run_reports: Vec<RunReport> = runs
-        .iter()
-        .map(|r| RunReport {
+    let scales = signatures::scale_to_reference(&runs, options);
+    let run_reports: Vec<RunReport> = (runs.iter().enumerate())
+        .map(|(i, r)| RunReport {
             run: *r,
             duration_s: r.duration_s(),
             mean_speed_mps: r.mean_speed_mps(),
+            distance_scale: scales.as_ref().map_or(1.0, |s| s[i]),
         })
         .collect();
+    for r in run_reports
+        .iter()
+        .filter(|r| (r.distance_scale - 1.0).abs() > 0.05)
+    {
+        warnings.push(format!(
+            "run {} measured {:.1} m against the reference's {:.1} m: its distance scaled by {:.3} (another path between the points? --no-scale keeps its own)",
+            r.run.number,
+            r.run.length_m,
+            r.run.length_m * r.distance_scale,
+            r.distance_scale
+        ));
+    }
     let mut report = LocalizeReport {
         runs: run_reports,
         reference_run: options.reference_run,

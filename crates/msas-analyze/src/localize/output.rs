@@ -148,6 +148,7 @@ pub(super) fn write_outputs(
         "length_m",
         "duration_s",
         "mean_speed_mps",
+        "distance_scale",
     ])?;
     for r in &report.runs {
         runs_csv.row([
@@ -157,6 +158,7 @@ pub(super) fn write_outputs(
             format!("{:.2}", r.run.length_m),
             format!("{:.2}", r.duration_s),
             format!("{:.3}", r.mean_speed_mps),
+            format!("{:.5}", r.distance_scale),
         ])?;
     }
     out.write("runs.csv", &runs_csv.finish()?)?;
@@ -308,8 +310,8 @@ pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:>4} {:>9} {:>9} {:>10}",
-        "run", "length m", "time s", "speed m/s"
+        "{:>4} {:>9} {:>9} {:>10} {:>7}",
+        "run", "length m", "time s", "speed m/s", "scale"
     );
     for r in &report.runs {
         let marker = if r.run.number == report.reference_run {
@@ -319,8 +321,8 @@ pub fn table(report: &LocalizeReport, thresholds: &[f64]) -> String {
         };
         let _ = writeln!(
             out,
-            "{:>4} {:>9.1} {:>9.1} {:>10.2}{marker}",
-            r.run.number, r.run.length_m, r.duration_s, r.mean_speed_mps
+            "{:>4} {:>9.1} {:>9.1} {:>10.2} {:>7.4}{marker}",
+            r.run.number, r.run.length_m, r.duration_s, r.mean_speed_mps, r.distance_scale
         );
     }
     let _ = writeln!(

@@ -99,6 +99,25 @@ impl Track {
         })
     }
 
+    /// Speed over ground at time `t_ns`, m/s: linear between the velocities, held beyond.
+    pub fn speed_at(&self, t_ns: u64) -> f64 {
+        let i = self.speed_ns.partition_point(|&t| t <= t_ns);
+        if i == 0 {
+            return self.speed_mps[0];
+        }
+        if i == self.speed_ns.len() {
+            return self.speed_mps[i - 1];
+        }
+        let (t0, t1) = (self.speed_ns[i - 1], self.speed_ns[i]);
+        let f = (t_ns - t0) as f64 / (t1 - t0) as f64;
+        self.speed_mps[i - 1] + f * (self.speed_mps[i] - self.speed_mps[i - 1])
+    }
+
+    /// Whether the vehicle stands at `t_ns` (its speed below [`STANDSTILL_MPS`]).
+    pub fn stands_at(&self, t_ns: u64) -> bool {
+        self.speed_at(t_ns) < STANDSTILL_MPS
+    }
+
     /// Distance travelled at time `t_ns` since the first velocity, m: the integral of the
     /// speed, linear between fixes (thesis §2.3.3). Constant outside the velocities' span.
     pub fn distance_at(&self, t_ns: u64) -> f64 {
@@ -116,6 +135,17 @@ impl Track {
         self.distance_m[i - 1] + v0 * tau + (v1 - v0) / (2.0 * span) * tau * tau
     }
 }
+
+/// Below this GNSS speed the vehicle stands, m/s: three times the u-blox M8's 0.05 m/s
+/// velocity noise. Its distance does not advance, and it may turn round (a walker at the end
+/// of a route), so its samples at standstill are kept out of the signatures and a run's ends
+/// are moved to its stops.
+pub const STANDSTILL_MPS: f64 = 0.15;
+
+/// A closest approach to the start or end point less than this far (travelled) from a stop
+/// there is the receiver's position noise around the stop, m: the run starts or ends at the
+/// stop instead, and not a little way into the passage back.
+const SNAP_TO_STOP_M: f64 = 1.0;
 
 /// One passage from the start to the end point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -259,6 +289,7 @@ pub fn find_runs(track: &Track, start: LatLon, end: LatLon, radius_m: f64) -> Re
             let (start_ns, start_miss_m) = closest_approach(track, a0, (a1 + 1).min(b0), start);
             let (end_ns, end_miss_m) =
                 closest_approach(track, b0.saturating_sub(1).max(a1), b1, end);
+            let (start_ns, end_ns) = snap_to_stops(track, start_ns, end_ns, track.fix_ns[b0]);
             let length_m = track.distance_at(end_ns) - track.distance_at(start_ns);
             runs.push(Run {
                 number: runs.len() + 1,
@@ -271,6 +302,33 @@ pub fn find_runs(track: &Track, start: LatLon, end: LatLon, radius_m: f64) -> Re
         }
     }
     Ok(runs)
+}
+
+/// A run's ends moved to the stops at the start and end points: the start to the moment the
+/// vehicle leaves a standstill just before it (when the closest approach came less than
+/// [`SNAP_TO_STOP_M`] before that), the end to the first standstill once inside the end
+/// point's radius (`entered_end_ns`; when the closest approach comes less than
+/// [`SNAP_TO_STOP_M`] after it). A vehicle that passes the points without stopping keeps its
+/// closest approaches.
+fn snap_to_stops(track: &Track, start_ns: u64, end_ns: u64, entered_end_ns: u64) -> (u64, u64) {
+    let speeds = || track.speed_ns.iter().zip(&track.speed_mps);
+    // The last standstill before the vehicle leaves, within the travel allowance.
+    let leaves = speeds()
+        .skip_while(|(&t, _)| t < start_ns)
+        .take_while(|(&t, _)| {
+            t < end_ns && track.distance_at(t) - track.distance_at(start_ns) < SNAP_TO_STOP_M
+        })
+        .filter(|(_, &v)| v < STANDSTILL_MPS)
+        .map(|(&t, _)| t)
+        .last();
+    let start = leaves.unwrap_or(start_ns);
+    let stops = speeds()
+        .skip_while(|(&t, _)| t < entered_end_ns.max(start))
+        .take_while(|(&t, _)| t <= end_ns)
+        .find(|(_, &v)| v < STANDSTILL_MPS)
+        .map(|(&t, _)| t)
+        .filter(|&t| track.distance_at(end_ns) - track.distance_at(t) < SNAP_TO_STOP_M);
+    (start, stops.unwrap_or(end_ns))
 }
 
 #[cfg(test)]
@@ -294,6 +352,58 @@ mod tests {
         assert!((track.distance_at(s) - 1.0).abs() < 1e-12);
         assert!((track.distance_at(2 * s) - 3.0).abs() < 1e-12);
         assert_eq!(track.distance_at(5 * s), 3.0);
+    }
+
+    #[test]
+    fn a_run_ends_at_the_stop_not_a_little_way_into_the_walk_back() {
+        // Walking east at 1 m/s from a stop at 0 m to a stop at 20 m (seconds 0-2 and 22-24
+        // standing), then back west; the fixes put the closest approaches to the start and
+        // end points a second before leaving and a second after turning back.
+        let s = 1_000_000_000u64;
+        let origin = LatLon {
+            lat: 48.0,
+            lon: 11.0,
+        };
+        let east = |m: f64| LatLon {
+            lat: 48.0,
+            lon: 11.0 + m / (111_320.0 * 48f64.to_radians().cos()),
+        };
+        let speed = |t: u64| match t {
+            0..=2 | 22..=24 => 0.0,
+            _ => 1.0,
+        };
+        let where_at = |t: u64| match t {
+            0..=2 => 0.0,
+            3..=21 => (t - 2) as f64,
+            22..=24 => 20.0,
+            _ => 20.0 - (t - 24) as f64,
+        };
+        let times: Vec<u64> = (0..=30).map(|t| t * s).collect();
+        // Noise: the fix at 1 s sits on the start point, the one at 25 s on the end point.
+        let fixes: Vec<LatLon> = (0..=30u64)
+            .map(|t| match t {
+                1 => origin,
+                25 => east(20.0),
+                0 | 2 => east(0.3),
+                22..=24 => east(19.7),
+                _ => east(where_at(t)),
+            })
+            .collect();
+        let track = Track::new(
+            times.clone(),
+            fixes,
+            times.clone(),
+            (0..=30).map(speed).collect(),
+        )
+        .unwrap();
+        let runs = find_runs(&track, origin, east(20.0), 5.0).unwrap();
+        assert_eq!(runs.len(), 1);
+        // It leaves the start after its last standstill (2 s) and arrives at the end at its
+        // first (22 s): the fixes' closest approaches (1 s, 25 s) are the noise around them.
+        assert_eq!((runs[0].start_ns, runs[0].end_ns), (2 * s, 22 * s));
+        // The speeds integrate to 0.5 + 18 + 0.5 m between the stops.
+        assert!((runs[0].length_m - 19.0).abs() < 0.01, "{:?}", runs[0]);
+        assert!(track.stands_at(23 * s) && !track.stands_at(10 * s));
     }
 
     #[test]

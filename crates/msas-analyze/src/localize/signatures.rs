@@ -67,19 +67,62 @@ impl Binner {
 /// frequency.
 pub const EDGE_SHARE: f64 = 0.1;
 
+/// Order of the Butterworth band-pass (per band edge; forwards and backwards it is twice).
+pub const BUTTERWORTH_ORDER: usize = 2;
+
+/// The shape of the signatures' band-pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FilterShape {
+    /// A 2nd-order Butterworth band-pass with its −3 dB points at the band's edges, applied
+    /// forwards and backwards (zero phase, −6 dB at the edges; `scipy.signal.butter` +
+    /// `sosfiltfilt`, MATLAB's `butter` + `filtfilt`): the gentle skirts keep some of the
+    /// periods just outside the band, and its impulse response is a few metres long, so a
+    /// short window is less dominated by ringing at the band's edges.
+    Butterworth,
+    /// A zero-phase FFT filter with raised-cosine transitions of ±[`EDGE_SHARE`] of each
+    /// edge's frequency: nearly nothing outside the band (the interference and the
+    /// run-to-run differences outside it stay out). The default: more accurate than the
+    /// Butterworth on the walked routes and on the drives alike (docs/analysis.md).
+    #[default]
+    RaisedCosine,
+}
+
+impl FilterShape {
+    /// `butterworth` or `raised-cosine`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FilterShape::Butterworth => "butterworth",
+            FilterShape::RaisedCosine => "raised-cosine",
+        }
+    }
+
+    /// The shape of a name.
+    pub fn parse(name: &str) -> Option<FilterShape> {
+        [FilterShape::Butterworth, FilterShape::RaisedCosine]
+            .into_iter()
+            .find(|f| f.name() == name)
+    }
+}
+
 /// The spatial band-pass of the signatures: keeps the periods between `short_m` and `long_m`.
 ///
-/// A zero-phase FFT filter: the linear trend through the ends' means removed, the signal
-/// mirrored at both ends (by the longest period the filter passes), and the spectrum weighted
-/// by [`BandPass::response`]: 1 inside the band, 0 outside, with raised-cosine transitions of
-/// ±[`EDGE_SHARE`] of each edge's frequency centred on the edge, so that a period of exactly
-/// `short_m` or `long_m` keeps half its amplitude (the −6 dB convention of windowed FIR
-/// designs such as scipy's `firwin`). For 5–25 m: all of 5.6–22.7 m, none of < 4.5 m or
-/// > 27.8 m. The planner is kept, so filtering many stretches of a run plans each size once.
+/// [`FilterShape::RaisedCosine`] (the default) is a zero-phase FFT filter: the linear trend
+/// through the ends' means removed, the signal mirrored at both ends (by the longest period
+/// the filter passes), and the spectrum weighted by [`BandPass::response`]: 1 inside the
+/// band, 0 outside, with raised-cosine transitions of ±[`EDGE_SHARE`] of each edge's
+/// frequency centred on the edge, so that a period of exactly `short_m` or `long_m` keeps half
+/// its amplitude (the −6 dB convention of windowed FIR designs such as scipy's `firwin`). For
+/// 5–25 m: all of 5.6–22.7 m, none of under 4.5 m or over 27.8 m. The planner is kept, so
+/// filtering many stretches of a run plans each size once.
+///
+/// [`FilterShape::Butterworth`] is `msas_dsp`'s Butterworth design applied by its
+/// `sosfiltfilt`, both equal to scipy's.
 pub struct BandPass {
     step_m: f64,
     short_m: f64,
     long_m: f64,
+    shape: FilterShape,
+    sections: Vec<msas_dsp::Section>,
     planner: FftPlanner<f64>,
 }
 
@@ -89,17 +132,42 @@ impl std::fmt::Debug for BandPass {
             .field("step_m", &self.step_m)
             .field("short_m", &self.short_m)
             .field("long_m", &self.long_m)
+            .field("shape", &self.shape)
             .finish_non_exhaustive()
     }
 }
 
 impl BandPass {
-    /// A band-pass of signals sampled every `step_m`, keeping periods `short_m` to `long_m`.
-    pub fn new(step_m: f64, (short_m, long_m): (f64, f64)) -> Self {
+    /// A band-pass of signals sampled every `step_m`, keeping periods `short_m` to `long_m`,
+    /// of the default shape.
+    pub fn new(step_m: f64, band: (f64, f64)) -> Self {
+        Self::with_shape(step_m, band, FilterShape::default())
+    }
+
+    /// [`BandPass::new`] of a shape. A band the Butterworth design refuses (an edge at or
+    /// beyond the grid's Nyquist period; the callers check the band first) falls back to the
+    /// raised cosine.
+    pub fn with_shape(step_m: f64, (short_m, long_m): (f64, f64), shape: FilterShape) -> Self {
+        let sections = match shape {
+            FilterShape::Butterworth => msas_dsp::butter(
+                BUTTERWORTH_ORDER,
+                msas_dsp::Band::BandPass(1.0 / long_m, 1.0 / short_m),
+                1.0 / step_m,
+            )
+            .unwrap_or_default(),
+            FilterShape::RaisedCosine => Vec::new(),
+        };
+        let shape = if sections.is_empty() {
+            FilterShape::RaisedCosine
+        } else {
+            shape
+        };
         BandPass {
             step_m,
             short_m,
             long_m,
+            shape,
+            sections,
             planner: FftPlanner::new(),
         }
     }
@@ -111,12 +179,29 @@ impl BandPass {
 
     /// The gain at a spatial period, m.
     pub fn response(&self, period_m: f64) -> f64 {
-        let f = 1.0 / period_m;
-        let (lo, hi) = (1.0 / self.long_m, 1.0 / self.short_m);
-        let ramp = |x: f64| 0.5 - 0.5 * (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos();
-        let rise = ramp((f - lo * (1.0 - EDGE_SHARE)) / (2.0 * EDGE_SHARE * lo));
-        let fall = ramp((hi * (1.0 + EDGE_SHARE) - f) / (2.0 * EDGE_SHARE * hi));
-        rise.min(fall)
+        match self.shape {
+            FilterShape::Butterworth => {
+                // |H|² of the sections at the spatial frequency, forwards and backwards.
+                let w = std::f64::consts::TAU * self.step_m / period_m;
+                let z = Complex::from_polar(1.0, -w);
+                let z2 = z * z;
+                self.sections
+                    .iter()
+                    .map(|s| {
+                        let h = (s[0] + s[1] * z + s[2] * z2) / (s[3] + s[4] * z + s[5] * z2);
+                        h.norm_sqr()
+                    })
+                    .product()
+            }
+            FilterShape::RaisedCosine => {
+                let f = 1.0 / period_m;
+                let (lo, hi) = (1.0 / self.long_m, 1.0 / self.short_m);
+                let ramp = |x: f64| 0.5 - 0.5 * (std::f64::consts::PI * x.clamp(0.0, 1.0)).cos();
+                let rise = ramp((f - lo * (1.0 - EDGE_SHARE)) / (2.0 * EDGE_SHARE * lo));
+                let fall = ramp((hi * (1.0 + EDGE_SHARE) - f) / (2.0 * EDGE_SHARE * hi));
+                rise.min(fall)
+            }
+        }
     }
 
     /// The filtered signal, as long as `signal`.
@@ -124,6 +209,10 @@ impl BandPass {
         let n = signal.len();
         if n < 4 {
             return vec![0.0; n];
+        }
+        if self.shape == FilterShape::Butterworth {
+            // Too short for the odd extension: nothing of the band fits in it anyway.
+            return msas_dsp::sosfiltfilt(&self.sections, signal).unwrap_or_else(|_| vec![0.0; n]);
         }
         // Remove the straight line through the ends' means, so the mirror joins smoothly.
         let k = (n / 10).max(1);
@@ -179,6 +268,28 @@ mod tests {
     }
 
     #[test]
+    fn the_butterworth_band_pass_is_scipys_forwards_and_backwards() {
+        let step = 0.1;
+        let mut filter = BandPass::with_shape(step, (5.0, 25.0), FilterShape::Butterworth);
+        // −3 dB at each edge per pass, so half the amplitude forwards and backwards.
+        for (period, gain) in [(5.0, 0.5), (25.0, 0.5), (11.18, 1.0)] {
+            let got = filter.response(period);
+            assert!((got - gain).abs() < 1e-3, "{period} m: {got}");
+        }
+        // The skirts (scipy's sosfreqz, squared): 3 % of the power at twice the longest
+        // period and at half the shortest.
+        for period in [50.0, 2.5] {
+            assert!((filter.response(period) - 0.030).abs() < 0.001, "{period}");
+        }
+        let signal: Vec<f64> = (0..500).map(|i| ((i * 7919) % 101) as f64 / 10.0).collect();
+        let sections = msas_dsp::butter(2, msas_dsp::Band::BandPass(0.04, 0.2), 10.0).unwrap();
+        let want = msas_dsp::sosfiltfilt(&sections, &signal).unwrap();
+        assert_eq!(filter.apply(&signal), want);
+        // Shorter than its odd extension: nothing.
+        assert_eq!(filter.apply(&signal[..10]), vec![0.0; 10]);
+    }
+
+    #[test]
     fn the_band_edges_are_the_periods_asked_for() {
         let step = 0.1;
         let n = 12_000;
@@ -190,7 +301,8 @@ mod tests {
         // Amplitude kept, measured on a sine 300 m away from the ends of a 1.2 km signal (the
         // ends' mirror joins have a kink whose ringing reaches about 1/(transition width)).
         let kept = |period: f64| {
-            let out = BandPass::new(step, (5.0, 25.0)).apply(&wave(period));
+            let out = BandPass::with_shape(step, (5.0, 25.0), FilterShape::RaisedCosine)
+                .apply(&wave(period));
             let rms =
                 (out[3000..n - 3000].iter().map(|x| x * x).sum::<f64>() / (n - 6000) as f64).sqrt();
             rms / 0.5f64.sqrt()
@@ -212,7 +324,7 @@ mod tests {
                 "{period} m: gain {got}, want {gain}"
             );
         }
-        let filter = BandPass::new(step, (5.0, 25.0));
+        let filter = BandPass::with_shape(step, (5.0, 25.0), FilterShape::RaisedCosine);
         assert!((filter.response(5.0) - 0.5).abs() < 1e-12);
         assert!((filter.response(25.0) - 0.5).abs() < 1e-12);
         // The transitions end 10 % of the edge frequency beyond each edge.
@@ -313,12 +425,30 @@ pub fn causal_query(
     query
 }
 
+/// The factor each run's GNSS distance is multiplied by so that it ends at the reference
+/// run's length: every run goes from the same start point to the same end point, so a run
+/// that integrates to a different length carries the receiver's speed error (a scale error
+/// and a random walk of its noise; at walking pace 0.05 m/s is 7 % of the speed), and spread
+/// evenly over the run it is the best guess of where each sample was. `None` without
+/// scaling (`--no-scale`, or `--causal`: a live system does not know where the run ends).
+pub fn scale_to_reference(runs: &[Run], options: &LocalizeOptions) -> Option<Vec<f64>> {
+    let reference = runs.get(options.reference_run.checked_sub(1)?)?;
+    (options.scale_to_reference && !options.causal).then(|| {
+        runs.iter()
+            .map(|r| reference.length_m / r.length_m.max(1e-9))
+            .collect()
+    })
+}
+
 /// Reads the samples of every run and turns them into signatures: time to distance by the
-/// GNSS speed, 0.1 m bins, band-pass, matching grid.
+/// GNSS speed (times the run's `scales`, when given, one per run), 0.1 m bins, band-pass,
+/// matching grid.
+#[allow(clippy::too_many_arguments)]
 pub fn signatures(
     recording: &mut Recording,
     track: &Track,
     runs: &[Run],
+    scales: Option<&[f64]>,
     sensors: &[SensorId],
     calibration: Option<&CalibrationFile>,
     options: &LocalizeOptions,
@@ -332,14 +462,15 @@ pub fn signatures(
     let mut per_run = Vec::new();
     let mut unfiltered = Vec::new();
     let mut coverage = Vec::new();
-    let mut filter = BandPass::new(RESAMPLE_STEP_M, options.band_m);
+    let mut filter = BandPass::with_shape(RESAMPLE_STEP_M, options.band_m, options.filter);
     let decimate = decimation(options.match_step_m);
     let mut read = 0u64;
-    for run in runs {
+    for (r, run) in runs.iter().enumerate() {
         let d0 = track.distance_at(run.start_ns);
+        let scale = scales.map_or(1.0, |s| s[r]);
         let mut bins: Vec<Binner> = sensors
             .iter()
-            .map(|_| Binner::new(run.length_m, RESAMPLE_STEP_M))
+            .map(|_| Binner::new(run.length_m * scale, RESAMPLE_STEP_M))
             .collect();
         let pass = Pass {
             sensors,
@@ -356,11 +487,16 @@ pub fn signatures(
                 progress(read);
             },
             &mut |i, t, b| {
+                // At standstill the distance does not advance: its samples would pile into
+                // one bin, with whatever the vehicle did there (turning round).
+                if track.stands_at(t) {
+                    return;
+                }
                 let value = match options.component {
                     Component::Norm => (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt(),
                     Component::Axis(a) => b[a.index()],
                 };
-                bins[i].add(track.distance_at(t) - d0, value);
+                bins[i].add((track.distance_at(t) - d0) * scale, value);
             },
         )?;
         let resampled: Vec<Vec<f64>> = bins
@@ -402,14 +538,21 @@ pub fn parallel_signatures(
     options: &LocalizeOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Signatures> {
+    let scales = scale_to_reference(runs, options);
     let (mut a, b) = in_two_threads(
         &options.recording,
         runs,
         |recording, part, report| {
+            // The part's own scales: the runs are split in two in order.
+            let offset = (part.first())
+                .and_then(|p| runs.iter().position(|r| r.number == p.number))
+                .unwrap_or(0);
+            let part_scales = scales.as_ref().map(|s| &s[offset..offset + part.len()]);
             signatures(
                 recording,
                 track,
                 part,
+                part_scales,
                 sensors,
                 calibration,
                 options,
