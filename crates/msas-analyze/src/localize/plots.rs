@@ -3,7 +3,7 @@
 use super::accuracy::{accuracy, headline_length};
 use super::{LocalizeOptions, LocalizeReport};
 use crate::core::kinds::{Family, Method};
-use crate::core::plot::{Chart, Style};
+use crate::core::plot::{small_multiples, Chart, Style};
 
 /// The error axis of the error-along-route figure, ± m.
 const ERROR_AXIS_M: f64 = 10.0;
@@ -20,49 +20,48 @@ pub(super) fn plots(report: &LocalizeReport, options: &LocalizeOptions) -> Vec<(
         .flat_map(|f| [(f, ("l1", true)), (f, ("xcorr", false))])
     {
         // Figure 4.4: error along the route; the L1 methods and the correlations each a
-        // figure of their own (eleven point clouds on one axis hide one another).
-        let mut chart = Chart::new(
-            format!(
-                "{} localization error along the route, {l25} m signatures, {} methods",
-                family.name().to_uppercase(),
-                if l1 { "L1" } else { "correlation" }
-            ),
-            "position along the route (m)",
-            "error (m); beyond ±10 m marked on the edge",
+        // figure of their own, and in it each method a panel of its own on one scale
+        // (several point clouds on one axis hide one another).
+        let title = format!(
+            "{} localization error along the route, {l25} m signatures, {} methods",
+            family.name().to_uppercase(),
+            if l1 { "L1" } else { "correlation" }
         );
-        // A clipped axis: the L1 methods' metre-scale errors stay readable, the
-        // correlations' failures at hundreds of metres show as marks on the edges.
-        chart.y_range = Some((-ERROR_AXIS_M, ERROR_AXIS_M));
-        chart.mark_outside = true;
-        if let Some(x) = &report.exclusion {
-            chart.bands = (x.stretches.iter())
-                .filter(|s| s.family == family)
-                .map(|s| (s.from_m, s.to_m))
-                .collect();
-            chart.bands_label = "disturbed (any run)".to_owned();
-        }
-        // Every method in the legend; the single sensors first, so the fused estimates are
-        // drawn over them.
-        for (colour, method) in Method::ALL.into_iter().enumerate() {
-            if method.is_l1() != l1 {
-                continue;
-            }
-            let points = report
-                .estimates
-                .iter()
-                .filter(|e| e.family == family && e.method == method && e.length_m == l25)
-                .map(|e| (e.true_m, e.error_m))
-                .collect();
-            let name = if method.is_fused() {
-                method.name().to_owned()
-            } else {
-                format!("{method} (each sensor)")
-            };
-            chart = chart.with_colour(name, points, Style::Points, colour);
-        }
+        let panels: Vec<Chart> = (Method::ALL.into_iter().enumerate())
+            .filter(|(_, method)| method.is_l1() == l1)
+            .map(|(colour, method)| {
+                let name = if method.is_fused() {
+                    method.name().to_owned()
+                } else {
+                    format!("{method} (each sensor)")
+                };
+                let mut chart = Chart::new(
+                    name,
+                    "position along the route (m)",
+                    "error (m); beyond ±10 m on the edge",
+                );
+                // A clipped axis: the L1 methods' metre-scale errors stay readable, the
+                // correlations' failures at hundreds of metres show as marks on the edges.
+                chart.y_range = Some((-ERROR_AXIS_M, ERROR_AXIS_M));
+                chart.mark_outside = true;
+                if let Some(x) = &report.exclusion {
+                    chart.bands = (x.stretches.iter())
+                        .filter(|s| s.family == family)
+                        .map(|s| (s.from_m, s.to_m))
+                        .collect();
+                    chart.bands_label = "disturbed (any run)".to_owned();
+                }
+                let points = (report.estimates.iter())
+                    .filter(|e| e.family == family && e.method == method && e.length_m == l25)
+                    .map(|e| (e.true_m, e.error_m))
+                    .collect();
+                // The panel's title names the method: no legend entry.
+                chart.with_colour("", points, Style::Points, colour)
+            })
+            .collect();
         out.push((
             format!("error-along-route-{family}-{kind}.svg"),
-            chart.to_svg(),
+            small_multiples(&title, &panels, 2),
         ));
     }
     for &family in &families {
