@@ -15,18 +15,23 @@ fn up_to_date(stamp: &Path, pins: &str) -> bool {
 
 /// The Debian packages the tests use, installed with apt-get when a command is missing (CI
 /// and the development machines run as root): Chromium for the report tests, `ss`
-/// (iproute2) for the live view's listening socket.
+/// (iproute2) for the live view's listening socket, osmium (osmium-tool) to write the
+/// OpenStreetMap PBF files `network --osm` reads.
 fn ensure_packages() -> Result<()> {
-    let missing: Vec<&str> = [("chromium", "chromium"), ("ss", "iproute2")]
-        .into_iter()
-        .filter(|(command, _)| {
-            !Command::new("sh")
-                .args(["-c", &format!("command -v {command}")])
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-        .map(|(_, package)| package)
-        .collect();
+    let missing: Vec<&str> = [
+        ("chromium", "chromium"),
+        ("ss", "iproute2"),
+        ("osmium", "osmium-tool"),
+    ]
+    .into_iter()
+    .filter(|(command, _)| {
+        !Command::new("sh")
+            .args(["-c", &format!("command -v {command}")])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+    .map(|(_, package)| package)
+    .collect();
     if missing.is_empty() {
         return Ok(());
     }

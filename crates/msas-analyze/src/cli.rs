@@ -10,7 +10,8 @@ use crate::core::geo::LatLon;
 
 /// Analyse MSAS recordings (MCAP files written by msas-record): sensor calibration,
 /// signature extraction and the localization benchmark, neighbouring-train disturbances,
-/// the magnetic map of a track network and the tracker on it, export to Parquet or CSV.
+/// a track network from OpenStreetMap, the magnetic map of a track network and the tracker
+/// on it, export to Parquet or CSV.
 ///
 /// Exit status: 0 done; 1 an error (one line says what), nothing written in place of the
 /// output; 2 a usage error (unknown option, missing or malformed argument).
@@ -281,6 +282,27 @@ pub enum Command {
         force: bool,
         /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
         /// no lines of what was written); the summary on stdout stays.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// A track network from OpenStreetMap (CONTRACT §11): the railway=rail ways of an
+    /// .osm.pbf file joined into lines between switches, written as the tracks.geojson that
+    /// map and track read (CONTRACT §8), each line's id the ways it is made of (w123+w456).
+    Network {
+        /// The OpenStreetMap extract (.osm.pbf, e.g. from Geofabrik, or cut with osmium).
+        #[arg(long, value_name = "REGION.osm.pbf")]
+        osm: PathBuf,
+        /// Only the ways with a node inside this box, degrees: west,south,east,north.
+        #[arg(long, value_name = "W,S,E,N")]
+        bbox: Option<String>,
+        /// The network file to write.
+        #[arg(short, long, value_name = "tracks.geojson")]
+        output: PathBuf,
+        /// Replace the network file if it exists (without it an existing file is refused
+        /// before any work).
+        #[arg(long)]
+        force: bool,
+        /// Nothing on stderr but warnings and errors; the summary on stdout stays.
         #[arg(short, long)]
         quiet: bool,
     },

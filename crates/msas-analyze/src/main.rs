@@ -354,6 +354,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Network {
+            osm,
+            bbox,
+            output,
+            force,
+            quiet,
+        } => {
+            let bbox = bbox
+                .map(|b| {
+                    network::osm::Bbox::parse(&b).ok_or_else(|| {
+                        anyhow::anyhow!("--bbox takes W,S,E,N in degrees, west < east and south < north, not {b:?}")
+                    })
+                })
+                .transpose()?;
+            let report = network::osm::run(&osm, bbox, &output, Existing::from_force(force))?;
+            print!("{}", network::osm::table(&report));
+            if !quiet {
+                eprintln!("wrote {}", output.display());
+            }
+            Ok(())
+        }
         Command::Export {
             recordings,
             format,

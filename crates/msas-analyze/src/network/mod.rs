@@ -7,6 +7,7 @@ pub mod field;
 #[cfg(feature = "cli")]
 pub mod live;
 pub mod map;
+pub mod osm;
 pub mod output;
 pub mod placement;
 pub mod track;
