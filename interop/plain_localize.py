@@ -101,7 +101,7 @@ def benchmark(mcap_path, runs, reference_run, lengths_m, positions=100, sensors=
             last = len(signature) - 1
             for length in lengths_m:
                 n = int(round(length / STEP_M))
-                for p in np.linspace(longest, last, positions):
+                for p in np.linspace(longest - 1, last, positions):
                     end = int(round(p))
                     estimate = l1_argmin(signature[end - n + 1:end + 1], reference)
                     errors.setdefault((sensor, length), []).append((estimate - end) * STEP_M)
