@@ -345,19 +345,20 @@ fn the_result_files_say_what_the_report_says() {
     );
     // report.html shows every figure inline and links every result file, all of which exist.
     let html = std::fs::read_to_string(d.out.join("report.html")).unwrap();
-    let svgs = std::fs::read_dir(&d.out)
+    let svgs: Vec<String> = std::fs::read_dir(&d.out)
         .unwrap()
-        .filter(|e| {
-            e.as_ref()
-                .unwrap()
-                .path()
-                .extension()
-                .is_some_and(|x| x == "svg")
-        })
-        .count();
-    assert!(svgs >= 8);
-    assert_eq!(html.matches("<figure").count(), svgs);
-    assert_eq!(html.matches("<svg").count(), svgs);
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".svg"))
+        .collect();
+    assert!(svgs.len() >= 8);
+    assert_eq!(html.matches("<figure").count(), svgs.len());
+    // Each figure inline (a figure of panels holds an SVG per panel inside its own).
+    for name in &svgs {
+        assert!(
+            html.contains(&format!("<figure id=\"{name}\">\n<svg")),
+            "{name} is not inline"
+        );
+    }
     for link in html.split("href=\"").skip(1) {
         let target = &link[..link.find('"').unwrap()];
         assert!(d.out.join(target).exists(), "report links {target}");
