@@ -121,6 +121,10 @@ pub fn read_pbf(path: &Path) -> Result<(Vec<OsmWay>, HashMap<i64, OsmNode>)> {
     })?;
     let mut ways = Vec::new();
     let mut nodes = HashMap::new();
+    let mut node = |id: i64, lat: f64, lon: f64, switch: bool| {
+        nodes.insert(id, OsmNode { lat, lon, switch });
+    };
+    let switch = |kv: (&str, &str)| kv == ("railway", "switch");
     reader
         .read_ways_and_deps(
             |way| way.tags().any(|kv| kv == ("railway", "rail")),
@@ -131,28 +135,8 @@ pub fn read_pbf(path: &Path) -> Result<(Vec<OsmWay>, HashMap<i64, OsmNode>)> {
                     name: tag(way.tags(), "name"),
                     osm_ref: tag(way.tags(), "ref"),
                 }),
-                Element::Node(n) => {
-                    let switch = n.tags().any(|kv| kv == ("railway", "switch"));
-                    nodes.insert(
-                        n.id(),
-                        OsmNode {
-                            lat: n.lat(),
-                            lon: n.lon(),
-                            switch,
-                        },
-                    );
-                }
-                Element::DenseNode(n) => {
-                    let switch = n.tags().any(|kv| kv == ("railway", "switch"));
-                    nodes.insert(
-                        n.id(),
-                        OsmNode {
-                            lat: n.lat(),
-                            lon: n.lon(),
-                            switch,
-                        },
-                    );
-                }
+                Element::Node(n) => node(n.id(), n.lat(), n.lon(), n.tags().any(switch)),
+                Element::DenseNode(n) => node(n.id(), n.lat(), n.lon(), n.tags().any(switch)),
                 Element::Relation(_) => {}
             },
         )
