@@ -37,12 +37,12 @@ pub const PLACEMENT_STEP_M: f64 = 10.0;
 const ALIGN_WINDOW_M: f64 = 40.0;
 /// The largest shift the alignment tries, m.
 const ALIGN_MAX_SHIFT_M: f64 = 6.0;
-/// How fast a survey run's misplacement grows while the IMU alone places it, m per second
-/// of [`super::placement::Timeline::bridged_s`]: where no second run tells the map's
-/// placement σ, it is this times that time. Fitted where two runs crossed a tunnel on the
-/// IMU (seed 1 of `msas-sim network`: 0.015 in the middle of its 1.3 km tunnel, 0.017-0.020
-/// 0.6-2.3 km into the 5.2 km tunnel of the 10 km network), the larger kept.
-const BRIDGE_SIGMA_MPS: f64 = 0.02;
+/// How much the placement σ that [`super::placement::Timeline::imu_sigma_m`] models weighs
+/// beside the runs' measured disagreement, in runs: with two runs aligned in a tunnel the
+/// measured variance rests on one difference (a χ² of one degree of freedom: a third of the
+/// time under a tenth of the truth), and survey runs that entered from the same portal at
+/// the same pace err alike; with ten, the measurement speaks.
+const MODEL_WEIGHT_RUNS: f64 = 2.0;
 /// The placement variance is averaged over this many metres either side (with two runs a
 /// single window's estimate rests on one difference).
 const PLACEMENT_SMOOTH_M: f64 = 60.0;
@@ -443,7 +443,7 @@ pub fn build_map(
                 })
                 .collect();
             let mut placed = 0u64;
-            // Per track and placement step, the longest time the IMU alone placed the run.
+            // Per track and placement step, the largest σ of the run's placement by the IMU.
             let mut bridged: Vec<Vec<f32>> = network
                 .tracks
                 .iter()
@@ -481,7 +481,7 @@ pub fn build_map(
                 if sensor == 0 {
                     let step = (at.along_m / PLACEMENT_STEP_M).round().max(0.0) as usize;
                     if let (Some(b), Some(g)) =
-                        (bridged[at.track].get_mut(step), timeline.bridged_s(t))
+                        (bridged[at.track].get_mut(step), timeline.imu_sigma_m(t))
                     {
                         *b = if b.is_nan() {
                             g as f32
@@ -824,22 +824,27 @@ fn smooth_steps(values: &[Option<f64>]) -> Vec<Option<f64>> {
         .collect()
 }
 
-/// How far a track's map may lie from the true places, m, every [`PLACEMENT_STEP_M`]: each
-/// run's misplacement against the others ([`run_shifts_m`]), `s_r`. Runs placed with
-/// independent errors of σ_run give E[s_r²] = σ_run² · n/(n − 1), and the map, their mean,
-/// lies σ_run/√n from the truth. Where the survey had GNSS the shifts are centimetres; in a
-/// tunnel, where its runs were placed by the IMU, decimetres. Where no two runs align (one
-/// run, or none whose fine structure can be fitted), the runs' time on the IMU alone,
-/// `bridged_s[r][step]` (NaN where run r did not pass), times [`BRIDGE_SIGMA_MPS`].
+/// How far a track's map may lie from the true places, m, every [`PLACEMENT_STEP_M`]. Two
+/// estimates of the variance of each run's place, σ_run², are pooled:
+/// * measured: each run's misplacement against the others ([`run_shifts_m`]), `s_r`; runs
+///   placed with independent errors give E[s_r²] = σ_run² · n/(n − 1), with n − 1 degrees
+///   of freedom;
+/// * modelled: each run's σ from how the IMU alone placed it there
+///   (`imu_sigma_m[r][step]`, [`super::placement::Timeline::imu_sigma_m`]; NaN where run r
+///   did not pass), worth [`MODEL_WEIGHT_RUNS`] degrees of freedom;
+///
+/// (runs that disagree more than the model says are believed as they are), and the map, the
+/// mean of the n runs, lies σ_run/√n from the truth. Where the survey had GNSS both are
+/// centimetres; in a tunnel, decimetres.
 pub fn placement_sigma_m(
     shifts: &[Vec<Option<f64>>],
-    bridged_s: &[Vec<f32>],
+    imu_sigma_m: &[Vec<f32>],
     length_m: f64,
 ) -> Vec<f64> {
     let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
-    // Per step, the variance of the map's place: σ_run² from E[s²] = σ_run² n/(n − 1), and
-    // of the mean of the n runs aligned there, σ_run²/n.
-    let variance: Vec<Option<f64>> = (0..steps)
+    // Per step, the measured variance of one run's place, σ_run² from E[s²] = σ_run² n/(n
+    // − 1), and how many runs it rests on.
+    let measured: Vec<Option<(f64, f64)>> = (0..steps)
         .map(|k| {
             let (s2, m) = shifts
                 .iter()
@@ -847,27 +852,34 @@ pub fn placement_sigma_m(
                 .fold((0.0, 0usize), |(s2, m), s| (s2 + s * s, m + 1));
             (m >= 2).then(|| {
                 let runs = m as f64;
-                s2 / runs * (runs - 1.0) / runs / runs
+                (s2 / runs * (runs - 1.0) / runs, runs)
             })
         })
         .collect();
-    // Where no two runs could be aligned: each run's misplacement from how long the IMU
-    // alone placed it there, and the mean of the runs over it.
-    let modelled = |k: usize| -> f64 {
-        let (g2, n) = bridged_s
-            .iter()
-            .filter_map(|run| run.get(k).copied().filter(|g| g.is_finite()))
-            .fold((0.0, 0usize), |(g2, n), g| (g2 + f64::from(g * g), n + 1));
-        if n == 0 {
-            return 0.0;
-        }
-        let n = n as f64;
-        BRIDGE_SIGMA_MPS * (g2 / n).sqrt() / n.sqrt()
-    };
-    smooth_steps(&variance)
-        .into_iter()
-        .enumerate()
-        .map(|(k, v)| v.map_or_else(|| modelled(k), f64::sqrt))
+    let smoothed = smooth_steps(&measured.iter().map(|m| m.map(|m| m.0)).collect::<Vec<_>>());
+    let smoothed_runs = smooth_steps(&measured.iter().map(|m| m.map(|m| m.1)).collect::<Vec<_>>());
+    (0..steps)
+        .map(|k| {
+            // The model: the mean variance of the runs that passed here.
+            let (v2, n) = imu_sigma_m
+                .iter()
+                .filter_map(|run| run.get(k).copied().filter(|g| g.is_finite()))
+                .fold((0.0, 0usize), |(v2, n), g| (v2 + f64::from(g * g), n + 1));
+            let modelled = (n > 0).then(|| v2 / n as f64);
+            let variance = match (modelled, smoothed[k], smoothed_runs[k]) {
+                (Some(model), Some(data), Some(runs)) => {
+                    let dof = runs - 1.0;
+                    let pooled =
+                        (MODEL_WEIGHT_RUNS * model + dof * data) / (MODEL_WEIGHT_RUNS + dof);
+                    // Runs that disagree more than the model says are believed.
+                    pooled.max(data) / runs
+                }
+                (_, Some(data), Some(runs)) => data / runs,
+                (Some(model), _, _) => model / n as f64,
+                (None, _, _) => 0.0,
+            };
+            variance.sqrt()
+        })
         .collect()
 }
 
@@ -999,7 +1011,8 @@ mod tests {
         // third run that agrees with the first cannot make the mean's σ larger.
         let length_m = 400.0;
         let run = |shift_m: f64| run_of_field(length_m, shift_m);
-        let on_gnss = vec![0.2f32; 41];
+        // On GNSS the IMU placed nothing: the model says 0.
+        let on_gnss = vec![0.0f32; 41];
         let two = placement_sigma_m(
             &run_shifts_m(&[run(0.0), run(0.5)], length_m),
             &[on_gnss.clone(), on_gnss.clone()],
@@ -1014,11 +1027,29 @@ mod tests {
             length_m,
         );
         assert!(agreeing[20] < 0.01, "{}", agreeing[20]);
-        // One run, 50 s on the IMU alone in the middle of a tunnel: no second run to tell,
-        // so the model's 0.02 m/s × 50 s.
-        let tunnel = vec![50.0f32; 41];
-        let one = placement_sigma_m(&run_shifts_m(&[run(0.0)], length_m), &[tunnel], length_m);
+        // One run, placed by the IMU alone with σ 1 m in the middle of a tunnel: no second
+        // run to tell, so the model's 1 m.
+        let tunnel = vec![1.0f32; 41];
+        let one = placement_sigma_m(
+            &run_shifts_m(&[run(0.0)], length_m),
+            std::slice::from_ref(&tunnel),
+            length_m,
+        );
         assert!((one[20] - 1.0).abs() < 1e-6, "{}", one[20]);
+        // Two runs there that happen to agree: one difference is no proof that both are
+        // right, and the model keeps two thirds of its variance (2 of 3 degrees of freedom),
+        // shared by the two runs' mean.
+        let lucky = placement_sigma_m(
+            &run_shifts_m(&[run(0.0), run(0.0)], length_m),
+            &[tunnel.clone(), tunnel],
+            length_m,
+        );
+        let expected = (2.0f64 / 3.0 / 2.0).sqrt();
+        assert!(
+            (lucky[20] - expected).abs() < 0.01,
+            "{} against {expected}",
+            lucky[20]
+        );
     }
 
     #[test]

@@ -3,8 +3,8 @@
 //! the emission a Gaussian of the distance to the track, the transition an exponential of how
 //! much the route distance over the graph differs from the straight distance between fixes),
 //! then every moment between two matched fixes placed on the route that joins them, by the
-//! distance travelled (GNSS speed, or across a long gap such as a tunnel the IMU's speed pinned
-//! to the GNSS speeds at both ends).
+//! distance travelled (GNSS speed, or across a long gap such as a tunnel the IMU's speed, its
+//! drift a line fitted to the GNSS speeds either side), with how far each place may be off.
 
 use msas_mcap::messages::{GnssVelocity, Imu, LocationFix};
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
@@ -13,8 +13,14 @@ use msas_mcap::Recording;
 use super::{Network, Place, STANDARD_GRAVITY_MPS2};
 use crate::core::geo::LatLon;
 use crate::error::{decode, Result};
-/// Placements with the gradient taken out of the IMU at the place found before.
-const GRADE_PASSES: usize = 4;
+/// Placements with the gradient taken out of the IMU at the place found before: at most this
+/// many, until no place moves by more than [`GRADE_SETTLED_M`]. Each pass takes out the
+/// gradient where the one before put the train, and a train misplaced by tens of metres on a
+/// vertical curve (10 km radius: 0.1 ‰ per metre) feels the wrong gradient; in a 5 km tunnel
+/// the passes settle within 5-15.
+const GRADE_PASSES: usize = 40;
+/// The largest move between two passes at which the placement has settled, m.
+const GRADE_SETTLED_M: f64 = 0.005;
 
 /// Fixes farther than this from every track match nothing, m.
 pub const CANDIDATE_M: f64 = 20.0;
@@ -22,6 +28,16 @@ pub const CANDIDATE_M: f64 = 20.0;
 const RESTART: f64 = 25.0;
 /// Gaps between fixes longer than this are bridged with the IMU's speed, s.
 const LONG_GAP_S: f64 = 3.0;
+/// Before and after such a gap, the GNSS speeds over this long fix the IMU's drift, s: long
+/// enough to average 30 of a receiver's speeds at 1 Hz, short enough that the train's
+/// accelerometer bias stays what it was.
+const SPEED_FIT_S: f64 = 30.0;
+/// A receiver's speed error where one speed alone pins an end of a gap, m/s (a survey
+/// receiver's 0.02 m/s, and the car body's vibration in the IMU's integral beside it).
+const PINNED_SPEED_SIGMA_MPS: f64 = 0.04;
+/// The accelerometer's velocity random walk, m/s/√s: the Xsens MTi-1's noise density of
+/// 120 µg/√Hz (its datasheet) is 0.0012 m/s²/√Hz.
+pub const VELOCITY_RANDOM_WALK: f64 = 0.0012;
 /// Step of a [`Timeline`], ns.
 pub const TIMELINE_STEP_NS: u64 = 10_000_000;
 
@@ -210,6 +226,19 @@ pub struct Timeline {
     pub places: Vec<Option<Placed>>,
     /// The matched fixes: time, place.
     pub matched: Vec<(u64, Place)>,
+    /// The gaps between fixes that the IMU bridged, in time order.
+    pub gaps: Vec<Bridge>,
+}
+
+/// A gap between matched fixes that the IMU's speed bridged (a tunnel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bridge {
+    /// The fix before, ns.
+    pub from_ns: u64,
+    /// The fix after, ns.
+    pub to_ns: u64,
+    /// Variance of the fitted drift's slope ([`imu_drift`]), (m/s²)².
+    pub slope_variance: f64,
 }
 
 impl Timeline {
@@ -232,11 +261,12 @@ impl Timeline {
                 start_ns: 0,
                 places: Vec::new(),
                 matched,
+                gaps: Vec::new(),
             };
         };
         let steps = ((last - first) / TIMELINE_STEP_NS + 1) as usize;
         // The IMU's velocity change since the start, at every step.
-        let mut out = place_between(
+        let (mut out, mut gaps) = place_between(
             network,
             motion,
             &matched,
@@ -248,8 +278,9 @@ impl Timeline {
         // taken out of the IMU's forward force at the place found, and the train placed
         // again: a gradient that changes inside a tunnel would otherwise misplace it by
         // metres (a change of 10 ‰ is 0.1 m/s²).
-        // Each pass places the gradient better, and with it the train: a few passes settle
-        // (the first is off by as much as the gradient misplaced the run).
+        // Each pass places the gradient better, and with it the train, until the places
+        // settle (the first is off by as much as the gradient misplaced the run: hundreds
+        // of metres in a 5 km tunnel, each pass taking out about 60 % of what is left).
         let graded =
             network.tracks.iter().any(|t| t.heights_m.is_some()) && !motion.accel.is_empty();
         for _ in 0..if graded { GRADE_PASSES } else { 0 } {
@@ -257,6 +288,7 @@ impl Timeline {
                 start_ns: first,
                 places: out,
                 matched: Vec::new(),
+                gaps: Vec::new(),
             };
             let level: Vec<(u64, f64)> = motion
                 .accel
@@ -268,7 +300,7 @@ impl Timeline {
                     (t, a - STANDARD_GRAVITY_MPS2 * g)
                 })
                 .collect();
-            out = place_between(
+            let (next, next_gaps) = place_between(
                 network,
                 motion,
                 &matched,
@@ -276,28 +308,60 @@ impl Timeline {
                 first,
                 steps,
             );
+            let moved_m = next
+                .iter()
+                .zip(&timeline.places)
+                .filter_map(|(a, b)| match (a, b) {
+                    // A step beside a switch may change track between passes.
+                    (Some(a), Some(b)) if a.track == b.track => Some((a.along_m - b.along_m).abs()),
+                    _ => None,
+                })
+                .fold(0.0, f64::max);
+            (out, gaps) = (next, next_gaps);
+            if moved_m <= GRADE_SETTLED_M {
+                break;
+            }
         }
         Timeline {
             start_ns: first,
             places: out,
             matched,
+            gaps,
         }
     }
 
-    /// How long the placement at `t` rested on the IMU alone, s: `t₁ t₂ / (t₁ + t₂)`, with
-    /// `t₁` the time since the matched fix before and `t₂` until the one after (the
-    /// variance of a random walk pinned at both ends grows so). Milliseconds between fixes
-    /// a second apart; tens of seconds in the middle of a tunnel; None outside the fixes.
-    pub fn bridged_s(&self, t_ns: u64) -> Option<f64> {
-        let i = self.matched.partition_point(|(t, _)| *t <= t_ns);
-        let before = self.matched.get(i.checked_sub(1)?)?.0;
-        let after = self.matched.get(i)?.0;
-        let (t1, t2) = ((t_ns - before) as f64 / 1e9, (after - t_ns) as f64 / 1e9);
-        Some(if t1 + t2 > 0.0 {
-            t1 * t2 / (t1 + t2)
-        } else {
-            0.0
-        })
+    /// How far the placement at `t` may lie from the true place, m (1 σ), where the IMU
+    /// alone placed the train: 0 between fixes a second apart (the receiver's own error is
+    /// the map matching's), None outside the fixes. Across a gap from `t₀` to `t₁`, with
+    /// `a = t − t₀`, `b = t₁ − t`, `T = a + b`, two errors of the speed add up ([`imu_drift`]
+    /// fits a straight line to the IMU's drift, and the distance is scaled to the route's
+    /// length, which takes out any constant speed error):
+    /// * the fitted line's slope, of variance `V` from the fit, tilts the speed and puts the
+    ///   train `slope · a b / 2` off;
+    /// * the accelerometer's white noise, a random walk of the velocity of intensity `q`
+    ///   ([`VELOCITY_RANDOM_WALK`]), pinned at both ends in speed and in distance, leaves
+    ///   `q a b / √(12 T)` (the variance of an integrated Brownian bridge, itself pinned).
+    ///
+    /// Both grow with the square of the time in the middle: a survey that crossed a 5 km
+    /// tunnel at 15 m/s lies about half a metre off there, one that crossed 1.3 km a tenth.
+    pub fn imu_sigma_m(&self, t_ns: u64) -> Option<f64> {
+        let (first, last) = (self.matched.first()?.0, self.matched.last()?.0);
+        if t_ns < first || t_ns > last {
+            return None;
+        }
+        let i = self.gaps.partition_point(|g| g.to_ns < t_ns);
+        let Some(gap) = self.gaps.get(i).filter(|g| g.from_ns <= t_ns) else {
+            return Some(0.0);
+        };
+        let a = (t_ns - gap.from_ns) as f64 / 1e9;
+        let b = (gap.to_ns - t_ns) as f64 / 1e9;
+        let ab = a * b;
+        let span_s = (a + b).max(1e-9);
+        Some(
+            (gap.slope_variance * ab * ab / 4.0
+                + VELOCITY_RANDOM_WALK * VELOCITY_RANDOM_WALK * ab * ab / (12.0 * span_s))
+                .sqrt(),
+        )
     }
 
     /// Where the train was at `t` (the nearest step).
@@ -329,8 +393,9 @@ fn place_between(
     speed_change: &[f64],
     first: u64,
     steps: usize,
-) -> Vec<Option<Placed>> {
+) -> (Vec<Option<Placed>>, Vec<Bridge>) {
     let mut out = vec![None; steps];
+    let mut gaps = Vec::new();
     for w in matched.windows(2) {
         let ((t0, p0), (t1, p1)) = (w[0], w[1]);
         let legs = network.route(p0, p1);
@@ -345,21 +410,30 @@ fn place_between(
         // Distance travelled at each step since t0, by the speed.
         let dt_s = TIMELINE_STEP_NS as f64 / 1e9;
         let gap_s = (t1 - t0) as f64 / 1e9;
-        let v0 = motion.speed_at(t0).unwrap_or(0.0);
-        let v1 = motion.speed_at(t1).unwrap_or(0.0);
         let imu = gap_s > LONG_GAP_S && !motion.accel.is_empty();
+        // Across a long gap the IMU's velocity change, its drift a straight line in time
+        // fitted to the GNSS speeds either side.
+        let drift = imu.then(|| imu_drift(motion, speed_change, first, t0, t1));
+        if let Some(d) = drift {
+            gaps.push(Bridge {
+                from_ns: t0,
+                to_ns: t1,
+                slope_variance: d.slope_variance,
+            });
+        }
         let mut travelled = Vec::with_capacity(i1 - i0 + 1);
         let mut c = 0.0;
         for i in i0..=i1 {
             travelled.push(c);
             let t = first + i as u64 * TIMELINE_STEP_NS;
-            let v = if imu {
-                // The IMU's speed from v0, its drift removed so that it ends at v1.
-                let f = (i - i0) as f64 / (i1 - i0).max(1) as f64;
-                let raw_end = v0 + speed_change[i1] - speed_change[i0];
-                v0 + speed_change[i] - speed_change[i0] - f * (raw_end - v1)
-            } else {
-                motion.speed_at(t).unwrap_or(0.0)
+            let v = match drift {
+                Some(d) => {
+                    let since_s = (i - i0) as f64 * dt_s;
+                    speed_change.get(i).copied().unwrap_or(0.0)
+                        + d.at_t0_mps
+                        + d.slope_mps2 * since_s
+                }
+                None => motion.speed_at(t).unwrap_or(0.0),
             };
             c += v.max(0.0) * dt_s;
         }
@@ -373,7 +447,100 @@ fn place_between(
             out[i] = Some(walk(&legs, f * total));
         }
     }
-    out
+    (out, gaps)
+}
+
+/// The IMU's drift across a gap: the speed is `speed_change(t) + at_t0_mps + slope_mps2 (t −
+/// t₀)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Drift {
+    at_t0_mps: f64,
+    slope_mps2: f64,
+    /// Variance of `slope_mps2`, (m/s²)².
+    slope_variance: f64,
+}
+
+/// The line that turns the IMU's velocity change since `first` (`speed_change`, every
+/// [`TIMELINE_STEP_NS`]) into the speed across the gap from `t0` to `t1`: the least-squares
+/// fit of `GNSS speed − speed_change` over [`SPEED_FIT_S`] before `t0` and after `t1` (the
+/// accelerometer's bias is the slope), each side weighing the same. Pinned to one speed at
+/// each end instead, the receiver's noise there (0.02 m/s for a survey receiver) and the car
+/// body's vibration in the integrated force (a few cm/s at 1-2 Hz) tilted the whole gap's
+/// speed: in a tunnel of 5 km at 15 m/s, survey runs lay 1.4-3.7 m off in the middle. The
+/// slope's variance comes from the fit's residuals. With no speed on one side the line is
+/// pinned at the speeds at `t0` and `t1`, its slope as uncertain as
+/// [`PINNED_SPEED_SIGMA_MPS`] at each end makes it.
+fn imu_drift(motion: &Motion, speed_change: &[f64], first: u64, t0: u64, t1: u64) -> Drift {
+    let window_ns = (SPEED_FIT_S * 1e9) as u64;
+    let change_at = |t: u64| -> Option<f64> {
+        let k = ((t.checked_sub(first)?) as f64 / TIMELINE_STEP_NS as f64).round() as usize;
+        speed_change.get(k).copied()
+    };
+    // (t − t0 in s, GNSS speed − IMU change) on either side of the gap.
+    let side = |from: u64, to: u64| -> Vec<(f64, f64)> {
+        let lo = motion.speeds.partition_point(|(t, _)| *t < from);
+        let hi = motion.speeds.partition_point(|(t, _)| *t <= to);
+        motion.speeds[lo..hi]
+            .iter()
+            .filter_map(|&(t, v)| {
+                let c = change_at(t)?;
+                Some(((t as f64 - t0 as f64) / 1e9, v - c))
+            })
+            .collect()
+    };
+    let before = side(t0.saturating_sub(window_ns), t0);
+    let after = side(t1, t1.saturating_add(window_ns));
+    let gap_s = ((t1 - t0) as f64 / 1e9).max(1e-9);
+    let pinned = || {
+        let y0 = motion.speed_at(t0).unwrap_or(0.0) - change_at(t0).unwrap_or(0.0);
+        let y1 = motion.speed_at(t1).unwrap_or(0.0) - change_at(t1).unwrap_or(0.0);
+        Drift {
+            at_t0_mps: y0,
+            slope_mps2: (y1 - y0) / gap_s,
+            slope_variance: 2.0 * (PINNED_SPEED_SIGMA_MPS / gap_s).powi(2),
+        }
+    };
+    if before.len() < 2 || after.len() < 2 {
+        return pinned();
+    }
+    // Weighted least squares, y = a + b x, w = 1/n on each side.
+    let weighted = || {
+        let w = [1.0 / before.len() as f64, 1.0 / after.len() as f64];
+        [&before, &after]
+            .into_iter()
+            .zip(w)
+            .flat_map(|(points, w)| points.iter().map(move |&(x, y)| (w, x, y)))
+    };
+    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (w, x, y) in weighted() {
+        sw += w;
+        sx += w * x;
+        sy += w * y;
+        sxx += w * x * x;
+        sxy += w * x * y;
+    }
+    let det = sw * sxx - sx * sx;
+    if det.abs() < 1e-9 {
+        return pinned();
+    }
+    let slope = (sw * sxy - sx * sy) / det;
+    let at_t0 = (sy - slope * sx) / sw;
+    // The slope's variance, σ² Σ w² (x − x̄)² / (Σ w (x − x̄)²)², σ² from the residuals.
+    let mean_x = sx / sw;
+    let n = (before.len() + after.len()) as f64;
+    let (mut r2, mut num, mut den) = (0.0, 0.0, 0.0);
+    for (w, x, y) in weighted() {
+        let r = y - at_t0 - slope * x;
+        r2 += r * r;
+        num += w * w * (x - mean_x).powi(2);
+        den += w * (x - mean_x).powi(2);
+    }
+    let residual_variance = r2 / (n - 2.0).max(1.0);
+    Drift {
+        at_t0_mps: at_t0,
+        slope_mps2: slope,
+        slope_variance: residual_variance * num / (den * den).max(1e-300),
+    }
 }
 
 /// The place `d` metres along a route of legs.
@@ -497,12 +664,59 @@ mod tests {
         let later = timeline.at(18_000_000_000).unwrap();
         assert_eq!(later.track, 1);
         assert_eq!(later.dir, 1.0);
-        // 4 s after the fix at 8 s and 8 s before the one at 20 s: 4·8/12 s on the IMU
-        // alone; at a fix, none; outside the fixes, nothing to say.
-        let bridged = timeline.bridged_s(12_000_000_000).unwrap();
-        assert!((bridged - 32.0 / 12.0).abs() < 1e-9, "{bridged}");
-        assert_eq!(timeline.bridged_s(5_000_000_000), Some(0.0));
-        assert_eq!(timeline.bridged_s(26_000_000_000), None);
+        // 4 s after the fix at 8 s and 8 s before the one at 20 s, with exact speeds either
+        // side: only the accelerometer's noise, q·4·8/√(12·12); at a fix, none; outside the
+        // fixes, nothing to say.
+        let sigma = timeline.imu_sigma_m(12_000_000_000).unwrap();
+        let expected = VELOCITY_RANDOM_WALK * 32.0 / 144f64.sqrt();
+        assert!(
+            (sigma - expected).abs() < 1e-6,
+            "{sigma} against {expected}"
+        );
+        assert_eq!(timeline.imu_sigma_m(5_000_000_000), Some(0.0));
+        assert_eq!(timeline.imu_sigma_m(26_000_000_000), None);
+    }
+
+    /// A straight track of 7 km with a train at 15 m/s: fixes for 60 s, a tunnel of 340 s,
+    /// fixes again; the receiver's speeds alternate ±0.03 m/s around the truth and the one
+    /// just before the tunnel is high, the one just after low; the IMU reads 0.03 m/s² too
+    /// much.
+    fn noisy_portals() -> (Network, Motion) {
+        let points = (0..=700).map(|k| [10.0 * f64::from(k), 0.0]).collect();
+        let network = Network::from_tracks(
+            [48.0, 11.0],
+            vec![super::super::TrackLine::new("A".into(), points)],
+        );
+        let mut motion = Motion::default();
+        for k in (0..=60u64).chain(400..=460) {
+            let t = k * 1_000_000_000;
+            motion
+                .fixes
+                .push((t, network.to_geodetic((0, 15.0 * k as f64))));
+            let noise = if k % 2 == 0 { 0.03 } else { -0.03 };
+            motion.speeds.push((t, 15.0 + noise));
+        }
+        for k in 0..=46_000u64 {
+            motion.accel.push((k * 10_000_000, 0.03));
+        }
+        (network, motion)
+    }
+
+    #[test]
+    fn noisy_speeds_at_the_portals_do_not_tilt_a_long_tunnel() {
+        let (network, motion) = noisy_portals();
+        let timeline = Timeline::new(&network, &motion, 1.0);
+        // Pinned to the one speed at each end, the 0.06 m/s between them would tilt the
+        // speed and put the middle 0.06·340/8 = 2.6 m off.
+        let mid = timeline.at(230_000_000_000).unwrap();
+        let error = mid.along_m - 15.0 * 230.0;
+        assert!(error.abs() < 0.2, "{error} m off in the middle");
+        // The σ says what the fit leaves: the alternating speeds' scatter over 30 s on each
+        // side, and the accelerometer's noise.
+        let sigma = timeline.imu_sigma_m(230_000_000_000).unwrap();
+        let noise_only = VELOCITY_RANDOM_WALK * 170.0 * 170.0 / (12.0f64 * 340.0).sqrt();
+        assert!(sigma > noise_only && sigma < 2.0, "σ {sigma} m");
+        assert!(error.abs() < 2.0 * sigma, "{error} m off, σ {sigma} m");
     }
 
     /// One straight 3 km track over a summit: level to 1 000 m, +10 ‰ to 1 500 m, −10 ‰ to
