@@ -137,10 +137,14 @@ pub enum Command {
         /// The tunnel (no GNSS), from and to in m along A.
         #[arg(long, default_value = "600,1900", value_name = "FROM,TO")]
         tunnel_m: String,
-        /// Survey runs per route (A, B and A-X-B).
+        /// A station throat: a second crossover Y from B back to A, its switch on B this far
+        /// beyond the one where X joins B, m ("none": the one crossover).
+        #[arg(long, default_value = "20", value_name = "M|none")]
+        throat_m: String,
+        /// Survey runs per route (A, B, A-X-B and, with a throat, B-Y-A).
         #[arg(long, default_value_t = 2)]
         survey_runs: u32,
-        /// Test runs, in turn A-X-B, A, A-X-B, B.
+        /// Test runs, in turn A-X-B, A, B-Y-A (A-X-B without a throat), B.
         #[arg(long, default_value_t = 4)]
         test_runs: u32,
         /// Range of the cruising speed, m/s.

@@ -240,6 +240,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         switch_m,
         crossover_m,
         tunnel_m,
+        throat_m,
         survey_runs,
         test_runs,
         speed_mps,
@@ -265,6 +266,13 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         switch_m: *switch_m,
         crossover_m: *crossover_m,
         tunnel_m: pair("--tunnel-m", tunnel_m)?,
+        throat_m: if throat_m == "none" {
+            None
+        } else {
+            Some(throat_m.parse().map_err(|_| {
+                anyhow::anyhow!("--throat-m: {throat_m:?} is not a distance in m or none")
+            })?)
+        },
         survey_runs: *survey_runs,
         test_runs: *test_runs,
         speed_mps: pair("--speed-mps", speed_mps)?,

@@ -43,6 +43,10 @@ pub struct NetworkOptions {
     pub crossover_m: f64,
     /// The tunnel: from and to, m along A (the same stretch of B and of the crossover).
     pub tunnel_m: (f64, f64),
+    /// A station throat: a second crossover Y from B back to A whose switch on B lies this
+    /// far beyond the one where X joins B, m (a throat's switches lie 15-30 m apart); `None`
+    /// for the one crossover alone.
+    pub throat_m: Option<f64>,
     /// Survey runs per route (A, B, and A–crossover–B).
     pub survey_runs: u32,
     /// Test runs: in turn A–crossover–B, A, A–crossover–B, B.
@@ -101,6 +105,7 @@ impl Default for NetworkOptions {
             switch_m: 1200.0,
             crossover_m: 40.0,
             tunnel_m: (600.0, 1900.0),
+            throat_m: Some(20.0),
             survey_runs: 2,
             test_runs: 4,
             speed_mps: (12.0, 20.0),
@@ -146,6 +151,16 @@ impl NetworkOptions {
                 "the switch must be at least 200 m from either end of the {} m tracks, not at {} m",
                 self.length_m, self.switch_m
             ));
+        }
+        if let Some(t) = self.throat_m {
+            if !(5.0..=500.0).contains(&t)
+                || self.switch_m + 2.0 * self.crossover_m + t + 200.0 > self.length_m
+            {
+                return Err(format!(
+                    "the throat's second switch must lie 5 to 500 m beyond the first and the \
+                     second crossover 200 m from the tracks' end, not {t} m"
+                ));
+            }
         }
         let (a, b) = self.tunnel_m;
         if !(0.0 <= a && a < b && b <= self.length_m) {
@@ -221,8 +236,9 @@ impl NetworkOptions {
     }
 }
 
-/// The track IDs.
-pub const TRACK_IDS: [&str; 3] = ["A", "B", "X"];
+/// The track IDs: the parallel tracks A and B, the crossover X from A to B and the throat's
+/// crossover Y from B back to A.
+pub const TRACK_IDS: [&str; 4] = ["A", "B", "X", "Y"];
 
 /// A stretch of one track that a run drives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -267,6 +283,9 @@ pub struct NetworkInfo {
     pub track_length_m: Vec<f64>,
     /// Where the crossover leaves A and joins B: (m along A, m along B).
     pub switch_along_m: (f64, f64),
+    /// Where the throat's crossover Y leaves B and joins A: (m along B, m along A).
+    #[serde(default)]
+    pub throat_along_m: Option<(f64, f64)>,
     /// The tunnel, m along A.
     pub tunnel_m: (f64, f64),
     /// The runs.
@@ -283,6 +302,8 @@ struct Network {
     dipoles: Vec<Dipole>,
     earth_ut: Vec3,
     switch_on_b_m: f64,
+    /// Where Y leaves B and joins A, m (with a throat).
+    throat_m: Option<(f64, f64)>,
     grade: Grade,
     /// Whether `tracks.geojson` gives the rails' heights.
     heights: bool,
@@ -327,6 +348,26 @@ impl Network {
         let x = Path::resampled(&dense, f64::INFINITY);
         let end = x.pose(x.length_m()).0;
         let switch_on_b_m = nearest_along(&b, end);
+        // The throat: Y leaves B `throat_m` beyond X's end and bends over to A, the mirror
+        // of X.
+        let y = options.throat_m.map(|gap| {
+            let from_b = switch_on_b_m + gap;
+            let dense: Vec<[f64; 2]> = (0..=steps)
+                .map(|i| {
+                    let u = i as f64 * options.crossover_m / steps as f64;
+                    let p = b.offset_point(
+                        from_b + u,
+                        -options.spacing_m * smoothstep(u / options.crossover_m),
+                        0.0,
+                    );
+                    [p[0], p[1]]
+                })
+                .collect();
+            let y = Path::resampled(&dense, f64::INFINITY);
+            let start_on_a = nearest_along(&a, y.pose(0.0).0);
+            let join_on_a = nearest_along(&a, y.pose(y.length_m()).0);
+            (y, from_b, start_on_a, join_on_a)
+        });
         // Objects over a strip that holds both tracks: the same density per square metre as
         // the drive's road.
         let centre = options.spacing_m / 2.0;
@@ -349,12 +390,20 @@ impl Network {
             Some(g) => Grade::new(options.length_m, g, rng),
             None => Grade::level(),
         };
+        let mut tracks = vec![a, b, x];
+        let mut on_a_m = vec![0.0, 0.0, s0];
+        let throat_m = y.map(|(y, from_b, start_on_a, join_on_a)| {
+            tracks.push(y);
+            on_a_m.push(start_on_a);
+            (from_b, join_on_a)
+        });
         Network {
-            tracks: vec![a, b, x],
-            on_a_m: vec![0.0, 0.0, s0],
+            tracks,
+            on_a_m,
             dipoles,
             earth_ut: earth,
             switch_on_b_m,
+            throat_m,
             grade,
             heights: options.heights,
         }
@@ -630,10 +679,11 @@ impl Run<'_> {
             kind: kind.to_owned(),
             ..NetworkTruth::default()
         };
-        let switch = |st: &State| {
-            let track = self.track_of(st);
-            let on_a = self.network.on_a_m[track] + st.along_m;
-            track == 2 || on_a >= self.network.on_a_m[2]
+        // The first switch a run passes: X's on A, X's on B, or on a crossover.
+        let switch = |st: &State| match self.track_of(st) {
+            0 => st.along_m >= self.network.on_a_m[2],
+            1 => st.along_m >= self.network.switch_on_b_m,
+            _ => true,
         };
         for (i, st) in self.states.iter().enumerate() {
             if out.switch_unix_s.is_none() && switch(st) {
@@ -949,7 +999,7 @@ pub fn simulate_network(
         network.tracks[1].length_m(),
         network.tracks[2].length_m(),
     );
-    let routes = [
+    let mut routes = vec![
         vec![Leg {
             track: 0,
             from_m: 0.0,
@@ -978,6 +1028,26 @@ pub fn simulate_network(
             },
         ],
     ];
+    // Through the throat: B to Y's switch, Y, A from where Y joins it.
+    if let Some((from_b, join_on_a)) = network.throat_m {
+        routes.push(vec![
+            Leg {
+                track: 1,
+                from_m: 0.0,
+                to_m: from_b,
+            },
+            Leg {
+                track: 3,
+                from_m: 0.0,
+                to_m: network.tracks[3].length_m(),
+            },
+            Leg {
+                track: 0,
+                from_m: join_on_a,
+                to_m: la,
+            },
+        ]);
+    }
     let mut plan: Vec<(String, &'static str, Vec<Leg>)> = Vec::new();
     for _ in 0..options.survey_runs {
         for route in &routes {
@@ -985,15 +1055,21 @@ pub fn simulate_network(
             plan.push((format!("survey-{n:02}"), "survey", route.clone()));
         }
     }
+    // The third test run takes the throat's crossover where there is one.
+    let third = routes.get(3).unwrap_or(&routes[2]);
     for k in 0..options.test_runs as usize {
-        let route = [&routes[2], &routes[0], &routes[2], &routes[1]][k % 4];
+        let route = [&routes[2], &routes[0], third, &routes[1]][k % 4];
         plan.push((format!("test-{:02}", k + 1), "test", route.clone()));
     }
     let hz = f64::from(sim.array.sync_hz);
     let mut info = NetworkInfo {
-        tracks: TRACK_IDS.iter().map(|s| (*s).to_owned()).collect(),
-        track_length_m: vec![la, lb, lx],
+        tracks: TRACK_IDS[..network.tracks.len()]
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect(),
+        track_length_m: network.tracks.iter().map(Path::length_m).collect(),
         switch_along_m: (options.switch_m, network.switch_on_b_m),
+        throat_along_m: network.throat_m,
         tunnel_m: options.tunnel_m,
         runs: Vec::new(),
     };
@@ -1058,10 +1134,10 @@ pub fn simulate_network(
         let mut passing = Vec::new();
         if test_index.is_some() {
             for _ in 0..options.passing_trains {
-                // Met somewhere on A or B (not on the crossover), moving or standing.
+                // Met somewhere on A or B (not on a crossover), moving or standing.
                 let meet = (0..100)
                     .map(|_| run_rng.random_range(0..states.len()))
-                    .find(|&i| legs[states[i].leg].track != 2);
+                    .find(|&i| legs[states[i].leg].track < 2);
                 if let Some(meet) = meet {
                     passing.push(Passing::random(meet, &mut run_rng));
                 }
@@ -1172,6 +1248,45 @@ pub fn true_signature(
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn a_station_throat_puts_two_switches_on_b_twenty_metres_apart() {
+        let options = NetworkOptions::default();
+        let network = Network::new(&options, &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(network.tracks.len(), 4);
+        let (a, b, x, y) = (
+            &network.tracks[0],
+            &network.tracks[1],
+            &network.tracks[2],
+            &network.tracks[3],
+        );
+        let dist =
+            |p: [f64; 2], q: [f64; 2]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+        // X ends on B where its switch is; Y starts on B 20 m further and ends on A (within the
+        // 0.25 m steps the switches are found at).
+        let (from_b, join_on_a) = network.throat_m.unwrap();
+        assert!((from_b - network.switch_on_b_m - 20.0).abs() < 1e-9);
+        assert!(dist(x.pose(x.length_m()).0, b.pose(network.switch_on_b_m).0) < 0.2);
+        assert!(dist(y.pose(0.0).0, b.pose(from_b).0) < 0.2);
+        assert!(dist(y.pose(y.length_m()).0, a.pose(join_on_a).0) < 0.2);
+        // Y bends over as X does, the other way: its middle lies between the tracks.
+        let mid = y.pose(y.length_m() / 2.0).0;
+        let (to_a, to_b) = (
+            dist(mid, a.pose(nearest_along(a, mid)).0),
+            dist(mid, b.pose(nearest_along(b, mid)).0),
+        );
+        assert!(
+            (to_a - 2.0).abs() < 0.3 && (to_b - 2.0).abs() < 0.3,
+            "{to_a} {to_b}"
+        );
+        // Without a throat the network is A, B and X.
+        let plain = NetworkOptions {
+            throat_m: None,
+            ..NetworkOptions::default()
+        };
+        let network = Network::new(&plain, &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(network.tracks.len(), 3);
+    }
 
     #[test]
     fn the_traction_field_is_tens_of_micro_tesla_round_the_track_and_follows_the_load() {

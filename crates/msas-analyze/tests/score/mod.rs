@@ -106,7 +106,9 @@ pub fn pairs<'a>(
     })
 }
 
-/// Scores a run; `switch_travelled_m` is where the truth passes the switch.
+/// Scores a run; `switch_travelled_m` is where the truth passes its first switch. The track
+/// is scored from 50 m after it on, but for the first 50 m after each switch passed later
+/// (in a station throat the next switch lies 20 m on).
 pub fn score_run(
     network: &Network,
     rows: &[Row],
@@ -117,6 +119,12 @@ pub fn score_run(
     let mut errors = Vec::new();
     let mut within = 0usize;
     let mut right = 0usize;
+    let after = after_switch_m(network, truth);
+    let index = |t: &TruthRow| {
+        truth
+            .binary_search_by(|x| x.unix_time_s.total_cmp(&t.unix_time_s))
+            .unwrap_or(0)
+    };
     for (r, t) in pairs(rows, truth) {
         let e = error_m(network, r, t);
         if t.in_tunnel {
@@ -124,7 +132,8 @@ pub fn score_run(
             within += usize::from(e <= 2.0 * r.sigma_m);
             score.tunnel_errors.push((r.unix_time_s, e, r.sigma_m));
         }
-        if switch_travelled_m.is_some_and(|s| t.travelled_m >= s + 50.0) {
+        if switch_travelled_m.is_some_and(|s| t.travelled_m >= s + 50.0) && after[index(t)] >= 50.0
+        {
             score.after_switch_rows += 1;
             right += usize::from(track_right(network, r, t));
         }
