@@ -813,7 +813,24 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
             v_prev = v;
             d += v.abs() / hz;
         }
-        at = m.to_u;
+        // The profile reaches the end at `v0`: the last decimetre of braking down to
+        // standstill, so that the IMU feels every bit of the speed it loses (a stop that
+        // dropped the last 0.3 m/s in one sample left the IMU's integral 0.3 m/s above the
+        // truth for the whole dwell).
+        while v_prev.abs() > 0.0 {
+            let v = sign * (v_prev.abs() - accel / hz).max(0.0);
+            let (leg, along_m) = place(at + sign * d);
+            states.push(State {
+                leg,
+                along_m,
+                speed_mps: v,
+                accel_mps2: (v - v_prev) * hz,
+                odometer_m: 0.0,
+            });
+            v_prev = v;
+            d += v.abs() / hz;
+        }
+        at += sign * d;
         v_prev = 0.0;
         for _ in 0..(m.dwell_s * hz).round() as usize {
             states.push(still(at));
@@ -1402,5 +1419,12 @@ mod tests {
             assert!((moved - w[0].speed_mps / hz).abs() < 0.01, "{w:?}");
         }
         assert!((states.last().unwrap().along_m - 2500.0).abs() < 1e-9);
+        // And the accelerations, which the IMU feels, to the speeds: every stop brakes to 0
+        // (the IMU of a stop from 0.3 m/s in one sample kept 0.3 m/s).
+        let mut v = 0.0;
+        for st in &states {
+            v += st.accel_mps2 / hz;
+            assert!((v - st.speed_mps).abs() < 1e-9, "{v} against {st:?}");
+        }
     }
 }
