@@ -177,7 +177,11 @@ impl BenchArgs {
 }
 
 /// Simulates (once) and records a network into `dir`.
-fn scenario(dir: &Path, seed: u64, network_args: &[String]) -> Result<(NetworkInfo, Vec<PathBuf>)> {
+pub fn scenario(
+    dir: &Path,
+    seed: u64,
+    network_args: &[String],
+) -> Result<(NetworkInfo, Vec<PathBuf>)> {
     let sim = dir.join("sim");
     // A world simulated or recorded by another build, or with other arguments, is not this
     // one: the stamp names the builds and the arguments, and a stale world is made again.

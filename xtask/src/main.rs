@@ -1,6 +1,7 @@
 //! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
 
 mod bench;
+mod bench_placement;
 mod bench_track;
 mod cycles;
 mod docs;
@@ -48,6 +49,9 @@ cargo xtask <task>
                      the reversed leg, track after the switch, sigma's coverage, confident
                      errors, cold starts (from standstill too), another network's recording,
                      time per recorded hour
+  bench placement [--seeds 2,3,4] [--lengths-m 2500,10000]
+                     the survey runs' placement through the tunnel against the truth: the
+                     error in each tunnel's middle against the σ the map is given
   completions        shell completions (bash, zsh, fish) of the three binaries into
                      target/completions/
   man                man pages of the binaries and their subcommands into target/man/
@@ -90,6 +94,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "export", rest @ ..] => bench::export(rest),
         ["bench", "thesis"] => bench::thesis(),
         ["bench", "track", rest @ ..] => bench_track::track(rest),
+        ["bench", "placement", rest @ ..] => bench_placement::placement(rest),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),
