@@ -59,10 +59,14 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
         std::fs::remove_dir_all(&dir).unwrap();
     }
     std::fs::create_dir_all(&dir).unwrap();
+    // One crossover and no station throat: the suite's world stays the one its figures
+    // were taken on (the throat, with its two more survey runs, is `cargo xtask bench
+    // track`'s).
     let options = NetworkOptions {
         length_m: 1500.0,
         switch_m: 700.0,
         tunnel_m: (300.0, 1300.0),
+        throat_m: None,
         survey_runs: 2,
         test_runs: 2,
         ..NetworkOptions::default()
