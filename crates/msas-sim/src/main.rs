@@ -225,6 +225,16 @@ fn pair(name: &str, text: &str) -> anyhow::Result<(f64, f64)> {
 }
 
 /// A pair, or `None` for "none" and in the ideal world.
+/// A distance in m, or `none`.
+fn optional_m(name: &str, text: &str) -> anyhow::Result<Option<f64>> {
+    if text == "none" {
+        return Ok(None);
+    }
+    text.parse()
+        .map(Some)
+        .map_err(|_| anyhow::anyhow!("{name}: {text:?} is not a distance in m or none"))
+}
+
 fn optional_pair(name: &str, text: &str, ideal: bool) -> anyhow::Result<Option<(f64, f64)>> {
     if text == "none" || ideal {
         Ok(None)
@@ -266,13 +276,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         switch_m: *switch_m,
         crossover_m: *crossover_m,
         tunnel_m: pair("--tunnel-m", tunnel_m)?,
-        throat_m: if throat_m == "none" {
-            None
-        } else {
-            Some(throat_m.parse().map_err(|_| {
-                anyhow::anyhow!("--throat-m: {throat_m:?} is not a distance in m or none")
-            })?)
-        },
+        throat_m: optional_m("--throat-m", throat_m)?,
         survey_runs: *survey_runs,
         test_runs: *test_runs,
         speed_mps: pair("--speed-mps", speed_mps)?,
@@ -286,13 +290,7 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         } else {
             Some(pair("--stop-s", stop_s)?)
         },
-        reversal_m: if reversal_m == "none" {
-            None
-        } else {
-            Some(reversal_m.parse().map_err(|_| {
-                anyhow::anyhow!("--reversal-m: {reversal_m:?} is not a distance in m or none")
-            })?)
-        },
+        reversal_m: optional_m("--reversal-m", reversal_m)?,
         traction_a: optional_pair("--traction-a", traction_a, *ideal)?,
         dc_traction_a: optional_pair("--dc-traction-a", dc_traction_a, *ideal)?,
         receiver_sigma_m: optional_pair("--receiver-sigma-m", receiver_sigma_m, *ideal)?,

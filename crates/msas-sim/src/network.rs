@@ -786,7 +786,7 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
         states.push(still(0.0));
     }
     let mut at = 0.0;
-    let mut v_prev = 0.0;
+    let mut v_prev: f64 = 0.0;
     for m in moves {
         let sign = if m.to_u >= at { 1.0 } else { -1.0 };
         let length = (m.to_u - at).abs();
@@ -800,25 +800,18 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
             up.min(down).min(cruise)
         };
         let mut d = 0.0;
-        while d < length {
-            let v = sign * speed_at(d);
-            let (leg, along_m) = place(at + sign * d);
-            states.push(State {
-                leg,
-                along_m,
-                speed_mps: v,
-                accel_mps2: (v - v_prev) * hz,
-                odometer_m: 0.0,
-            });
-            v_prev = v;
-            d += v.abs() / hz;
-        }
-        // The profile reaches the end at `v0`: the last decimetre of braking down to
-        // standstill, so that the IMU feels every bit of the speed it loses (a stop that
-        // dropped the last 0.3 m/s in one sample left the IMU's integral 0.3 m/s above the
-        // truth for the whole dwell).
-        while v_prev.abs() > 0.0 {
-            let v = sign * (v_prev.abs() - accel / hz).max(0.0);
+        loop {
+            // Past `length` the profile is at `v0`: the last decimetre of braking down to
+            // standstill, so that the IMU feels every bit of the speed it loses (a stop that
+            // dropped the last 0.3 m/s in one sample left the IMU's integral 0.3 m/s above
+            // the truth for the whole dwell).
+            let v = if d < length {
+                sign * speed_at(d)
+            } else if v_prev.abs() > 0.0 {
+                sign * (v_prev.abs() - accel / hz).max(0.0)
+            } else {
+                break;
+            };
             let (leg, along_m) = place(at + sign * d);
             states.push(State {
                 leg,
