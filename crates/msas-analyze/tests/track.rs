@@ -18,11 +18,11 @@ use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
 
 mod score;
-use score::{convergence_m, error_m, pairs, score_run, TruthRow};
+use score::{after_switch_m, convergence_m, error_m, pairs, score_run, TruthRow};
 
-/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 28 of 30 hold on this
-/// world now (scored by the strict oracle; over the benchmark's 210 starts 206 hold). The
-/// floor is 26: 30 starts tell a rate to about ±5 %.
+/// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 24 of 26 hold on this
+/// world now (scored by the strict oracle; over the benchmark's 77 starts 75 hold). The
+/// floor is 0.85: 26 starts tell a rate to about ±5 %.
 const COLD_START_FLOOR: f64 = 0.85;
 
 struct Scenario {
@@ -30,7 +30,8 @@ struct Scenario {
     tests: Vec<(PathBuf, NetworkTruth)>,
 }
 
-/// A 1.5 km network (a 1 km tunnel, the switch at 700 m), recorded and mapped: test-01
+/// A 1.5 km network (a 1 km tunnel, the switch at 700 m, a station throat's second
+/// crossover 20 m beyond it), recorded and mapped: test-01
 /// drives A-X-B and stops in the tunnel, test-02 drives A, stops in the tunnel, stops
 /// beyond its east portal and backs 650 m into it. Simulated once for every test.
 fn scenario() -> &'static Scenario {
@@ -59,14 +60,13 @@ fn simulated(sim_options: &SimOptions) -> Scenario {
         std::fs::remove_dir_all(&dir).unwrap();
     }
     std::fs::create_dir_all(&dir).unwrap();
-    // One crossover and no station throat: the suite's world stays the one its figures
-    // were taken on (the throat, with its two more survey runs, is `cargo xtask bench
-    // track`'s).
+    // The simulator's default station throat (a second crossover Y, 20 m beyond X's
+    // switch, mapped by survey runs of its own) stays in: on it the train leaving the
+    // tunnel's stop was once lost (the window's history bent at the stop).
     let options = NetworkOptions {
         length_m: 1500.0,
         switch_m: 700.0,
         tunnel_m: (300.0, 1300.0),
-        throat_m: None,
         survey_runs: 2,
         test_runs: 2,
         ..NetworkOptions::default()
@@ -324,11 +324,27 @@ fn passing_a_switch_the_filter_stays_locked_while_it_tells_the_tracks_apart() {
         let e = error_m(&network, r, t);
         assert!(e < 2.0, "{e:.2} m off at the switch: {r:?} against {t:?}");
     }
-    // 50 m on the branch is named.
-    let named = pairs(&rows, &truth)
-        .filter(|(_, t)| (switch + 50.0..switch + 100.0).contains(&t.travelled_m))
-        .all(|(r, t)| r.track_id.as_deref() == Some(network.tracks[t.track].id.as_str()));
-    assert!(named, "the track is not named 50 m past the switch");
+    // From 50 m past each switch (the crossover's, then the throat's on B, which the
+    // train passes straight) the track is named, for 50 m.
+    let after = after_switch_m(&network, &truth);
+    let since: std::collections::HashMap<i64, f64> = (truth.iter().zip(&after))
+        .map(|(t, a)| ((t.unix_time_s * 10.0).round() as i64, *a))
+        .collect();
+    let judged: Vec<_> = pairs(&rows, &truth)
+        .filter(|(_, t)| t.travelled_m > switch)
+        .filter(|(_, t)| {
+            let a = since[&((t.unix_time_s * 10.0).round() as i64)];
+            (50.0..100.0).contains(&a)
+        })
+        .collect();
+    assert!(judged.len() >= 20, "{} rows named", judged.len());
+    for (r, t) in judged {
+        assert_eq!(
+            r.track_id.as_deref(),
+            Some(network.tracks[t.track].id.as_str()),
+            "the track is not named 50 m past a switch: {r:?} against {t:?}"
+        );
+    }
 }
 
 /// A cold start (no GNSS) at truth row `k`, tracked over the next 250 m travelled: the
@@ -470,12 +486,10 @@ fn sigma_covers_the_error_without_a_floor() {
     eprintln!("σ covers 1σ/2σ/3σ {shares:.3?} of {n} rows");
     // The ranges are 60-76 / 90-98 / ≥ 99 %: what a Gaussian error with this σ
     // would give. On the world with every effect of the railway (another survey vehicle,
-    // an ordinary receiver, grade, play, roll, passing trains) the σ errs on the safe side:
-    // this world gives 90 / 100 / 100 % and the three of `cargo xtask bench track` 84 / 99 /
-    // 99.8 % (the spread frozen at a stop, and the placement σ of a map from two runs,
-    // whose single difference per stretch overstates it as often as not). Held here: never
-    // overconfident (2σ ≥ 90 %, 3σ ≥ 99 %), and not so wide that it says nothing (1σ at
-    // most 92 %).
+    // an ordinary receiver, grade, play, roll, passing trains, the station throat) this
+    // world gives 73 / 97.5 / 99.8 % and the three of `cargo xtask bench track` 71 / 97 /
+    // 99.8 %. Held here: never overconfident (2σ ≥ 90 %, 3σ ≥ 99 %), and not so wide that
+    // it says nothing (1σ at most 92 %).
     assert!((0.60..=0.92).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
     assert!(shares.1 >= 0.90, "1σ/2σ/3σ {shares:.3?}");
     assert!(shares.2 >= 0.99, "1σ/2σ/3σ {shares:.3?}");

@@ -1325,6 +1325,22 @@ impl<'a> Filter<'a> {
         }
     }
 
+    /// The IMU's forward force error the particles hold (their weighted mean of bias and
+    /// gradient terms), m/s²; 0 without particles.
+    fn force_error_mps2(&self) -> f64 {
+        let (mut e, mut w) = (0.0, 0.0);
+        for p in &self.particles {
+            let wp = p.log_w.exp();
+            e += wp * (p.bias_mps2 + grade_accel(self.network, self.has_heights, p));
+            w += wp;
+        }
+        if w > 0.0 {
+            e / w
+        } else {
+            0.0
+        }
+    }
+
     /// What the gradient adds to the IMU's forward force beyond what its bias holds, where
     /// the particles are (their weighted mean of [`grade_accel`]), m/s².
     fn grade_force_mps2(&self) -> f64 {
@@ -1915,6 +1931,7 @@ fn track_unguarded(
                     bias = raw;
                 }
                 if !was_standing {
+                    rebase_at_stop(&mut bins, filter.force_error_mps2(), moving_s);
                     for p in &mut filter.particles {
                         p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
                     }
@@ -2268,6 +2285,26 @@ const STILL_GNSS_VETO_S: f64 = 1.5;
 /// is as strong as the simulator's TRAIN world (0.09 µT RMS) a standing train is not told
 /// from a slow one by the field, and the filter goes on with its speed's random walk.
 const STILL_FIELD_UT: f64 = 0.04;
+
+/// The window's IMU history made to hold the force error the particles believed until the
+/// train stopped (`error_mps2`, their bias and gradient terms), as the stop measures the bias
+/// afresh and their hypotheses start again from it.
+///
+/// A bin's place behind the newest is `v·τ − a + e·m2`: the speed now, the IMU's velocity
+/// change since the bin and the particle's force error `e` over the time spent moving since.
+/// Before the stop that error was the old bias's and the gradient's since the last stop
+/// (on the suite's world 0.06 m/s² where the train stops on a 0.6 % grade), after it the new
+/// bias's: a window reaching back over the stop, placed with the new error alone, bent
+/// its bins before the stop, and the particles that bent them back were the ones too slow
+/// by that much: leaving the stop, every one of them lagged the train by 0.05 m/s more
+/// each second. So each older bin's velocity change takes the old error in, and its moving
+/// time stops at the stop's, so that the new error acts on what comes after only.
+fn rebase_at_stop(bins: &mut Bins, error_mps2: f64, moving_at_stop_s: f64) {
+    for b in bins.iter_mut() {
+        b.u_mps += error_mps2 * (moving_at_stop_s - b.moving_s);
+        b.moving_s = moving_at_stop_s;
+    }
+}
 
 /// Whether the train stands: the IMU's vibration and the field's change over the last bins.
 #[derive(Debug)]
@@ -2676,6 +2713,83 @@ mod tests {
                 "{off_m} m off"
             );
         }
+    }
+
+    /// Bins of a train that brakes at 0.6 m/s² from 8 m/s to a stop, stands 20 s and
+    /// leaves at 0.6 m/s² for 10 s, with its true distance to the end of each bin; the IMU
+    /// reads the acceleration plus `error_before_mps2` until the stop and exactly after it
+    /// (the stop measured its bias), and the stop's `rebase_at_stop` runs where `rebase`.
+    fn stop_and_go(error_before_mps2: f64, rebase: bool) -> (Bins, Vec<f64>) {
+        let dt_s = BIN_NS as f64 / 1e9;
+        let (brake, stand, leave) = (
+            (8.0 / 0.6 / dt_s).round() as usize,
+            (20.0 / dt_s) as usize,
+            (10.0 / dt_s) as usize,
+        );
+        let (mut bins, mut x_m) = (Bins::new(), Vec::new());
+        let (mut v, mut x, mut u, mut moving_s) = (8.0f64, 0.0, 0.0, 0.0);
+        for k in 0..brake + stand + leave {
+            let (accel, error, moving) = if k < brake {
+                (-0.6, error_before_mps2, true)
+            } else if k < brake + stand {
+                (0.0, 0.0, false)
+            } else {
+                (0.6, 0.0, true)
+            };
+            if k == brake && rebase {
+                rebase_at_stop(&mut bins, error_before_mps2, moving_s);
+            }
+            v = (v + accel * dt_s).max(0.0);
+            x += v * dt_s;
+            u += (accel + error) * dt_s;
+            if moving {
+                moving_s += dt_s;
+            }
+            bins.push_back(Bin {
+                t_s: k as f64 * dt_s,
+                u_mps: u,
+                moving_s,
+                norm: vec![0.0],
+            });
+            x_m.push(x);
+        }
+        (bins, x_m)
+    }
+
+    /// The largest error of a 50 m window's bins placed behind the train leaving the stop
+    /// (its speed and force error known), m.
+    fn worst_window_place_m(bins: &Bins, x_m: &[f64]) -> f64 {
+        let v_now = 6.0;
+        let w = super::window(bins, v_now, 50.0, 1, &[None]).unwrap();
+        let dt_s = BIN_NS as f64 / 1e9;
+        let now_s = bins.back().unwrap().t_s;
+        let newest_m = *x_m.last().unwrap();
+        let mut worst = 0.0f64;
+        for ((tau, a), m2) in w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2) {
+            // The filter stands at the end of the newest bin, `tau` after the bin's time.
+            let k = ((now_s + dt_s / 2.0 - tau) / dt_s).round() as usize;
+            let back_m = v_now * tau - a + 0.0 * m2;
+            worst = worst.max((back_m - (newest_m - x_m[k])).abs());
+        }
+        worst
+    }
+
+    #[test]
+    fn a_window_reaching_back_over_a_stop_keeps_the_force_error_believed_before_it() {
+        // The stop measured the bias afresh; before it the IMU's force was 0.06 m/s² off
+        // (the old bias and the gradient where the train stopped).
+        let (bins, x_m) = stop_and_go(0.06, true);
+        let worst = worst_window_place_m(&bins, &x_m);
+        // As well placed as the window of an IMU that was never off (whose 0.17 m are the
+        // bins' 50 ms at up to 6 m/s).
+        let (exact_bins, exact_x_m) = stop_and_go(0.0, false);
+        let exact = worst_window_place_m(&exact_bins, &exact_x_m);
+        assert!(exact < 0.2, "the error-free window lay {exact} m off");
+        assert!((worst - exact).abs() < 1e-3, "{worst} m against {exact} m");
+        // Without the rebase, the old error bends the bins before the stop by metres.
+        let (bins, x_m) = stop_and_go(0.06, false);
+        let bent = worst_window_place_m(&bins, &x_m);
+        assert!(bent > 1.5, "the bins before the stop lay only {bent} m off");
     }
 
     #[test]

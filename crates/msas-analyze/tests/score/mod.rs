@@ -192,7 +192,7 @@ pub const UNDECIDED_AFTER_SWITCH_M: f64 = 50.0;
 
 /// Per truth row, the distance travelled since the train last passed a junction (onto
 /// another track or past a switch on its own), m; infinite before the first.
-fn after_switch_m(network: &Network, truth: &[TruthRow]) -> Vec<f64> {
+pub fn after_switch_m(network: &Network, truth: &[TruthRow]) -> Vec<f64> {
     let mut last = f64::NEG_INFINITY;
     let mut out = Vec::with_capacity(truth.len());
     for (i, t) in truth.iter().enumerate() {
