@@ -487,7 +487,7 @@ fn sigma_covers_the_error_without_a_floor() {
     // The ranges are 60-76 / 90-98 / ≥ 99 %: what a Gaussian error with this σ
     // would give. On the world with every effect of the railway (another survey vehicle,
     // an ordinary receiver, grade, play, roll, passing trains, the station throat) this
-    // world gives 73 / 97.5 / 99.8 % and the three of `cargo xtask bench track` 71 / 97 /
+    // world gives 73 / 97.5 / 99.8 % and the three of `cargo xtask bench track` 68 / 97 /
     // 99.8 %. Held here: never overconfident (2σ ≥ 90 %, 3σ ≥ 99 %), and not so wide that
     // it says nothing (1σ at most 92 %).
     assert!((0.60..=0.92).contains(&shares.0), "1σ/2σ/3σ {shares:.3?}");
