@@ -176,6 +176,9 @@ const NOISE_SMOOTHING: f64 = 0.02;
 /// The map's run-to-run spread is taken as its RMS over this many metres either side of a
 /// cell: two or three runs give one cell's spread with one or two degrees of freedom.
 const SPREAD_SMOOTHING_M: f64 = 2.0;
+/// Map cells per tile of the inverse variances' table, which is rebuilt tile by tile where
+/// the particles score (128 m at the map's 0.25 m).
+const TILE_CELLS: usize = 512;
 /// The inverse variances are rebuilt at most once per this many updates (30 m).
 const REBUILD_UPDATES: u32 = 10;
 /// Below this weight a hypothesis dies.
@@ -483,8 +486,13 @@ struct Filter<'a> {
     /// Per map sensor, the variance of what neither the noise nor the map's spread holds,
     /// µT² ([`Filter::learn_noise`]).
     model_var: [f64; MAX_SENSORS],
-    /// The `model_var` that [`Filter::inv_var`] was built with.
+    /// The `model_var` that [`Filter::inv_var`] is built with (tile by tile, where the
+    /// particles score: [`Filter::refresh_tiles`]).
     built_var: [f64; MAX_SENSORS],
+    /// The table's generation: it moves on when `built_var` does.
+    generation: u32,
+    /// Per track, per tile of [`TILE_CELLS`]: the generation its rows were built for.
+    tile_built: Vec<Vec<u32>>,
     /// Per track, in the map's layout: the variance of a measured bin around the map's
     /// mean but for the model's error, µT² (noise and the map's spread).
     base_var: Vec<Vec<f32>>,
@@ -509,6 +517,27 @@ fn grade_accel(network: &Network, has_heights: bool, p: &Particle) -> f64 {
 /// The gradient ahead of particle `p`'s vehicle (its orientation's), rise per metre.
 fn grade_ahead(network: &Network, p: &Particle) -> f64 {
     p.dir * network.tracks[p.track].grade(p.along_m)
+}
+
+/// ln x for a positive, finite, normal `x` (a variance), to within 2·10⁻⁷ of `f32::ln`, in
+/// arithmetic alone and without a branch, so that a loop over the whole map's cells runs
+/// on vectors: the table of inverse variances is rebuilt whenever a sensor's model error
+/// moves, and on the 10 km network the library's `logf` of every cell took a quarter of
+/// the tracker's time.
+///
+/// `x = 2^e · m` with `m` in [√½, √2), and `ln m = 2 atanh t`, `t = (m − 1)/(m + 1)`,
+/// |t| ≤ 0.172, by its series to t⁹ (the first term left out is below 10⁻⁹).
+fn ln_of_variance(x: f32) -> f32 {
+    debug_assert!((f32::MIN_POSITIVE..f32::INFINITY).contains(&x), "{x}");
+    const SQRT_HALF_BITS: i32 = 0x3f35_04f3;
+    let bits = x.to_bits() as i32;
+    let e = (bits - SQRT_HALF_BITS) >> 23;
+    let m = f32::from_bits((bits - (e << 23)) as u32);
+    let t = (m - 1.0) / (m + 1.0);
+    let t2 = t * t;
+    let series =
+        t * (2.0 + t2 * (2.0 / 3.0 + t2 * (2.0 / 5.0 + t2 * (2.0 / 7.0 + t2 * (2.0 / 9.0)))));
+    e as f32 * std::f32::consts::LN_2 + series
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -593,6 +622,8 @@ impl<'a> Filter<'a> {
             noise_var,
             model_var,
             built_var: model_var,
+            generation: 0,
+            tile_built: Vec::new(),
             base_var: Vec::new(),
             updates_since_build: 0,
             inv_var: Vec::new(),
@@ -603,7 +634,17 @@ impl<'a> Filter<'a> {
             .iter()
             .map(|b| vec![0.0; 2 * b.len()])
             .collect();
+        let n = filter.sensors.max(1);
+        filter.tile_built = (filter.base_var.iter())
+            .map(|b| vec![0; (b.len() / n).div_ceil(TILE_CELLS)])
+            .collect();
         filter.build_inv_var();
+        // Once all of it: later rebuilds go where the particles are.
+        for track in 0..filter.tile_built.len() {
+            for tile in 0..filter.tile_built[track].len() {
+                filter.build_tile(track, tile);
+            }
+        }
         filter
     }
 
@@ -644,25 +685,70 @@ impl<'a> Filter<'a> {
         tables
     }
 
-    /// [`Filter::inv_var`] from [`Filter::base_var`] and each sensor's model error.
+    /// [`Filter::inv_var`] from [`Filter::base_var`] and each sensor's model error as it is
+    /// now: every tile is stale, and built again where particles score next.
     fn build_inv_var(&mut self) {
-        let n = self.sensors;
+        self.built_var = self.model_var;
+        self.generation = self.generation.wrapping_add(1);
+    }
+
+    /// One tile of [`Filter::inv_var`] built for [`Filter::built_var`].
+    fn build_tile(&mut self, track: usize, tile: usize) {
+        let n = self.sensors.max(1);
         let model: Vec<f32> = (0..n)
-            .map(|k| self.model_var[k.min(MAX_SENSORS - 1)] as f32)
+            .map(|k| self.built_var[k.min(MAX_SENSORS - 1)] as f32)
             .collect();
-        for (base, inv) in self.base_var.iter().zip(&mut self.inv_var) {
-            for (b, i) in base
-                .chunks_exact(n.max(1))
-                .zip(inv.chunks_exact_mut(2 * n.max(1)))
-            {
-                let (i, log_i) = i.split_at_mut(n);
-                for (((b, i), log_i), m) in b.iter().zip(i).zip(log_i).zip(&model) {
-                    *i = 1.0 / (b + m);
-                    *log_i = i.ln();
+        let (base, inv) = (&self.base_var[track], &mut self.inv_var[track]);
+        let cells = base.len() / n;
+        let (lo, hi) = (tile * TILE_CELLS, ((tile + 1) * TILE_CELLS).min(cells));
+        if lo >= hi {
+            return;
+        }
+        for (b, i) in base[lo * n..hi * n]
+            .chunks_exact(n)
+            .zip(inv[2 * lo * n..2 * hi * n].chunks_exact_mut(2 * n))
+        {
+            let (i, log_i) = i.split_at_mut(n);
+            for (((b, i), log_i), m) in b.iter().zip(i).zip(log_i).zip(&model) {
+                // A noise variance and a spread: positive and finite already.
+                let var = (b + m).clamp(f32::MIN_POSITIVE, f32::MAX);
+                *i = 1.0 / var;
+                *log_i = -ln_of_variance(var);
+            }
+        }
+        self.tile_built[track][tile] = self.generation;
+    }
+
+    /// Builds the stale tiles of [`Filter::inv_var`] that window `w` reaches behind any
+    /// particle (where [`Filter::placed_rows`] will look): a rebuild of the whole network's
+    /// table at each change of a model error took a quarter of the tracker's time on the
+    /// 10 km network, for the few hundred metres the particles see.
+    fn refresh_tiles(&mut self, w: &Window) {
+        let spacing = self.map.file.spacing_m;
+        let mut stale: Vec<(usize, usize)> = Vec::new();
+        for p in &self.particles {
+            let grade = grade_accel(self.network, self.has_heights, p);
+            let bins = w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2);
+            for ((tau, a), m2) in bins.take(MAX_WINDOW_BINS) {
+                // As `placed_rows` places the bin.
+                let back = p.speed_mps * tau - a + (p.bias_mps2 + grade) * m2;
+                let (track, along) = self.place_of(p, p.along_m - p.dir * back);
+                let cell = (along / spacing).round();
+                if cell.is_nan() || cell < 0.0 {
+                    continue;
+                }
+                let tile = cell as usize / TILE_CELLS;
+                let old = self.tile_built[track]
+                    .get(tile)
+                    .is_some_and(|&g| g != self.generation);
+                if old && !stale.contains(&(track, tile)) {
+                    stale.push((track, tile));
                 }
             }
         }
-        self.built_var = self.model_var;
+        for (track, tile) in stale {
+            self.build_tile(track, tile);
+        }
     }
 
     fn step(&mut self, accel_mps2: f64, dt_s: f64) {
@@ -1014,6 +1100,7 @@ impl<'a> Filter<'a> {
     }
 
     fn magnetic_update(&mut self, w: &Window) {
+        self.refresh_tiles(w);
         let scores: Vec<Option<(f64, f64)>> = {
             let this = &*self;
             let work = |ps: &[Particle]| -> Vec<Option<(f64, f64)>> {
@@ -2713,6 +2800,43 @@ mod tests {
                 "{off_m} m off"
             );
         }
+    }
+
+    #[test]
+    fn a_changed_model_error_reaches_the_rows_the_particles_score() {
+        let map = map((0.1, 0.0, 0.0));
+        let mut filter = Filter::new(&map, 100, 1, 0.25);
+        filter.particles = vec![particle(200.0)];
+        let n = filter.sensors;
+        let row = |f: &Filter, x: f64| f.row(&particle(x), x).unwrap().1.to_vec();
+        let before_far = row(&filter, 10.0);
+        filter.model_var = [0.5; MAX_SENSORS];
+        filter.build_inv_var();
+        filter.refresh_tiles(&window(200.0, |_, _| 0.0));
+        // Where the window lies behind the particle: the new model error.
+        for x in [171.0, 185.0, 200.0] {
+            let cell = (x / CELL_M).round() as usize;
+            let iv = row(&filter, x);
+            for k in 0..n {
+                let var = filter.base_var[0][cell * n + k] + 0.5;
+                assert!((iv[k] - 1.0 / var).abs() < 1e-6, "{x} m, sensor {k}");
+                assert!((iv[n + k] + var.ln()).abs() < 1e-6, "{x} m, sensor {k}");
+            }
+        }
+        // 190 m away, no particle scores: built when one does.
+        assert_eq!(row(&filter, 10.0), before_far);
+    }
+
+    #[test]
+    fn the_variances_logarithm_is_the_librarys_to_float_precision() {
+        let mut worst = 0.0f32;
+        let mut x = f32::MIN_POSITIVE;
+        while x < 1e38 {
+            let (ours, theirs) = (ln_of_variance(x), x.ln());
+            worst = worst.max((ours - theirs).abs() / theirs.abs().max(1.0));
+            x *= 1.000_37;
+        }
+        assert!(worst < 2e-7, "{worst}");
     }
 
     /// Bins of a train that brakes at 0.6 m/s² from 8 m/s to a stop, stands 20 s and
