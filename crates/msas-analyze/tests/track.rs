@@ -21,7 +21,7 @@ mod score;
 use score::{after_switch_m, convergence_m, error_m, pairs, score_run, TruthRow};
 
 /// See `a_cold_start_without_gnss_holds_within_5_m_after_200_m`: 24 of 26 hold on this
-/// world now (scored by the strict oracle; over the benchmark's 77 starts 75 hold). The
+/// world now (scored by the strict oracle; over the benchmark's 77 starts 74 hold). The
 /// floor is 0.85: 26 starts tell a rate to about ±5 %.
 const COLD_START_FLOOR: f64 = 0.85;
 
