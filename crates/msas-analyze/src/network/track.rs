@@ -520,10 +520,9 @@ fn grade_ahead(network: &Network, p: &Particle) -> f64 {
 }
 
 /// ln x for a positive, finite, normal `x` (a variance), to within 2·10⁻⁷ of `f32::ln`, in
-/// arithmetic alone and without a branch, so that a loop over the whole map's cells runs
-/// on vectors: the table of inverse variances is rebuilt whenever a sensor's model error
-/// moves, and on the 10 km network the library's `logf` of every cell took a quarter of
-/// the tracker's time.
+/// arithmetic alone (no library call) for the table of inverse variances. What made the
+/// table cheap was building it only where particles score ([`Filter::refresh_tiles`]):
+/// this series alone left the whole-network rebuild about as costly as `logf`'s.
 ///
 /// `x = 2^e · m` with `m` in [√½, √2), and `ln m = 2 atanh t`, `t = (m − 1)/(m + 1)`,
 /// |t| ≤ 0.172, by its series to t⁹ (the first term left out is below 10⁻⁹).
@@ -538,6 +537,22 @@ fn ln_of_variance(x: f32) -> f32 {
     let series =
         t * (2.0 + t2 * (2.0 / 3.0 + t2 * (2.0 / 5.0 + t2 * (2.0 / 7.0 + t2 * (2.0 / 9.0)))));
     e as f32 * std::f32::consts::LN_2 + series
+}
+
+/// Where a window's bin lies on particle `p`'s track at `speed_mps`, m: behind it by the
+/// speed now times `tau_s`, less the IMU's velocity change since (`a_m`), plus the
+/// particle's force error (its bias and `grade_mps2`), which acted while it moved
+/// (`moving_s2`). [`Filter::placed_rows`] and [`Filter::refresh_tiles`] both place by it.
+fn bin_along_m(
+    p: &Particle,
+    speed_mps: f64,
+    grade_mps2: f64,
+    tau_s: f64,
+    a_m: f64,
+    moving_s2: f64,
+) -> f64 {
+    let back = speed_mps * tau_s - a_m + (p.bias_mps2 + grade_mps2) * moving_s2;
+    p.along_m - p.dir * back
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -730,9 +745,8 @@ impl<'a> Filter<'a> {
             let grade = grade_accel(self.network, self.has_heights, p);
             let bins = w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2);
             for ((tau, a), m2) in bins.take(MAX_WINDOW_BINS) {
-                // As `placed_rows` places the bin.
-                let back = p.speed_mps * tau - a + (p.bias_mps2 + grade) * m2;
-                let (track, along) = self.place_of(p, p.along_m - p.dir * back);
+                let x = bin_along_m(p, p.speed_mps, grade, *tau, *a, *m2);
+                let (track, along) = self.place_of(p, x);
                 let cell = (along / spacing).round();
                 if cell.is_nan() || cell < 0.0 {
                     continue;
@@ -1005,10 +1019,7 @@ impl<'a> Filter<'a> {
         let mut used = 0;
         let bins = (w.tau_s.iter().zip(&w.a_m).zip(&w.moving_s2).zip(meas)).take(MAX_WINDOW_BINS);
         for (((tau, a), m2), m) in bins {
-            // The distance behind: the speed now, the IMU's velocity change (the window's
-            // term) and the particle's own bias hypothesis, which acted while it moved.
-            let back = speed_mps * tau - a + (p.bias_mps2 + grade) * m2;
-            let x = p.along_m - p.dir * back;
+            let x = bin_along_m(p, speed_mps, grade, *tau, *a, *m2);
             // A window that reaches behind a buffer stop is not the train's: matched on its
             // part on the track alone, it would fit better the fewer bins it had left.
             if self.beyond_buffer_stop(self.place_of(p, x)) {
