@@ -276,6 +276,31 @@ impl Map {
         }
         Ok(Map { file, mean, spread })
     }
+
+    /// The map's sensors ([`Map::load`] checked that every name parses).
+    pub fn sensor_ids(&self) -> Result<Vec<SensorId>> {
+        (self.file.sensors.iter())
+            .map(|k| {
+                SensorId::parse(k)
+                    .ok_or_else(|| Error::Input(format!("map sensor {k:?} is not a sensor name")))
+            })
+            .collect()
+    }
+
+    /// For each map sensor, the one mounted where it would be with the array turned round
+    /// (the same family, the lateral offset of the other sign, within 2 cm): it measures
+    /// that sensor's field when the train runs against the track's direction.
+    pub fn mirror(&self) -> Result<Vec<Option<usize>>> {
+        let sensors = self.sensor_ids()?;
+        let lateral = &self.file.lateral_m;
+        Ok((0..sensors.len())
+            .map(|k| {
+                (0..sensors.len()).find(|&j| {
+                    sensors[j].family == sensors[k].family && (lateral[j] + lateral[k]).abs() < 0.02
+                })
+            })
+            .collect())
+    }
 }
 
 /// What `map` is asked.

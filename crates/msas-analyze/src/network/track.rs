@@ -31,6 +31,7 @@ use std::path::{Path, PathBuf};
 
 use msas_mcap::messages::LocationFix;
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
+use msas_mcap::ArrayConfig;
 use rand::{RngExt as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -39,7 +40,7 @@ use serde::{Deserialize, Serialize};
 use super::field::FieldFilter;
 use super::map::Map;
 use super::{Network, STANDARD_GRAVITY_MPS2};
-use crate::core::calfile::CalibrationFile;
+use crate::core::calfile::{CalibrationFile, SensorCalibration};
 use crate::core::geo::LatLon;
 use crate::core::kinds::{Family, SensorId};
 use crate::core::samples::open_recording;
@@ -1829,20 +1830,7 @@ fn track_unguarded(
     let array = recording.array_config()?.unwrap_or_default();
     let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &present)?;
     // Every name parses (Map::load checked it): no sensor takes another's column.
-    let map_sensors: Vec<SensorId> = (map.file.sensors.iter())
-        .map(|k| {
-            SensorId::parse(k)
-                .ok_or_else(|| Error::Input(format!("map sensor {k:?} is not a sensor name")))
-        })
-        .collect::<Result<_>>()?;
-    let lateral = &map.file.lateral_m;
-    // For each map sensor k: which measured sensor feeds it going forward and backward.
-    let mirror_of = |k: usize| {
-        (0..map_sensors.len()).find(|&j| {
-            map_sensors[j].family == map_sensors[k].family && (lateral[j] + lateral[k]).abs() < 0.02
-        })
-    };
-    let mirror: Vec<Option<usize>> = (0..map_sensors.len()).map(mirror_of).collect();
+    let map_sensors = map.sensor_ids()?;
     let slot: HashMap<String, usize> = map_sensors
         .iter()
         .enumerate()
@@ -1856,7 +1844,7 @@ fn track_unguarded(
             map.file.sensors.join(", ")
         )));
     }
-    let cal: Vec<Option<crate::core::calfile::SensorCalibration>> = map_sensors
+    let cal: Vec<Option<SensorCalibration>> = map_sensors
         .iter()
         .map(|s| calibration.as_ref().map(|c| c.sensor(*s)))
         .collect();
@@ -1893,60 +1881,22 @@ fn track_unguarded(
     topics.push(GNSS_FIX.to_owned());
     topics.push(GNSS_VELOCITY.to_owned());
     topics.extend(imu_topic.clone());
-    let network = &map.file.network;
-    let n = map_sensors.len();
-    let per_bin = BIN_NS / (FIELD_DECIMATION as u64 * array.sample_period_ns().max(1));
-    let noise_gain =
-        super::field::bin_noise_gain(f64::from(array.sync_hz), FIELD_DECIMATION, per_bin as usize)?;
-    let mut filter = Filter::new(&map, options.particles, options.seed, noise_gain);
-    let mut bins = Bins::new();
-    let mut stillness = Stillness::new(imu_topic.is_some());
-    let mut standing = false;
-    let mut last_moving_gnss_s: Option<f64> = None;
-    // When the train last left a stop: time, the IMU's integrated force then, metres since.
-    let mut left_stop: Option<(f64, f64, f64)> = None;
-    let mut ever_locked = false;
-    // Whether the last row held a place (with its grace of doubt, [`UNSURE_M`]).
-    let mut was_sure = false;
-    let mut unsure_rows = usize::MAX / 2;
-    // The distance travelled since the place was last sure, m.
-    let mut unsure_m = f64::INFINITY;
-    let mut plausible_run_m = 0.0f64;
-    let mut off_network_fixes = 0usize;
-    let mut used_fixes = 0usize;
-    let mut cur_sum = vec![0.0f64; n];
-    let mut cur_n = vec![0u32; n];
-    let mut bin_start = from_ns - from_ns % BIN_NS;
-    let mut u = 0.0f64; // integrated IMU specific force, m/s
-    let mut u_level = 0.0f64; // the same, the gradient's share taken out
-    let mut moving_s = 0.0f64;
-    let mut accel_sum = (0.0f64, 0u32);
-    let mut accel_sq = 0.0f64;
-    let mut last_accel = 0.0;
-    let mut bias = 0.0f64;
-    // GNSS fixes in a row far from every particle.
-    let mut far_fixes = 0u32;
-    // The last row was sure of its place to within [`GAIN_SIGMA_M`]: the sensors' gains
-    // may be learned there.
-    let mut place_sure = false;
-    let mut bias_ref: Option<(f64, f64, f64)> = None; // (t, gnss speed, u) at the last GNSS speed
-    let mut odometry = 0.0f64;
-    let mut last_update_odo = f64::NEG_INFINITY;
-    let mut last_search_s = f64::NEG_INFINITY;
-    let mut searches = 0usize;
-    let mut last_gnss_used_s = f64::NEG_INFINITY;
-    let mut pending_fix: Option<(f64, [f64; 2])> = None;
-    let mut pending_speed: Option<(f64, f64)> = None;
+    let mut tracker = Tracker::new(
+        &map,
+        &array,
+        TrackerSetup {
+            particles: options.particles,
+            seed: options.seed,
+            has_imu: imu_topic.is_some(),
+            from_ns,
+            to_ns,
+        },
+    )?;
     let mut rows = Vec::new();
     let mut withheld = Vec::new();
     let mut given = Vec::new();
-    let (mut field_sum_ut, mut field_bins) = (0.0f64, 0u64);
-    let mut last_fix_seed_s = f64::NEG_INFINITY;
-    let mut next_row_ns = from_ns.div_ceil(ROW_NS) * ROW_NS;
-    let mut samples = 0u64;
     let span = (to_ns.min(last_ns) - from_ns).max(1) as f64;
     let mut last_progress = 0.0;
-    let mut last_sample_ns = 0u64;
 
     let (sender, receiver) = std::sync::mpsc::sync_channel::<Vec<(u64, Event)>>(16);
     let reader = Reader {
@@ -1955,384 +1905,37 @@ fn track_unguarded(
         from_ns,
         to_ns,
         slot: slot.clone(),
-        cal: cal.clone(),
         imu_topic: imu_topic.clone(),
-        field: FieldFilter::new(n, &array, FIELD_DECIMATION)?,
+        front: FieldFront::new(&array, cal)?,
     };
     let read = std::thread::spawn(move || reader.run(&sender));
+    let mut fresh = Vec::new();
     for (t, event) in receiver.iter().flatten() {
-        // Close the bins before this message.
-        while t >= bin_start + BIN_NS {
-            let t_s = (bin_start + BIN_NS / 2) as f64 / 1e9;
-            let dt_s = BIN_NS as f64 / 1e9;
-            let a = if accel_sum.1 > 0 {
-                accel_sum.0 / f64::from(accel_sum.1)
-            } else {
-                last_accel
-            };
-            let accel_n = accel_sum.1;
-            last_accel = a;
-            accel_sum = (0.0, 0);
-            let a = if imu_topic.is_some() { a - bias } else { 0.0 };
-            u += a * dt_s;
-            // The same less the gradient's share where the particles are: what the GNSS
-            // speed measures the bias against.
-            u_level += (a - filter.grade_force_mps2()) * dt_s;
-            if !standing {
-                moving_s += dt_s;
-            }
-            let norm: Vec<f32> = (0..n)
-                .map(|k| {
-                    if cur_n[k] > 0 {
-                        (cur_sum[k] / f64::from(cur_n[k])) as f32
-                    } else {
-                        f32::NAN
-                    }
-                })
-                .collect();
-            cur_sum.iter_mut().for_each(|x| *x = 0.0);
-            cur_n.iter_mut().for_each(|x| *x = 0);
-            let mut finite: Vec<f32> = norm.iter().copied().filter(|v| v.is_finite()).collect();
-            if !finite.is_empty() {
-                let mid = finite.len() / 2;
-                let (_, median, _) = finite.select_nth_unstable_by(mid, f32::total_cmp);
-                field_sum_ut += f64::from(*median);
-                field_bins += 1;
-            }
-            stillness.push(&norm, accel_n, a + bias, std::mem::take(&mut accel_sq));
-            bins.push_back(Bin {
-                t_s,
-                u_mps: u,
-                moving_s,
-                norm,
-            });
-            if bins.len() > MAX_BINS {
-                bins.pop_front();
-            }
-            // Standstill: the train stands from the time the IMU and the field have been
-            // still for a second until either moves; while it stands no particle moves and
-            // the IMU's bias (with the grade's share of gravity) is what it reads.
-            let was_standing = standing;
-            let gnss_moving = last_moving_gnss_s.is_some_and(|s| t_s - s < STILL_GNSS_VETO_S);
-            standing = stillness.standing(standing) && !gnss_moving;
-            if was_standing && !standing {
-                left_stop = Some((t_s, u, 0.0));
-            }
-            if let Some((t0, u0, travelled)) = &mut left_stop {
-                *travelled += (u - *u0).abs() * dt_s;
-                if t_s - *t0 > AFTER_STOP_S {
-                    left_stop = None;
-                }
-            }
-            if standing {
-                if let Some(raw) = stillness.mean_accel() {
-                    bias = raw;
-                }
-                if !was_standing {
-                    rebase_at_stop(&mut bins, filter.force_error_mps2(), moving_s);
-                    for p in &mut filter.particles {
-                        p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
-                    }
-                    filter.bias_measured_standing();
-                }
-                bias_ref = None;
-            }
-            // GNSS first (it belongs to this time), then the motion.
-            if let Some((ft, plane)) = pending_fix.take() {
-                let speed = pending_speed
-                    .filter(|(st, _)| (st - ft).abs() < 0.6)
-                    .map(|s| s.1);
-                if network.nearest_track_m(plane) > GNSS_OFF_NETWORK_M {
-                    // A fix far from every track says nothing of where on the network the
-                    // train is (another line, a receiver's fault): not used, counted.
-                    off_network_fixes += 1;
-                } else {
-                    // No particle near the fixes (a start, or the train has left the tracks
-                    // the particles are on, as a car turning onto the other lane): start
-                    // from them.
-                    if filter.nearest_m(plane) > GNSS_RESTART_M {
-                        far_fixes += 1;
-                    } else {
-                        far_fixes = 0;
-                    }
-                    // A field that confirms the particles' place outvotes a receiver that
-                    // disagrees with it (multipath near a portal can put three fixes in a
-                    // row 10 m off): only a place the field does not confirm restarts.
-                    let restart = far_fixes >= GNSS_RESTART_FIXES && !filter.plausible(true);
-                    let used = if filter.particles.is_empty() || restart {
-                        filter.start_at_fix(plane, speed.unwrap_or(0.0));
-                        far_fixes = 0;
-                        true
-                    } else if far_fixes == 0 {
-                        // The field no longer matches the place and the receiver is near: the
-                        // train may be on a track beside the particles' that no switch joins
-                        // (a car turning into the other lane, 3.5 m off, explained within the
-                        // receiver's error by a reversal on its own lane). Candidates at the
-                        // fix on every track there let the field decide.
-                        if filter.doubtful()
-                            && !filter.plausible(true)
-                            && ft - last_fix_seed_s >= FIX_SEED_EVERY_S
-                        {
-                            let fresh = filter.seeds_at_fix(
-                                plane,
-                                speed.unwrap_or(0.0),
-                                options.particles / 4,
-                            );
-                            filter.inject(&fresh, 0.3);
-                            last_fix_seed_s = ft;
-                        }
-                        filter.gnss_update(plane, speed, ft - last_gnss_used_s);
-                        true
-                    } else {
-                        // A far fix: held back until the next ones, or the field, tell
-                        // whether the receiver or the filter is astray.
-                        false
-                    };
-                    if used {
-                        last_gnss_used_s = ft;
-                        used_fixes += 1;
-                    }
-                }
-            }
-            if let Some((st, v)) = pending_speed.take() {
-                // The GNSS speed is a magnitude: signed as the filter's, and only where the
-                // sign is clear, or not at all.
-                let v_filter = filter.mean_speed();
-                // Both orientations still alive with opposite speeds: the sign is not clear.
-                let v_filter = if filter.speed_sign_clear() {
-                    v_filter
-                } else {
-                    0.0
-                };
-                let signed = (!filter.particles.is_empty() && v > 1.0 && v_filter.abs() > 1.0)
-                    .then(|| v.copysign(v_filter));
-                match (signed, bias_ref) {
-                    (None, _) => bias_ref = None,
-                    // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
-                    (Some(v), Some((t0, v0, u0))) => {
-                        if st - t0 >= 10.0 && imu_topic.is_some() {
-                            let err = ((u_level - u0) - (v - v0)) / (st - t0);
-                            bias += 0.5 * err;
-                            bias_ref = Some((st, v, u_level));
-                        }
-                    }
-                    (Some(v), None) => bias_ref = Some((st, v, u_level)),
-                }
-            }
-            // The filter's speed after this step (a guess of 15 m/s before it has particles).
-            let mut v_now = 15.0;
-            if standing {
-                filter.stand();
-                v_now = 0.0;
-            } else if !filter.particles.is_empty() {
-                filter.step(a, dt_s);
-                v_now = filter.mean_speed();
-                odometry += v_now.abs() * dt_s;
-            }
-            // The magnetic update.
-            let due = odometry - last_update_odo >= UPDATE_M;
-
-            let moving = !standing && (filter.particles.is_empty() || v_now.abs() > 0.5);
-            if bins.len() >= 20 && moving && (due || filter.particles.is_empty()) {
-                if let Some(w) = window(&bins, v_now, WINDOW_M, n, &mirror) {
-                    if !filter.particles.is_empty() {
-                        filter.magnetic_update(&w);
-                        if place_sure {
-                            filter.learn_noise(&w);
-                        }
-                        last_update_odo = odometry;
-                        if filter.ess() < filter.particles.len() as f64 / 2.0 {
-                            filter.resample();
-                        }
-                    }
-                    let (place_probability, sigma) = if filter.particles.is_empty() {
-                        (0.0, f64::INFINITY)
-                    } else {
-                        let e = filter.estimate();
-                        (e.place_probability, e.sigma_m)
-                    };
-                    let recent_gnss = t_s - last_gnss_used_s < 5.0;
-                    // A place held on the last row whose field still matches far better
-                    // than elsewhere is disturbed, not lost: a search there only injects
-                    // candidates that cost the held place its weight for an update.
-                    let doubt = filter.doubtful() && !(was_sure && filter.plausible(true));
-                    let settled = place_probability > 0.95
-                        && sigma < 5.0
-                        && !doubt
-                        && (recent_gnss || filter.plausible(ever_locked));
-                    // Leaving a stop, the IMU bounds the speed (a train does not leave a
-                    // stop at 50 m/s) and a window needs metres travelled since.
-                    let since_stop =
-                        left_stop.map(|(_, u0, travelled)| ((u - u0).abs(), travelled));
-                    let ready = since_stop.is_none_or(|(_, m)| m >= SEARCH_AFTER_STOP_M);
-                    if !settled
-                        && !recent_gnss
-                        && ready
-                        && t_s - last_search_s >= 2.0
-                        && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
-                    {
-                        // The speeds to try: those the IMU allows after a stop, and those the
-                        // particles agree on when they do (a search while tracking looks for
-                        // the place, not the speed).
-                        let (mut lo, mut hi) = (MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
-                        if let Some((dv, _)) = since_stop {
-                            hi = dv + STOP_SPEED_SLACK_MPS;
-                        }
-                        // Particles whose place the field does not confirm know no speed
-                        // either: searched at theirs alone, a wrong start keeps itself.
-                        if let Some((m, sd)) = filter.speed_spread() {
-                            if sd < 1.0 && filter.plausible(true) {
-                                lo = lo.max(0.7 * m - 1.0);
-                                hi = hi.min(1.3 * m + 1.0);
-                            }
-                        }
-                        let fresh = filter.search(&bins, &mirror, options.particles / 4, (lo, hi));
-                        searches += 1;
-                        last_search_s = t_s;
-                        if filter.particles.is_empty() {
-                            filter.particles = fresh
-                                .iter()
-                                .cycle()
-                                .take(options.particles)
-                                .copied()
-                                .collect();
-                            for k in 0..filter.particles.len() {
-                                let mut p = filter.particles[k];
-                                p.along_m += 0.5 * normal(&mut filter.rng);
-                                p.speed_mps *= 1.0 + 0.02 * normal(&mut filter.rng);
-                                p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut filter.rng);
-                                p.grade_ref = filter.fresh_grade_ref(&p);
-                                filter.particles[k] = p;
-                            }
-                            filter.normalise();
-                        } else {
-                            filter.inject(&fresh, 0.3);
-                        }
-                        last_update_odo = odometry;
-                    }
-                }
-            }
-            bin_start += BIN_NS;
-            // Rows.
-            while next_row_ns < bin_start && next_row_ns < to_ns {
-                if !filter.particles.is_empty() {
-                    let Estimate {
-                        prob,
-                        best,
-                        along_m: along,
-                        sigma_m: sigma,
-                        speed_mps: speed,
-                        dir,
-                        place_probability,
-                    } = filter.estimate();
-                    // The filter stands at the end of the bin: back to the row's time.
-                    let t_row = next_row_ns as f64 / 1e9;
-                    let along = along - dir * speed * (bin_start as f64 / 1e9 - t_row);
-                    let at = network.to_geodetic((best, along));
-                    let gnss_used = t_row - last_gnss_used_s < 1.5;
-                    // With a GNSS fix in the last seconds the place is known; then the field
-                    // must match it.
-                    let gnss_recent = t_row - last_gnss_used_s < GNSS_TRUSTED_S;
-                    // A place still held through a moment of doubt keeps the looser test: one
-                    // row whose weight dipped below [`LOCKED`] does not make the place new.
-                    let held = ever_locked && was_sure;
-                    // A new place is taken on the field's word only once it has matched for
-                    // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
-                    let plausible = filter.plausible(held);
-                    plausible_run_m = if plausible {
-                        plausible_run_m + speed.abs() * ROW_NS as f64 / 1e9
-                    } else {
-                        0.0
-                    };
-                    let matched = plausible && (held || plausible_run_m >= PLAUSIBLE_RUN_M);
-                    let sure_now = place_probability >= LOCKED
-                        && sigma < LOCKED_SIGMA_M
-                        && (gnss_recent || matched);
-                    // A held place is let go after a second of doubt, not at one doubtful
-                    // update; it is held again at once.
-                    unsure_rows = if sure_now { 0 } else { unsure_rows + 1 };
-                    unsure_m = if sure_now {
-                        0.0
-                    } else {
-                        unsure_m + speed.abs() * ROW_NS as f64 / 1e9
-                    };
-                    let sure = sure_now
-                        || (ever_locked
-                            && (unsure_rows <= UNSURE_ROWS || unsure_m < UNSURE_M)
-                            && place_probability >= NAMED
-                            && sigma < LOCKED_SIGMA_M);
-                    let status = match (sure, standing) {
-                        (true, true) => Status::Standstill,
-                        (true, false) => Status::Tracking,
-                        (false, _) if ever_locked => Status::Lost,
-                        (false, _) => Status::Searching,
-                    };
-                    ever_locked |= sure;
-                    was_sure = sure;
-                    place_sure = sure_now && sigma < GAIN_SIGMA_M;
-                    // Just past a switch the branch and the straight track lie side by
-                    // side, and whichever the particles favour, the field cannot tell them
-                    // apart yet: the place is given, the track only once they have parted.
-                    let motion = if speed.abs() < 0.1 {
-                        0.0
-                    } else {
-                        (dir * speed).signum()
-                    };
-                    let beside =
-                        network.beside_branch((best, along), motion, SAME_PLACE_M, BRANCH_ROUTE_M);
-                    let row = Row {
-                        unix_time_s: t_row,
-                        track_id: (sure && prob[best] >= NAMED && !beside)
-                            .then(|| network.tracks[best].id.clone()),
-                        along_m: along,
-                        lat: at.lat,
-                        lon: at.lon,
-                        speed_mps: speed,
-                        sigma_m: sigma,
-                        gnss_used,
-                        status,
-                        probability: prob,
-                        best_track: best,
-                    };
-                    watch.row(&row);
-                    rows.push(row);
-                }
-                next_row_ns += ROW_NS;
-            }
-        }
-        match event {
+        let t_s = t as f64 / 1e9;
+        let input = match event {
             Event::Fix(message) => {
                 watch.fix(t, &message);
                 let fix = LatLon::from(&*message);
-                let t_s = t as f64 / 1e9;
                 if options.withheld(t_s) {
                     withheld.push((t_s, fix));
+                    None
                 } else {
                     given.push((t_s, fix));
-                    pending_fix = Some((t_s, network.to_plane(fix)));
+                    Some(Input::Fix { at: fix })
                 }
             }
-            Event::Speed(v) => {
-                let t_s = t as f64 / 1e9;
-                if !options.withheld(t_s) {
-                    if v > STILL_GNSS_MPS {
-                        last_moving_gnss_s = Some(t_s);
-                    }
-                    pending_speed = Some((t_s, v));
-                }
-            }
-            Event::Accel(a) => {
-                accel_sum.0 += a;
-                accel_sum.1 += 1;
-                accel_sq += a * a;
-            }
-            Event::Norm(k, norm) => {
-                cur_sum[k] += norm;
-                cur_n[k] += 1;
-                if t != last_sample_ns {
-                    samples += 1;
-                    last_sample_ns = t;
-                }
+            Event::Speed(v) => (!options.withheld(t_s)).then_some(Input::Speed { speed_mps: v }),
+            Event::Accel(a) => Some(Input::Accel { forward_mps2: a }),
+            Event::Norm(k, norm) => Some(Input::Norm {
+                sensor: k,
+                norm_ut: norm,
+            }),
+        };
+        if let Some(input) = input {
+            tracker.push(t, input, &mut |row| fresh.push(row));
+            for row in fresh.drain(..) {
+                watch.row(&row);
+                rows.push(row);
             }
         }
         let done = (t - from_ns) as f64 / span;
@@ -2344,21 +1947,628 @@ fn track_unguarded(
     read.join()
         .unwrap_or_else(|_| Err(Error::Data("the reading thread panicked".to_owned())))?;
     progress(1.0);
-    drop(filter);
+    let counts = tracker.counts();
+    drop(tracker);
     Ok((
         map,
         Tracked {
             rows,
             withheld,
             given,
-            mean_field_ut: (field_bins > 0).then(|| field_sum_ut / field_bins as f64),
-            samples,
+            mean_field_ut: counts.mean_field_ut,
+            samples: counts.samples,
             span_s: span / 1e9,
-            searches,
-            used_fixes,
-            off_network_fixes,
+            searches: counts.searches,
+            used_fixes: counts.used_fixes,
+            off_network_fixes: counts.off_network_fixes,
         },
     ))
+}
+
+/// What the tracker is given, in time order: the measurements of a recording or of a
+/// running array, already calibrated and filtered ([`Frontend`] makes them of raw samples).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input {
+    /// A map sensor's calibrated field norm, low-passed ([`super::field`]), µT, at the time
+    /// of the sample at the filter's centre; `sensor` is its index in the map's sensors.
+    Norm {
+        /// The map sensor's index.
+        sensor: usize,
+        /// The norm, µT.
+        norm_ut: f64,
+    },
+    /// The IMU's forward specific force, m/s².
+    Accel {
+        /// Along the array's forward axis, m/s².
+        forward_mps2: f64,
+    },
+    /// A GNSS fix given to the filter (one withheld is not given at all).
+    Fix {
+        /// The fix's place.
+        at: LatLon,
+    },
+    /// A GNSS speed given to the filter, m/s (a magnitude).
+    Speed {
+        /// Speed over ground, m/s.
+        speed_mps: f64,
+    },
+}
+
+/// How a [`Tracker`] is set up: what the caller chooses and what its array is.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackerSetup {
+    /// Particles.
+    pub particles: usize,
+    /// Seed of the filter's random numbers.
+    pub seed: u64,
+    /// Whether an IMU sends (its forward force drives the motion model).
+    pub has_imu: bool,
+    /// The time of the first input, ns (the bins are aligned to 50 ms from it).
+    pub from_ns: u64,
+    /// No row at or after this time, ns (`u64::MAX` on a running array).
+    pub to_ns: u64,
+}
+
+/// What a [`Tracker`] counted over its run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerCounts {
+    /// The mean over the bins of the median sensor's field norm, µT (None without bins).
+    pub mean_field_ut: Option<f64>,
+    /// Instants with a magnetic sample.
+    pub samples: u64,
+    /// Global searches run.
+    pub searches: usize,
+    /// GNSS fixes the filter used.
+    pub used_fixes: usize,
+    /// GNSS fixes not used because they lie farther than [`GNSS_OFF_NETWORK_M`] from every
+    /// track.
+    pub off_network_fixes: usize,
+}
+
+/// The tracker with no input or output of its own: it takes [`Input`]s in time order
+/// ([`Tracker::push`]) and gives the rows of `track.csv` (CONTRACT §8) as soon as their time
+/// has passed, every [`ROW_NS`]. The same inputs, setup and map give the same rows, whether
+/// they come from a finished recording (`msas-analyze track`) or from an array as it
+/// records.
+pub struct Tracker<'m> {
+    network: &'m Network,
+    filter: Filter<'m>,
+    n_particles: usize,
+    n: usize,
+    mirror: Vec<Option<usize>>,
+    has_imu: bool,
+    to_ns: u64,
+    bins: Bins,
+    stillness: Stillness,
+    standing: bool,
+    last_moving_gnss_s: Option<f64>,
+    /// When the train last left a stop: time, the IMU's integrated force then, metres since.
+    left_stop: Option<(f64, f64, f64)>,
+    ever_locked: bool,
+    /// Whether the last row held a place (with its grace of doubt, [`UNSURE_M`]).
+    was_sure: bool,
+    unsure_rows: usize,
+    /// The distance travelled since the place was last sure, m.
+    unsure_m: f64,
+    plausible_run_m: f64,
+    off_network_fixes: usize,
+    used_fixes: usize,
+    cur_sum: Vec<f64>,
+    cur_n: Vec<u32>,
+    bin_start: u64,
+    /// The integrated IMU specific force, m/s.
+    u: f64,
+    /// The same, the gradient's share taken out.
+    u_level: f64,
+    moving_s: f64,
+    accel_sum: (f64, u32),
+    accel_sq: f64,
+    last_accel: f64,
+    bias: f64,
+    /// GNSS fixes in a row far from every particle.
+    far_fixes: u32,
+    /// The last row was sure of its place to within [`GAIN_SIGMA_M`]: the sensors' gains
+    /// may be learned there.
+    place_sure: bool,
+    /// (t, gnss speed, u) at the last GNSS speed.
+    bias_ref: Option<(f64, f64, f64)>,
+    odometry: f64,
+    last_update_odo: f64,
+    last_search_s: f64,
+    searches: usize,
+    last_gnss_used_s: f64,
+    pending_fix: Option<(f64, [f64; 2])>,
+    pending_speed: Option<(f64, f64)>,
+    field_sum_ut: f64,
+    field_bins: u64,
+    last_fix_seed_s: f64,
+    next_row_ns: u64,
+    samples: u64,
+    last_sample_ns: u64,
+}
+
+impl std::fmt::Debug for Tracker<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("particles", &self.filter.particles.len())
+            .field("bin_start_ns", &self.bin_start)
+            .field("standing", &self.standing)
+            .field("ever_locked", &self.ever_locked)
+            .field("searches", &self.searches)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'m> Tracker<'m> {
+    /// A tracker on `map` for an array whose samples come every `sample_period_ns` at
+    /// `sync_hz` (the recording's array configuration).
+    pub fn new(map: &'m Map, array: &ArrayConfig, setup: TrackerSetup) -> Result<Self> {
+        let per_bin = BIN_NS / (FIELD_DECIMATION as u64 * array.sample_period_ns().max(1));
+        let noise_gain = super::field::bin_noise_gain(
+            f64::from(array.sync_hz),
+            FIELD_DECIMATION,
+            per_bin as usize,
+        )?;
+        let n = map.file.sensors.len();
+        let from_ns = setup.from_ns;
+        Ok(Tracker {
+            network: &map.file.network,
+            filter: Filter::new(map, setup.particles, setup.seed, noise_gain),
+            n_particles: setup.particles,
+            n,
+            mirror: map.mirror()?,
+            has_imu: setup.has_imu,
+            to_ns: setup.to_ns,
+            bins: Bins::new(),
+            stillness: Stillness::new(setup.has_imu),
+            standing: false,
+            last_moving_gnss_s: None,
+            left_stop: None,
+            ever_locked: false,
+            was_sure: false,
+            unsure_rows: usize::MAX / 2,
+            unsure_m: f64::INFINITY,
+            plausible_run_m: 0.0,
+            off_network_fixes: 0,
+            used_fixes: 0,
+            cur_sum: vec![0.0; n],
+            cur_n: vec![0; n],
+            bin_start: from_ns - from_ns % BIN_NS,
+            u: 0.0,
+            u_level: 0.0,
+            moving_s: 0.0,
+            accel_sum: (0.0, 0),
+            accel_sq: 0.0,
+            last_accel: 0.0,
+            bias: 0.0,
+            far_fixes: 0,
+            place_sure: false,
+            bias_ref: None,
+            odometry: 0.0,
+            last_update_odo: f64::NEG_INFINITY,
+            last_search_s: f64::NEG_INFINITY,
+            searches: 0,
+            last_gnss_used_s: f64::NEG_INFINITY,
+            pending_fix: None,
+            pending_speed: None,
+            field_sum_ut: 0.0,
+            field_bins: 0,
+            last_fix_seed_s: f64::NEG_INFINITY,
+            next_row_ns: from_ns.div_ceil(ROW_NS) * ROW_NS,
+            samples: 0,
+            last_sample_ns: 0,
+        })
+    }
+
+    /// Takes one input at `t_ns` (not earlier than the last one's); `emit` gets every row
+    /// whose time has passed, in time order.
+    pub fn push(&mut self, t_ns: u64, input: Input, emit: &mut dyn FnMut(Row)) {
+        // Close the bins before this input.
+        while t_ns >= self.bin_start + BIN_NS {
+            self.close_bin(emit);
+        }
+        match input {
+            Input::Fix { at } => {
+                self.pending_fix = Some((t_ns as f64 / 1e9, self.network.to_plane(at)));
+            }
+            Input::Speed { speed_mps } => {
+                let t_s = t_ns as f64 / 1e9;
+                if speed_mps > STILL_GNSS_MPS {
+                    self.last_moving_gnss_s = Some(t_s);
+                }
+                self.pending_speed = Some((t_s, speed_mps));
+            }
+            Input::Accel { forward_mps2 } => {
+                self.accel_sum.0 += forward_mps2;
+                self.accel_sum.1 += 1;
+                self.accel_sq += forward_mps2 * forward_mps2;
+            }
+            Input::Norm { sensor, norm_ut } => {
+                // A sensor outside the map's is the caller's mistake: it weighs nothing.
+                if sensor < self.n {
+                    self.cur_sum[sensor] += norm_ut;
+                    self.cur_n[sensor] += 1;
+                }
+                if t_ns != self.last_sample_ns {
+                    self.samples += 1;
+                    self.last_sample_ns = t_ns;
+                }
+            }
+        }
+    }
+
+    /// What the tracker counted so far.
+    pub fn counts(&self) -> TrackerCounts {
+        TrackerCounts {
+            mean_field_ut: (self.field_bins > 0)
+                .then(|| self.field_sum_ut / self.field_bins as f64),
+            samples: self.samples,
+            searches: self.searches,
+            used_fixes: self.used_fixes,
+            off_network_fixes: self.off_network_fixes,
+        }
+    }
+
+    /// Closes the 50 ms bin that starts at `bin_start`: the motion, GNSS and magnetic
+    /// updates it is due, then the rows up to its end.
+    fn close_bin(&mut self, emit: &mut dyn FnMut(Row)) {
+        let t_s = (self.bin_start + BIN_NS / 2) as f64 / 1e9;
+        let dt_s = BIN_NS as f64 / 1e9;
+        let a = if self.accel_sum.1 > 0 {
+            self.accel_sum.0 / f64::from(self.accel_sum.1)
+        } else {
+            self.last_accel
+        };
+        let accel_n = self.accel_sum.1;
+        self.last_accel = a;
+        self.accel_sum = (0.0, 0);
+        let a = if self.has_imu { a - self.bias } else { 0.0 };
+        self.u += a * dt_s;
+        // The same less the gradient's share where the particles are: what the GNSS
+        // speed measures the bias against.
+        self.u_level += (a - self.filter.grade_force_mps2()) * dt_s;
+        if !self.standing {
+            self.moving_s += dt_s;
+        }
+        let norm: Vec<f32> = (0..self.n)
+            .map(|k| {
+                if self.cur_n[k] > 0 {
+                    (self.cur_sum[k] / f64::from(self.cur_n[k])) as f32
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        self.cur_sum.iter_mut().for_each(|x| *x = 0.0);
+        self.cur_n.iter_mut().for_each(|x| *x = 0);
+        let mut finite: Vec<f32> = norm.iter().copied().filter(|v| v.is_finite()).collect();
+        if !finite.is_empty() {
+            let mid = finite.len() / 2;
+            let (_, median, _) = finite.select_nth_unstable_by(mid, f32::total_cmp);
+            self.field_sum_ut += f64::from(*median);
+            self.field_bins += 1;
+        }
+        self.stillness.push(
+            &norm,
+            accel_n,
+            a + self.bias,
+            std::mem::take(&mut self.accel_sq),
+        );
+        self.bins.push_back(Bin {
+            t_s,
+            u_mps: self.u,
+            moving_s: self.moving_s,
+            norm,
+        });
+        if self.bins.len() > MAX_BINS {
+            self.bins.pop_front();
+        }
+        // Standstill: the train stands from the time the IMU and the field have been
+        // still for a second until either moves; while it stands no particle moves and
+        // the IMU's bias (with the grade's share of gravity) is what it reads.
+        let was_standing = self.standing;
+        let gnss_moving = self
+            .last_moving_gnss_s
+            .is_some_and(|s| t_s - s < STILL_GNSS_VETO_S);
+        self.standing = self.stillness.standing(self.standing) && !gnss_moving;
+        if was_standing && !self.standing {
+            self.left_stop = Some((t_s, self.u, 0.0));
+        }
+        if let Some((t0, u0, travelled)) = &mut self.left_stop {
+            *travelled += (self.u - *u0).abs() * dt_s;
+            if t_s - *t0 > AFTER_STOP_S {
+                self.left_stop = None;
+            }
+        }
+        if self.standing {
+            if let Some(raw) = self.stillness.mean_accel() {
+                self.bias = raw;
+            }
+            if !was_standing {
+                rebase_at_stop(
+                    &mut self.bins,
+                    self.filter.force_error_mps2(),
+                    self.moving_s,
+                );
+                for p in &mut self.filter.particles {
+                    p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut self.filter.rng);
+                }
+                self.filter.bias_measured_standing();
+            }
+            self.bias_ref = None;
+        }
+        // GNSS first (it belongs to this time), then the motion.
+        if let Some((ft, plane)) = self.pending_fix.take() {
+            let speed = self
+                .pending_speed
+                .filter(|(st, _)| (st - ft).abs() < 0.6)
+                .map(|s| s.1);
+            if self.network.nearest_track_m(plane) > GNSS_OFF_NETWORK_M {
+                // A fix far from every track says nothing of where on the network the
+                // train is (another line, a receiver's fault): not used, counted.
+                self.off_network_fixes += 1;
+            } else {
+                // No particle near the fixes (a start, or the train has left the tracks
+                // the particles are on, as a car turning onto the other lane): start
+                // from them.
+                if self.filter.nearest_m(plane) > GNSS_RESTART_M {
+                    self.far_fixes += 1;
+                } else {
+                    self.far_fixes = 0;
+                }
+                // A field that confirms the particles' place outvotes a receiver that
+                // disagrees with it (multipath near a portal can put three fixes in a
+                // row 10 m off): only a place the field does not confirm restarts.
+                let restart = self.far_fixes >= GNSS_RESTART_FIXES && !self.filter.plausible(true);
+                let used = if self.filter.particles.is_empty() || restart {
+                    self.filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                    self.far_fixes = 0;
+                    true
+                } else if self.far_fixes == 0 {
+                    // The field no longer matches the place and the receiver is near: the
+                    // train may be on a track beside the particles' that no switch joins
+                    // (a car turning into the other lane, 3.5 m off, explained within the
+                    // receiver's error by a reversal on its own lane). Candidates at the
+                    // fix on every track there let the field decide.
+                    if self.filter.doubtful()
+                        && !self.filter.plausible(true)
+                        && ft - self.last_fix_seed_s >= FIX_SEED_EVERY_S
+                    {
+                        let fresh = self.filter.seeds_at_fix(
+                            plane,
+                            speed.unwrap_or(0.0),
+                            self.n_particles / 4,
+                        );
+                        self.filter.inject(&fresh, 0.3);
+                        self.last_fix_seed_s = ft;
+                    }
+                    self.filter
+                        .gnss_update(plane, speed, ft - self.last_gnss_used_s);
+                    true
+                } else {
+                    // A far fix: held back until the next ones, or the field, tell
+                    // whether the receiver or the filter is astray.
+                    false
+                };
+                if used {
+                    self.last_gnss_used_s = ft;
+                    self.used_fixes += 1;
+                }
+            }
+        }
+        if let Some((st, v)) = self.pending_speed.take() {
+            // The GNSS speed is a magnitude: signed as the filter's, and only where the
+            // sign is clear, or not at all.
+            let v_filter = self.filter.mean_speed();
+            // Both orientations still alive with opposite speeds: the sign is not clear.
+            let v_filter = if self.filter.speed_sign_clear() {
+                v_filter
+            } else {
+                0.0
+            };
+            let signed = (!self.filter.particles.is_empty() && v > 1.0 && v_filter.abs() > 1.0)
+                .then(|| v.copysign(v_filter));
+            match (signed, self.bias_ref) {
+                (None, _) => self.bias_ref = None,
+                // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
+                (Some(v), Some((t0, v0, u0))) => {
+                    if st - t0 >= 10.0 && self.has_imu {
+                        let err = ((self.u_level - u0) - (v - v0)) / (st - t0);
+                        self.bias += 0.5 * err;
+                        self.bias_ref = Some((st, v, self.u_level));
+                    }
+                }
+                (Some(v), None) => self.bias_ref = Some((st, v, self.u_level)),
+            }
+        }
+        // The filter's speed after this step (a guess of 15 m/s before it has particles).
+        let mut v_now = 15.0;
+        if self.standing {
+            self.filter.stand();
+            v_now = 0.0;
+        } else if !self.filter.particles.is_empty() {
+            self.filter.step(a, dt_s);
+            v_now = self.filter.mean_speed();
+            self.odometry += v_now.abs() * dt_s;
+        }
+        // The magnetic update.
+        let due = self.odometry - self.last_update_odo >= UPDATE_M;
+
+        let moving = !self.standing && (self.filter.particles.is_empty() || v_now.abs() > 0.5);
+        if self.bins.len() >= 20 && moving && (due || self.filter.particles.is_empty()) {
+            if let Some(w) = window(&self.bins, v_now, WINDOW_M, self.n, &self.mirror) {
+                if !self.filter.particles.is_empty() {
+                    self.filter.magnetic_update(&w);
+                    if self.place_sure {
+                        self.filter.learn_noise(&w);
+                    }
+                    self.last_update_odo = self.odometry;
+                    if self.filter.ess() < self.filter.particles.len() as f64 / 2.0 {
+                        self.filter.resample();
+                    }
+                }
+                let (place_probability, sigma) = if self.filter.particles.is_empty() {
+                    (0.0, f64::INFINITY)
+                } else {
+                    let e = self.filter.estimate();
+                    (e.place_probability, e.sigma_m)
+                };
+                let recent_gnss = t_s - self.last_gnss_used_s < 5.0;
+                // A place held on the last row whose field still matches far better
+                // than elsewhere is disturbed, not lost: a search there only injects
+                // candidates that cost the held place its weight for an update.
+                let doubt =
+                    self.filter.doubtful() && !(self.was_sure && self.filter.plausible(true));
+                let settled = place_probability > 0.95
+                    && sigma < 5.0
+                    && !doubt
+                    && (recent_gnss || self.filter.plausible(self.ever_locked));
+                // Leaving a stop, the IMU bounds the speed (a train does not leave a
+                // stop at 50 m/s) and a window needs metres travelled since.
+                let since_stop = self
+                    .left_stop
+                    .map(|(_, u0, travelled)| ((self.u - u0).abs(), travelled));
+                let ready = since_stop.is_none_or(|(_, m)| m >= SEARCH_AFTER_STOP_M);
+                if !settled
+                    && !recent_gnss
+                    && ready
+                    && t_s - self.last_search_s >= 2.0
+                    && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
+                {
+                    // The speeds to try: those the IMU allows after a stop, and those the
+                    // particles agree on when they do (a search while tracking looks for
+                    // the place, not the speed).
+                    let (mut lo, mut hi) = (MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
+                    if let Some((dv, _)) = since_stop {
+                        hi = dv + STOP_SPEED_SLACK_MPS;
+                    }
+                    // Particles whose place the field does not confirm know no speed
+                    // either: searched at theirs alone, a wrong start keeps itself.
+                    if let Some((m, sd)) = self.filter.speed_spread() {
+                        if sd < 1.0 && self.filter.plausible(true) {
+                            lo = lo.max(0.7 * m - 1.0);
+                            hi = hi.min(1.3 * m + 1.0);
+                        }
+                    }
+                    let fresh = self.filter.search(
+                        &self.bins,
+                        &self.mirror,
+                        self.n_particles / 4,
+                        (lo, hi),
+                    );
+                    self.searches += 1;
+                    self.last_search_s = t_s;
+                    if self.filter.particles.is_empty() {
+                        self.filter.particles = fresh
+                            .iter()
+                            .cycle()
+                            .take(self.n_particles)
+                            .copied()
+                            .collect();
+                        for k in 0..self.filter.particles.len() {
+                            let mut p = self.filter.particles[k];
+                            p.along_m += 0.5 * normal(&mut self.filter.rng);
+                            p.speed_mps *= 1.0 + 0.02 * normal(&mut self.filter.rng);
+                            p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut self.filter.rng);
+                            p.grade_ref = self.filter.fresh_grade_ref(&p);
+                            self.filter.particles[k] = p;
+                        }
+                        self.filter.normalise();
+                    } else {
+                        self.filter.inject(&fresh, 0.3);
+                    }
+                    self.last_update_odo = self.odometry;
+                }
+            }
+        }
+        self.bin_start += BIN_NS;
+        // Rows.
+        while self.next_row_ns < self.bin_start && self.next_row_ns < self.to_ns {
+            if !self.filter.particles.is_empty() {
+                let Estimate {
+                    prob,
+                    best,
+                    along_m: along,
+                    sigma_m: sigma,
+                    speed_mps: speed,
+                    dir,
+                    place_probability,
+                } = self.filter.estimate();
+                // The filter stands at the end of the bin: back to the row's time.
+                let t_row = self.next_row_ns as f64 / 1e9;
+                let along = along - dir * speed * (self.bin_start as f64 / 1e9 - t_row);
+                let at = self.network.to_geodetic((best, along));
+                let gnss_used = t_row - self.last_gnss_used_s < 1.5;
+                // With a GNSS fix in the last seconds the place is known; then the field
+                // must match it.
+                let gnss_recent = t_row - self.last_gnss_used_s < GNSS_TRUSTED_S;
+                // A place still held through a moment of doubt keeps the looser test: one
+                // row whose weight dipped below [`LOCKED`] does not make the place new.
+                let held = self.ever_locked && self.was_sure;
+                // A new place is taken on the field's word only once it has matched for
+                // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
+                let plausible = self.filter.plausible(held);
+                self.plausible_run_m = if plausible {
+                    self.plausible_run_m + speed.abs() * ROW_NS as f64 / 1e9
+                } else {
+                    0.0
+                };
+                let matched = plausible && (held || self.plausible_run_m >= PLAUSIBLE_RUN_M);
+                let sure_now = place_probability >= LOCKED
+                    && sigma < LOCKED_SIGMA_M
+                    && (gnss_recent || matched);
+                // A held place is let go after a second of doubt, not at one doubtful
+                // update; it is held again at once.
+                self.unsure_rows = if sure_now { 0 } else { self.unsure_rows + 1 };
+                self.unsure_m = if sure_now {
+                    0.0
+                } else {
+                    self.unsure_m + speed.abs() * ROW_NS as f64 / 1e9
+                };
+                let sure = sure_now
+                    || (self.ever_locked
+                        && (self.unsure_rows <= UNSURE_ROWS || self.unsure_m < UNSURE_M)
+                        && place_probability >= NAMED
+                        && sigma < LOCKED_SIGMA_M);
+                let status = match (sure, self.standing) {
+                    (true, true) => Status::Standstill,
+                    (true, false) => Status::Tracking,
+                    (false, _) if self.ever_locked => Status::Lost,
+                    (false, _) => Status::Searching,
+                };
+                self.ever_locked |= sure;
+                self.was_sure = sure;
+                self.place_sure = sure_now && sigma < GAIN_SIGMA_M;
+                // Just past a switch the branch and the straight track lie side by
+                // side, and whichever the particles favour, the field cannot tell them
+                // apart yet: the place is given, the track only once they have parted.
+                let motion = if speed.abs() < 0.1 {
+                    0.0
+                } else {
+                    (dir * speed).signum()
+                };
+                let beside =
+                    self.network
+                        .beside_branch((best, along), motion, SAME_PLACE_M, BRANCH_ROUTE_M);
+                let row = Row {
+                    unix_time_s: t_row,
+                    track_id: (sure && prob[best] >= NAMED && !beside)
+                        .then(|| self.network.tracks[best].id.clone()),
+                    along_m: along,
+                    lat: at.lat,
+                    lon: at.lon,
+                    speed_mps: speed,
+                    sigma_m: sigma,
+                    gnss_used,
+                    status,
+                    probability: prob,
+                    best_track: best,
+                };
+                emit(row);
+            }
+            self.next_row_ns += ROW_NS;
+        }
+    }
 }
 
 /// The bins of the last [`MAX_BINS`] × 50 ms, oldest first.
@@ -2599,10 +2809,88 @@ struct Reader {
     from_ns: u64,
     to_ns: u64,
     slot: HashMap<String, usize>,
-    cal: Vec<Option<crate::core::calfile::SensorCalibration>>,
     imu_topic: Option<String>,
-    /// Each map sensor's low-pass (the traction current out, the anti-alias filter).
+    /// Each map sensor's calibration and low-pass.
+    front: FieldFront,
+}
+
+/// A magnetometer's samples made the tracker's [`Input::Norm`]s: its calibration applied,
+/// then the low-pass that takes the traction current out and keeps the bins from aliasing
+/// ([`super::field`]), decimated by [`FIELD_DECIMATION`].
+#[derive(Debug)]
+pub struct FieldFront {
+    cal: Vec<Option<SensorCalibration>>,
     field: FieldFilter,
+}
+
+impl FieldFront {
+    /// For the map's sensors on an array configured as `array`; `calibration` per map
+    /// sensor, in the map's order (None: the sensor's readings as they are).
+    pub fn new(array: &ArrayConfig, calibration: Vec<Option<SensorCalibration>>) -> Result<Self> {
+        Ok(FieldFront {
+            field: FieldFilter::new(calibration.len(), array, FIELD_DECIMATION)?,
+            cal: calibration,
+        })
+    }
+
+    /// How much later than its time a norm comes out, ns (the filter's delay).
+    pub fn delay_ns(&self) -> u64 {
+        self.field.delay_ns()
+    }
+
+    /// Takes map sensor `sensor`'s raw field at `t_ns`, µT; gives a norm and its time when
+    /// one is due (every [`FIELD_DECIMATION`]th sample, once the filter is full).
+    pub fn push(&mut self, sensor: usize, t_ns: u64, field_ut: [f64; 3]) -> Option<(u64, Input)> {
+        let c = self.cal.get(sensor)?;
+        let b = c.as_ref().map_or(field_ut, |c| c.apply(field_ut));
+        let (centre_ns, norm_ut) = self.field.push(sensor, t_ns, b)?;
+        Some((centre_ns, Input::Norm { sensor, norm_ut }))
+    }
+}
+
+/// Puts items that arrive nearly in time order into time order: an item of time `t_ns` is
+/// given once one has arrived at `t_ns + hold_ns` or later (so nothing earlier can come),
+/// or at [`Reorder::finish`]. Items of one time keep their order of arrival.
+#[derive(Debug)]
+pub struct Reorder<T> {
+    hold_ns: u64,
+    pending: std::collections::BTreeMap<(u64, u64), T>,
+    seq: u64,
+    newest_ns: u64,
+}
+
+impl<T> Reorder<T> {
+    /// Holding every item `hold_ns` past its time.
+    pub fn new(hold_ns: u64) -> Self {
+        Reorder {
+            hold_ns,
+            pending: Default::default(),
+            seq: 0,
+            newest_ns: 0,
+        }
+    }
+
+    /// Takes an item of time `t_ns` that arrived at `arrival_ns`; `out` gets every item now
+    /// due, in time order.
+    pub fn push(&mut self, arrival_ns: u64, t_ns: u64, item: T, out: &mut impl FnMut(u64, T)) {
+        self.newest_ns = self.newest_ns.max(arrival_ns);
+        self.pending.insert((t_ns, self.seq), item);
+        self.seq += 1;
+        while let Some(entry) = self.pending.first_entry() {
+            if entry.key().0.saturating_add(self.hold_ns) > self.newest_ns {
+                break;
+            }
+            let ((t, _), item) = entry.remove_entry();
+            out(t, item);
+        }
+    }
+
+    /// Gives every item still held, in time order.
+    pub fn finish(&mut self, out: &mut impl FnMut(u64, T)) {
+        for ((t, _), item) in std::mem::take(&mut self.pending) {
+            out(t, item);
+        }
+    }
 }
 
 /// How many samples of a sensor make one filtered norm for the bins: 40 Hz at the array's
@@ -2631,15 +2919,11 @@ impl Reader {
         let refs: Vec<&str> = self.topics.iter().map(String::as_str).collect();
         let mut messages = recording.raw_messages_between(&refs, self.from_ns, self.to_ns)?;
         let path = self.path.as_path();
-        // The filtered norms come a filter's delay after their time: every event waits here
+        // The filtered norms come a filter's delay after their time: every event waits
         // until nothing earlier can come, so that the filter gets them in time order.
-        let hold_ns = self.field.delay_ns() + REORDER_MARGIN_NS;
-        let mut pending: std::collections::BTreeMap<(u64, u64), Event> = Default::default();
-        let mut seq = 0u64;
-        let mut newest_ns = 0u64;
+        let mut order = Reorder::new(self.front.delay_ns() + REORDER_MARGIN_NS);
         let mut batch = Vec::with_capacity(4096);
         while let Some(m) = messages.next_raw()? {
-            newest_ns = newest_ns.max(m.log_time_ns);
             let (t_ns, event) = match &**m.topic {
                 GNSS_FIX => (m.log_time_ns, Event::Fix(Box::new(decode(path, &m)?))),
                 GNSS_VELOCITY => {
@@ -2655,25 +2939,15 @@ impl Reader {
                         continue;
                     };
                     let f: FieldOnly = decode(path, &m)?;
-                    let mut b = [f.x, f.y, f.z];
-                    if let Some(c) = &self.cal[k] {
-                        b = c.apply(b);
-                    }
-                    let Some((centre_ns, norm)) = self.field.push(k, m.log_time_ns, b) else {
+                    let Some((centre_ns, Input::Norm { norm_ut, .. })) =
+                        self.front.push(k, m.log_time_ns, [f.x, f.y, f.z])
+                    else {
                         continue;
                     };
-                    (centre_ns, Event::Norm(k, norm))
+                    (centre_ns, Event::Norm(k, norm_ut))
                 }
             };
-            pending.insert((t_ns, seq), event);
-            seq += 1;
-            while let Some(entry) = pending.first_entry() {
-                if entry.key().0.saturating_add(hold_ns) > newest_ns {
-                    break;
-                }
-                let ((t, _), event) = entry.remove_entry();
-                batch.push((t, event));
-            }
+            order.push(m.log_time_ns, t_ns, event, &mut |t, e| batch.push((t, e)));
             if batch.len() >= 4096 {
                 if sender.send(std::mem::take(&mut batch)).is_err() {
                     return Ok(());
@@ -2681,7 +2955,7 @@ impl Reader {
                 batch.reserve(4096);
             }
         }
-        batch.extend(pending.into_iter().map(|((t, _), e)| (t, e)));
+        order.finish(&mut |t, e| batch.push((t, e)));
         if !batch.is_empty() {
             let _ = sender.send(batch);
         }
@@ -2750,6 +3024,96 @@ mod tests {
             mean: vec![mean],
             spread: vec![spreads],
         }
+    }
+
+    /// The inputs of a train on [`map`]'s track from `from_m` at 10 m/s for `seconds`, no
+    /// IMU: every map sensor's norm at 40 Hz, and a GNSS fix and speed each second before
+    /// `gnss_until_s`; with the train's place at each time.
+    fn drive(from_m: f64, seconds: f64, gnss_until_s: f64) -> Vec<(u64, Input)> {
+        let network = map((0.1, 0.0, 0.0)).file.network;
+        let start_ns = 1_700_000_000_000_000_000u64;
+        let mut inputs = Vec::new();
+        for i in 0..(seconds * 40.0) as u64 {
+            let t_ns = start_ns + i * 25_000_000;
+            let t_s = (t_ns - start_ns) as f64 / 1e9;
+            let x = from_m + 10.0 * t_s;
+            if i % 40 == 0 && t_s < gnss_until_s {
+                let at = network.to_geodetic((0, x));
+                inputs.push((t_ns, Input::Fix { at }));
+                inputs.push((t_ns, Input::Speed { speed_mps: 10.0 }));
+            }
+            for k in 0..SENSORS {
+                let norm_ut = 48.0 + field(k, x);
+                inputs.push((t_ns, Input::Norm { sensor: k, norm_ut }));
+            }
+        }
+        inputs
+    }
+
+    fn run_tracker(inputs: &[(u64, Input)], seed: u64) -> Vec<Row> {
+        let map = map((0.1, 0.0, 0.0));
+        let setup = TrackerSetup {
+            particles: 500,
+            seed,
+            has_imu: false,
+            from_ns: inputs[0].0,
+            to_ns: u64::MAX,
+        };
+        let mut tracker = Tracker::new(&map, &ArrayConfig::default(), setup).unwrap();
+        let mut rows = Vec::new();
+        for &(t_ns, input) in inputs {
+            tracker.push(t_ns, input, &mut |row| rows.push(row));
+        }
+        rows
+    }
+
+    #[test]
+    fn the_tracker_fed_a_trains_inputs_gives_a_row_every_tenth_of_a_second_and_keeps_the_place_without_gnss(
+    ) {
+        let inputs = drive(20.0, 30.0, 8.0);
+        let rows = run_tracker(&inputs, 1);
+        let start_s = inputs[0].0 as f64 / 1e9;
+        // From the first row on, one every 0.1 s, in time order, to the last input's bin.
+        assert!(rows.len() >= 295, "{} rows", rows.len());
+        for pair in rows.windows(2) {
+            assert!((pair[1].unix_time_s - pair[0].unix_time_s - 0.1).abs() < 1e-6);
+        }
+        // The GNSS ends after 8 s; the field holds the place to the end (100-320 m).
+        let late: Vec<&Row> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > 10.0)
+            .collect();
+        assert!(!late.is_empty());
+        for r in &late {
+            let truth_m = 20.0 + 10.0 * (r.unix_time_s - start_s);
+            assert!(
+                (r.along_m - truth_m).abs() < 1.5,
+                "{:.1} s: {:.2} m, truth {truth_m:.2}",
+                r.unix_time_s - start_s,
+                r.along_m
+            );
+            assert_eq!(r.status, Status::Tracking);
+            assert_eq!(r.track_id.as_deref(), Some("A"));
+        }
+        // The same inputs and seed give the same rows.
+        assert_eq!(run_tracker(&inputs, 1), rows);
+    }
+
+    #[test]
+    fn the_reorder_buffer_gives_items_in_time_order_once_nothing_earlier_can_come() {
+        let mut order = Reorder::new(100);
+        let mut out = Vec::new();
+        // (arrival, time): a filtered norm comes 60 ns after its time, a fix at once.
+        for (arrival, t, item) in [
+            (60, 0, "n0"),
+            (70, 70, "fix"),
+            (120, 60, "n1"),
+            (250, 190, "n2"),
+        ] {
+            order.push(arrival, t, item, &mut |t, i| out.push((t, i)));
+        }
+        assert_eq!(out, vec![(0, "n0"), (60, "n1"), (70, "fix")]);
+        order.finish(&mut |t, i| out.push((t, i)));
+        assert_eq!(out.last(), Some(&(190, "n2")));
     }
 
     /// The window of a train at `at_m` moving forward at 10 m/s: 30 m of bins 0.5 m apart,
