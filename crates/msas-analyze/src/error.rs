@@ -27,6 +27,16 @@ pub enum Error {
     Data(String),
 }
 
+impl From<msas_track::Error> for Error {
+    fn from(e: msas_track::Error) -> Self {
+        match e {
+            msas_track::Error::Io { path, source } => Error::Io { path, source },
+            msas_track::Error::Input(what) => Error::Input(what),
+            other => Error::Data(other.to_string()),
+        }
+    }
+}
+
 impl Error {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {

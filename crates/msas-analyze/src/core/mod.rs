@@ -5,9 +5,9 @@
 //! tables ([`csv`]), SVG charts ([`plot`]), `report.html` ([`report`]) and times for people
 //! ([`time`]).
 
-pub mod calfile;
+pub use msas_track::calibration as calfile;
 pub mod csv;
-pub mod geo;
+pub use msas_track::geo;
 pub mod kinds;
 pub(crate) mod output;
 pub mod plot;

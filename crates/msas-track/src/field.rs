@@ -23,7 +23,7 @@ use std::collections::VecDeque;
 use msas_mcap::ArrayConfig;
 
 use crate::error::{Error, Result};
-use crate::filter::{firwin_lowpass, notch, sosfilt_sample, FirDecimator, Section};
+use msas_dsp::{firwin_lowpass, notch, sosfilt_sample, FirDecimator, Section};
 
 /// The low-pass's −6 dB edge, Hz. At the 12-40 m/s of the tracker's worlds this keeps
 /// wavelengths from 1.7-5.7 m, the scale the 50 ms bins kept before (their −3 dB point was

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::core::kinds::SensorId;
 use crate::error::{Error, Result};
+use crate::sensors::SensorId;
 
 /// One sensor's calibration and how good it is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
