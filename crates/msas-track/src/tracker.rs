@@ -28,6 +28,7 @@
 use std::collections::HashMap;
 use std::ops::Range;
 
+use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
 use msas_mcap::ArrayConfig;
 use rand::{RngExt as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -1668,7 +1669,9 @@ pub struct TrackerSetup {
     pub seed: u64,
     /// Whether an IMU sends (its forward force drives the motion model).
     pub has_imu: bool,
-    /// The time of the first input, ns (the bins are aligned to 50 ms from it).
+    /// No row before this time, ns. The bins (50 ms) and rows (0.1 s) start at the first
+    /// input, aligned to whole multiples of their length, so that whoever feeds the tracker
+    /// (a recording read from its start, or an array as it sends) gets the same rows.
     pub from_ns: u64,
     /// No row at or after this time, ns (`u64::MAX` on a running array).
     pub to_ns: u64,
@@ -1750,6 +1753,9 @@ pub struct Tracker<'m> {
     next_row_ns: u64,
     samples: u64,
     last_sample_ns: u64,
+    from_ns: u64,
+    /// Whether an input came yet (the bins and rows start at the first).
+    started: bool,
 }
 
 impl std::fmt::Debug for Tracker<'_> {
@@ -1822,12 +1828,20 @@ impl<'m> Tracker<'m> {
             next_row_ns: from_ns.div_ceil(ROW_NS) * ROW_NS,
             samples: 0,
             last_sample_ns: 0,
+            from_ns,
+            started: false,
         })
     }
 
     /// Takes one input at `t_ns` (not earlier than the last one's); `emit` gets every row
     /// whose time has passed, in time order.
     pub fn push(&mut self, t_ns: u64, input: Input, emit: &mut dyn FnMut(Row)) {
+        if !self.started {
+            self.started = true;
+            let t0_ns = t_ns.max(self.from_ns);
+            self.bin_start = t0_ns - t0_ns % BIN_NS;
+            self.next_row_ns = t0_ns.div_ceil(ROW_NS) * ROW_NS;
+        }
         // Close the bins before this input.
         while t_ns >= self.bin_start + BIN_NS {
             self.close_bin(emit);
@@ -2236,6 +2250,32 @@ impl<'m> Tracker<'m> {
     }
 }
 
+/// A row as the tracker's messages: its log time, ns, its `/msas/localization` and its
+/// `/msas/track` (the same in `track.mcap` and served live).
+pub fn row_messages(r: &Row) -> (u64, LocationFix, TrackEstimate) {
+    let t_ns = (r.unix_time_s * 1e9).round() as u64;
+    let timestamp = Timestamp::from_ns(t_ns);
+    let var = r.sigma_m * r.sigma_m;
+    let fix = LocationFix {
+        timestamp,
+        frame_id: "msas".to_owned(),
+        latitude: r.lat,
+        longitude: r.lon,
+        altitude: 0.0,
+        position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+        position_covariance_type: covariance_type::APPROXIMATED,
+    };
+    let estimate = TrackEstimate {
+        timestamp,
+        track_id: r.track_id.clone().unwrap_or_default(),
+        along_m: r.along_m,
+        speed_mps: r.speed_mps,
+        sigma_m: r.sigma_m,
+        status: r.status.as_str().to_owned(),
+    };
+    (t_ns, fix, estimate)
+}
+
 /// The bins of the last [`MAX_BINS`] × 50 ms, oldest first.
 type Bins = std::collections::VecDeque<Bin>;
 
@@ -2476,6 +2516,12 @@ impl FieldFront {
         self.field.delay_ns()
     }
 
+    /// How long a [`Reorder`] must hold the inputs of a recording read in time order to
+    /// give them in time order: the filter's delay and [`REORDER_MARGIN_NS`].
+    pub fn hold_ns(&self) -> u64 {
+        self.field.delay_ns() + REORDER_MARGIN_NS
+    }
+
     /// Takes map sensor `sensor`'s raw field at `t_ns`, µT; gives a norm and its time when
     /// one is due (every [`FIELD_DECIMATION`]th sample, once the filter is full).
     pub fn push(&mut self, sensor: usize, t_ns: u64, field_ut: [f64; 3]) -> Option<(u64, Input)> {
@@ -2485,6 +2531,11 @@ impl FieldFront {
         Some((centre_ns, Input::Norm { sensor, norm_ut }))
     }
 }
+
+/// How much later than the field filter's delay an input of a recording read in time
+/// order may come and still be given in time order, ns (the samples of one instant come
+/// within a few ms of each other).
+pub const REORDER_MARGIN_NS: u64 = 100_000_000;
 
 /// Puts items that arrive nearly in time order into time order: an item of time `t_ns` is
 /// given once one has arrived at `t_ns + hold_ns` or later (so nothing earlier can come),

@@ -4,11 +4,11 @@
 
 use std::path::Path;
 
-use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
 use msas_mcap::{topics, RecordingWriter, WriterOptions};
 use serde::Serialize;
 
 use super::placement::match_fixes;
+pub use super::track::row_messages;
 use super::track::{GnssUse, Row, Status, TrackOptions, Tracked};
 use super::{Network, Place};
 use crate::core::csv::Table;
@@ -518,32 +518,6 @@ pub fn errors_over_time(
         .into_iter()
         .map(|(t, e, _)| (t, e))
         .collect()
-}
-
-/// A row as the tracker's messages: its log time, ns, its `/msas/localization` and its
-/// `/msas/track` (the same in `track.mcap` and served live).
-pub fn row_messages(r: &Row) -> (u64, LocationFix, TrackEstimate) {
-    let t_ns = (r.unix_time_s * 1e9).round() as u64;
-    let timestamp = Timestamp::from_ns(t_ns);
-    let var = r.sigma_m * r.sigma_m;
-    let fix = LocationFix {
-        timestamp,
-        frame_id: "msas".to_owned(),
-        latitude: r.lat,
-        longitude: r.lon,
-        altitude: 0.0,
-        position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
-        position_covariance_type: covariance_type::APPROXIMATED,
-    };
-    let estimate = TrackEstimate {
-        timestamp,
-        track_id: r.track_id.clone().unwrap_or_default(),
-        along_m: r.along_m,
-        speed_mps: r.speed_mps,
-        sigma_m: r.sigma_m,
-        status: r.status.as_str().to_owned(),
-    };
-    (t_ns, fix, estimate)
 }
 
 fn write_mcap(path: &Path, rows: &[Row]) -> Result<()> {

@@ -374,10 +374,6 @@ struct Reader {
     front: FieldFront,
 }
 
-/// How much later than the filter's delay an event may come and still be handed over in
-/// time order (the sensors' samples of one instant arrive within a few ms of each other).
-const REORDER_MARGIN_NS: u64 = 100_000_000;
-
 #[derive(Deserialize)]
 struct FieldOnly {
     x: f64,
@@ -398,7 +394,7 @@ impl Reader {
         let path = self.path.as_path();
         // The filtered norms come a filter's delay after their time: every event waits
         // until nothing earlier can come, so that the filter gets them in time order.
-        let mut order = Reorder::new(self.front.delay_ns() + REORDER_MARGIN_NS);
+        let mut order = Reorder::new(self.front.hold_ns());
         let mut batch = Vec::with_capacity(4096);
         while let Some(m) = messages.next_raw()? {
             let (t_ns, event) = match &**m.topic {
