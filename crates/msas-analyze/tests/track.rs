@@ -9,10 +9,12 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use msas_analyze::network::map::{build_map, MapOptions};
+use msas_analyze::network::output::row_messages;
 use msas_analyze::network::track::{
     track, track_watched, GnssUse, Row, Status, TrackOptions, Watch,
 };
 use msas_analyze::network::Network;
+use msas_mcap::messages::{LocationFix, TrackEstimate};
 use msas_sim::network::{simulate_network, NetworkOptions, NetworkTruth};
 use msas_sim::truth::Truth;
 use msas_sim::SimOptions;
@@ -185,6 +187,69 @@ fn tracked_with_truth(s: &Scenario, run: usize) -> (Network, Vec<Row>, Vec<Truth
     let (_, tracked) = track(&TrackOptions::new(mcap.clone(), s.map.clone()), &mut |_| {}).unwrap();
     let (rows, _) = truth_rows(&network, truth);
     (network, tracked.rows, rows)
+}
+
+/// Tracking while recording (`msas-record … --map`, here converting the capture): the
+/// recording holds the tracker's estimates, and they are those `track` gives on the
+/// finished recording with the same map and settings, row for row and bit for bit.
+#[test]
+fn the_recorders_estimates_equal_those_of_track_on_the_finished_recording() {
+    let s = scenario();
+    let (mcap, _) = &s.tests[1];
+    let capture = mcap.with_file_name("capture.txt");
+    let dir = tempfile::tempdir().unwrap();
+    let recorded = dir.path().join("onboard.mcap");
+    let options = msas_record::ConvertFileOptions {
+        onboard: Some(msas_record::onboard::OnBoardOptions::new(s.map.clone())),
+        ..Default::default()
+    };
+    let converted =
+        msas_record::convert_file_parts(&capture, &recorded, &options, &mut |_| {}).unwrap();
+    let report = converted.onboard.unwrap();
+    assert_eq!(
+        report.skipped, 0,
+        "a file's conversion waits for the tracker"
+    );
+    let recording = msas_mcap::Recording::open(&recorded).unwrap();
+    let on_board: Vec<(u64, TrackEstimate)> = recording
+        .messages::<TrackEstimate>(&["/msas/track"])
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.log_time_ns, m.message)
+        })
+        .collect();
+    let fixes = recording
+        .messages::<LocationFix>(&["/msas/localization"])
+        .unwrap()
+        .count();
+    let (_, offline) = track(
+        &TrackOptions::new(recorded.clone(), s.map.clone()),
+        &mut |_| {},
+    )
+    .unwrap();
+    let offline: Vec<(u64, TrackEstimate)> = (offline.rows.iter())
+        .map(|r| {
+            let (t_ns, _, estimate) = row_messages(r);
+            (t_ns, estimate)
+        })
+        .collect();
+    assert!(offline.len() > 1000, "{} rows", offline.len());
+    assert_eq!(report.rows as usize, offline.len());
+    assert_eq!(fixes, offline.len());
+    assert_eq!(on_board.len(), offline.len());
+    for (a, b) in on_board.iter().zip(&offline) {
+        assert_eq!(a, b);
+    }
+    // The file's samples are those of a conversion without the tracker.
+    let plain = msas_mcap::Recording::open(mcap).unwrap();
+    let pni = |r: &msas_mcap::Recording| {
+        r.messages::<serde_json::Value>(&["/msas/e06/pni"])
+            .unwrap()
+            .map(|m| m.unwrap().message)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(pni(&recording), pni(&plain));
 }
 
 /// A panic inside the tracker (here a watcher's, on the first row) comes back as an error

@@ -54,6 +54,16 @@ pub struct Cli {
         value_name = "SECONDS"
     )]
     pub split_duration: Option<u64>,
+    /// Track the train on this magnetic map (`msas-analyze map`'s MAPDIR) while recording:
+    /// the estimates go into the recording as /msas/localization and /msas/track (and to the
+    /// live view), equal to `msas-analyze track` on the finished recording; the recording
+    /// never waits for the tracker.
+    #[arg(long, value_name = "MAPDIR")]
+    pub map: Option<PathBuf>,
+    /// With --map: calibration.json applied to the magnetometers before tracking (the
+    /// recording keeps the raw readings).
+    #[arg(long, value_name = "calibration.json", requires = "map")]
+    pub calibration: Option<PathBuf>,
     /// Replace an existing output (and, live, raw capture) instead of stopping before any
     /// work; an unfinished OUT.mcap.partial is replaced too.
     #[arg(long, global = true)]

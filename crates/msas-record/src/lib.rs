@@ -48,13 +48,16 @@ pub mod line;
 #[cfg(feature = "app")]
 pub mod live;
 pub mod loss;
+pub mod onboard;
 pub mod report;
 pub mod split;
 pub mod time;
 
+use std::cell::RefCell;
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 use msas_mcap::{ArrayConfig, WriterOptions};
 
@@ -129,6 +132,9 @@ pub enum Error {
     /// The live view cannot be served (the address is taken, say).
     #[error("{0}")]
     LiveView(String),
+    /// The on-board tracker cannot start (its map or calibration is bad).
+    #[error("--map: {0}")]
+    OnBoard(String),
 }
 
 /// Checks, before any work, that `output` can name a file to be written: not a directory
@@ -215,6 +221,8 @@ pub struct ConvertFileOptions {
     pub split: split::Split,
     /// What to do when the output exists already (by default: refuse).
     pub existing: msas_output::Existing,
+    /// Track the train on a map while converting (`--map`).
+    pub onboard: Option<onboard::OnBoardOptions>,
 }
 
 /// What [`convert_file_parts`] wrote.
@@ -224,6 +232,8 @@ pub struct Converted {
     pub report: Report,
     /// The files, in order (one unless splitting).
     pub files: Vec<PathBuf>,
+    /// What the tracker did, with `--map`.
+    pub onboard: Option<onboard::OnBoardReport>,
 }
 
 /// Which pass a [`Progress`] report belongs to.
@@ -357,11 +367,23 @@ pub fn convert_file_parts(
     })?;
     let (file, _) = open(input)?;
 
+    let onboard = match &options.onboard {
+        Some(o) => Some(Rc::new(RefCell::new(onboard::OnBoard::start(
+            o, &array, true,
+        )?))),
+        None => None,
+    };
+    let part = |path: &Path| -> Result<_, Error> {
+        Ok(onboard::TrackingSink::new(
+            create_part(path, options.writer)?,
+            onboard.clone(),
+        ))
+    };
     let mut parts = Parts::new(output, options.split);
     let mut finished: Vec<PathBuf> = Vec::new();
     let result = (|| {
         let mut converter = Converter::new(
-            create_part(parts.current(), options.writer)?,
+            part(parts.current())?,
             ConvertOptions {
                 array,
                 source: input.display().to_string(),
@@ -383,8 +405,7 @@ pub fn convert_file_parts(
             }
             if converter.epochs_flushed() != epochs && part_due(&mut parts, &mut converter)? {
                 let (done, number) = parts.advance()?;
-                let (sink, _) =
-                    converter.rollover(create_part(parts.current(), options.writer)?, number)?;
+                let (sink, _) = converter.rollover(part(parts.current())?, number)?;
                 sync_part(sink, &done)?;
                 finished.push(done);
             }
@@ -399,6 +420,9 @@ pub fn convert_file_parts(
             }
         }
         let bytes = reader.bytes_consumed();
+        if let Some(o) = &onboard {
+            o.borrow_mut().closing();
+        }
         let (sink, report) = converter.finish()?;
         sync_part(sink, parts.current())?;
         finished.push(parts.current().to_owned());
@@ -431,6 +455,7 @@ pub fn convert_file_parts(
                 None => Ok(Converted {
                     report,
                     files: finished,
+                    onboard: onboard.as_ref().map(|o| o.borrow().report()),
                 }),
             }
         }

@@ -29,6 +29,7 @@ use crate::classify::{classify, Classified};
 use crate::command::nothing_yet;
 use crate::convert::{ConvertOptions, Converter};
 use crate::line::LineReader;
+use crate::onboard::{OnBoard, TrackingSink};
 use crate::report::Report;
 use crate::split::{create_part, part_due, publish_part, sync_part, Parts, Split};
 use crate::Error;
@@ -75,6 +76,8 @@ pub struct LiveOptions {
     pub foxglove: Option<(String, u16)>,
     /// What to do when the output or the raw capture exists already.
     pub existing: msas_output::Existing,
+    /// Track the train on a map while recording (`--map`, CONTRACT §11).
+    pub onboard: Option<crate::onboard::OnBoardOptions>,
 }
 
 /// Why a live recording ended.
@@ -106,6 +109,8 @@ pub struct LiveReport {
     /// What went wrong without costing the file anything (a topic the live view could not
     /// offer, a scan for the GNSS time cut short), one line each.
     pub warnings: Vec<String>,
+    /// What the on-board tracker did, with `--map`.
+    pub onboard: Option<crate::onboard::OnBoardReport>,
 }
 
 impl LiveReport {
@@ -446,6 +451,15 @@ pub fn record_live(
             });
         }
     }
+    // A bad map or calibration is said before the port is opened.
+    let onboard = match &options.onboard {
+        Some(o) => Some(Rc::new(RefCell::new(OnBoard::start(
+            o,
+            &options.array,
+            false,
+        )?))),
+        None => None,
+    };
     let view = match &options.foxglove {
         Some((host, port)) => Some(
             LiveView::start(
@@ -577,9 +591,9 @@ pub fn record_live(
         .borrow_mut()
         .push(partial_path(parts.current()));
     let part = |path: &Path| -> Result<_, Error> {
-        Ok(TeeSink::new(
-            create_part(path, options.writer)?,
-            view.clone(),
+        Ok(TrackingSink::new(
+            TeeSink::new(create_part(path, options.writer)?, view.clone()),
+            onboard.clone(),
         ))
     };
     let mut converter = Converter::new(
@@ -591,7 +605,8 @@ pub fn record_live(
         },
     )?;
     converter.set_chunk_per_epoch(true);
-    converter.set_live_preview(view.is_some());
+    // The tracker takes the samples as the live view does, as they come, not a second later.
+    converter.set_live_preview(view.is_some() || onboard.is_some());
     let mut finished: Vec<PathBuf> = Vec::new();
     {
         let mut reader = LineReader::new(std::io::Cursor::new(replay).chain(&mut source));
@@ -637,6 +652,9 @@ pub fn record_live(
             }
         }
     }
+    if let Some(o) = &onboard {
+        o.borrow_mut().closing();
+    }
     let (sink, report) = converter.finish()?;
     sync_part(sink, parts.current())?;
     publish_part(parts.current())?;
@@ -665,6 +683,15 @@ pub fn record_live(
     if let Some(view) = &view {
         warnings.extend(view.failures());
     }
+    let onboard = onboard.map(|o| {
+        let o = o.borrow();
+        if let Some(what) = o.failure() {
+            warnings.push(format!(
+                "the tracker stopped: {what} (the recording is complete)"
+            ));
+        }
+        o.report()
+    });
     Ok(LiveReport {
         report,
         ending,
@@ -673,6 +700,7 @@ pub fn record_live(
         files: finished,
         raw_capture: options.raw_capture.clone(),
         warnings,
+        onboard,
     })
 }
 
@@ -773,6 +801,7 @@ mod tests {
             source: "test".to_owned(),
             writer: WriterOptions::default(),
             foxglove: None,
+            onboard: None,
             existing: msas_output::Existing::Refuse,
         };
         let port = Box::new(PanicsAfter(std::io::Cursor::new(text.into_bytes())));

@@ -14,6 +14,7 @@ use msas_mcap::ArrayConfig;
 use msas_output::Existing;
 use msas_record::cli::{Cli, Command, Target};
 use msas_record::live::{self, Ending, LiveOptions, Status};
+use msas_record::onboard::{OnBoardOptions, OnBoardReport};
 use msas_record::split::{parse_size, Split};
 use msas_record::{command, ConvertFileOptions, Phase, Progress};
 
@@ -117,6 +118,7 @@ fn convert(
         array,
         split,
         existing: Existing::from_force(cli.force),
+        onboard: onboard_options(cli),
         ..ConvertFileOptions::default()
     };
     let result = msas_record::convert_file_parts(capture, &output, &options, &mut |p: Progress| {
@@ -146,7 +148,42 @@ fn convert(
         }
         eprintln!("in {:.2} s", started.elapsed().as_secs_f64());
     }
+    if let Some(report) = &converted.onboard {
+        onboard_summary(report, cli.quiet);
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--map` and `--calibration` as the tracker's options (`msas-analyze track`'s defaults
+/// for the rest).
+fn onboard_options(cli: &Cli) -> Option<OnBoardOptions> {
+    cli.map.as_ref().map(|map| OnBoardOptions {
+        calibration: cli.calibration.clone(),
+        ..OnBoardOptions::new(map.clone())
+    })
+}
+
+/// What the on-board tracker did: a line (with --quiet only when it fell behind).
+fn onboard_summary(report: &OnBoardReport, quiet: bool) {
+    if !quiet {
+        let latency = report.latency_ms.map_or(String::new(), |(median, p99)| {
+            format!(", latency median {median:.1} ms, p99 {p99:.1} ms")
+        });
+        eprintln!(
+            "tracked {} estimates over {:.1} s, last {}{latency}, tracker busy {:.1} % of the time",
+            report.rows,
+            report.span_s,
+            report.last_status.as_deref().unwrap_or("none"),
+            100.0 * report.busy_share
+        );
+    }
+    if report.skipped > 0 {
+        eprintln!(
+            "warning: the tracker fell behind and skipped {} samples; its estimates differ from \
+             `msas-analyze track` on the recording (which holds every sample)",
+            report.skipped
+        );
+    }
 }
 
 fn bar(quiet: bool) -> ProgressBar {
@@ -252,6 +289,7 @@ fn record_live(
         source: port_name.to_owned(),
         writer: Default::default(),
         existing: Existing::from_force(cli.force),
+        onboard: onboard_options(cli),
     };
     let port = live::open_port(port_name, cli.baud)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -326,6 +364,9 @@ fn record_live(
     }
     for warning in &report.warnings {
         eprintln!("warning: {warning}");
+    }
+    if let Some(onboard) = &report.onboard {
+        onboard_summary(onboard, cli.quiet);
     }
     if report.bytes_dropped > 0 {
         eprintln!(

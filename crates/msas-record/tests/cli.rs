@@ -87,6 +87,33 @@ fn a_capture_without_msas_traffic_is_refused_and_leaves_no_file() {
 }
 
 #[test]
+fn a_map_that_cannot_be_read_is_one_line_and_nothing_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("drive.txt");
+    std::fs::write(&input, capture_bytes(&Pattern::default())).unwrap();
+    let out = dir.path().join("drive.mcap");
+    let not_a_map = dir.path().join("no-map");
+    std::fs::create_dir(&not_a_map).unwrap();
+    let (ok, stderr) = record(&[
+        input.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--map".as_ref(),
+        not_a_map.as_os_str(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("msas-record: error: --map: ")
+            && stderr.contains("map.json")
+            && stderr.contains("No such file"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+    assert!(!dir.path().join("drive.mcap.partial").exists());
+}
+
+#[test]
 fn a_bad_array_configuration_is_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("drive.txt");

@@ -3,7 +3,13 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
+use std::os::fd::OwnedFd;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use msas_mcap::messages::{Imu, MagneticField};
 use msas_mcap::Recording;
@@ -145,4 +151,67 @@ pub fn serial_pty() -> (std::os::fd::OwnedFd, std::os::fd::OwnedFd, PathBuf) {
     fcntl(&pty.master, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).unwrap();
     let path = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
     (pty.master, pty.slave, path)
+}
+
+/// The controller: writes `bytes` to the pty master at `seconds` of real time, then keeps the
+/// master open until told to close it.
+pub struct Controller {
+    written: Arc<AtomicUsize>,
+    close: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Controller {
+    pub fn start(master: OwnedFd, bytes: Vec<u8>, seconds: f64) -> Self {
+        let written = Arc::new(AtomicUsize::new(0));
+        let close = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (written, close) = (written.clone(), close.clone());
+            std::thread::spawn(move || {
+                // The master is non-blocking: a recorder that stops reading never wedges
+                // the test.
+                let mut master = File::from(master);
+                let started = Instant::now();
+                let per_s = bytes.len() as f64 / seconds;
+                let mut sent = 0;
+                while sent < bytes.len() && !close.load(Ordering::Relaxed) {
+                    let due =
+                        ((started.elapsed().as_secs_f64() * per_s) as usize + 1).min(bytes.len());
+                    while sent < due && !close.load(Ordering::Relaxed) {
+                        match master.write(&bytes[sent..due]) {
+                            Ok(n) => {
+                                sent += n;
+                                written.store(sent, Ordering::Relaxed);
+                            }
+                            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                                std::thread::sleep(Duration::from_millis(2));
+                            }
+                            Err(_) => return,
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                while !close.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                // Dropping the master: the slave side sees the device vanish.
+            })
+        };
+        Controller {
+            written,
+            close,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn written(&self) -> usize {
+        self.written.load(Ordering::Relaxed)
+    }
+
+    pub fn close(mut self) {
+        self.close.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
 }
