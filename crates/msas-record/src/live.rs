@@ -683,15 +683,7 @@ pub fn record_live(
     if let Some(view) = &view {
         warnings.extend(view.failures());
     }
-    let onboard = onboard.map(|o| {
-        let o = o.borrow();
-        if let Some(what) = o.failure() {
-            warnings.push(format!(
-                "the tracker stopped: {what} (the recording is complete)"
-            ));
-        }
-        o.report()
-    });
+    let onboard = onboard.map(|o| o.borrow().report());
     Ok(LiveReport {
         report,
         ending,

@@ -177,6 +177,9 @@ fn onboard_summary(report: &OnBoardReport, quiet: bool) {
             100.0 * report.busy_share
         );
     }
+    if let Some(what) = &report.failure {
+        eprintln!("warning: the tracker stopped: {what} (the recording is complete)");
+    }
     if report.skipped > 0 {
         eprintln!(
             "warning: the tracker fell behind and skipped {} samples; its estimates differ from \

@@ -86,6 +86,8 @@ pub struct OnBoardReport {
     pub last_status: Option<String>,
     /// The recording's time the tracker covered, s.
     pub span_s: f64,
+    /// The error that stopped the tracker, if one did (the recording is complete anyway).
+    pub failure: Option<String>,
 }
 
 /// A measurement for the tracker, as the recorder wrote it.
@@ -98,15 +100,12 @@ enum What {
     Speed(f64),
 }
 
+/// A sample offered to the tracker's thread.
 #[derive(Debug)]
-enum ToTracker {
-    /// Whether the array has an IMU, before any sample.
-    Start { has_imu: bool },
-    Sample {
-        log_time_ns: u64,
-        what: What,
-        arrived: Instant,
-    },
+struct ToTracker {
+    log_time_ns: u64,
+    what: What,
+    arrived: Instant,
 }
 
 /// An estimate and when the newest raw sample it rests on arrived.
@@ -131,7 +130,6 @@ pub struct OnBoard {
     /// The map's sensors by topic.
     topics: BTreeMap<String, usize>,
     imu_topic: Option<String>,
-    has_imu: bool,
     started: Option<Instant>,
     first_ns: Option<u64>,
     report: OnBoardReport,
@@ -180,17 +178,24 @@ impl OnBoard {
             .map(|e| msas_mcap::topics::sensor_topic(e, SensorKind::Imu));
         let (sender, receiver) = sync_channel(QUEUE_SAMPLES);
         let (row_sender, rows) = std::sync::mpsc::channel();
-        let (array, particles, seed) = (array.clone(), options.particles, options.seed);
+        // The bins and rows start at the first sample, as on the finished recording.
+        let setup = TrackerSetup {
+            particles: options.particles,
+            seed: options.seed,
+            has_imu: imu_topic.is_some(),
+            from_ns: 0,
+            to_ns: u64::MAX,
+        };
+        let array = array.clone();
         let thread = std::thread::Builder::new()
             .name("msas-track".to_owned())
-            .spawn(move || run(&map, &array, front, particles, seed, &receiver, &row_sender))
+            .spawn(move || run(&map, &array, front, setup, &receiver, &row_sender))
             .map_err(|e| Error::OnBoard(format!("cannot start the tracker's thread: {e}")))?;
         Ok(OnBoard {
             sender: Some(sender),
             rows,
             thread: Some(thread),
             topics,
-            has_imu: imu_topic.is_some(),
             imu_topic,
             started: None,
             first_ns: None,
@@ -219,17 +224,8 @@ impl OnBoard {
     fn offer(&mut self, log_time_ns: u64, what: What) {
         let Some(sender) = &self.sender else { return };
         let arrived = Instant::now();
-        if self.started.is_none() {
-            self.started = Some(arrived);
-            let start = ToTracker::Start {
-                has_imu: self.has_imu,
-            };
-            if sender.send(start).is_err() {
-                self.sender = None;
-                return;
-            }
-        }
-        let sample = ToTracker::Sample {
+        self.started.get_or_insert(arrived);
+        let sample = ToTracker {
             log_time_ns,
             what,
             arrived,
@@ -293,6 +289,7 @@ impl OnBoard {
     /// What the tracker did (complete once the recording is finished).
     pub fn report(&self) -> OnBoardReport {
         let mut report = self.report.clone();
+        report.failure = self.failed.clone();
         let mut sorted = self.latencies_ms.clone();
         sorted.sort_by(f32::total_cmp);
         if !sorted.is_empty() {
@@ -300,11 +297,6 @@ impl OnBoard {
             report.latency_ms = Some((at(0.5), at(0.99)));
         }
         report
-    }
-
-    /// The error that stopped the tracker, if one did (the recording is complete anyway).
-    pub fn failure(&self) -> Option<&str> {
-        self.failed.as_deref()
     }
 }
 
@@ -324,13 +316,12 @@ fn run(
     map: &Map,
     array: &ArrayConfig,
     mut front: FieldFront,
-    particles: usize,
-    seed: u64,
+    setup: TrackerSetup,
     samples: &Receiver<ToTracker>,
     rows: &Sender<FromTracker>,
 ) -> Result<Duration, String> {
     let mut busy = Duration::ZERO;
-    let mut tracker: Option<Tracker<'_>> = None;
+    let mut tracker = Tracker::new(map, array, setup).map_err(|e| e.to_string())?;
     // The tracker takes the messages in time order, as `msas-analyze track` reads the
     // finished recording: the recorder writes a second's samples when the next GNSS time
     // dates them, and a fix with the epoch it belongs to, so every message is held until
@@ -339,54 +330,35 @@ fn run(
     // When the newest raw sample whose field the tracker holds arrived: a row's latency
     // counts from it (the row cannot be made before the filter has that sample).
     let mut newest: Option<Instant> = None;
-    let mut give =
-        |tracker: &mut Option<Tracker<'_>>, t_ns: u64, (input, arrived): (Input, Instant)| {
-            if matches!(input, Input::Norm { .. }) || newest.is_none() {
-                newest = Some(arrived);
-            }
-            let since = newest.unwrap_or(arrived);
-            if let Some(tracker) = tracker {
-                tracker.push(t_ns, input, &mut |row| {
-                    let _ = rows.send((row, since));
-                });
-            }
-        };
-    while let Ok(message) = samples.recv() {
+    let mut give = |t_ns: u64, (input, arrived): (Input, Instant)| {
+        if matches!(input, Input::Norm { .. }) || newest.is_none() {
+            newest = Some(arrived);
+        }
+        let since = newest.unwrap_or(arrived);
+        tracker.push(t_ns, input, &mut |row| {
+            let _ = rows.send((row, since));
+        });
+    };
+    while let Ok(ToTracker {
+        log_time_ns,
+        what,
+        arrived,
+    }) = samples.recv()
+    {
         let began = Instant::now();
-        match message {
-            ToTracker::Start { has_imu } => {
-                // The bins and rows start at the first sample, as on the finished recording.
-                let setup = TrackerSetup {
-                    particles,
-                    seed,
-                    has_imu,
-                    from_ns: 0,
-                    to_ns: u64::MAX,
-                };
-                tracker = Some(Tracker::new(map, array, setup).map_err(|e| e.to_string())?);
-            }
-            ToTracker::Sample {
-                log_time_ns,
-                what,
-                arrived,
-            } => {
-                let item = match what {
-                    What::Field(k, b) => front.push(k, log_time_ns, b),
-                    What::Accel(a) => Some((log_time_ns, Input::Accel { forward_mps2: a })),
-                    What::Fix(at) => Some((log_time_ns, Input::Fix { at })),
-                    What::Speed(v) => Some((log_time_ns, Input::Speed { speed_mps: v })),
-                };
-                if let Some((t_ns, input)) = item {
-                    order.push(log_time_ns, t_ns, (input, arrived), &mut |t, i| {
-                        give(&mut tracker, t, i)
-                    });
-                }
-            }
+        let item = match what {
+            What::Field(k, b) => front.push(k, log_time_ns, b),
+            What::Accel(a) => Some((log_time_ns, Input::Accel { forward_mps2: a })),
+            What::Fix(at) => Some((log_time_ns, Input::Fix { at })),
+            What::Speed(v) => Some((log_time_ns, Input::Speed { speed_mps: v })),
+        };
+        if let Some((t_ns, input)) = item {
+            order.push(log_time_ns, t_ns, (input, arrived), &mut give);
         }
         busy += began.elapsed();
     }
     let began = Instant::now();
-    order.finish(&mut |t, i| give(&mut tracker, t, i));
+    order.finish(&mut give);
     busy += began.elapsed();
     Ok(busy)
 }
