@@ -253,6 +253,10 @@ pub enum Command {
         /// Seed of the filter's random numbers.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The tracker's settings (TOML; keys left out keep their defaults, docs/tracker.toml
+        /// lists them all); track.json records every setting used.
+        #[arg(long, value_name = "tracker.toml")]
+        config: Option<PathBuf>,
         /// Track from this time on only (Unix s): the filter starts there knowing nothing.
         #[arg(long, value_name = "UNIX_S")]
         from_s: Option<f64>,

@@ -254,6 +254,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             gnss_outage,
             particles,
             seed,
+            config: config_file,
             from_s,
             to_s,
             foxglove,
@@ -262,6 +263,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             force,
             quiet,
         } => {
+            let config = match &config_file {
+                Some(path) => track::read_config(path)?,
+                None => track::TrackerConfig::default(),
+            };
             let existing = Existing::from_force(force);
             // Before hours of tracking, not after.
             msas_output::check(&output, existing)?;
@@ -291,6 +296,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 seed,
                 start_unix_s: from_s,
                 end_unix_s: to_s,
+                config,
+                config_file,
                 ..TrackOptions::new(recording, map)
             };
             let rate = match (rate, &foxglove) {

@@ -340,7 +340,25 @@ fn map_and_track_refuse_bad_input_in_one_line() {
     assert!(stderr.contains("feature 0 is not a LineString"), "{stderr}");
     assert!(!out.exists());
     let missing = dir.path().join("no-map");
+    let misspelt = dir.path().join("misspelt.toml");
+    std::fs::write(&misspelt, "[field]\nwindow = 40.0\n").unwrap();
+    let misspelt = misspelt.to_str().unwrap();
+    let out_of_range = dir.path().join("range.toml");
+    std::fs::write(&out_of_range, "[gnss]\nsigma_m = 0\n").unwrap();
+    let out_of_range = out_of_range.to_str().unwrap();
     for (extra, says) in [
+        (
+            vec!["--config", misspelt],
+            "misspelt.toml: tracker settings: TOML parse error at line 2",
+        ),
+        (
+            vec!["--config", out_of_range],
+            "range.toml: setting gnss.sigma_m is 0",
+        ),
+        (
+            vec!["--config", "/no/such.toml"],
+            "/no/such.toml: cannot be read",
+        ),
         (vec!["--gnss", "some"], "--gnss must be all or none"),
         (
             vec!["--gnss-outage", "5"],

@@ -702,6 +702,13 @@ fn a_30_s_gnss_outage_on_the_car_drive_stays_under_3_m_and_is_measured_against_t
         );
         assert!(out.join(file).exists());
     }
+    // track.json holds every setting the run used, so that it can be repeated from it.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("track.json")).unwrap()).unwrap();
+    let settings: msas_analyze::network::track::TrackerConfig =
+        serde_json::from_value(summary["config"].clone()).unwrap();
+    assert_eq!(settings, options.config);
+    assert!(summary["config_file"].is_null());
     let map_svg = std::fs::read_to_string(out.join("map.svg")).unwrap();
     for series in ["GNSS fix", "GNSS fix withheld", "estimate, σ ≤ 1 m"] {
         assert!(

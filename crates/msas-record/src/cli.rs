@@ -64,6 +64,10 @@ pub struct Cli {
     /// recording keeps the raw readings).
     #[arg(long, value_name = "calibration.json", requires = "map")]
     pub calibration: Option<PathBuf>,
+    /// With --map: the tracker's settings (TOML, as `msas-analyze track --config`; keys left
+    /// out keep their defaults).
+    #[arg(long, value_name = "tracker.toml", requires = "map")]
+    pub tracker_config: Option<PathBuf>,
     /// Replace an existing output (and, live, raw capture) instead of stopping before any
     /// work; an unfinished OUT.mcap.partial is replaced too.
     #[arg(long, global = true)]

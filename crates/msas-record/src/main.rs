@@ -159,6 +159,7 @@ fn convert(
 fn onboard_options(cli: &Cli) -> Option<OnBoardOptions> {
     cli.map.as_ref().map(|map| OnBoardOptions {
         calibration: cli.calibration.clone(),
+        config: cli.tracker_config.clone(),
         ..OnBoardOptions::new(map.clone())
     })
 }

@@ -26,6 +26,7 @@ use msas_mcap::schemas::SchemaDef;
 use msas_mcap::topics::{parse_sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY, TRACKER};
 use msas_mcap::{ArrayConfig, ChannelId, MessageSink};
 use msas_track::calibration::CalibrationFile;
+use msas_track::config::TrackerConfig;
 use msas_track::geo::LatLon;
 use msas_track::map::Map;
 use msas_track::sensors::{Family, SensorId};
@@ -56,6 +57,8 @@ pub struct OnBoardOptions {
     pub particles: usize,
     /// Seed of the filter's random numbers (`track`'s default: 1).
     pub seed: u64,
+    /// The tracker's settings (TOML, `msas-analyze track --config`'s); the defaults without.
+    pub config: Option<PathBuf>,
 }
 
 impl OnBoardOptions {
@@ -66,6 +69,7 @@ impl OnBoardOptions {
             calibration: None,
             particles: 1000,
             seed: 1,
+            config: None,
         }
     }
 }
@@ -157,6 +161,17 @@ impl OnBoard {
             }
             Error::OnBoard(text)
         };
+        // The settings first: a typo in them is found before the map is read.
+        let config = match &options.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|e| {
+                    Error::OnBoard(format!("{}: cannot be read: {e}", path.display()))
+                })?;
+                TrackerConfig::from_toml(&text)
+                    .map_err(|e| Error::OnBoard(format!("{}: {e}", path.display())))?
+            }
+            None => TrackerConfig::default(),
+        };
         let map = Map::load(&options.map).map_err(bad)?;
         let sensors = map.sensor_ids().map_err(bad)?;
         let present: Vec<SensorId> = (1..=array.elements)
@@ -185,6 +200,7 @@ impl OnBoard {
             has_imu: imu_topic.is_some(),
             from_ns: 0,
             to_ns: u64::MAX,
+            config,
         };
         let array = array.clone();
         let thread = std::thread::Builder::new()

@@ -111,6 +111,25 @@ fn a_map_that_cannot_be_read_is_one_line_and_nothing_is_recorded() {
     );
     assert!(!out.exists());
     assert!(!dir.path().join("drive.mcap.partial").exists());
+    // So are the tracker's settings, read before the map.
+    let settings = dir.path().join("tracker.toml");
+    std::fs::write(&settings, "[status]\nlocked = 2.0\n").unwrap();
+    let (ok, stderr) = record(&[
+        input.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--map".as_ref(),
+        not_a_map.as_os_str(),
+        "--tracker-config".as_ref(),
+        settings.as_os_str(),
+    ]);
+    assert!(!ok);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("tracker.toml: setting status.locked is 2: it must lie in (0, 1]"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
 }
 
 #[test]

@@ -8,6 +8,8 @@
 //! [`tracker::FieldFront`] makes a magnetometer's raw samples the tracker's inputs (its
 //! calibration, [`calibration`], and the low-pass of [`field`]); [`tracker::Reorder`] puts
 //! the filter's delayed outputs back into time order beside the other inputs.
+//! Every constant of the model is a setting of [`config::TrackerConfig`], which a TOML file
+//! may change (`docs/tracker.toml` lists each with its default and where it comes from).
 //!
 //! A train at 10 m/s on a 400 m track whose map one sensor holds; a fix at the start, then
 //! the field alone:
@@ -43,7 +45,14 @@
 //! let map = Map { file, mean: vec![mean], spread: vec![vec![0.1; cells]] };
 //!
 //! let start_ns = 1_700_000_000_000_000_000;
-//! let setup = TrackerSetup { particles: 300, seed: 1, has_imu: false, from_ns: start_ns, to_ns: u64::MAX };
+//! let setup = TrackerSetup {
+//!     particles: 300,
+//!     seed: 1,
+//!     has_imu: false,
+//!     from_ns: start_ns,
+//!     to_ns: u64::MAX,
+//!     config: Default::default(), // or TrackerConfig::from_toml(text)?
+//! };
 //! let mut tracker = Tracker::new(&map, &Default::default(), setup)?;
 //! let mut rows = Vec::new();
 //! for i in 0..1200u64 {
@@ -67,6 +76,7 @@
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod config;
 mod error;
 pub mod field;
 pub mod geo;

@@ -3,20 +3,20 @@
 //!
 //! * **Motion**: every 50 ms each particle's speed follows the IMU's forward specific force
 //!   (its bias estimated against the GNSS speed while there is one) with a random walk of
-//!   [`ACCEL_NOISE_MPS2`]; its position follows its speed; at a switch it takes one of the
+//!   `motion.accel_noise_mps2`; its position follows its speed; at a switch it takes one of the
 //!   tracks that continue its motion, at random, so that every branch keeps particles.
-//! * **Magnetic measurement**: the field norm of every sensor over the last [`WINDOW_M`]
+//! * **Magnetic measurement**: the field norm of every sensor over the last `field.window_m`
 //!   (50 ms bins), placed by each particle on its own track behind it (its speed now, the
 //!   IMU's speed changes back in time), compared with the map with the thesis's L1 distance
 //!   after removing each sensor's mean (offsets and slow drift do not count), every
-//!   [`UPDATE_M`] of travel. Its likelihood has the measurement's own scale: per bin the
+//!   `field.update_m` of travel. Its likelihood has the measurement's own scale: per bin the
 //!   variance of the sensor family's noise, of the map's run-to-run spread there and of a
 //!   model error learned where the place is sure; per sensor a multivariate Student-t
-//!   ([`STUDENT_NU`]) over the window's independent values ([`CORRELATION_M`]), so that
+//!   (`field.student_nu`) over the window's independent values (`field.correlation_m`), so that
 //!   one sensor that fits nowhere cannot decide; the sensors' sum tempered by how many see
-//!   the same error ([`SENSOR_REDUNDANCY`]) and by the windows' overlap. The fused mean L1
+//!   the same error (`field.sensor_redundancy`) and by the windows' overlap. The fused mean L1
 //!   residual `R` is what the status and the searches compare with random places.
-//! * **GNSS** where present and used: position (σ [`GNSS_SIGMA_M`]) and speed (σ 0.2 m/s).
+//! * **GNSS** where present and used: position (σ `gnss.sigma_m`) and speed (σ 0.2 m/s).
 //! * **Resampling** per hypothesis (track and direction): each keeps at least a twentieth of
 //!   the particles while its weight is above 10⁻⁴, so that a parallel track stays alive until
 //!   the signatures decide.
@@ -36,6 +36,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::SensorCalibration;
+use crate::config::TrackerConfig;
 use crate::error::Result;
 use crate::field::FieldFilter;
 use crate::geo::LatLon;
@@ -43,174 +44,21 @@ use crate::map::Map;
 use crate::network::{Network, STANDARD_GRAVITY_MPS2};
 use crate::sensors::{Family, SensorId};
 
-/// Length of the magnetic window, m.
-pub const WINDOW_M: f64 = 30.0;
-/// The global search's window lasts at least this long, s: the field is low-passed at 7 Hz
-/// ([`super::field`]), so at 60 m/s a 30 m window holds 0.5 s, about seven independent
-/// values, and a chance match somewhere on the network beats the true place; 2.5 s holds
-/// 35 at any speed.
-const SEARCH_WINDOW_S: f64 = 2.5;
-/// The global search's grid of places, m (its best candidates are refined to 0.5 m). The
-/// field is low-passed at 7 Hz and the map built from survey runs at 12-20 m/s, so it
-/// changes over 2-3 m, but a 2 m grid took the median distance to a cold start's lock from
-/// 34 to 56 m on seeds 1-3 of the simulated railway, for a search 1.6 times as fast.
-const SEARCH_STEP_M: f64 = 1.0;
-/// Travel between two magnetic updates, m.
-pub const UPDATE_M: f64 = 3.0;
 /// A bin of samples, ns (10 samples at 200 Hz).
 const BIN_NS: u64 = 50_000_000;
-/// Bins kept (60 s: a window of [`WINDOW_M`] at 0.5 m/s).
+/// Bins kept (60 s: a window of `field.window_m` at 0.5 m/s).
 const MAX_BINS: usize = 1200;
+/// The time the bins kept span, s.
+pub(crate) const KEPT_S: f64 = MAX_BINS as f64 * BIN_NS as f64 / 1e9;
 /// Bins of a window at most (evenly thinned).
 const MAX_WINDOW_BINS: usize = 48;
 /// Sensors a map may have at most.
 pub const MAX_SENSORS: usize = 64;
-/// Random walk of the speed, m/s² (1 σ).
-pub const ACCEL_NOISE_MPS2: f64 = 0.08;
-/// Spread of the particles' first IMU bias, m/s² (1 σ): a mounting tilt of 0.3°.
-const BIAS_SIGMA_MPS2: f64 = 0.05;
-/// Random walk of the IMU bias, m/s² per √s.
-const BIAS_WALK_MPS2: f64 = 0.002;
-/// GNSS position noise, m (1 σ per axis): an ordinary receiver's (u-blox M8: 2.5 m CEP in
-/// the open, 2.1 m per axis; more near walls and portals).
-pub const GNSS_SIGMA_M: f64 = 2.5;
-/// How long an ordinary receiver's position errors last, s (multipath and the ionosphere:
-/// 30-120 s): fixes within this time share their error, so together they count as one
-/// ([`Filter::gnss_update`]).
-const GNSS_CORRELATION_S: f64 = 60.0;
-/// The range of a sensor's learned gain ([`Filter::learn_gain`]): the fields of the shallow
-/// objects (0.4-1.5 m below an array 0.35 m above the rail) fall as the cube of the
-/// distance, so an array 10 cm higher or lower than the survey's sees them 25-40 % weaker or
-/// stronger; 0.6-1.6 holds that and more.
-const GAIN_RANGE: (f64, f64) = (0.6, 1.6);
-/// The share of a new window's gain that enters the learned one: about 20 updates (60 m)
-/// to settle.
-const GAIN_SMOOTHING: f64 = 0.05;
-/// The gains are learned only where the place is sure to within this, m.
-const GAIN_SIGMA_M: f64 = 1.0;
-/// A window whose mapped deviations' mean square is below this teaches no gain, µT².
-const GAIN_MIN_POWER_UT2: f64 = 0.01;
-/// A GNSS fix this far from every track is not used, m: it cannot be on the network.
-pub const GNSS_OFF_NETWORK_M: f64 = 30.0;
-/// Spread of the particles' IMU bias after a standstill measured it, m/s² (1 σ). A stop
-/// measures the bias to a few mm/s² but not what changes as the train leaves (the body's
-/// pitch under traction, the gradient ahead): with 0.005 every particle left seed 2's
-/// tunnel stop 0.2 m/s too slow, 2.4 m off at σ 0.6 m, and the filter lost the place.
-const STILL_BIAS_SIGMA_MPS2: f64 = 0.02;
-/// Candidates are seeded at a GNSS fix, while the field does not match the place, at most
-/// once in this many seconds.
-const FIX_SEED_EVERY_S: f64 = 2.0;
-/// Places of the network a window is also compared at, every [`DECOY_EVERY`] updates, for
-/// [`PLAUSIBLE`].
-const DECOYS: usize = 64;
-/// The decoys are scored every this many updates (9 m), smoothed as if every update had
-/// scored them: random places of a large network miss every cache, and on the 10 km network
-/// scoring them at each update took a third of the tracker's time.
-const DECOY_EVERY: u32 = 3;
-/// A match is plausible while its residual is below this share of the decoys' median: on
-/// the simulated railway (seed 11) a true match scores 0.18-0.29 (p10-p99) and a recording
-/// of another network (seed 977) 0.49 at its best.
-const PLAUSIBLE: f64 = 0.33;
-/// A place held (by the field or GNSS) stays plausible below this share: a single-run map
-/// of a car's lane matches less well than a railway's, and a recording that never passed
-/// [`PLAUSIBLE`] never gets here.
-const PLAUSIBLE_HELD: f64 = 0.45;
-/// A place is held when its track's probability is this high ...
-const LOCKED: f64 = 0.95;
-/// ... and its 1-σ is below this, m.
-const LOCKED_SIGMA_M: f64 = 5.0;
-/// A place found by the field alone is taken once it has been plausible over this much
-/// travel, m.
-const PLAUSIBLE_RUN_M: f64 = 25.0;
-/// After the last GNSS fix used, the place is held without the field's confirmation for
-/// this long, s (a portal, a U-turn at the end of a lane).
-const GNSS_TRUSTED_S: f64 = 10.0;
-/// A held place is let go after this many rows of doubt (1 s) ...
-const UNSURE_ROWS: usize = 10;
-/// ... once the train has also moved this far in doubt, m (a second at 15 m/s). Braking
-/// into a stop or leaving one, a window of 30 m spans ten seconds and more, over which the
-/// environment's field changes in time, and the true place matches hardly better than the
-/// decoys; the IMU carries the place over such metres.
-const UNSURE_M: f64 = 15.0;
-/// GNSS fixes this far from every particle start the filter again from the last of them, m,
-/// once [`GNSS_RESTART_FIXES`] come in a row.
-const GNSS_RESTART_M: f64 = 10.0;
-/// Fixes in a row far from every particle that restart the filter: an ordinary receiver's
-/// fixes near a portal scatter by up to 9 m for a second or two (multipath), while a
-/// filter that is really elsewhere stays far from every fix.
-const GNSS_RESTART_FIXES: u32 = 3;
-/// GNSS speed noise, m/s.
-const GNSS_SPEED_SIGMA_MPS: f64 = 0.2;
-/// Degrees of freedom of the Student-t of each sensor's window: the variance of a
-/// sensor's residual is not known exactly (a passing train, a disturbed sensor, a place
-/// where the map is off) and is integrated over a scaled inverse-χ² prior with this many
-/// degrees of freedom (Gelman et al., *Bayesian Data Analysis*, §17.2), so that a sensor
-/// that does not fit at all costs the logarithm of its misfit, not its square. 4 is the
-/// usual robust choice (Lange, Little & Taylor 1989).
-const STUDENT_NU: f64 = 4.0;
-/// A hypothesis' share of the particles while it is alive.
-const MIN_SHARE: f64 = 0.05;
-/// The distance over which a sensor's residual stays correlated, m: the autocorrelation
-/// of the map's fine structure falls to 1/e within 1.25 m on the simulated railway (all
-/// sensors, seed 1; the sensors ride 0.35 m above the rails, and the 7 Hz low-pass
-/// resolves 1.4 m at 20 m/s), so a window of 30 m holds about 24 independent values per
-/// sensor, not its 48 bins.
-const CORRELATION_M: f64 = 1.25;
-/// How many sensors see one and the same error: the whole array rides on one car body,
-/// so the map's own misplacement, the body's play and roll and the survey vehicle's steel
-/// disturb the elements alike; the sensors' log-likelihoods are summed and divided by it.
-/// Fitted on simulator seeds 11-12 to the 2σ coverage; reported on seeds 1-3.
-const SENSOR_REDUNDANCY: f64 = 5.0;
-/// The model's error of a sensor's residual before the tracker has measured it
-/// ([`Filter::learn_noise`]), µT (1 σ), PNI and KMX: what the map's spread and the
-/// sensor's noise do not hold (the test vehicle's own steel, its mounting and roll, the
-/// map's resolution). About what the tracker learns on simulator seeds 11-12 (0.12-0.6
-/// PNI, 0.3-0.75 KMX over a run).
-const MODEL_PRIOR_UT: [f64; 2] = [0.25, 0.35];
-/// The least model error a sensor is given, µT.
-const MODEL_FLOOR_UT: f64 = 0.01;
-/// How fast the model error is learned, per update at a sure place.
-const NOISE_SMOOTHING: f64 = 0.02;
-/// The map's run-to-run spread is taken as its RMS over this many metres either side of a
-/// cell: two or three runs give one cell's spread with one or two degrees of freedom.
-const SPREAD_SMOOTHING_M: f64 = 2.0;
 /// Map cells per tile of the inverse variances' table, which is rebuilt tile by tile where
 /// the particles score (128 m at the map's 0.25 m).
 const TILE_CELLS: usize = 512;
 /// The inverse variances are rebuilt at most once per this many updates (30 m).
 const REBUILD_UPDATES: u32 = 10;
-/// Below this weight a hypothesis dies.
-const ALIVE: f64 = 1e-4;
-/// The weight of the particles a global search injects into a running filter.
-const INJECTED: f64 = 0.01;
-/// Particles this close to the median make the estimate, m.
-const CLUSTER_M: f64 = 25.0;
-/// A track is named once its probability is this high.
-pub const NAMED: f64 = 0.8;
-/// Particles on two tracks closer than this are at one place (the straight track and the
-/// branch just past a switch), m: half the narrowest distance between the centre lines of
-/// a double track (3.5 m on old European lines; 4.0 m on new ones and in the simulator).
-const SAME_PLACE_M: f64 = 1.75;
-/// ... when a route over the graph this short joins them, m: a switch behind, not a bridge.
-const BRANCH_ROUTE_M: f64 = 100.0;
-/// The fastest a train goes, m/s (324 km/h): the bound of the speed and of the search.
-pub const MAX_SPEED_MPS: f64 = 90.0;
-/// For this long after leaving a stop the IMU bounds the global search's speeds, s.
-const AFTER_STOP_S: f64 = 60.0;
-/// What the IMU's speed since a stop may be wrong by, m/s (a bias error of 0.03 m/s² over
-/// a minute, and margin).
-const STOP_SPEED_SLACK_MPS: f64 = 2.0;
-/// After a stop, the global search waits for this much travel (the IMU's), m.
-const SEARCH_AFTER_STOP_M: f64 = 20.0;
-/// The slowest speed the global search tries, m/s (below it a window of [`WINDOW_M`] spans
-/// more than the bins kept).
-const MIN_SEARCH_SPEED_MPS: f64 = 1.0;
-/// How far past a track's last coordinate a buffer stop may lie, m: the survey's geometry
-/// is good to a few metres.
-const END_SLACK_M: f64 = 2.0;
-/// How far a magnetic window may reach behind a buffer stop, m: the IMU's drift over a
-/// window after a long stop (an uncorrected 0.005 m/s² over 45 s).
-const WINDOW_END_SLACK_M: f64 = 5.0;
 /// Rows every this many ns (0.1 s).
 pub const ROW_NS: u64 = 100_000_000;
 
@@ -364,6 +212,7 @@ struct Estimate {
 type SwitchEnd = (usize, i64, bool);
 
 struct Filter<'a> {
+    cfg: TrackerConfig,
     map: &'a Map,
     network: &'a Network,
     particles: Vec<Particle>,
@@ -385,7 +234,7 @@ struct Filter<'a> {
     r_fast: Option<f64>,
     r_good: f64,
     /// The same window's residual at random places of the network (the median of
-    /// [`DECOYS`]), smoothed like `r_fast`: what a place that is not the train's scores.
+    /// `search.decoys`), smoothed like `r_fast`: what a place that is not the train's scores.
     r_decoy: Option<f64>,
     /// Updates since the decoys were last scored.
     updates_since_decoy: u32,
@@ -480,7 +329,13 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 impl<'a> Filter<'a> {
     /// A filter of `target` particles on `map`; `bin_noise_gain` is what share of a
     /// sample's noise reaches a bin ([`crate::field::bin_noise_gain`]).
-    fn new(map: &'a Map, target: usize, seed: u64, bin_noise_gain: f64) -> Self {
+    fn new(
+        cfg: TrackerConfig,
+        map: &'a Map,
+        target: usize,
+        seed: u64,
+        bin_noise_gain: f64,
+    ) -> Self {
         let network = &map.file.network;
         let mut continuations = HashMap::new();
         for j in &network.junctions {
@@ -525,10 +380,11 @@ impl<'a> Filter<'a> {
         for k in all_sensors.clone() {
             let family = SensorId::parse(&map.file.sensors[k]).map_or(Family::Kmx, |s| s.family);
             noise_var[k] = (family.noise_ut() * bin_noise_gain).powi(2);
-            let prior = MODEL_PRIOR_UT[usize::from(family == Family::Kmx)];
+            let prior = cfg.field.model_prior_ut[usize::from(family == Family::Kmx)];
             model_var[k] = prior * prior;
         }
         let mut filter = Filter {
+            cfg,
             map,
             network,
             junction_at,
@@ -581,12 +437,12 @@ impl<'a> Filter<'a> {
         filter
     }
 
-    /// [`Filter::base_var`] from the map's spread (smoothed over [`SPREAD_SMOOTHING_M`],
+    /// [`Filter::base_var`] from the map's spread (smoothed over `field.spread_smoothing_m`,
     /// and counted `1 + 1/runs` times: a new run differs from the mean of `runs`) and each
     /// sensor's noise.
     fn base_variances(&self) -> Vec<Vec<f32>> {
         let n = self.sensors;
-        let half = (SPREAD_SMOOTHING_M / self.map.file.spacing_m).round() as usize;
+        let half = (self.cfg.field.spread_smoothing_m / self.map.file.spacing_m).round() as usize;
         let mut tables = Vec::with_capacity(self.map.spread.len());
         for (t, spread) in self.map.spread.iter().enumerate() {
             let runs = self.map.file.tracks.get(t).map_or(1, |m| m.runs).max(1) as f64;
@@ -684,8 +540,8 @@ impl<'a> Filter<'a> {
     }
 
     fn step(&mut self, accel_mps2: f64, dt_s: f64) {
-        let sd = ACCEL_NOISE_MPS2 * dt_s.sqrt();
-        let sd_bias = BIAS_WALK_MPS2 * dt_s.sqrt();
+        let sd = self.cfg.motion.accel_noise_mps2 * dt_s.sqrt();
+        let sd_bias = self.cfg.motion.bias_walk_mps2 * dt_s.sqrt();
         let mut died = false;
         for k in 0..self.particles.len() {
             let noise = normal(&mut self.rng);
@@ -694,7 +550,10 @@ impl<'a> Filter<'a> {
             p.bias_mps2 += sd_bias * walk;
             let grade = grade_accel(self.network, self.has_heights, p);
             p.speed_mps = (p.speed_mps + (accel_mps2 - p.bias_mps2 - grade) * dt_s + sd * noise)
-                .clamp(-MAX_SPEED_MPS, MAX_SPEED_MPS);
+                .clamp(
+                    -self.cfg.motion.max_speed_mps,
+                    self.cfg.motion.max_speed_mps,
+                );
             let from = p.along_m;
             let to = from + p.dir * p.speed_mps * dt_s;
             // The direction of motion along the track: orientation times the speed's sign.
@@ -741,7 +600,9 @@ impl<'a> Filter<'a> {
             // Past the end of a track with no continuation lies a buffer stop: no train is
             // there, the particle dies (a pile-up at the end would look certain).
             let length = self.network.tracks[moved.track].length_m();
-            if moved.along_m < -END_SLACK_M || moved.along_m > length + END_SLACK_M {
+            if moved.along_m < -self.cfg.particles.end_slack_m
+                || moved.along_m > length + self.cfg.particles.end_slack_m
+            {
                 moved.log_w = f64::NEG_INFINITY;
                 died = true;
             }
@@ -773,11 +634,13 @@ impl<'a> Filter<'a> {
     }
 
     /// Whether a place lies beyond a track's end that has no switch (a buffer stop) by
-    /// more than [`WINDOW_END_SLACK_M`]: no train was ever there.
+    /// more than `particles.window_end_slack_m`: no train was ever there.
     fn beyond_buffer_stop(&self, (track, along): (usize, f64)) -> bool {
         let (start, end) = self.buffer_stops[track];
-        (start && along < -WINDOW_END_SLACK_M)
-            || (end && along > self.network.tracks[track].length_m() + WINDOW_END_SLACK_M)
+        (start && along < -self.cfg.particles.window_end_slack_m)
+            || (end
+                && along
+                    > self.network.tracks[track].length_m() + self.cfg.particles.window_end_slack_m)
     }
 
     /// The map's row at `x` behind particle `p` and the row of its inverse variances and
@@ -816,9 +679,9 @@ impl<'a> Filter<'a> {
     /// the deviations of the window from the map (after the sensor's window mean, the
     /// offsets and slow drift, is taken out and its gain applied), weighed by the inverse
     /// variances of [`Filter::inv_var`], scored as a multivariate Student-t
-    /// ([`STUDENT_NU`]) in as many dimensions as the window holds independent values
-    /// ([`CORRELATION_M`]); the sensors' sum divided by [`SENSOR_REDUNDANCY`] and by how
-    /// many updates see each metre of the window ([`WINDOW_M`] / [`UPDATE_M`]). The
+    /// (`field.student_nu`) in as many dimensions as the window holds independent values
+    /// (`field.correlation_m`); the sensors' sum divided by `field.sensor_redundancy` and by how
+    /// many updates see each metre of the window (`field.window_m` / `field.update_m`). The
     /// log-likelihood is left 0 unless `likelihood`.
     fn score<const LIKELIHOOD: bool>(
         &self,
@@ -900,8 +763,8 @@ impl<'a> Filter<'a> {
             // that lost bins off the map is scored as if it had them all, at its mean),
             // and the share of the window that is new.
             let bins = w.tau_s.len() as f64;
-            let dims = bins * (w.spacing_m / CORRELATION_M).min(1.0);
-            let new = (UPDATE_M / (w.spacing_m * bins)).min(1.0);
+            let dims = bins * (w.spacing_m / self.cfg.field.correlation_m).min(1.0);
+            let new = (self.cfg.field.update_m / (w.spacing_m * bins)).min(1.0);
             for k in 0..width {
                 if n[k] < 2.0 {
                     continue;
@@ -911,9 +774,11 @@ impl<'a> Filter<'a> {
                 // −½ ln|Σ| − (ν + d)/2 · ln(1 + q/ν): a place whose map is uncertain
                 // explains any window a little, and pays for it.
                 log_l += 0.5 * f64::from(logs[k]) / f64::from(n[k]) * dims
-                    - 0.5 * (STUDENT_NU + dims) * (q / STUDENT_NU).ln_1p();
+                    - 0.5
+                        * (self.cfg.field.student_nu + dims)
+                        * (q / self.cfg.field.student_nu).ln_1p();
             }
-            log_l *= new / SENSOR_REDUNDANCY;
+            log_l *= new / self.cfg.field.sensor_redundancy;
         }
         Some((total / count as f64, log_l))
     }
@@ -957,9 +822,9 @@ impl<'a> Filter<'a> {
     /// Learns each sensor's [`Filter::gain`] and its model error ([`Filter::model_var`])
     /// from the window at the heaviest particle. The gain: the least-squares factor between
     /// the measured and the mapped deviations from their window means, smoothed over
-    /// updates ([`GAIN_SMOOTHING`]) and kept within [`GAIN_RANGE`]. The model error: how
+    /// updates (`field.gain_smoothing`) and kept within `field.gain_range`. The model error: how
     /// much the mean square deviation left exceeds what the noise and the map's spread
-    /// hold ([`NOISE_SMOOTHING`], at least [`MODEL_FLOOR_UT`]). Called only while the
+    /// hold (`field.noise_smoothing`, at least `field.model_floor_ut`). Called only while the
     /// place is sure, so that a wrong place cannot teach it.
     fn learn_noise(&mut self, w: &Window) {
         let Some(best) = self
@@ -1005,15 +870,19 @@ impl<'a> Filter<'a> {
             let excess = (square - expected) / f64::from(n) + self.model_var[k];
             // A passing train or a disturbed window moves it by little: each window's word
             // is capped at four times the variance learned so far.
-            let target = excess.clamp(MODEL_FLOOR_UT * MODEL_FLOOR_UT, 4.0 * self.model_var[k]);
-            model[k] += NOISE_SMOOTHING * (target - model[k]);
+            let target = excess.clamp(
+                self.cfg.field.model_floor_ut * self.cfg.field.model_floor_ut,
+                4.0 * self.model_var[k],
+            );
+            model[k] += self.cfg.field.noise_smoothing * (target - model[k]);
             // A window whose map is nearly flat for this sensor says nothing of its gain.
-            if power < GAIN_MIN_POWER_UT2 * f64::from(n) {
+            if power < self.cfg.field.gain_min_power_ut2 * f64::from(n) {
                 continue;
             }
-            let g = (cross / power).clamp(GAIN_RANGE.0, GAIN_RANGE.1);
+            let g =
+                (cross / power).clamp(self.cfg.field.gain_range[0], self.cfg.field.gain_range[1]);
             let old = f64::from(self.gain[k]);
-            learned[k] = (old + GAIN_SMOOTHING * (g - old)) as f32;
+            learned[k] = (old + self.cfg.field.gain_smoothing * (g - old)) as f32;
         }
         self.gain = learned;
         self.model_var = model;
@@ -1063,10 +932,10 @@ impl<'a> Filter<'a> {
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
         self.updates_since_decoy += 1;
-        if self.r_decoy.is_none() || self.updates_since_decoy >= DECOY_EVERY {
+        if self.r_decoy.is_none() || self.updates_since_decoy >= self.cfg.search.decoy_every {
             if let Some(decoy) = self.decoy_residual(w, &residuals) {
                 // 0.7 per update, as `r_fast`: 0.7^DECOY_EVERY per scoring.
-                let keep = 0.7f64.powi(DECOY_EVERY as i32);
+                let keep = 0.7f64.powi(self.cfg.search.decoy_every as i32);
                 self.r_decoy = Some(
                     self.r_decoy
                         .map_or(decoy, |r| keep * r + (1.0 - keep) * decoy),
@@ -1086,7 +955,7 @@ impl<'a> Filter<'a> {
         self.normalise();
     }
 
-    /// The median residual of the window at [`DECOYS`] random places, in the orientation
+    /// The median residual of the window at `search.decoys` random places, in the orientation
     /// and at the speed of the best particle.
     fn decoy_residual(&mut self, w: &Window, residuals: &[Option<f64>]) -> Option<f64> {
         let best = residuals
@@ -1096,8 +965,8 @@ impl<'a> Filter<'a> {
             .min_by(|a, b| a.0.total_cmp(&b.0))?
             .1;
         let total_m: f64 = self.network.tracks.iter().map(|t| t.length_m()).sum();
-        let mut decoys = Vec::with_capacity(DECOYS);
-        for _ in 0..DECOYS * 2 {
+        let mut decoys = Vec::with_capacity(self.cfg.search.decoys);
+        for _ in 0..self.cfg.search.decoys * 2 {
             let mut x = self.rng.random_range(0.0..total_m.max(1.0));
             let mut track = 0;
             while track + 1 < self.network.tracks.len() && x > self.network.tracks[track].length_m()
@@ -1114,11 +983,11 @@ impl<'a> Filter<'a> {
             if let Some(r) = self.residual(&p, w, p.speed_mps) {
                 decoys.push(r);
             }
-            if decoys.len() == DECOYS {
+            if decoys.len() == self.cfg.search.decoys {
                 break;
             }
         }
-        if decoys.len() < DECOYS / 4 {
+        if decoys.len() < self.cfg.search.decoys / 4 {
             return None;
         }
         decoys.sort_by(f64::total_cmp);
@@ -1126,11 +995,15 @@ impl<'a> Filter<'a> {
     }
 
     /// Whether the field matches the best place much better than it matches places that
-    /// are not the train's: the smoothed best residual is below [`PLAUSIBLE`] times the
-    /// decoys' (a place already `held`: [`PLAUSIBLE_HELD`]). A recording that does not
+    /// are not the train's: the smoothed best residual is below `status.plausible` times the
+    /// decoys' (a place already `held`: `status.plausible_held`). A recording that does not
     /// belong to the map never passes it.
     fn plausible(&self, held: bool) -> bool {
-        let share = if held { PLAUSIBLE_HELD } else { PLAUSIBLE };
+        let share = if held {
+            self.cfg.status.plausible_held
+        } else {
+            self.cfg.status.plausible
+        };
         match (self.r_fast, self.r_decoy) {
             (Some(r), Some(d)) => r < share * d,
             _ => false,
@@ -1154,19 +1027,21 @@ impl<'a> Filter<'a> {
     }
 
     /// A fix at `plane` (and the receiver's speed), `since_s` after the last fix used: the
-    /// position's log-likelihood tempered by `since_s` / [`GNSS_CORRELATION_S`], so that a
+    /// position's log-likelihood tempered by `since_s` / `gnss.correlation_s`, so that a
     /// receiver's errors, which last tens of seconds, count once per correlation time and
     /// not once per fix.
     fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>, since_s: f64) {
-        let weight = (since_s / GNSS_CORRELATION_S).clamp(0.0, 1.0);
+        let weight = (since_s / self.cfg.gnss.correlation_s).clamp(0.0, 1.0);
         for p in &mut self.particles {
             let q = self.network.tracks[p.track].point(p.along_m);
             let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
-            p.log_w -= weight * (0.5 * d2 / (GNSS_SIGMA_M * GNSS_SIGMA_M)).min(12.5);
+            p.log_w -=
+                weight * (0.5 * d2 / (self.cfg.gnss.sigma_m * self.cfg.gnss.sigma_m)).min(12.5);
             if let Some(v) = speed {
                 let dv = p.speed_mps.abs() - v;
-                p.log_w -=
-                    (0.5 * dv * dv / (GNSS_SPEED_SIGMA_MPS * GNSS_SPEED_SIGMA_MPS)).min(12.5);
+                p.log_w -= (0.5 * dv * dv
+                    / (self.cfg.gnss.speed_sigma_mps * self.cfg.gnss.speed_sigma_mps))
+                    .min(12.5);
             }
         }
         self.normalise();
@@ -1218,11 +1093,11 @@ impl<'a> Filter<'a> {
         for key in keys {
             let members = &groups[&key];
             let weight: f64 = members.iter().map(|&i| self.particles[i].log_w.exp()).sum();
-            if weight < ALIVE {
+            if weight < self.cfg.particles.alive {
                 continue;
             }
             let n = ((weight * target as f64).round() as usize)
-                .max((MIN_SHARE * self.target as f64) as usize)
+                .max((self.cfg.particles.min_share * self.target as f64) as usize)
                 .max(1);
             // Systematic resampling within the group.
             let step = weight / n as f64;
@@ -1295,7 +1170,7 @@ impl<'a> Filter<'a> {
                 / w.max(1e-300);
             (w, mean, var, v / w.max(1e-300), d)
         };
-        let (w_near, mean, var_near, v, d) = moments(CLUSTER_M);
+        let (w_near, mean, var_near, v, d) = moments(self.cfg.status.cluster_m);
         let var = if w_near >= 0.95 * total {
             var_near
         } else {
@@ -1311,7 +1186,7 @@ impl<'a> Filter<'a> {
         // The weight at the place, whichever track holds it: just past a switch the
         // particles on the straight track and on the branch lie side by side until the two
         // part, and the filter knows where the train is before it knows which track. A
-        // parallel track ([`SAME_PLACE_M`] or more away) or one that crosses on a bridge
+        // parallel track (`particles.same_place_m` or more away) or one that crosses on a bridge
         // (no route between them) is another place.
         let here = self.network.tracks[best].point(mean);
         let place_probability = self
@@ -1322,11 +1197,11 @@ impl<'a> Filter<'a> {
                     return true;
                 }
                 let q = self.network.tracks[p.track].point(p.along_m);
-                crate::network::dist(q, here) <= SAME_PLACE_M
+                crate::network::dist(q, here) <= self.cfg.particles.same_place_m
                     && self
                         .network
                         .route_distance_m((best, mean), (p.track, p.along_m))
-                        <= BRANCH_ROUTE_M
+                        <= self.cfg.particles.branch_route_m
             })
             .map(|p| p.log_w.exp())
             .sum();
@@ -1418,11 +1293,11 @@ impl<'a> Filter<'a> {
     }
 
     /// The global search: the best candidates over every track, direction of motion,
-    /// position ([`SEARCH_STEP_M`]) and speed ([`MIN_SEARCH_SPEED_MPS`] to
-    /// [`MAX_SPEED_MPS`], 5 % steps), `count` of them, in both orientations and both signs of
+    /// position (`search.step_m`) and speed (`search.min_speed_mps` to
+    /// `motion.max_speed_mps`, 5 % steps), `count` of them, in both orientations and both signs of
     /// speed (driving, or backing: the array's lateral structure tells the orientation, the
-    /// IMU the sign). Each band of speeds gets a window of [`WINDOW_M`] (and at least
-    /// [`SEARCH_WINDOW_S`]) at its own speed, so that a slow train is matched over as many
+    /// IMU the sign). Each band of speeds gets a window of `field.window_m` (and at least
+    /// `search.window_s`) at its own speed, so that a slow train is matched over as many
     /// metres as a fast one.
     fn search(
         &self,
@@ -1432,8 +1307,10 @@ impl<'a> Filter<'a> {
         speeds_mps: (f64, f64),
     ) -> Vec<Particle> {
         let mut bands: Vec<(Window, Window, Vec<f64>)> = Vec::new();
-        let highest = speeds_mps.1.clamp(MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
-        let mut v = speeds_mps.0.clamp(MIN_SEARCH_SPEED_MPS, highest);
+        let highest = speeds_mps
+            .1
+            .clamp(self.cfg.search.min_speed_mps, self.cfg.motion.max_speed_mps);
+        let mut v = speeds_mps.0.clamp(self.cfg.search.min_speed_mps, highest);
         while v <= highest {
             // A band of speeds within a factor 1.5, matched on the window of its middle.
             let mut speeds = Vec::new();
@@ -1443,7 +1320,11 @@ impl<'a> Filter<'a> {
                 v *= 1.05;
             }
             let middle = speeds[speeds.len() / 2];
-            let length_m = WINDOW_M.max(middle * SEARCH_WINDOW_S);
+            let length_m = self
+                .cfg
+                .field
+                .window_m
+                .max(middle * self.cfg.search.window_s);
             if let Some(w) = window(bins, middle, length_m, self.sensors, mirror) {
                 // A thinner window: every other bin.
                 let thin = Window {
@@ -1464,7 +1345,7 @@ impl<'a> Filter<'a> {
                 for dir in [1.0, -1.0] {
                     jobs.push((t, x, dir));
                 }
-                x += SEARCH_STEP_M;
+                x += self.cfg.search.step_m;
             }
         }
         let candidate = |track, along_m, dir, speed_mps| Particle {
@@ -1542,7 +1423,7 @@ impl<'a> Filter<'a> {
     }
 
     /// Replaces the least likely particles with `fresh` ones (spread ±0.5 m, ±2 %), which
-    /// together weigh [`INJECTED`].
+    /// together weigh `search.injected`.
     fn inject(&mut self, fresh: &[Particle], share: f64) {
         if fresh.is_empty() {
             return;
@@ -1552,12 +1433,12 @@ impl<'a> Filter<'a> {
         self.particles
             .truncate(self.particles.len().saturating_sub(n));
         // Together they weigh 1 %: they take over only where the others match worse.
-        let each = (INJECTED / n.max(1) as f64).ln();
+        let each = (self.cfg.search.injected / n.max(1) as f64).ln();
         for i in 0..n {
             let mut p = fresh[i % fresh.len()];
             p.along_m += 0.5 * normal(&mut self.rng);
             p.speed_mps *= 1.0 + 0.02 * normal(&mut self.rng);
-            p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut self.rng);
+            p.bias_mps2 = self.cfg.motion.bias_sigma_mps2 * normal(&mut self.rng);
             p.grade_ref = self.fresh_grade_ref(&p);
             p.log_w = each;
             self.particles.push(p);
@@ -1600,7 +1481,7 @@ impl<'a> Filter<'a> {
                 along_m: a + 2.0 * normal(&mut self.rng),
                 dir,
                 speed_mps: sign * (speed + 0.3 * normal(&mut self.rng)).max(0.0),
-                bias_mps2: BIAS_SIGMA_MPS2 * normal(&mut self.rng),
+                bias_mps2: self.cfg.motion.bias_sigma_mps2 * normal(&mut self.rng),
                 grade_ref: 0.0,
                 log_w: 0.0,
                 hist: None,
@@ -1675,6 +1556,8 @@ pub struct TrackerSetup {
     pub from_ns: u64,
     /// No row at or after this time, ns (`u64::MAX` on a running array).
     pub to_ns: u64,
+    /// The model's settings ([`TrackerConfig::default`] unless a file gives others).
+    pub config: TrackerConfig,
 }
 
 /// What a [`Tracker`] counted over its run.
@@ -1688,7 +1571,7 @@ pub struct TrackerCounts {
     pub searches: usize,
     /// GNSS fixes the filter used.
     pub used_fixes: usize,
-    /// GNSS fixes not used because they lie farther than [`GNSS_OFF_NETWORK_M`] from every
+    /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
     /// track.
     pub off_network_fixes: usize,
 }
@@ -1699,6 +1582,7 @@ pub struct TrackerCounts {
 /// they come from a finished recording (`msas-analyze track`) or from an array as it
 /// records.
 pub struct Tracker<'m> {
+    cfg: TrackerConfig,
     network: &'m Network,
     filter: Filter<'m>,
     n_particles: usize,
@@ -1713,7 +1597,7 @@ pub struct Tracker<'m> {
     /// When the train last left a stop: time, the IMU's integrated force then, metres since.
     left_stop: Option<(f64, f64, f64)>,
     ever_locked: bool,
-    /// Whether the last row held a place (with its grace of doubt, [`UNSURE_M`]).
+    /// Whether the last row held a place (with its grace of doubt, `status.unsure_m`).
     was_sure: bool,
     unsure_rows: usize,
     /// The distance travelled since the place was last sure, m.
@@ -1735,7 +1619,7 @@ pub struct Tracker<'m> {
     bias: f64,
     /// GNSS fixes in a row far from every particle.
     far_fixes: u32,
-    /// The last row was sure of its place to within [`GAIN_SIGMA_M`]: the sensors' gains
+    /// The last row was sure of its place to within `field.gain_sigma_m`: the sensors' gains
     /// may be learned there.
     place_sure: bool,
     /// (t, gnss speed, u) at the last GNSS speed.
@@ -1782,16 +1666,18 @@ impl<'m> Tracker<'m> {
         )?;
         let n = map.file.sensors.len();
         let from_ns = setup.from_ns;
+        setup.config.check()?;
         Ok(Tracker {
+            cfg: setup.config,
             network: &map.file.network,
-            filter: Filter::new(map, setup.particles, setup.seed, noise_gain),
+            filter: Filter::new(setup.config, map, setup.particles, setup.seed, noise_gain),
             n_particles: setup.particles,
             n,
             mirror: map.mirror()?,
             has_imu: setup.has_imu,
             to_ns: setup.to_ns,
             bins: Bins::new(),
-            stillness: Stillness::new(setup.has_imu),
+            stillness: Stillness::new(setup.config, setup.has_imu),
             standing: false,
             last_moving_gnss_s: None,
             left_stop: None,
@@ -1852,7 +1738,7 @@ impl<'m> Tracker<'m> {
             }
             Input::Speed { speed_mps } => {
                 let t_s = t_ns as f64 / 1e9;
-                if speed_mps > STILL_GNSS_MPS {
+                if speed_mps > self.cfg.standstill.gnss_mps {
                     self.last_moving_gnss_s = Some(t_s);
                 }
                 self.pending_speed = Some((t_s, speed_mps));
@@ -1948,14 +1834,14 @@ impl<'m> Tracker<'m> {
         let was_standing = self.standing;
         let gnss_moving = self
             .last_moving_gnss_s
-            .is_some_and(|s| t_s - s < STILL_GNSS_VETO_S);
+            .is_some_and(|s| t_s - s < self.cfg.standstill.gnss_veto_s);
         self.standing = self.stillness.standing(self.standing) && !gnss_moving;
         if was_standing && !self.standing {
             self.left_stop = Some((t_s, self.u, 0.0));
         }
         if let Some((t0, u0, travelled)) = &mut self.left_stop {
             *travelled += (self.u - *u0).abs() * dt_s;
-            if t_s - *t0 > AFTER_STOP_S {
+            if t_s - *t0 > self.cfg.search.after_stop_s {
                 self.left_stop = None;
             }
         }
@@ -1970,7 +1856,8 @@ impl<'m> Tracker<'m> {
                     self.moving_s,
                 );
                 for p in &mut self.filter.particles {
-                    p.bias_mps2 = STILL_BIAS_SIGMA_MPS2 * normal(&mut self.filter.rng);
+                    p.bias_mps2 =
+                        self.cfg.motion.still_bias_sigma_mps2 * normal(&mut self.filter.rng);
                 }
                 self.filter.bias_measured_standing();
             }
@@ -1982,7 +1869,7 @@ impl<'m> Tracker<'m> {
                 .pending_speed
                 .filter(|(st, _)| (st - ft).abs() < 0.6)
                 .map(|s| s.1);
-            if self.network.nearest_track_m(plane) > GNSS_OFF_NETWORK_M {
+            if self.network.nearest_track_m(plane) > self.cfg.gnss.off_network_m {
                 // A fix far from every track says nothing of where on the network the
                 // train is (another line, a receiver's fault): not used, counted.
                 self.off_network_fixes += 1;
@@ -1990,7 +1877,7 @@ impl<'m> Tracker<'m> {
                 // No particle near the fixes (a start, or the train has left the tracks
                 // the particles are on, as a car turning onto the other lane): start
                 // from them.
-                if self.filter.nearest_m(plane) > GNSS_RESTART_M {
+                if self.filter.nearest_m(plane) > self.cfg.gnss.restart_m {
                     self.far_fixes += 1;
                 } else {
                     self.far_fixes = 0;
@@ -1998,7 +1885,8 @@ impl<'m> Tracker<'m> {
                 // A field that confirms the particles' place outvotes a receiver that
                 // disagrees with it (multipath near a portal can put three fixes in a
                 // row 10 m off): only a place the field does not confirm restarts.
-                let restart = self.far_fixes >= GNSS_RESTART_FIXES && !self.filter.plausible(true);
+                let restart =
+                    self.far_fixes >= self.cfg.gnss.restart_fixes && !self.filter.plausible(true);
                 let used = if self.filter.particles.is_empty() || restart {
                     self.filter.start_at_fix(plane, speed.unwrap_or(0.0));
                     self.far_fixes = 0;
@@ -2011,7 +1899,7 @@ impl<'m> Tracker<'m> {
                     // fix on every track there let the field decide.
                     if self.filter.doubtful()
                         && !self.filter.plausible(true)
-                        && ft - self.last_fix_seed_s >= FIX_SEED_EVERY_S
+                        && ft - self.last_fix_seed_s >= self.cfg.gnss.fix_seed_every_s
                     {
                         let fresh = self.filter.seeds_at_fix(
                             plane,
@@ -2071,11 +1959,17 @@ impl<'m> Tracker<'m> {
             self.odometry += v_now.abs() * dt_s;
         }
         // The magnetic update.
-        let due = self.odometry - self.last_update_odo >= UPDATE_M;
+        let due = self.odometry - self.last_update_odo >= self.cfg.field.update_m;
 
         let moving = !self.standing && (self.filter.particles.is_empty() || v_now.abs() > 0.5);
         if self.bins.len() >= 20 && moving && (due || self.filter.particles.is_empty()) {
-            if let Some(w) = window(&self.bins, v_now, WINDOW_M, self.n, &self.mirror) {
+            if let Some(w) = window(
+                &self.bins,
+                v_now,
+                self.cfg.field.window_m,
+                self.n,
+                &self.mirror,
+            ) {
                 if !self.filter.particles.is_empty() {
                     self.filter.magnetic_update(&w);
                     if self.place_sure {
@@ -2107,7 +2001,7 @@ impl<'m> Tracker<'m> {
                 let since_stop = self
                     .left_stop
                     .map(|(_, u0, travelled)| ((self.u - u0).abs(), travelled));
-                let ready = since_stop.is_none_or(|(_, m)| m >= SEARCH_AFTER_STOP_M);
+                let ready = since_stop.is_none_or(|(_, m)| m >= self.cfg.search.after_stop_m);
                 if !settled
                     && !recent_gnss
                     && ready
@@ -2117,9 +2011,10 @@ impl<'m> Tracker<'m> {
                     // The speeds to try: those the IMU allows after a stop, and those the
                     // particles agree on when they do (a search while tracking looks for
                     // the place, not the speed).
-                    let (mut lo, mut hi) = (MIN_SEARCH_SPEED_MPS, MAX_SPEED_MPS);
+                    let (mut lo, mut hi) =
+                        (self.cfg.search.min_speed_mps, self.cfg.motion.max_speed_mps);
                     if let Some((dv, _)) = since_stop {
-                        hi = dv + STOP_SPEED_SLACK_MPS;
+                        hi = dv + self.cfg.search.stop_speed_slack_mps;
                     }
                     // Particles whose place the field does not confirm know no speed
                     // either: searched at theirs alone, a wrong start keeps itself.
@@ -2148,7 +2043,8 @@ impl<'m> Tracker<'m> {
                             let mut p = self.filter.particles[k];
                             p.along_m += 0.5 * normal(&mut self.filter.rng);
                             p.speed_mps *= 1.0 + 0.02 * normal(&mut self.filter.rng);
-                            p.bias_mps2 = BIAS_SIGMA_MPS2 * normal(&mut self.filter.rng);
+                            p.bias_mps2 =
+                                self.cfg.motion.bias_sigma_mps2 * normal(&mut self.filter.rng);
                             p.grade_ref = self.filter.fresh_grade_ref(&p);
                             self.filter.particles[k] = p;
                         }
@@ -2180,21 +2076,22 @@ impl<'m> Tracker<'m> {
                 let gnss_used = t_row - self.last_gnss_used_s < 1.5;
                 // With a GNSS fix in the last seconds the place is known; then the field
                 // must match it.
-                let gnss_recent = t_row - self.last_gnss_used_s < GNSS_TRUSTED_S;
+                let gnss_recent = t_row - self.last_gnss_used_s < self.cfg.gnss.trusted_s;
                 // A place still held through a moment of doubt keeps the looser test: one
-                // row whose weight dipped below [`LOCKED`] does not make the place new.
+                // row whose weight dipped below `status.locked` does not make the place new.
                 let held = self.ever_locked && self.was_sure;
                 // A new place is taken on the field's word only once it has matched for
-                // [`PLAUSIBLE_RUN_M`]: a chance match elsewhere fails within metres.
+                // `status.plausible_run_m`: a chance match elsewhere fails within metres.
                 let plausible = self.filter.plausible(held);
                 self.plausible_run_m = if plausible {
                     self.plausible_run_m + speed.abs() * ROW_NS as f64 / 1e9
                 } else {
                     0.0
                 };
-                let matched = plausible && (held || self.plausible_run_m >= PLAUSIBLE_RUN_M);
-                let sure_now = place_probability >= LOCKED
-                    && sigma < LOCKED_SIGMA_M
+                let matched =
+                    plausible && (held || self.plausible_run_m >= self.cfg.status.plausible_run_m);
+                let sure_now = place_probability >= self.cfg.status.locked
+                    && sigma < self.cfg.status.locked_sigma_m
                     && (gnss_recent || matched);
                 // A held place is let go after a second of doubt, not at one doubtful
                 // update; it is held again at once.
@@ -2206,9 +2103,10 @@ impl<'m> Tracker<'m> {
                 };
                 let sure = sure_now
                     || (self.ever_locked
-                        && (self.unsure_rows <= UNSURE_ROWS || self.unsure_m < UNSURE_M)
-                        && place_probability >= NAMED
-                        && sigma < LOCKED_SIGMA_M);
+                        && (self.unsure_rows <= self.cfg.status.unsure_rows
+                            || self.unsure_m < self.cfg.status.unsure_m)
+                        && place_probability >= self.cfg.status.named
+                        && sigma < self.cfg.status.locked_sigma_m);
                 let status = match (sure, self.standing) {
                     (true, true) => Status::Standstill,
                     (true, false) => Status::Tracking,
@@ -2217,7 +2115,7 @@ impl<'m> Tracker<'m> {
                 };
                 self.ever_locked |= sure;
                 self.was_sure = sure;
-                self.place_sure = sure_now && sigma < GAIN_SIGMA_M;
+                self.place_sure = sure_now && sigma < self.cfg.field.gain_sigma_m;
                 // Just past a switch the branch and the straight track lie side by
                 // side, and whichever the particles favour, the field cannot tell them
                 // apart yet: the place is given, the track only once they have parted.
@@ -2226,12 +2124,15 @@ impl<'m> Tracker<'m> {
                 } else {
                     (dir * speed).signum()
                 };
-                let beside =
-                    self.network
-                        .beside_branch((best, along), motion, SAME_PLACE_M, BRANCH_ROUTE_M);
+                let beside = self.network.beside_branch(
+                    (best, along),
+                    motion,
+                    self.cfg.particles.same_place_m,
+                    self.cfg.particles.branch_route_m,
+                );
                 let row = Row {
                     unix_time_s: t_row,
-                    track_id: (sure && prob[best] >= NAMED && !beside)
+                    track_id: (sure && prob[best] >= self.cfg.status.named && !beside)
                         .then(|| self.network.tracks[best].id.clone()),
                     along_m: along,
                     lat: at.lat,
@@ -2283,21 +2184,6 @@ type Bins = std::collections::VecDeque<Bin>;
 const STILL_BINS: usize = 10;
 /// Bins the train must have been still for to be standing (1 s).
 const STILL_ENTER_BINS: usize = 20;
-/// The IMU's forward force varies less than this while the train stands, m/s² (1 σ over
-/// 0.5 s): a standing car body's auxiliaries shake it by about 0.015 (with the Xsens's own
-/// noise, 0.017 measured on the simulated railway), a moving train by 0.1-0.3 (rail joints,
-/// track irregularity) and a car on a road by 0.05 or more.
-const STILL_ACCEL_MPS2: f64 = 0.03;
-/// A GNSS speed above this in the last [`STILL_GNSS_VETO_S`] says the train moves, whatever
-/// the IMU says, m/s.
-const STILL_GNSS_MPS: f64 = 0.5;
-/// See [`STILL_GNSS_MPS`], s.
-const STILL_GNSS_VETO_S: f64 = 1.5;
-/// Without an IMU: the field norm of the quietest quarter of the sensors, 50 ms means,
-/// varies less than this over 0.5 s, µT. Conservative: where the environment's interference
-/// is as strong as the simulator's TRAIN world (0.09 µT RMS) a standing train is not told
-/// from a slow one by the field, and the filter goes on with its speed's random walk.
-const STILL_FIELD_UT: f64 = 0.04;
 
 /// The window's IMU history made to hold the force error the particles believed until the
 /// train stopped (`error_mps2`, their bias and gradient terms), as the stop measures the bias
@@ -2322,6 +2208,7 @@ fn rebase_at_stop(bins: &mut Bins, error_mps2: f64, moving_at_stop_s: f64) {
 /// Whether the train stands: the IMU's vibration and the field's change over the last bins.
 #[derive(Debug)]
 struct Stillness {
+    cfg: TrackerConfig,
     imu: bool,
     /// Per bin: samples, sum and sum of squares of the raw forward force.
     accel: std::collections::VecDeque<(u32, f64, f64)>,
@@ -2334,8 +2221,9 @@ struct Stillness {
 }
 
 impl Stillness {
-    fn new(imu: bool) -> Self {
+    fn new(cfg: TrackerConfig, imu: bool) -> Self {
         Stillness {
+            cfg,
             imu,
             accel: std::collections::VecDeque::new(),
             norms: std::collections::VecDeque::new(),
@@ -2376,7 +2264,7 @@ impl Stillness {
             // The IMU decides: the field's own change over half a second is no larger
             // than the environment's interference at a walking pace (measured on the
             // simulated railway: 0.13-0.2 µT moving at 6 m/s, 0.08-0.16 standing).
-            return sd <= STILL_ACCEL_MPS2;
+            return sd <= self.cfg.standstill.accel_mps2;
         }
         let sensors = self.norms.back().map_or(0, Vec::len);
         let mut sds: Vec<f64> = (0..sensors)
@@ -2398,7 +2286,7 @@ impl Stillness {
         }
         sds.sort_by(f64::total_cmp);
         // The quietest quarter of the sensors (the PNI family's noise is 25 times lower).
-        sds[sds.len() / 4] < STILL_FIELD_UT
+        sds[sds.len() / 4] < self.cfg.standstill.field_ut
     }
 
     /// Whether the train stands now, given whether it stood at the last bin.
@@ -2674,6 +2562,10 @@ mod tests {
     }
 
     fn run_tracker(inputs: &[(u64, Input)], seed: u64) -> Vec<Row> {
+        run_configured(inputs, seed, TrackerConfig::default())
+    }
+
+    fn run_configured(inputs: &[(u64, Input)], seed: u64, config: TrackerConfig) -> Vec<Row> {
         let map = map((0.1, 0.0, 0.0));
         let setup = TrackerSetup {
             particles: 500,
@@ -2681,6 +2573,7 @@ mod tests {
             has_imu: false,
             from_ns: inputs[0].0,
             to_ns: u64::MAX,
+            config,
         };
         let mut tracker = Tracker::new(&map, &ArrayConfig::default(), setup).unwrap();
         let mut rows = Vec::new();
@@ -2722,6 +2615,36 @@ mod tests {
     }
 
     #[test]
+    fn a_setting_reaches_the_tracker_and_a_bad_one_stops_it_before_any_row() {
+        let inputs = drive(20.0, 20.0, 20.0);
+        // A place is held only when the cluster's σ is below status.locked_sigma_m: at 1 µm
+        // no row holds one, although the fixes and the field agree all along.
+        let mut config = TrackerConfig::default();
+        config.status.locked_sigma_m = 1e-6;
+        let rows = run_configured(&inputs, 1, config);
+        assert!(rows.len() > 150);
+        assert!(rows
+            .iter()
+            .all(|r| !r.status.locked() && r.track_id.is_none()));
+        assert!(run_tracker(&inputs, 1)
+            .iter()
+            .any(|r| r.status == Status::Tracking));
+        // A setting out of range (set in code, not read from a file) is refused too.
+        config.field.update_m = 100.0;
+        let setup = TrackerSetup {
+            particles: 100,
+            seed: 1,
+            has_imu: false,
+            from_ns: 0,
+            to_ns: u64::MAX,
+            config,
+        };
+        let map = map((0.1, 0.0, 0.0));
+        let error = Tracker::new(&map, &ArrayConfig::default(), setup).expect_err("refused");
+        assert!(error.to_string().contains("field.update_m"), "{error}");
+    }
+
+    #[test]
     fn the_reorder_buffer_gives_items_in_time_order_once_nothing_earlier_can_come() {
         let mut order = Reorder::new(100);
         let mut out = Vec::new();
@@ -2743,7 +2666,7 @@ mod tests {
     /// newest first, the field plus `disturb(sensor, x)`.
     fn window(at_m: f64, disturb: impl Fn(usize, f64) -> f64) -> Window {
         let (speed, spacing) = (10.0, 0.5);
-        let bins = (WINDOW_M / spacing) as usize;
+        let bins = (TrackerConfig::default().field.window_m / spacing) as usize;
         let mut forward = Vec::new();
         let mut tau_s = Vec::new();
         for b in 0..bins {
@@ -2789,7 +2712,7 @@ mod tests {
     #[test]
     fn the_true_place_is_the_likeliest_and_a_metre_off_is_far_less_likely() {
         let map = map((0.1, 0.0, 0.0));
-        let filter = Filter::new(&map, 100, 1, 0.25);
+        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let w = window(200.0, |_, _| 0.0);
         let at = log_l(&filter, &w, 200.0);
         for off_m in [-1.0, 1.0, 5.0, 40.0] {
@@ -2803,7 +2726,7 @@ mod tests {
     #[test]
     fn a_changed_model_error_reaches_the_rows_the_particles_score() {
         let map = map((0.1, 0.0, 0.0));
-        let mut filter = Filter::new(&map, 100, 1, 0.25);
+        let mut filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         filter.particles = vec![particle(200.0)];
         let n = filter.sensors;
         let row = |f: &Filter, x: f64| f.row(&particle(x), x).unwrap().1.to_vec();
@@ -2921,7 +2844,7 @@ mod tests {
         // error would differ between places by far more than the other three sensors'
         // whole evidence; the Student-t counts its logarithm, and the three decide.
         let map = map((0.1, 0.0, 0.0));
-        let filter = Filter::new(&map, 100, 1, 0.25);
+        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let w = window(
             200.0,
             |k, x| if k == 0 { 20.0 * (x / 3.7).sin() } else { 0.0 },
@@ -2938,7 +2861,7 @@ mod tests {
         // of 3 µT: without the variances' own cost (−½ ln|Σ|) any window would fit there
         // better than at its true place.
         let map = map((3.0, 300.0, 340.0));
-        let filter = Filter::new(&map, 100, 1, 0.25);
+        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let noise = |k: usize, x: f64| 0.3 * ((7.3 * x + k as f64).sin() * 1e3).sin();
         let w = window(200.0, noise);
         assert!(log_l(&filter, &w, 200.0) > log_l(&filter, &w, 335.0) + 1.0);

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::placement::match_fixes;
 pub use super::track::row_messages;
-use super::track::{GnssUse, Row, Status, TrackOptions, Tracked};
+use super::track::{GnssUse, Row, Status, TrackOptions, Tracked, TrackerConfig};
 use super::{Network, Place};
 use crate::core::csv::Table;
 use crate::core::output::OutputDir;
@@ -49,6 +49,11 @@ pub struct TrackSummary {
     pub particles: usize,
     /// The filter's seed.
     pub seed: u64,
+    /// The settings file given (`--config`), if any.
+    pub config_file: Option<String>,
+    /// Every setting the tracker ran with (`docs/tracker.toml`'s keys), whether from the
+    /// file or the defaults: a run can be repeated from its `track.json` alone.
+    pub config: TrackerConfig,
     /// Rows written.
     pub rows: usize,
     /// Seconds of recording tracked.
@@ -132,9 +137,7 @@ pub fn warnings(tracked: &Tracked) -> Vec<String> {
         out.push(format!(
             "{} of {} GNSS fixes lie farther than {} m from every track of the map: the \
              recording may not be of this network (they were not used)",
-            tracked.off_network_fixes,
-            fixes,
-            super::track::GNSS_OFF_NETWORK_M
+            tracked.off_network_fixes, fixes, tracked.config.gnss.off_network_m
         ));
     }
     let locked = tracked.rows.iter().filter(|r| r.status.locked()).count();
@@ -301,6 +304,11 @@ pub fn write_outputs(
             .map(|p| p.display().to_string()),
         particles: options.particles,
         seed: options.seed,
+        config_file: options
+            .config_file
+            .as_ref()
+            .map(|p| p.display().to_string()),
+        config: tracked.config,
         rows: tracked.rows.len(),
         span_s: tracked.span_s,
         searches: tracked.searches,
@@ -421,6 +429,13 @@ pub fn write_outputs(
         ),
         ("particles".to_owned(), summary.particles.to_string()),
         ("seed".to_owned(), summary.seed.to_string()),
+        (
+            "settings".to_owned(),
+            summary
+                .config_file
+                .clone()
+                .unwrap_or_else(|| "defaults".to_owned()),
+        ),
         ("start".to_owned(), crate::core::time::utc(t0)),
     ];
     out.report(
@@ -639,6 +654,7 @@ mod tests {
             searches: 0,
             used_fixes: 0,
             off_network_fixes: 0,
+            config: TrackerConfig::default(),
         };
         let says = |w: &[String]| w.iter().any(|w| w.contains("far above the Earth's field"));
         assert!(says(&warnings(&tracked(Some(420.0)))));

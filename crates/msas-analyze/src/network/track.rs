@@ -14,6 +14,7 @@ use crate::core::calfile::{CalibrationFile, SensorCalibration};
 use crate::core::geo::LatLon;
 use crate::core::samples::open_recording;
 use crate::error::{decode, Error, Result};
+pub use msas_track::config::TrackerConfig;
 pub use msas_track::tracker::*;
 
 /// How GNSS is used.
@@ -47,6 +48,10 @@ pub struct TrackOptions {
     pub start_unix_s: Option<f64>,
     /// Up to this time, Unix s.
     pub end_unix_s: Option<f64>,
+    /// The tracker's settings.
+    pub config: TrackerConfig,
+    /// The file they were read from (`--config`), if any.
+    pub config_file: Option<PathBuf>,
 }
 
 impl TrackOptions {
@@ -62,12 +67,22 @@ impl TrackOptions {
             seed: 1,
             start_unix_s: None,
             end_unix_s: None,
+            config: TrackerConfig::default(),
+            config_file: None,
         }
     }
 
     fn withheld(&self, t_s: f64) -> bool {
         self.gnss == GnssUse::None || self.outages.iter().any(|&(a, b)| (a..=b).contains(&t_s))
     }
+}
+
+/// The tracker's settings of a TOML file (`track --config`); the error names the file and
+/// the key.
+pub fn read_config(path: &Path) -> Result<TrackerConfig> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::Input(format!("{}: cannot be read: {e}", path.display())))?;
+    TrackerConfig::from_toml(&text).map_err(|e| Error::Input(format!("{}: {e}", path.display())))
 }
 
 /// What the tracker produced.
@@ -91,9 +106,11 @@ pub struct Tracked {
     pub searches: usize,
     /// GNSS fixes the filter used.
     pub used_fixes: usize,
-    /// GNSS fixes not used because they lie farther than [`GNSS_OFF_NETWORK_M`] from every
+    /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
     /// track.
     pub off_network_fixes: usize,
+    /// The settings the tracker ran with.
+    pub config: TrackerConfig,
 }
 
 /// What a caller is told while the tracker runs (the live view, `track --foxglove`).
@@ -272,6 +289,7 @@ fn track_unguarded(
             has_imu: imu_topic.is_some(),
             from_ns,
             to_ns,
+            config: options.config,
         },
     )?;
     let mut rows = Vec::new();
@@ -343,6 +361,7 @@ fn track_unguarded(
             searches: counts.searches,
             used_fixes: counts.used_fixes,
             off_network_fixes: counts.off_network_fixes,
+            config: options.config,
         },
     ))
 }
