@@ -83,6 +83,7 @@ impl TrackerConfig {
             ("field.model_floor_ut", self.field.model_floor_ut),
             ("field.gain_range[0]", self.field.gain_range[0]),
             ("field.gain_sigma_m", self.field.gain_sigma_m),
+            ("field.strong_field_ut", self.field.strong_field_ut),
             ("search.window_s", self.search.window_s),
             ("search.step_m", self.search.step_m),
             ("search.min_speed_mps", self.search.min_speed_mps),
@@ -333,6 +334,14 @@ pub struct FieldConfig {
     pub gain_sigma_m: f64,
     /// A window whose mapped deviations' mean square is below this teaches no gain, µT².
     pub gain_min_power_ut2: f64,
+    /// Where the median sensor's field norm, averaged over the last 10 s, is above this, µT,
+    /// the field is not used: it is not the Earth's (at most 66 µT) with a train's steel but a
+    /// DC line's current (1-4 kA put 120-1 000 µT on the array) or steel at the array, whose
+    /// changes with the load are hundreds of times the signatures. On the simulated DC line
+    /// the field kept the place nowhere and made the filter sure of wrong ones (71 % of the
+    /// rows that claimed σ ≤ 2.5 m were more than 5 m off, seed 1); without it the place
+    /// follows the IMU and GNSS, and σ grows where GNSS is missing.
+    pub strong_field_ut: f64,
 }
 
 impl Default for FieldConfig {
@@ -351,6 +360,7 @@ impl Default for FieldConfig {
             gain_smoothing: 0.05,
             gain_sigma_m: 1.0,
             gain_min_power_ut2: 0.01,
+            strong_field_ut: 150.0,
         }
     }
 }

@@ -1574,6 +1574,8 @@ pub struct TrackerCounts {
     /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
     /// track.
     pub off_network_fixes: usize,
+    /// Seconds in which the field was too strong to be used (`field.strong_field_ut`).
+    pub strong_field_s: f64,
 }
 
 /// The tracker with no input or output of its own: it takes [`Input`]s in time order
@@ -1633,6 +1635,10 @@ pub struct Tracker<'m> {
     pending_speed: Option<(f64, f64)>,
     field_sum_ut: f64,
     field_bins: u64,
+    /// The median sensor's field norm, averaged over the last 10 s, µT.
+    field_level_ut: Option<f64>,
+    /// Bins in which the field was too strong to use (`field.strong_field_ut`).
+    strong_field_bins: u64,
     last_fix_seed_s: f64,
     next_row_ns: u64,
     samples: u64,
@@ -1710,6 +1716,8 @@ impl<'m> Tracker<'m> {
             pending_speed: None,
             field_sum_ut: 0.0,
             field_bins: 0,
+            field_level_ut: None,
+            strong_field_bins: 0,
             last_fix_seed_s: f64::NEG_INFINITY,
             next_row_ns: from_ns.div_ceil(ROW_NS) * ROW_NS,
             samples: 0,
@@ -1771,6 +1779,7 @@ impl<'m> Tracker<'m> {
             searches: self.searches,
             used_fixes: self.used_fixes,
             off_network_fixes: self.off_network_fixes,
+            strong_field_s: self.strong_field_bins as f64 * BIN_NS as f64 / 1e9,
         }
     }
 
@@ -1812,6 +1821,10 @@ impl<'m> Tracker<'m> {
             let (_, median, _) = finite.select_nth_unstable_by(mid, f32::total_cmp);
             self.field_sum_ut += f64::from(*median);
             self.field_bins += 1;
+            let keep = 1.0 - BIN_NS as f64 / 10e9;
+            self.field_level_ut = Some(self.field_level_ut.map_or(f64::from(*median), |l| {
+                keep * l + (1.0 - keep) * f64::from(*median)
+            }));
         }
         self.stillness.push(
             &norm,
@@ -1863,6 +1876,10 @@ impl<'m> Tracker<'m> {
             }
             self.bias_ref = None;
         }
+        // Whether the field is the Earth's, and so of use.
+        let usable = self
+            .field_level_ut
+            .is_none_or(|l| l <= self.cfg.field.strong_field_ut);
         // GNSS first (it belongs to this time), then the motion.
         if let Some((ft, plane)) = self.pending_fix.take() {
             let speed = self
@@ -1920,6 +1937,14 @@ impl<'m> Tracker<'m> {
                 if used {
                     self.last_gnss_used_s = ft;
                     self.used_fixes += 1;
+                    // Where no magnetic update follows (a field too strong to use), the
+                    // fixes alone would leave the weight on a few particles and their σ
+                    // at centimetres. (Where the field is used, its updates resample: a
+                    // resampling here too took the candidates seeded at a fix on a lane
+                    // beside the particles' before the field could confirm them.)
+                    if !usable && self.filter.ess() < self.filter.particles.len() as f64 / 2.0 {
+                        self.filter.resample();
+                    }
                 }
             }
         }
@@ -1958,11 +1983,16 @@ impl<'m> Tracker<'m> {
             v_now = self.filter.mean_speed();
             self.odometry += v_now.abs() * dt_s;
         }
-        // The magnetic update.
+        // The magnetic update, where the field is the Earth's.
         let due = self.odometry - self.last_update_odo >= self.cfg.field.update_m;
+        if !usable {
+            // Nothing the field said before still holds the place.
+            self.strong_field_bins += 1;
+            self.filter.r_fast = None;
+        }
 
         let moving = !self.standing && (self.filter.particles.is_empty() || v_now.abs() > 0.5);
-        if self.bins.len() >= 20 && moving && (due || self.filter.particles.is_empty()) {
+        if usable && self.bins.len() >= 20 && moving && (due || self.filter.particles.is_empty()) {
             if let Some(w) = window(
                 &self.bins,
                 v_now,
@@ -2612,6 +2642,73 @@ mod tests {
         }
         // The same inputs and seed give the same rows.
         assert_eq!(run_tracker(&inputs, 1), rows);
+    }
+
+    #[test]
+    fn a_field_far_above_the_earths_is_not_used_and_sigma_grows_without_gnss() {
+        // A DC line: 350 µT on every sensor that swing by 20 µT as the load changes, on top
+        // of the place's field. GNSS for 8 s, then the field alone would have to hold it.
+        let inputs: Vec<(u64, Input)> = drive(20.0, 30.0, 8.0)
+            .into_iter()
+            .map(|(t_ns, input)| match input {
+                Input::Norm { sensor, norm_ut } => {
+                    let t_s = t_ns as f64 / 1e9;
+                    let load = 350.0 + 20.0 * (t_s * 0.7).sin() * (1.0 + sensor as f64 / 4.0);
+                    (
+                        t_ns,
+                        Input::Norm {
+                            sensor,
+                            norm_ut: norm_ut + load,
+                        },
+                    )
+                }
+                other => (t_ns, other),
+            })
+            .collect();
+        let map = map((0.1, 0.0, 0.0));
+        let setup = TrackerSetup {
+            particles: 500,
+            seed: 1,
+            has_imu: false,
+            from_ns: inputs[0].0,
+            to_ns: u64::MAX,
+            config: TrackerConfig::default(),
+        };
+        let mut tracker = Tracker::new(&map, &ArrayConfig::default(), setup).unwrap();
+        let mut rows = Vec::new();
+        for &(t_ns, input) in &inputs {
+            tracker.push(t_ns, input, &mut |row| rows.push(row));
+        }
+        let start_s = inputs[0].0 as f64 / 1e9;
+        assert!(
+            tracker.counts().strong_field_s > 25.0,
+            "{:?}",
+            tracker.counts()
+        );
+        // With the fixes, the place is theirs, and σ what they can say (not centimetres).
+        let with_gnss: Vec<&Row> = (rows.iter())
+            .filter(|r| (3.0..8.0).contains(&(r.unix_time_s - start_s)))
+            .collect();
+        assert!(!with_gnss.is_empty());
+        for r in &with_gnss {
+            let truth_m = 20.0 + 10.0 * (r.unix_time_s - start_s);
+            assert!(
+                (r.along_m - truth_m).abs() < 3.0 * r.sigma_m.max(1.0),
+                "{r:?}"
+            );
+            assert!(r.sigma_m > 0.3, "σ {} m from fixes of 2.5 m", r.sigma_m);
+        }
+        // After them nothing holds the place: it is let go, and σ grows with the time.
+        let late: Vec<&Row> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > 20.0)
+            .collect();
+        assert!(!late.is_empty());
+        for r in &late {
+            assert!(!r.status.locked() && r.track_id.is_none(), "{r:?}");
+            let truth_m = 20.0 + 10.0 * (r.unix_time_s - start_s);
+            assert!((r.along_m - truth_m).abs() < 3.0 * r.sigma_m, "{r:?}");
+        }
+        assert!(late[late.len() - 1].sigma_m > with_gnss[0].sigma_m);
     }
 
     #[test]

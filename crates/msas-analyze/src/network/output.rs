@@ -125,11 +125,14 @@ pub fn first_lock(rows: &[Row]) -> Option<(usize, f64, f64)> {
 /// matched, a run that ends without a place.
 pub fn warnings(tracked: &Tracked) -> Vec<String> {
     let mut out = Vec::new();
-    if let Some(field) = tracked.mean_field_ut.filter(|f| *f > STRONG_FIELD_UT) {
+    if tracked.strong_field_s > 0.0 {
+        let field = tracked.mean_field_ut.unwrap_or(f64::NAN);
         out.push(format!(
             "the sensors saw {field:.0} µT on average, far above the Earth's field (25-66 µT): \
              a DC traction current or steel beside the array dominates it, and the tracker \
-             cannot tell places apart there (its estimates are not to be trusted)"
+             did not use the field for {:.0} s of the run (above {} µT): there the place \
+             rests on the IMU and GNSS alone",
+            tracked.strong_field_s, tracked.config.field.strong_field_ut
         ));
     }
     let fixes = tracked.used_fixes + tracked.off_network_fixes;
@@ -157,10 +160,6 @@ pub fn warnings(tracked: &Tracked) -> Vec<String> {
     }
     out
 }
-
-/// A field norm above this, µT, is not the Earth's (at most 66 µT) plus a train's steel:
-/// on a DC line, 1-4 kA put hundreds of µT on the array (docs/simulator.md).
-const STRONG_FIELD_UT: f64 = 150.0;
 
 /// How far apart two places are, m: the shorter of the distance over the track graph (the
 /// end of a crossover and the same point of the track it joins are 0 m apart) and the
@@ -654,6 +653,7 @@ mod tests {
             searches: 0,
             used_fixes: 0,
             off_network_fixes: 0,
+            strong_field_s: 0.0,
             config: TrackerConfig::default(),
         };
         let says = |w: &[String]| w.iter().any(|w| w.contains("far above the Earth's field"));

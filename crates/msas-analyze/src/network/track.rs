@@ -109,6 +109,8 @@ pub struct Tracked {
     /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
     /// track.
     pub off_network_fixes: usize,
+    /// Seconds in which the field was too strong to be used (`field.strong_field_ut`).
+    pub strong_field_s: f64,
     /// The settings the tracker ran with.
     pub config: TrackerConfig,
 }
@@ -361,6 +363,7 @@ fn track_unguarded(
             searches: counts.searches,
             used_fixes: counts.used_fixes,
             off_network_fixes: counts.off_network_fixes,
+            strong_field_s: counts.strong_field_s,
             config: options.config,
         },
     ))
