@@ -1216,6 +1216,22 @@ impl<'a> Filter<'a> {
         }
     }
 
+    /// The weighted RMS distance of every particle from `here` (a point of the plane), m.
+    fn spread_about(&self, here: [f64; 2]) -> f64 {
+        let (mut w, mut s) = (0.0, 0.0);
+        for p in &self.particles {
+            let q = self.network.tracks[p.track].point(p.along_m);
+            let wp = p.log_w.exp();
+            w += wp;
+            s += wp * ((q[0] - here[0]).powi(2) + (q[1] - here[1]).powi(2));
+        }
+        if w > 0.0 {
+            (s / w).sqrt()
+        } else {
+            0.0
+        }
+    }
+
     /// The IMU's forward force error the particles hold (their weighted mean of bias and
     /// gradient terms), m/s²; 0 without particles.
     fn force_error_mps2(&self) -> f64 {
@@ -2160,6 +2176,18 @@ impl<'m> Tracker<'m> {
                     self.cfg.particles.same_place_m,
                     self.cfg.particles.branch_route_m,
                 );
+                // A row that holds no place claims only a place, whichever track the
+                // train is on: its σ is the spread of every hypothesis about it, those
+                // on other tracks and far along the best one included, not the
+                // cluster's alone.
+                let sigma = if sure {
+                    sigma
+                } else {
+                    sigma.max(
+                        self.filter
+                            .spread_about(self.network.tracks[best].point(along)),
+                    )
+                };
                 let row = Row {
                     unix_time_s: t_row,
                     track_id: (sure && prob[best] >= self.cfg.status.named && !beside)
@@ -2709,6 +2737,49 @@ mod tests {
             assert!((r.along_m - truth_m).abs() < 3.0 * r.sigma_m, "{r:?}");
         }
         assert!(late[late.len() - 1].sigma_m > with_gnss[0].sigma_m);
+    }
+
+    #[test]
+    fn the_spread_about_a_place_counts_every_hypothesis_those_on_other_tracks_included() {
+        // Two lines 50 m apart, both mapped: 60 % of the weight about 100 m along A, 40 %
+        // at 300 m along B. A row at the first claims only a place; its σ is the RMS
+        // distance of every hypothesis from it, the one on B included.
+        let mut two = map((0.1, 0.0, 0.0));
+        let b = TrackLine::new("B".into(), vec![[0.0, 50.0], [LENGTH_M, 50.0]]);
+        let a = two.file.network.tracks[0].clone();
+        two.file.network = Network::from_tracks([48.0, 11.0], vec![a, b]);
+        let mut track_b = two.file.tracks[0].clone();
+        track_b.id = "B".into();
+        two.file.tracks.push(track_b);
+        two.mean.push(two.mean[0].clone());
+        two.spread.push(two.spread[0].clone());
+        let mut filter = Filter::new(TrackerConfig::default(), &two, 100, 1, 0.25);
+        filter.particles = (0..100)
+            .map(|i| {
+                let (track, along_m) = if i < 60 {
+                    (0, 99.0 + 0.05 * i as f64)
+                } else {
+                    (1, 300.0)
+                };
+                Particle {
+                    track,
+                    along_m,
+                    ..particle(along_m)
+                }
+            })
+            .collect();
+        filter.normalise();
+        let here = filter.network.tracks[0].point(100.0);
+        let expected = (0.4f64 * (200.0f64.powi(2) + 50.0f64.powi(2))).sqrt();
+        let spread = filter.spread_about(here);
+        assert!(
+            (spread - expected).abs() < 1.0,
+            "{spread} m, expected about {expected} m"
+        );
+        // The cluster on A alone says centimetres: a searching row takes the larger.
+        let e = filter.estimate();
+        assert_eq!(e.best, 0);
+        assert!(e.sigma_m < 2.0 && spread > 100.0, "{} m", e.sigma_m);
     }
 
     #[test]
