@@ -619,6 +619,23 @@ impl Network {
         })
     }
 
+    /// Whether another track runs within `within_m` beside `place` that is another place,
+    /// not the branch of a switch within `route_m` over the graph: the other line of a
+    /// double track, which a receiver's fixes alone cannot tell from this one.
+    pub fn other_track_beside(&self, place: Place, within_m: f64, route_m: f64) -> bool {
+        let here = self.tracks[place.0].point(place.1);
+        (self.tracks.iter().enumerate()).any(|(t, line)| {
+            if t == place.0 {
+                return false;
+            }
+            let beside = line.project(here);
+            let inside = beside.along_m > 1e-3 && beside.along_m < line.length_m() - 1e-3;
+            inside
+                && beside.distance_m <= within_m
+                && self.route_distance_m(place, (t, beside.along_m)) > route_m
+        })
+    }
+
     /// Junction places on `track` strictly between arc lengths `a` and `b` (either order),
     /// in the order met going from `a` to `b`.
     pub fn junctions_between(&self, track: usize, a: f64, b: f64) -> Vec<f64> {

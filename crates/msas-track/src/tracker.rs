@@ -2136,9 +2136,20 @@ impl<'m> Tracker<'m> {
                 };
                 let matched =
                     plausible && (held || self.plausible_run_m >= self.cfg.status.plausible_run_m);
+                // Where the field is not used, the fixes alone hold the place, but not
+                // the track where another line runs beside it within their error: a
+                // double track's lines lie 4 m apart, an ordinary receiver's fixes err
+                // by 2-3 m for minutes on end.
+                let gnss_holds = gnss_recent
+                    && (usable
+                        || !self.network.other_track_beside(
+                            (best, along),
+                            3.0 * self.cfg.gnss.sigma_m,
+                            self.cfg.particles.branch_route_m,
+                        ));
                 let sure_now = place_probability >= self.cfg.status.locked
                     && sigma < self.cfg.status.locked_sigma_m
-                    && (gnss_recent || matched);
+                    && (gnss_holds || matched);
                 // A held place is let go after a second of doubt, not at one doubtful
                 // update; it is held again at once.
                 self.unsure_rows = if sure_now { 0 } else { self.unsure_rows + 1 };
@@ -2744,15 +2755,7 @@ mod tests {
         // Two lines 50 m apart, both mapped: 60 % of the weight about 100 m along A, 40 %
         // at 300 m along B. A row at the first claims only a place; its σ is the RMS
         // distance of every hypothesis from it, the one on B included.
-        let mut two = map((0.1, 0.0, 0.0));
-        let b = TrackLine::new("B".into(), vec![[0.0, 50.0], [LENGTH_M, 50.0]]);
-        let a = two.file.network.tracks[0].clone();
-        two.file.network = Network::from_tracks([48.0, 11.0], vec![a, b]);
-        let mut track_b = two.file.tracks[0].clone();
-        track_b.id = "B".into();
-        two.file.tracks.push(track_b);
-        two.mean.push(two.mean[0].clone());
-        two.spread.push(two.spread[0].clone());
+        let two = two_lines(50.0);
         let mut filter = Filter::new(TrackerConfig::default(), &two, 100, 1, 0.25);
         filter.particles = (0..100)
             .map(|i| {
@@ -2780,6 +2783,72 @@ mod tests {
         let e = filter.estimate();
         assert_eq!(e.best, 0);
         assert!(e.sigma_m < 2.0 && spread > 100.0, "{} m", e.sigma_m);
+    }
+
+    /// [`map`] with a second line B beside A, `apart_m` to its left, mapped alike.
+    fn two_lines(apart_m: f64) -> Map {
+        let mut two = map((0.1, 0.0, 0.0));
+        let b = TrackLine::new("B".into(), vec![[0.0, apart_m], [LENGTH_M, apart_m]]);
+        let a = two.file.network.tracks[0].clone();
+        two.file.network = Network::from_tracks([48.0, 11.0], vec![a, b]);
+        let mut track_b = two.file.tracks[0].clone();
+        track_b.id = "B".into();
+        two.file.tracks.push(track_b);
+        two.mean.push(two.mean[0].clone());
+        two.spread.push(two.spread[0].clone());
+        two
+    }
+
+    #[test]
+    fn without_the_field_fixes_alone_name_no_track_where_another_runs_beside_it() {
+        // A DC line's field (not used) and GNSS all along, the train on A.
+        let inputs: Vec<(u64, Input)> = drive(20.0, 20.0, 20.0)
+            .into_iter()
+            .map(|(t_ns, input)| match input {
+                Input::Norm { sensor, norm_ut } => (
+                    t_ns,
+                    Input::Norm {
+                        sensor,
+                        norm_ut: norm_ut + 350.0,
+                    },
+                ),
+                other => (t_ns, other),
+            })
+            .collect();
+        // Fixes whose errors do not last: each counts fully, so that they soon make one
+        // line near-certain when nothing else is asked.
+        let mut config = TrackerConfig::default();
+        config.gnss.correlation_s = 1.0;
+        let rows_on = |map: &Map| {
+            let setup = TrackerSetup {
+                particles: 500,
+                seed: 1,
+                has_imu: false,
+                from_ns: inputs[0].0,
+                to_ns: u64::MAX,
+                config,
+            };
+            let mut tracker = Tracker::new(map, &ArrayConfig::default(), setup).unwrap();
+            let mut rows = Vec::new();
+            for &(t_ns, input) in &inputs {
+                tracker.push(t_ns, input, &mut |row| rows.push(row));
+            }
+            rows
+        };
+        // B 4 m beside A, as on a double track: the fixes cannot tell them apart.
+        let rows = rows_on(&two_lines(4.0));
+        assert!(rows.len() > 150);
+        assert!(rows
+            .iter()
+            .all(|r| r.track_id.is_none() && !r.status.locked()));
+        // B 50 m away: the fixes hold the place and name the track.
+        let rows = rows_on(&two_lines(50.0));
+        let late: Vec<&Row> = rows.iter().skip(50).collect();
+        assert!(
+            late.iter().all(|r| r.track_id.as_deref() == Some("A")),
+            "{:?}",
+            late[0]
+        );
     }
 
     #[test]
