@@ -22,6 +22,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// How far back the tracker keeps its bins, ns (60 s: a window of 30 m at 0.5 m/s); a
+/// window or search longer than this cannot be set.
+pub(crate) const KEPT_NS: u64 = 60_000_000_000;
+
 /// Every setting of the tracker, in the sections of its TOML file.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -155,7 +159,7 @@ impl TrackerConfig {
         if self.search.min_speed_mps >= self.motion.max_speed_mps {
             return bad("search.min_speed_mps", "is not below motion.max_speed_mps");
         }
-        let kept_s = crate::tracker::KEPT_S;
+        let kept_s = KEPT_NS as f64 / 1e9;
         if self.field.window_m / self.search.min_speed_mps > kept_s {
             return bad(
                 "search.min_speed_mps",

@@ -47,9 +47,7 @@ use crate::sensors::{Family, SensorId};
 /// A bin of samples, ns (10 samples at 200 Hz).
 const BIN_NS: u64 = 50_000_000;
 /// Bins kept (60 s: a window of `field.window_m` at 0.5 m/s).
-const MAX_BINS: usize = 1200;
-/// The time the bins kept span, s.
-pub(crate) const KEPT_S: f64 = MAX_BINS as f64 * BIN_NS as f64 / 1e9;
+const MAX_BINS: usize = (crate::config::KEPT_NS / BIN_NS) as usize;
 /// Bins of a window at most (evenly thinned).
 const MAX_WINDOW_BINS: usize = 48;
 /// Sensors a map may have at most.
