@@ -643,7 +643,7 @@ mod tests {
 
     #[test]
     fn a_field_far_above_the_earth_s_is_warned_of_and_an_ordinary_one_is_not() {
-        let tracked = |mean_field_ut| Tracked {
+        let tracked = |mean_field_ut, strong_field_s| Tracked {
             rows: Vec::new(),
             withheld: Vec::new(),
             given: Vec::new(),
@@ -653,12 +653,20 @@ mod tests {
             searches: 0,
             used_fixes: 0,
             off_network_fixes: 0,
-            strong_field_s: 0.0,
+            strong_field_s,
             config: TrackerConfig::default(),
         };
         let says = |w: &[String]| w.iter().any(|w| w.contains("far above the Earth's field"));
-        assert!(says(&warnings(&tracked(Some(420.0)))));
-        assert!(!says(&warnings(&tracked(Some(52.0)))));
-        assert!(!says(&warnings(&tracked(None))));
+        // The tracker set the field aside for 300 s: the warning says so, and for how long.
+        let warned = warnings(&tracked(Some(420.0), 300.0));
+        assert!(says(&warned));
+        assert!(
+            warned
+                .iter()
+                .any(|w| w.contains("did not use the field for 300 s")),
+            "{warned:?}"
+        );
+        assert!(!says(&warnings(&tracked(Some(52.0), 0.0))));
+        assert!(!says(&warnings(&tracked(None, 0.0))));
     }
 }
