@@ -163,13 +163,7 @@ impl OnBoard {
         };
         // The settings first: a typo in them is found before the map is read.
         let config = match &options.config {
-            Some(path) => {
-                let text = std::fs::read_to_string(path).map_err(|e| {
-                    Error::OnBoard(format!("{}: cannot be read: {e}", path.display()))
-                })?;
-                TrackerConfig::from_toml(&text)
-                    .map_err(|e| Error::OnBoard(format!("{}: {e}", path.display())))?
-            }
+            Some(path) => TrackerConfig::load(path).map_err(bad)?,
             None => TrackerConfig::default(),
         };
         let map = Map::load(&options.map).map_err(bad)?;

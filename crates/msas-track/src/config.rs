@@ -55,6 +55,14 @@ impl TrackerConfig {
         Ok(config)
     }
 
+    /// The settings of a TOML file (`track --config`, `msas-record --tracker-config`); the
+    /// error names the file, and the key where one is wrong.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Input(format!("{}: cannot be read: {e}", path.display())))?;
+        Self::from_toml(&text).map_err(|e| Error::Input(format!("{}: {e}", path.display())))
+    }
+
     /// The settings as a TOML text, every key written.
     pub fn to_toml(&self) -> String {
         // Every field is a number or an array of numbers: serialising cannot fail.

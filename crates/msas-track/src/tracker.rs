@@ -2633,7 +2633,16 @@ mod tests {
     }
 
     fn run_configured(inputs: &[(u64, Input)], seed: u64, config: TrackerConfig) -> Vec<Row> {
-        let map = map((0.1, 0.0, 0.0));
+        run_on(&map((0.1, 0.0, 0.0)), inputs, seed, config).0
+    }
+
+    /// The rows of a tracker on `map` fed `inputs`, and what it counted.
+    fn run_on(
+        map: &Map,
+        inputs: &[(u64, Input)],
+        seed: u64,
+        config: TrackerConfig,
+    ) -> (Vec<Row>, TrackerCounts) {
         let setup = TrackerSetup {
             particles: 500,
             seed,
@@ -2642,12 +2651,12 @@ mod tests {
             to_ns: u64::MAX,
             config,
         };
-        let mut tracker = Tracker::new(&map, &ArrayConfig::default(), setup).unwrap();
+        let mut tracker = Tracker::new(map, &ArrayConfig::default(), setup).unwrap();
         let mut rows = Vec::new();
         for &(t_ns, input) in inputs {
             tracker.push(t_ns, input, &mut |row| rows.push(row));
         }
-        rows
+        (rows, tracker.counts())
     }
 
     #[test]
@@ -2702,26 +2711,9 @@ mod tests {
                 other => (t_ns, other),
             })
             .collect();
-        let map = map((0.1, 0.0, 0.0));
-        let setup = TrackerSetup {
-            particles: 500,
-            seed: 1,
-            has_imu: false,
-            from_ns: inputs[0].0,
-            to_ns: u64::MAX,
-            config: TrackerConfig::default(),
-        };
-        let mut tracker = Tracker::new(&map, &ArrayConfig::default(), setup).unwrap();
-        let mut rows = Vec::new();
-        for &(t_ns, input) in &inputs {
-            tracker.push(t_ns, input, &mut |row| rows.push(row));
-        }
+        let (rows, counts) = run_on(&map((0.1, 0.0, 0.0)), &inputs, 1, TrackerConfig::default());
         let start_s = inputs[0].0 as f64 / 1e9;
-        assert!(
-            tracker.counts().strong_field_s > 25.0,
-            "{:?}",
-            tracker.counts()
-        );
+        assert!(counts.strong_field_s > 25.0, "{counts:?}");
         // With the fixes, the place is theirs, and σ what they can say (not centimetres).
         let with_gnss: Vec<&Row> = (rows.iter())
             .filter(|r| (3.0..8.0).contains(&(r.unix_time_s - start_s)))
@@ -2817,22 +2809,7 @@ mod tests {
         // line near-certain when nothing else is asked.
         let mut config = TrackerConfig::default();
         config.gnss.correlation_s = 1.0;
-        let rows_on = |map: &Map| {
-            let setup = TrackerSetup {
-                particles: 500,
-                seed: 1,
-                has_imu: false,
-                from_ns: inputs[0].0,
-                to_ns: u64::MAX,
-                config,
-            };
-            let mut tracker = Tracker::new(map, &ArrayConfig::default(), setup).unwrap();
-            let mut rows = Vec::new();
-            for &(t_ns, input) in &inputs {
-                tracker.push(t_ns, input, &mut |row| rows.push(row));
-            }
-            rows
-        };
+        let rows_on = |map: &Map| run_on(map, &inputs, 1, config).0;
         // B 4 m beside A, as on a double track: the fixes cannot tell them apart.
         let rows = rows_on(&two_lines(4.0));
         assert!(rows.len() > 150);

@@ -80,9 +80,7 @@ impl TrackOptions {
 /// The tracker's settings of a TOML file (`track --config`); the error names the file and
 /// the key.
 pub fn read_config(path: &Path) -> Result<TrackerConfig> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::Input(format!("{}: cannot be read: {e}", path.display())))?;
-    TrackerConfig::from_toml(&text).map_err(|e| Error::Input(format!("{}: {e}", path.display())))
+    Ok(TrackerConfig::load(path)?)
 }
 
 /// What the tracker produced.
