@@ -138,7 +138,14 @@ def test_track_served_live_to_foxglove_as_track_mcap_holds_it_at_the_recordings_
         seen[m["topic"]].append((log_time, int(m["received_unix_ns"])))
     # Connected from (nearly) the start to the end: most of the run's estimates arrived.
     assert len(seen["/msas/localization"]) > 0.8 * len(file_messages["/msas/localization"]), len(seen["/msas/localization"])
-    assert len(seen["/msas/track"]) == len(seen["/msas/localization"])
+    # Both topics of an estimate arrive together. The client subscribes to each channel as it is
+    # advertised, so the first estimate may reach it on one topic only: compare from the first
+    # log time both topics carry to the last.
+    loc_times = [t for t, _ in seen["/msas/localization"]]
+    trk_times = [t for t, _ in seen["/msas/track"]]
+    first, last = max(loc_times[0], trk_times[0]), min(loc_times[-1], trk_times[-1])
+    assert [t for t in loc_times if first <= t <= last] == [t for t in trk_times if first <= t <= last]
+    assert abs(len(loc_times) - len(trk_times)) <= 2, (len(loc_times), len(trk_times))
     assert len(seen["/gnss/fix"]) > 0.8 * len(file_messages["/gnss/fix"])
 
     # The files are what the tracker writes without a viewer.
