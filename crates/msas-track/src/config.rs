@@ -22,6 +22,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// A bin of samples, ns (10 samples at 200 Hz): the tracker's time step.
+pub(crate) const BIN_NS: u64 = 50_000_000;
+
+/// A bin, s.
+const BIN_S: f64 = BIN_NS as f64 / 1e9;
+
+/// The longest `gnss.fix_delay_s`, s: the bins kept reach back far enough for any, but a
+/// fix used seconds late holds the place only as well as the motion since.
+const MAX_FIX_DELAY_S: f64 = 5.0;
+
 /// How far back the tracker keeps its bins, ns (60 s: a window of 30 m at 0.5 m/s); a
 /// window or search longer than this cannot be set.
 pub(crate) const KEPT_NS: u64 = 60_000_000_000;
@@ -191,6 +201,15 @@ impl TrackerConfig {
         if self.search.decoy_every == 0 {
             return bad("search.decoy_every", "is 0");
         }
+        if !(BIN_S..=MAX_FIX_DELAY_S).contains(&self.gnss.fix_delay_s) {
+            return bad(
+                "gnss.fix_delay_s",
+                &format!(
+                    "is {}: it must lie between {BIN_S} and {MAX_FIX_DELAY_S} s",
+                    self.gnss.fix_delay_s
+                ),
+            );
+        }
         if self.gnss.restart_fixes == 0 {
             return bad("gnss.restart_fixes", "is 0");
         }
@@ -278,6 +297,16 @@ pub struct GnssConfig {
     /// Candidates are seeded at a GNSS fix, while the field does not match the place, at most
     /// once in this many seconds.
     pub fix_seed_every_s: f64,
+    /// A fix (and a GNSS speed) is used this long after its time, s, each particle taken
+    /// back to where it was at the fix's time by its own motion since. On board the
+    /// receiver's sentences of a second come 0.1-0.3 s after its time pulse (u-blox M8 at
+    /// 115 200 baud; later at 9 600) and the recorder shows them once the burst is complete
+    /// (0.1 s of quiet), so a fix reaches the tracker about 0.45 s after its time; waiting
+    /// for it here, rather than holding every sample until it comes, keeps the estimates'
+    /// delay at the field filter's. A fix later than this (and the field filter's delay) on
+    /// board is used when it comes and counted as late; the rows then differ from those of
+    /// the finished recording.
+    pub fix_delay_s: f64,
 }
 
 impl Default for GnssConfig {
@@ -291,6 +320,7 @@ impl Default for GnssConfig {
             restart_fixes: 3,
             trusted_s: 10.0,
             fix_seed_every_s: 2.0,
+            fix_delay_s: 0.5,
         }
     }
 }

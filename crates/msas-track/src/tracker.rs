@@ -25,7 +25,7 @@
 //!   refined (1 %, 0.5 m) and injected as particles (sensor-resetting localization, Lenser &
 //!   Veloso 2000).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::ops::Range;
 
 use msas_mcap::messages::{covariance_type, LocationFix, Timestamp, TrackEstimate};
@@ -36,7 +36,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::SensorCalibration;
-use crate::config::TrackerConfig;
+use crate::config::{TrackerConfig, BIN_NS};
 use crate::error::Result;
 use crate::field::FieldFilter;
 use crate::geo::LatLon;
@@ -44,8 +44,6 @@ use crate::map::Map;
 use crate::network::{Network, STANDARD_GRAVITY_MPS2};
 use crate::sensors::{Family, SensorId};
 
-/// A bin of samples, ns (10 samples at 200 Hz).
-const BIN_NS: u64 = 50_000_000;
 /// Bins kept (60 s: a window of `field.window_m` at 0.5 m/s).
 const MAX_BINS: usize = (crate::config::KEPT_NS / BIN_NS) as usize;
 /// Bins of a window at most (evenly thinned).
@@ -318,6 +316,42 @@ fn bin_along_m(
 ) -> f64 {
     let back = speed_mps * tau_s - a_m + (p.bias_mps2 + grade_mps2) * moving_s2;
     p.along_m - p.dir * back
+}
+
+/// How the particles have moved since an earlier time (a GNSS fix's, used
+/// `gnss.fix_delay_s` after it): the window's terms of [`bin_along_m`] for that time, and
+/// the IMU's velocity change and time moving since.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Lag {
+    tau_s: f64,
+    a_m: f64,
+    moving_s2: f64,
+    du_mps: f64,
+    moving_s: f64,
+}
+
+impl Lag {
+    /// Where `p` was at the lag's time: its track and place.
+    fn place(&self, filter: &Filter, p: &Particle) -> (usize, f64) {
+        let grade = grade_accel(filter.network, filter.has_heights, p);
+        let x = bin_along_m(p, p.speed_mps, grade, self.tau_s, self.a_m, self.moving_s2);
+        filter.place_of(p, x)
+    }
+
+    /// `p`'s signed speed at the lag's time, m/s.
+    fn speed_mps(&self, filter: &Filter, p: &Particle) -> f64 {
+        let grade = grade_accel(filter.network, filter.has_heights, p);
+        p.speed_mps - self.du_mps + (p.bias_mps2 + grade) * self.moving_s
+    }
+
+    /// `p`, placed where it was at the lag's time with the speed it had then, moved on to
+    /// now (a particle seeded at a fix).
+    fn advance(&self, filter: &Filter, p: &mut Particle) {
+        let grade = grade_accel(filter.network, filter.has_heights, p);
+        p.speed_mps += self.du_mps - (p.bias_mps2 + grade) * self.moving_s;
+        let back = p.speed_mps * self.tau_s - self.a_m + (p.bias_mps2 + grade) * self.moving_s2;
+        p.along_m += p.dir * back;
+    }
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -1014,11 +1048,13 @@ impl<'a> Filter<'a> {
     }
 
     /// The distance from `plane` to the nearest particle, m (infinite without particles).
-    fn nearest_m(&self, plane: [f64; 2]) -> f64 {
+    /// The distance of a fix from the nearest particle, each where it was at the fix's time.
+    fn nearest_m(&self, plane: [f64; 2], lag: &Lag) -> f64 {
         self.particles
             .iter()
             .map(|p| {
-                let q = self.network.tracks[p.track].point(p.along_m);
+                let (track, along) = lag.place(self, p);
+                let q = self.network.tracks[track].point(along);
                 (q[0] - plane[0]).hypot(q[1] - plane[1])
             })
             .fold(f64::INFINITY, f64::min)
@@ -1028,19 +1064,27 @@ impl<'a> Filter<'a> {
     /// position's log-likelihood tempered by `since_s` / `gnss.correlation_s`, so that a
     /// receiver's errors, which last tens of seconds, count once per correlation time and
     /// not once per fix.
-    fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>, since_s: f64) {
+    /// Each particle is judged where it was, and at the speed it had, at the fix's time
+    /// (`lag` before now).
+    fn gnss_update(&mut self, plane: [f64; 2], speed: Option<f64>, since_s: f64, lag: &Lag) {
         let weight = (since_s / self.cfg.gnss.correlation_s).clamp(0.0, 1.0);
-        for p in &mut self.particles {
-            let q = self.network.tracks[p.track].point(p.along_m);
-            let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
-            p.log_w -=
-                weight * (0.5 * d2 / (self.cfg.gnss.sigma_m * self.cfg.gnss.sigma_m)).min(12.5);
-            if let Some(v) = speed {
-                let dv = p.speed_mps.abs() - v;
-                p.log_w -= (0.5 * dv * dv
-                    / (self.cfg.gnss.speed_sigma_mps * self.cfg.gnss.speed_sigma_mps))
-                    .min(12.5);
-            }
+        let var_m2 = self.cfg.gnss.sigma_m * self.cfg.gnss.sigma_m;
+        let var_speed = self.cfg.gnss.speed_sigma_mps * self.cfg.gnss.speed_sigma_mps;
+        let terms: Vec<f64> = (self.particles.iter())
+            .map(|p| {
+                let (track, along) = lag.place(self, p);
+                let q = self.network.tracks[track].point(along);
+                let d2 = (q[0] - plane[0]).powi(2) + (q[1] - plane[1]).powi(2);
+                let mut term = weight * (0.5 * d2 / var_m2).min(12.5);
+                if let Some(v) = speed {
+                    let dv = lag.speed_mps(self, p).abs() - v;
+                    term += (0.5 * dv * dv / var_speed).min(12.5);
+                }
+                term
+            })
+            .collect();
+        for (p, term) in self.particles.iter_mut().zip(terms) {
+            p.log_w -= term;
         }
         self.normalise();
     }
@@ -1462,8 +1506,8 @@ impl<'a> Filter<'a> {
 
     /// Particles around the places of a fix on every track within 20 m, both directions of
     /// motion, both orientations.
-    fn start_at_fix(&mut self, plane: [f64; 2], speed: f64) {
-        let fresh = self.seeds_at_fix(plane, speed, self.target);
+    fn start_at_fix(&mut self, plane: [f64; 2], speed: f64, lag: &Lag) {
+        let fresh = self.seeds_at_fix(plane, speed, self.target, lag);
         if fresh.is_empty() {
             return;
         }
@@ -1472,8 +1516,15 @@ impl<'a> Filter<'a> {
     }
 
     /// `count` particles at a fix: on every track within 20 m of it, both orientations and
-    /// signs of speed, at the receiver's speed.
-    fn seeds_at_fix(&mut self, plane: [f64; 2], speed: f64, count: usize) -> Vec<Particle> {
+    /// signs of speed, at the receiver's speed, each moved on from the fix's time to now
+    /// (`lag`).
+    fn seeds_at_fix(
+        &mut self,
+        plane: [f64; 2],
+        speed: f64,
+        count: usize,
+        lag: &Lag,
+    ) -> Vec<Particle> {
         let mut places = Vec::new();
         for (t, track) in self.network.tracks.iter().enumerate() {
             let q = track.project(plane);
@@ -1501,6 +1552,7 @@ impl<'a> Filter<'a> {
                 hist: None,
             };
             p.grade_ref = self.fresh_grade_ref(&p);
+            lag.advance(self, &mut p);
             out.push(p);
         }
         out
@@ -1590,6 +1642,9 @@ pub struct TrackerCounts {
     pub off_network_fixes: usize,
     /// Seconds in which the field was too strong to be used (`field.strong_field_ut`).
     pub strong_field_s: f64,
+    /// GNSS fixes that came later than `gnss.fix_delay_s` after their time (and so were
+    /// used later than that): none from a finished recording.
+    pub late_fixes: usize,
 }
 
 /// The tracker with no input or output of its own: it takes [`Input`]s in time order
@@ -1645,8 +1700,12 @@ pub struct Tracker<'m> {
     last_search_s: f64,
     searches: usize,
     last_gnss_used_s: f64,
-    pending_fix: Option<(f64, [f64; 2])>,
-    pending_speed: Option<(f64, f64)>,
+    /// Fixes (time, s; place) and GNSS speeds (time, s; m/s) taken and not used yet: each
+    /// is used `gnss.fix_delay_s` after its time.
+    fixes: VecDeque<(f64, [f64; 2])>,
+    speeds: VecDeque<(f64, f64)>,
+    /// Fixes that came after the bin they were due in had closed.
+    late_fixes: usize,
     field_sum_ut: f64,
     field_bins: u64,
     /// The median sensor's field norm, averaged over the last 10 s, µT.
@@ -1726,8 +1785,9 @@ impl<'m> Tracker<'m> {
             last_search_s: f64::NEG_INFINITY,
             searches: 0,
             last_gnss_used_s: f64::NEG_INFINITY,
-            pending_fix: None,
-            pending_speed: None,
+            fixes: VecDeque::new(),
+            speeds: VecDeque::new(),
+            late_fixes: 0,
             field_sum_ut: 0.0,
             field_bins: 0,
             field_level_ut: None,
@@ -1741,29 +1801,40 @@ impl<'m> Tracker<'m> {
         })
     }
 
-    /// Takes one input at `t_ns` (not earlier than the last one's); `emit` gets every row
-    /// whose time has passed, in time order.
+    /// Takes one input at `t_ns`; `emit` gets every row whose time has passed, in time
+    /// order. Magnetic and IMU inputs come in time order; a fix or a GNSS speed may come up
+    /// to `gnss.fix_delay_s` after its time (a receiver's sentences follow the samples of
+    /// their second) and gives the same rows wherever it comes within that delay, since it
+    /// is used that long after its time.
     pub fn push(&mut self, t_ns: u64, input: Input, emit: &mut dyn FnMut(Row)) {
-        if !self.started {
+        let gnss = matches!(input, Input::Fix { .. } | Input::Speed { .. });
+        // The bins and rows start at the first sample: a fix, which may come after the
+        // samples of its second or before them, does not start them.
+        if !self.started && !gnss {
             self.started = true;
             let t0_ns = t_ns.max(self.from_ns);
             self.bin_start = t0_ns - t0_ns % BIN_NS;
             self.next_row_ns = t0_ns.div_ceil(ROW_NS) * ROW_NS;
         }
         // Close the bins before this input.
-        while t_ns >= self.bin_start + BIN_NS {
+        while self.started && t_ns >= self.bin_start + BIN_NS {
             self.close_bin(emit);
         }
+        let t_s = t_ns as f64 / 1e9;
+        // Kept in time order (two of one time in the order they came).
+        let at = |times: &mut dyn Iterator<Item = f64>| times.filter(|&q| q <= t_s).count();
         match input {
-            Input::Fix { at } => {
-                self.pending_fix = Some((t_ns as f64 / 1e9, self.network.to_plane(at)));
+            Input::Fix { at: place } => {
+                let due_s = t_s + self.cfg.gnss.fix_delay_s;
+                if self.started && due_s < self.bin_start as f64 / 1e9 {
+                    self.late_fixes += 1;
+                }
+                let i = at(&mut self.fixes.iter().map(|f| f.0));
+                self.fixes.insert(i, (t_s, self.network.to_plane(place)));
             }
             Input::Speed { speed_mps } => {
-                let t_s = t_ns as f64 / 1e9;
-                if speed_mps > self.cfg.standstill.gnss_mps {
-                    self.last_moving_gnss_s = Some(t_s);
-                }
-                self.pending_speed = Some((t_s, speed_mps));
+                let i = at(&mut self.speeds.iter().map(|f| f.0));
+                self.speeds.insert(i, (t_s, speed_mps));
             }
             Input::Accel { forward_mps2 } => {
                 self.accel_sum.0 += forward_mps2;
@@ -1784,6 +1855,36 @@ impl<'m> Tracker<'m> {
         }
     }
 
+    /// How the particles moved from `t_s` to the start of the bin being closed, where
+    /// they stand until its motion step: the terms [`bin_along_m`] places by, summed over
+    /// the bins the particles have passed since (those before the newest).
+    fn lag_since(&self, t_s: f64) -> Lag {
+        let now_s = self.bin_start as f64 / 1e9;
+        let mut lag = Lag {
+            tau_s: (now_s - t_s).max(0.0),
+            ..Lag::default()
+        };
+        let mut passed = self.bins.iter().rev().skip(1);
+        let Some(newest) = passed.next() else {
+            return lag;
+        };
+        // Each bin's IMU terms hold from its mid time back to the previous bin's.
+        let mut later_s = now_s;
+        for b in std::iter::once(newest).chain(passed) {
+            let from_s = b.t_s.max(t_s);
+            let dt = later_s - from_s;
+            if dt <= 0.0 {
+                break;
+            }
+            lag.du_mps = newest.u_mps - b.u_mps;
+            lag.moving_s = newest.moving_s - b.moving_s;
+            lag.a_m += lag.du_mps * dt;
+            lag.moving_s2 += lag.moving_s * dt;
+            later_s = from_s;
+        }
+        lag
+    }
+
     /// What the tracker counted so far.
     pub fn counts(&self) -> TrackerCounts {
         TrackerCounts {
@@ -1794,6 +1895,7 @@ impl<'m> Tracker<'m> {
             used_fixes: self.used_fixes,
             off_network_fixes: self.off_network_fixes,
             strong_field_s: self.strong_field_bins as f64 * BIN_NS as f64 / 1e9,
+            late_fixes: self.late_fixes,
         }
     }
 
@@ -1855,6 +1957,22 @@ impl<'m> Tracker<'m> {
         if self.bins.len() > MAX_BINS {
             self.bins.pop_front();
         }
+        // The fixes and speeds due in this bin: those `gnss.fix_delay_s` old by its end
+        // (the last of each used, as when one bin held several).
+        let end_s = (self.bin_start + BIN_NS) as f64 / 1e9;
+        let delay_s = self.cfg.gnss.fix_delay_s;
+        let mut due_fix = None;
+        while self.fixes.front().is_some_and(|f| f.0 + delay_s < end_s) {
+            due_fix = self.fixes.pop_front();
+        }
+        let mut due_speed = None;
+        while let Some(&(st, v)) = self.speeds.front().filter(|f| f.0 + delay_s < end_s) {
+            self.speeds.pop_front();
+            if v > self.cfg.standstill.gnss_mps {
+                self.last_moving_gnss_s = Some(st);
+            }
+            due_speed = Some((st, v));
+        }
         // Standstill: the train stands from the time the IMU and the field have been
         // still for a second until either moves; while it stands no particle moves and
         // the IMU's bias (with the grade's share of gravity) is what it reads.
@@ -1895,11 +2013,12 @@ impl<'m> Tracker<'m> {
             .field_level_ut
             .is_none_or(|l| l <= self.cfg.field.strong_field_ut);
         // GNSS first (it belongs to this time), then the motion.
-        if let Some((ft, plane)) = self.pending_fix.take() {
-            let speed = self
-                .pending_speed
+        if let Some((ft, plane)) = due_fix {
+            let speed = due_speed
                 .filter(|(st, _)| (st - ft).abs() < 0.6)
                 .map(|s| s.1);
+            // The particles stand at the start of this bin; the fix is older.
+            let lag = self.lag_since(ft);
             if self.network.nearest_track_m(plane) > self.cfg.gnss.off_network_m {
                 // A fix far from every track says nothing of where on the network the
                 // train is (another line, a receiver's fault): not used, counted.
@@ -1908,7 +2027,7 @@ impl<'m> Tracker<'m> {
                 // No particle near the fixes (a start, or the train has left the tracks
                 // the particles are on, as a car turning onto the other lane): start
                 // from them.
-                if self.filter.nearest_m(plane) > self.cfg.gnss.restart_m {
+                if self.filter.nearest_m(plane, &lag) > self.cfg.gnss.restart_m {
                     self.far_fixes += 1;
                 } else {
                     self.far_fixes = 0;
@@ -1919,7 +2038,7 @@ impl<'m> Tracker<'m> {
                 let restart =
                     self.far_fixes >= self.cfg.gnss.restart_fixes && !self.filter.plausible(true);
                 let used = if self.filter.particles.is_empty() || restart {
-                    self.filter.start_at_fix(plane, speed.unwrap_or(0.0));
+                    self.filter.start_at_fix(plane, speed.unwrap_or(0.0), &lag);
                     self.far_fixes = 0;
                     true
                 } else if self.far_fixes == 0 {
@@ -1936,12 +2055,13 @@ impl<'m> Tracker<'m> {
                             plane,
                             speed.unwrap_or(0.0),
                             self.n_particles / 4,
+                            &lag,
                         );
                         self.filter.inject(&fresh, 0.3);
                         self.last_fix_seed_s = ft;
                     }
                     self.filter
-                        .gnss_update(plane, speed, ft - self.last_gnss_used_s);
+                        .gnss_update(plane, speed, ft - self.last_gnss_used_s, &lag);
                     true
                 } else {
                     // A far fix: held back until the next ones, or the field, tell
@@ -1962,7 +2082,9 @@ impl<'m> Tracker<'m> {
                 }
             }
         }
-        if let Some((st, v)) = self.pending_speed.take() {
+        if let Some((st, v)) = due_speed {
+            // The IMU's velocity change at the speed's time.
+            let u_level = self.u_level - self.lag_since(st).du_mps;
             // The GNSS speed is a magnitude: signed as the filter's, and only where the
             // sign is clear, or not at all.
             let v_filter = self.filter.mean_speed();
@@ -1979,12 +2101,12 @@ impl<'m> Tracker<'m> {
                 // The IMU's bias: its velocity change against the GNSS's over ≥ 10 s.
                 (Some(v), Some((t0, v0, u0))) => {
                     if st - t0 >= 10.0 && self.has_imu {
-                        let err = ((self.u_level - u0) - (v - v0)) / (st - t0);
+                        let err = ((u_level - u0) - (v - v0)) / (st - t0);
                         self.bias += 0.5 * err;
-                        self.bias_ref = Some((st, v, self.u_level));
+                        self.bias_ref = Some((st, v, u_level));
                     }
                 }
-                (Some(v), None) => self.bias_ref = Some((st, v, self.u_level)),
+                (Some(v), None) => self.bias_ref = Some((st, v, u_level)),
             }
         }
         // The filter's speed after this step (a guess of 15 m/s before it has particles).
@@ -2488,9 +2610,11 @@ impl FieldFront {
 }
 
 /// How much later than the field filter's delay an input of a recording read in time
-/// order may come and still be given in time order, ns (the samples of one instant come
-/// within a few ms of each other).
-pub const REORDER_MARGIN_NS: u64 = 100_000_000;
+/// order may come and still be given in time order, ns: 4 periods of the array's 200 Hz
+/// (the recorder gives the samples of one instant together, two periods behind the
+/// newest). A row waits this long for the last of its samples, so it is most of an
+/// estimate's delay on board.
+pub const REORDER_MARGIN_NS: u64 = 20_000_000;
 
 /// Puts items that arrive nearly in time order into time order: an item of time `t_ns` is
 /// given once one has arrived at `t_ns + hold_ns` or later (so nothing earlier can come),
@@ -2738,6 +2862,81 @@ mod tests {
             assert!((r.along_m - truth_m).abs() < 3.0 * r.sigma_m, "{r:?}");
         }
         assert!(late[late.len() - 1].sigma_m > with_gnss[0].sigma_m);
+    }
+
+    /// [`drive`] on a DC line (350 µT, so the field is not used): the fixes alone hold the
+    /// place.
+    fn fixes_alone(seconds: f64) -> Vec<(u64, Input)> {
+        drive(20.0, seconds, seconds)
+            .into_iter()
+            .map(|(t_ns, input)| match input {
+                Input::Norm { sensor, norm_ut } => (
+                    t_ns,
+                    Input::Norm {
+                        sensor,
+                        norm_ut: norm_ut + 350.0,
+                    },
+                ),
+                other => (t_ns, other),
+            })
+            .collect()
+    }
+
+    /// `inputs` with every fix and GNSS speed given `late_s` after its time, among the
+    /// samples of then (as a receiver's sentences come on board).
+    fn fixes_given_late(inputs: &[(u64, Input)], late_s: f64) -> Vec<(u64, Input)> {
+        let late_ns = (late_s * 1e9) as u64;
+        let mut out: Vec<(u64, u64, Input)> = (inputs.iter())
+            .map(|&(t_ns, input)| match input {
+                Input::Fix { .. } | Input::Speed { .. } => (t_ns + late_ns, t_ns, input),
+                _ => (t_ns, t_ns, input),
+            })
+            .collect();
+        out.sort_by_key(|&(given_ns, ..)| given_ns);
+        out.into_iter()
+            .map(|(_, t_ns, input)| (t_ns, input))
+            .collect()
+    }
+
+    #[test]
+    fn a_fix_is_used_where_the_train_was_at_its_time_though_used_later() {
+        // 10 m/s: a fix used 0.5 s after its time is 5 m behind the train by then.
+        let inputs = fixes_alone(30.0);
+        let (rows, counts) = run_on(&map((0.1, 0.0, 0.0)), &inputs, 1, TrackerConfig::default());
+        assert_eq!(counts.late_fixes, 0);
+        let start_s = inputs[0].0 as f64 / 1e9;
+        let errors: Vec<f64> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > 5.0)
+            .map(|r| r.along_m - (20.0 + 10.0 * (r.unix_time_s - start_s)))
+            .collect();
+        assert!(errors.len() > 200);
+        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        assert!(
+            mean.abs() < 1.0 && rms < 2.0,
+            "mean {mean:.2} m, RMS {rms:.2} m"
+        );
+    }
+
+    #[test]
+    fn a_fix_that_comes_within_its_delay_gives_the_rows_of_one_in_time_order() {
+        let config = TrackerConfig::default();
+        let inputs = fixes_alone(20.0);
+        let (in_order, _) = run_on(&map((0.1, 0.0, 0.0)), &inputs, 1, config);
+        // On board the sentences come 0.1-0.45 s after their time.
+        let late = fixes_given_late(&inputs, 0.45);
+        assert_ne!(late, inputs);
+        let (rows, counts) = run_on(&map((0.1, 0.0, 0.0)), &late, 1, config);
+        assert_eq!(counts.late_fixes, 0);
+        assert_eq!(rows, in_order);
+        // Later than the delay: used when they come, and counted.
+        let (_, counts) = run_on(
+            &map((0.1, 0.0, 0.0)),
+            &fixes_given_late(&inputs, 0.8),
+            1,
+            config,
+        );
+        assert!(counts.late_fixes >= 19, "{counts:?}");
     }
 
     #[test]
