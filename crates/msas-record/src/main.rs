@@ -188,6 +188,14 @@ fn onboard_summary(report: &OnBoardReport, quiet: bool) {
             report.skipped
         );
     }
+    if report.late_fixes > 0 {
+        eprintln!(
+            "warning: {} GNSS fixes reached the tracker later than its gnss.fix_delay_s after \
+             their time (a slow receiver or serial line?) and were used when they came; its \
+             estimates may differ from `msas-analyze track` on the recording",
+            report.late_fixes
+        );
+    }
 }
 
 fn bar(quiet: bool) -> ProgressBar {

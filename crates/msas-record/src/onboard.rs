@@ -40,10 +40,12 @@ use crate::Error;
 /// of the tracker, pass without a loss.
 const QUEUE_SAMPLES: usize = 65_536;
 
-/// How long beyond the field filter's hold the tracker's inputs wait for one of an earlier
-/// time, ns: the recorder writes an epoch (a second) at once, the GNSS fix among its last
-/// messages.
-const EPOCH_HOLD_NS: u64 = 600_000_000;
+/// Converting a file, how long beyond the field filter's hold the tracker's inputs wait for
+/// one of an earlier time, ns: the file gets an epoch (a second) at once, its GNSS fix after
+/// its samples, later than the tracker's `gnss.fix_delay_s` would wait for it. (Live, the
+/// tracker takes the samples as the live view is shown them, and the fix when its burst of
+/// sentences is complete, within that delay.)
+const EPOCH_HOLD_NS: u64 = 1_100_000_000;
 
 /// What the on-board tracker is given.
 #[derive(Debug, Clone)]
@@ -86,6 +88,9 @@ pub struct OnBoardReport {
     pub latency_ms: Option<(f64, f64)>,
     /// The share of the recording's wall time the tracker's thread spent working.
     pub busy_share: f64,
+    /// GNSS fixes that reached the tracker later than `gnss.fix_delay_s` after their time
+    /// (used when they came, so the rows may differ from `track`'s).
+    pub late_fixes: usize,
     /// The last estimate's status (`tracking`, `standstill`, `searching`, `lost`).
     pub last_status: Option<String>,
     /// The recording's time the tracker covered, s.
@@ -130,7 +135,7 @@ enum Feed {
 pub struct OnBoard {
     sender: Option<SyncSender<ToTracker>>,
     rows: Receiver<FromTracker>,
-    thread: Option<JoinHandle<Result<Duration, String>>>,
+    thread: Option<JoinHandle<Result<(Duration, usize), String>>>,
     /// The map's sensors by topic.
     topics: BTreeMap<String, usize>,
     imu_topic: Option<String>,
@@ -197,9 +202,10 @@ impl OnBoard {
             config,
         };
         let array = array.clone();
+        let live = !wait;
         let thread = std::thread::Builder::new()
             .name("msas-track".to_owned())
-            .spawn(move || run(&map, &array, front, setup, &receiver, &row_sender))
+            .spawn(move || run(&map, &array, front, setup, &receiver, &row_sender, live))
             .map_err(|e| Error::OnBoard(format!("cannot start the tracker's thread: {e}")))?;
         Ok(OnBoard {
             sender: Some(sender),
@@ -269,7 +275,10 @@ impl OnBoard {
     fn stop(&mut self) -> Vec<Row> {
         self.sender = None;
         let busy = match self.thread.take().map(JoinHandle::join) {
-            Some(Ok(Ok(busy))) => busy,
+            Some(Ok(Ok((busy, late_fixes)))) => {
+                self.report.late_fixes = late_fixes;
+                busy
+            }
             Some(Ok(Err(what))) => {
                 self.failed = Some(what);
                 Duration::ZERO
@@ -321,7 +330,7 @@ impl Drop for OnBoard {
 }
 
 /// The tracker's thread: samples in, rows out, until the queue closes. Gives the time it
-/// spent working.
+/// spent working and the fixes that came late.
 fn run(
     map: &Map,
     array: &ArrayConfig,
@@ -329,14 +338,22 @@ fn run(
     setup: TrackerSetup,
     samples: &Receiver<ToTracker>,
     rows: &Sender<FromTracker>,
-) -> Result<Duration, String> {
+    live: bool,
+) -> Result<(Duration, usize), String> {
     let mut busy = Duration::ZERO;
     let mut tracker = Tracker::new(map, array, setup).map_err(|e| e.to_string())?;
-    // The tracker takes the messages in time order, as `msas-analyze track` reads the
-    // finished recording: the recorder writes a second's samples when the next GNSS time
-    // dates them, and a fix with the epoch it belongs to, so every message is held until
-    // the second after it has been written.
-    let mut order = Reorder::new(front.hold_ns() + EPOCH_HOLD_NS);
+    // The tracker takes the samples in time order, as `msas-analyze track` reads the
+    // finished recording, and a fix within `gnss.fix_delay_s` of its time, which it waits
+    // for. Live the samples come as the view is shown them, the fix some 0.45 s after its
+    // time: a sample waits for the field filter's delay only. Converting a file, the
+    // recorder writes a second's samples when the next GNSS time dates them and the fix
+    // after them, so every message is held until the second after it has been written.
+    let hold_ns = if live {
+        front.hold_ns()
+    } else {
+        front.hold_ns() + EPOCH_HOLD_NS
+    };
+    let mut order = Reorder::new(hold_ns);
     // When the newest raw sample whose field the tracker holds arrived: a row's latency
     // counts from it (the row cannot be made before the filter has that sample).
     let mut newest: Option<Instant> = None;
@@ -370,7 +387,7 @@ fn run(
     let began = Instant::now();
     order.finish(&mut give);
     busy += began.elapsed();
-    Ok(busy)
+    Ok((busy, tracker.counts().late_fixes))
 }
 
 #[derive(Deserialize)]

@@ -3,8 +3,10 @@
 //! records it and tracks the train as it goes. Every estimate must reach the file (and the
 //! live view, in the same write) while the train records, the samples must be those of an
 //! offline conversion, and the estimates those of `msas-analyze track` on the finished
-//! recording. The estimates wait for the GNSS fix of their second (see `onboard`): about
-//! 0.7 s, 2.2 s at the 99th percentile on this machine; the line says so.
+//! recording. An estimate is written within 100 ms (99th percentile) of the arrival of the
+//! newest sample it rests on: the samples wait only for the field filter, and the GNSS fix,
+//! whose sentence follows the samples of its second, is used `gnss.fix_delay_s` after its
+//! time on board and afterwards alike.
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
@@ -120,12 +122,13 @@ fn tracking_live_puts_every_estimate_in_the_file_as_it_goes_equal_to_track_after
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert_eq!(out.status.code(), Some(0), "{stderr}");
 
-    // The tracker kept up, skipped nothing, and said how late its estimates came: within
-    // 3 s of the newest sample they rest on (the GNSS's second and the fix's hold).
+    // The tracker kept up, skipped nothing, used no fix late, and said how late its
+    // estimates came: within 100 ms of the newest sample they rest on (99th percentile).
     let line = (stderr.lines())
         .find(|l| l.starts_with("tracked "))
         .unwrap_or_else(|| panic!("no tracker summary in: {stderr}"));
     assert!(!stderr.contains("skipped"), "{stderr}");
+    assert!(!stderr.contains("later than"), "{stderr}");
     let p99_ms: f64 = line
         .split("p99 ")
         .nth(1)
@@ -133,7 +136,7 @@ fn tracking_live_puts_every_estimate_in_the_file_as_it_goes_equal_to_track_after
         .unwrap()
         .parse()
         .unwrap();
-    assert!(p99_ms < 3000.0, "{stderr}");
+    assert!(p99_ms < 100.0, "{stderr}");
     eprintln!("{line}");
 
     // The samples are those of an offline conversion of the same bytes.
