@@ -2991,19 +2991,7 @@ mod tests {
     #[test]
     fn without_the_field_fixes_alone_name_no_track_where_another_runs_beside_it() {
         // A DC line's field (not used) and GNSS all along, the train on A.
-        let inputs: Vec<(u64, Input)> = drive(20.0, 20.0, 20.0)
-            .into_iter()
-            .map(|(t_ns, input)| match input {
-                Input::Norm { sensor, norm_ut } => (
-                    t_ns,
-                    Input::Norm {
-                        sensor,
-                        norm_ut: norm_ut + 350.0,
-                    },
-                ),
-                other => (t_ns, other),
-            })
-            .collect();
+        let inputs = fixes_alone(20.0);
         // Fixes whose errors do not last: each counts fully, so that they soon make one
         // line near-certain when nothing else is asked.
         let mut config = TrackerConfig::default();
