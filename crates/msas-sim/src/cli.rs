@@ -202,6 +202,47 @@ pub enum Command {
         #[arg(long)]
         ideal: bool,
     },
+    /// A railway region at a real network's size: a double-track main line, two
+    /// double-track branches (flat junctions), three single-track branches, stations every
+    /// 4.5-6 km (a throat of two crossovers 20 m apart at each end and a passing loop),
+    /// tunnels between stations; or any tracks.geojson (--tracks). Survey runs over every
+    /// track, test runs over random routes through the switches, each with two stops.
+    /// Writes DIR/tracks.geojson, DIR/region.json and one folder per run (as `network`).
+    Region {
+        /// Total length of track to generate, km.
+        #[arg(long, default_value_t = 300.0)]
+        km: f64,
+        /// Drive over this network (CONTRACT §8 GeoJSON, e.g. from `msas-analyze network
+        /// --osm`) instead of a generated one; no tunnels.
+        #[arg(long, value_name = "FILE")]
+        tracks: Option<std::path::PathBuf>,
+        /// Passes of survey runs over every track.
+        #[arg(long, default_value_t = 1)]
+        survey_runs: u32,
+        /// Test runs over random routes.
+        #[arg(long, default_value_t = 20)]
+        test_runs: u32,
+        /// Length of each test run's route, km, drawn from LOW-HIGH.
+        #[arg(long, default_value = "3,6", value_name = "LOW,HIGH")]
+        test_km: String,
+        /// Range of the test runs' cruising speed, m/s.
+        #[arg(long, default_value = "10,35", value_name = "LOW,HIGH")]
+        speed_mps: String,
+        /// Range of the survey runs' cruising speed, m/s.
+        #[arg(long, default_value = "25,35", value_name = "LOW,HIGH")]
+        survey_speed_mps: String,
+        /// How long each of a test run's two stops lasts, s, drawn from LOW-HIGH ("none": no
+        /// stop).
+        #[arg(long, default_value = "30,90", value_name = "LOW,HIGH|none")]
+        stop_s: String,
+        /// Write only DIR/region.json (tracks, switches, tunnels, survey routes) and
+        /// DIR/tracks.geojson: no run is simulated.
+        #[arg(long)]
+        plan: bool,
+        /// The kind world (as `network --ideal`).
+        #[arg(long)]
+        ideal: bool,
+    },
     /// Still poses in an undisturbed field with a reference fluxgate (thesis chapter 3).
     Calibration {
         /// Number of poses.

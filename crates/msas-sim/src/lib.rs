@@ -36,6 +36,7 @@ pub mod geometry;
 pub mod gnss;
 pub mod network;
 mod railway;
+pub mod region;
 pub mod route;
 pub mod sensors;
 pub mod station;

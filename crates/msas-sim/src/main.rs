@@ -10,6 +10,7 @@ use msas_sim::capture::Faults;
 use msas_sim::cli::{Cli, Command};
 use msas_sim::drive::{DriveOptions, Vehicle};
 use msas_sim::network::{simulate_network, NetworkOptions};
+use msas_sim::region::{plan_region, simulate_region, RegionOptions};
 use msas_sim::sensors::Family;
 use msas_sim::station::StationOptions;
 use msas_sim::world::World;
@@ -143,6 +144,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             interference_ut: *interference_ut,
         }),
         Command::Network { .. } => return run_network(cli, faults, array),
+        Command::Region { .. } => return run_region(cli, faults, array),
         Command::Calibration {
             poses,
             still_s,
@@ -355,6 +357,105 @@ fn run_network(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<
         );
     }
     Ok(())
+}
+
+fn run_region(cli: &Cli, faults: Faults, array: ArrayConfig) -> anyhow::Result<()> {
+    let Command::Region {
+        km,
+        tracks,
+        survey_runs,
+        test_runs,
+        test_km,
+        speed_mps,
+        survey_speed_mps,
+        stop_s,
+        plan,
+        ideal,
+    } = &cli.scenario
+    else {
+        anyhow::bail!("not the region scenario");
+    };
+    let defaults = RegionOptions::default();
+    let options = RegionOptions {
+        km: *km,
+        tracks: tracks.clone(),
+        survey_runs: *survey_runs,
+        test_runs: *test_runs,
+        test_km: pair("--test-km", test_km)?,
+        speed_mps: pair("--speed-mps", speed_mps)?,
+        survey_speed_mps: pair("--survey-speed-mps", survey_speed_mps)?,
+        stop_s: optional_pair("--stop-s", stop_s, false)?,
+        world: if *ideal {
+            World::ideal(true)
+        } else {
+            World::TRAIN
+        },
+        traction_a: defaults.traction_a.filter(|_| !*ideal),
+        receiver_sigma_m: defaults.receiver_sigma_m.filter(|_| !*ideal),
+        play_m: defaults.play_m.filter(|_| !*ideal),
+        roll_deg: defaults.roll_deg.filter(|_| !*ideal),
+        other_survey_vehicle: !*ideal,
+    };
+    options.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sim = SimOptions {
+        seed: cli.seed,
+        faults,
+        array,
+        ..SimOptions::default()
+    };
+    refuse_a_full_folder(cli)?;
+    let started = Instant::now();
+    let quiet = cli.quiet;
+    if *plan {
+        let info = plan_region(&options, &sim)
+            .with_context(|| format!("cannot plan the region into {}", cli.output.display()))?;
+        std::fs::create_dir_all(&cli.output)?;
+        let json = serde_json::to_string_pretty(&info)?;
+        std::fs::write(cli.output.join("region.json"), json + "\n")?;
+        if !quiet {
+            print_region(&info, started);
+        }
+        return Ok(());
+    }
+    let written = simulate_region(&options, &sim, &cli.output, &mut |i, n| {
+        if !quiet && i < n {
+            eprintln!(
+                "simulating region run {} of {n} (seed {}) ...",
+                i + 1,
+                sim.seed
+            );
+        }
+    })
+    .with_context(|| format!("cannot write into {}", cli.output.display()))?;
+    if quiet {
+        return Ok(());
+    }
+    print_region(&written.info, started);
+    let seconds = written.samples as f64 * sim.array.sample_period_ns() as f64 / 1e9;
+    eprintln!(
+        "{:.0} s of capture in {} runs; tracks: {}",
+        seconds,
+        written.runs.len(),
+        written.tracks.display()
+    );
+    Ok(())
+}
+
+fn print_region(info: &msas_sim::region::RegionInfo, started: Instant) {
+    let tunnels: f64 = (info.tunnels.iter().flatten()).map(|(a, b)| b - a).sum();
+    let routes: f64 = info.runs.iter().map(|r| r.length_m).sum();
+    eprintln!(
+        "region: {} tracks, {:.1} km of track, {} switches (closest {:.0} m apart), {:.1} km in \
+         tunnels (per track); {} runs over {:.1} km, in {:.1} s",
+        info.tracks.len(),
+        info.total_m / 1000.0,
+        info.switch_count,
+        info.closest_switches_m,
+        tunnels / 1000.0,
+        info.runs.len(),
+        routes / 1000.0,
+        started.elapsed().as_secs_f64()
+    );
 }
 
 /// Refuses an output folder that is not empty, unless `--force`.

@@ -458,18 +458,18 @@ fn nearest_along(path: &Path, p: [f64; 2]) -> f64 {
 
 /// The train at one sample.
 #[derive(Debug, Clone, Copy)]
-struct State {
-    leg: usize,
-    along_m: f64,
-    speed_mps: f64,
-    accel_mps2: f64,
+pub(crate) struct State {
+    pub(crate) leg: usize,
+    pub(crate) along_m: f64,
+    pub(crate) speed_mps: f64,
+    pub(crate) accel_mps2: f64,
     /// Signed distance driven since the start (backing counts back), m.
-    odometer_m: f64,
+    pub(crate) odometer_m: f64,
 }
 
 /// Which receiver a run carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Receiver {
+pub(crate) enum Receiver {
     /// RTK: 2 cm, 0.02 m/s.
     Survey,
     /// The drive's u-blox: 0.25 m (at most 0.6 m), the world's speed errors.
@@ -512,7 +512,7 @@ struct Run<'a> {
 /// a vibration has no mean velocity: white noise of 0.2 m/s² RMS at 200 Hz would integrate
 /// into a velocity random walk of 0.13 m/s after 80 s, which no car body does.
 #[derive(Debug, Clone)]
-struct Vibration {
+pub(crate) struct Vibration {
     sos: Vec<msas_dsp::Section>,
     state: [Vec<[f64; 2]>; 3],
     gain: f64,
@@ -522,7 +522,7 @@ struct Vibration {
 const VIBRATION_BAND_HZ: (f64, f64) = (1.0, 20.0);
 
 impl Vibration {
-    fn new(hz: f64) -> io::Result<Self> {
+    pub(crate) fn new(hz: f64) -> io::Result<Self> {
         let band = msas_dsp::Band::BandPass(VIBRATION_BAND_HZ.0, VIBRATION_BAND_HZ.1);
         let sos = msas_dsp::butter(2, band, hz).map_err(io::Error::other)?;
         // The filter's RMS gain on white noise: the root of its impulse response's energy.
@@ -541,7 +541,7 @@ impl Vibration {
     }
 
     /// The next sample of each axis, unit RMS.
-    fn next(&mut self, rng: &mut ChaCha8Rng) -> [f64; 3] {
+    pub(crate) fn next(&mut self, rng: &mut ChaCha8Rng) -> [f64; 3] {
         std::array::from_fn(|axis| {
             msas_dsp::sosfilt_sample(&self.sos, &mut self.state[axis], normal(rng) / self.gain)
         })
@@ -559,11 +559,11 @@ impl Vibration {
 /// body frame (x forward) it has no x part. The current follows the load: the auxiliaries'
 /// share standing, full at the highest acceleration or at the top speed.
 #[derive(Debug, Clone, Copy)]
-struct Traction {
+pub(crate) struct Traction {
     /// The supply frequency, Hz; 0 for a DC line.
-    hz: f64,
-    current_a: (f64, f64),
-    phase: f64,
+    pub(crate) hz: f64,
+    pub(crate) current_a: (f64, f64),
+    pub(crate) phase: f64,
 }
 
 /// The contact wire's height above the rails, m (EN 50119: 5.0-5.75 m).
@@ -587,7 +587,7 @@ const LINE_UT_M_PER_A: f64 = 0.2;
 
 impl Traction {
     /// The current at one instant of a train at `speed_mps` accelerating at `accel_mps2`, A.
-    fn current_a(&self, t_s: f64, speed_mps: f64, accel_mps2: f64) -> f64 {
+    pub(crate) fn current_a(&self, t_s: f64, speed_mps: f64, accel_mps2: f64) -> f64 {
         let (lo, hi) = self.current_a;
         let moving = (speed_mps.abs() / 0.5).min(1.0);
         let load = (0.5 * (accel_mps2.max(0.0) / 0.6) + 0.5 * (speed_mps.abs() / 40.0).powi(2))
@@ -602,7 +602,7 @@ impl Traction {
     }
 
     /// The share of the current that returns in the rails.
-    fn rail_share(&self) -> f64 {
+    pub(crate) fn rail_share(&self) -> f64 {
         if self.hz == 0.0 {
             DC_RAIL_SHARE
         } else {
@@ -612,7 +612,7 @@ impl Traction {
 
     /// The field of current `i_a` at a sensor `lateral_m` right of the track's centre,
     /// [`SENSOR_HEIGHT_M`] above the rails, body axes (FRD), µT.
-    fn field_ut(i_a: f64, lateral_m: f64, rail_share: f64) -> Vec3 {
+    pub(crate) fn field_ut(i_a: f64, lateral_m: f64, rail_share: f64) -> Vec3 {
         // A conductor along x at (y, z) carrying `i` forward: B = k·i·(0, −Δz, Δy)/r².
         let line = |y: f64, z: f64, i: f64| -> Vec3 {
             let (dy, dz) = (lateral_m - y, -SENSOR_HEIGHT_M - z);
@@ -713,10 +713,10 @@ fn route_name(legs: &[Leg]) -> String {
 /// A stretch a run drives: from where it stands to `to_u` (m along its route, ahead or
 /// behind), cruising at `cruise_mps`, then standing `dwell_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Move {
-    to_u: f64,
-    cruise_mps: f64,
-    dwell_s: f64,
+pub(crate) struct Move {
+    pub(crate) to_u: f64,
+    pub(crate) cruise_mps: f64,
+    pub(crate) dwell_s: f64,
 }
 
 /// The moves of a run of length `total`: a survey run drives through, a test run stops
@@ -758,8 +758,6 @@ fn moves(
 /// 0.6 m/s², cruise with a slow ±10 % variation, brake to a stop, stand), 3 s still; whole
 /// seconds. Speed is signed: negative while the train backs.
 fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<State> {
-    let accel = 0.6;
-    let wave = (rng.random_range(300.0..700.0), rng.random_range(0.0..6.3));
     let place = |u: f64| {
         let mut rest = u;
         for (i, l) in legs.iter().enumerate() {
@@ -771,6 +769,19 @@ fn timeline(legs: &[Leg], moves: &[Move], hz: f64, rng: &mut ChaCha8Rng) -> Vec<
         }
         (0, 0.0)
     };
+    timeline_over(&place, moves, hz, rng)
+}
+
+/// [`timeline`] over any route: `place(u)` is the leg and the place on its track `u` metres
+/// along the route.
+pub(crate) fn timeline_over(
+    place: &dyn Fn(f64) -> (usize, f64),
+    moves: &[Move],
+    hz: f64,
+    rng: &mut ChaCha8Rng,
+) -> Vec<State> {
+    let accel = 0.6;
+    let wave = (rng.random_range(300.0..700.0), rng.random_range(0.0..6.3));
     let still = |u: f64| {
         let (leg, along_m) = place(u);
         State {
