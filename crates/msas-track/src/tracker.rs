@@ -261,10 +261,13 @@ struct Filter<'a> {
     base_var: Vec<Vec<f32>>,
     /// Updates learned since [`Filter::inv_var`] was last built.
     updates_since_build: u32,
-    /// Per track, per cell: for each sensor 1 / the variance of a measured bin around the
-    /// map's mean, 1/µT² (noise, the map's spread and the model's error), then for each
-    /// its logarithm (twice the map's layout).
-    inv_var: Vec<Vec<f32>>,
+    /// Per track, per tile of [`TILE_CELLS`], per cell: for each sensor 1 / the variance of
+    /// a measured bin around the map's mean, 1/µT² (noise, the map's spread and the model's
+    /// error), then for each its logarithm (twice the map's layout). A tile is allocated
+    /// when a particle first scores on it (empty until then): on a network of hundreds of
+    /// kilometres the table would be twice the map's size, for the few hundred metres the
+    /// particles see.
+    inv_var: Vec<Vec<Vec<f32>>>,
 }
 
 /// The share of gravity that the gradient ahead of particle `p`'s vehicle puts into the
@@ -450,22 +453,15 @@ impl<'a> Filter<'a> {
             inv_var: Vec::new(),
         };
         filter.base_var = filter.base_variances();
-        filter.inv_var = filter
-            .base_var
-            .iter()
-            .map(|b| vec![0.0; 2 * b.len()])
-            .collect();
         let n = filter.sensors.max(1);
         filter.tile_built = (filter.base_var.iter())
             .map(|b| vec![0; (b.len() / n).div_ceil(TILE_CELLS)])
             .collect();
+        filter.inv_var = (filter.tile_built.iter())
+            .map(|tiles| vec![Vec::new(); tiles.len()])
+            .collect();
+        // Every tile is stale (generation 0): built where the particles first score.
         filter.build_inv_var();
-        // Once all of it: later rebuilds go where the particles are.
-        for track in 0..filter.tile_built.len() {
-            for tile in 0..filter.tile_built[track].len() {
-                filter.build_tile(track, tile);
-            }
-        }
         filter
     }
 
@@ -519,15 +515,19 @@ impl<'a> Filter<'a> {
         let model: Vec<f32> = (0..n)
             .map(|k| self.built_var[k.min(MAX_SENSORS - 1)] as f32)
             .collect();
-        let (base, inv) = (&self.base_var[track], &mut self.inv_var[track]);
+        let base = &self.base_var[track];
         let cells = base.len() / n;
         let (lo, hi) = (tile * TILE_CELLS, ((tile + 1) * TILE_CELLS).min(cells));
+        let Some(inv) = self.inv_var[track].get_mut(tile) else {
+            return;
+        };
         if lo >= hi {
             return;
         }
+        inv.resize(2 * (hi - lo) * n, 0.0);
         for (b, i) in base[lo * n..hi * n]
             .chunks_exact(n)
-            .zip(inv[2 * lo * n..2 * hi * n].chunks_exact_mut(2 * n))
+            .zip(inv.chunks_exact_mut(2 * n))
         {
             let (i, log_i) = i.split_at_mut(n);
             for (((b, i), log_i), m) in b.iter().zip(i).zip(log_i).zip(&model) {
@@ -684,10 +684,14 @@ impl<'a> Filter<'a> {
             return None;
         }
         let (cell, n) = (cell as usize, self.sensors);
-        Some((
-            self.map.mean[track].get(cell * n..(cell + 1) * n)?,
-            self.inv_var[track].get(2 * cell * n..2 * (cell + 1) * n)?,
-        ))
+        let mean = self.map.mean[track].get(cell * n..(cell + 1) * n)?;
+        // A tile no particle has scored on yet has no inverse variances: an empty row,
+        // which only the residual (that does not weigh) meets.
+        let (tile, at) = (cell / TILE_CELLS, cell % TILE_CELLS);
+        let inv = (self.inv_var[track].get(tile))
+            .and_then(|t| t.get(2 * at * n..2 * (at + 1) * n))
+            .unwrap_or(&[]);
+        Some((mean, inv))
     }
 
     /// The fused mean residual of a particle against the window (None without enough data).
@@ -761,8 +765,12 @@ impl<'a> Filter<'a> {
             let mut c = 0u32;
             let values = r.iter().zip(m).zip(gain).zip(&offset[..width]);
             if LIKELIHOOD {
-                let log_iv = &iv[n_all + ks.start..n_all + ks.end];
-                let iv = &iv[ks.clone()];
+                // Every tile a particle scores on is built first (`refresh_tiles`).
+                let (Some(log_iv), Some(iv)) =
+                    (iv.get(n_all + ks.start..n_all + ks.end), iv.get(ks.clone()))
+                else {
+                    continue;
+                };
                 let sums = chi2[..width].iter_mut().zip(&mut logs[..width]);
                 for ((chi2, logs), ((((r, m), g), o), (iv, log_iv))) in
                     sums.zip(values.zip(iv.iter().zip(log_iv)))
@@ -890,13 +898,14 @@ impl<'a> Filter<'a> {
             let (mut square, mut expected) = (0.0f64, 0.0f64);
             let g_now = f64::from(self.gain[k]);
             for (r, iv, m) in rows {
+                let Some(iv) = iv.get(k) else { continue };
                 if r[k].is_finite() && m[k].is_finite() {
                     let dr = f64::from(r[k]) - mr;
                     let dm = f64::from(m[k]) - mm;
                     cross += dm * dr;
                     power += dr * dr;
                     square += (dm - g_now * dr).powi(2);
-                    expected += 1.0 / f64::from(iv[k]);
+                    expected += 1.0 / f64::from(*iv);
                 }
             }
             let excess = (square - expected) / f64::from(n) + self.model_var[k];
@@ -3100,8 +3109,12 @@ mod tests {
         }
     }
 
-    fn log_l(filter: &Filter, w: &Window, along_m: f64) -> f64 {
+    /// The magnetic log-likelihood of a particle at `along_m`, its table's tiles built as
+    /// a magnetic update builds them.
+    fn log_l(filter: &mut Filter, w: &Window, along_m: f64) -> f64 {
         let p = particle(along_m);
+        filter.particles = vec![p];
+        filter.refresh_tiles(w);
         filter
             .score::<true>(&p, w, p.speed_mps, filter.all_sensors.clone())
             .unwrap()
@@ -3111,12 +3124,12 @@ mod tests {
     #[test]
     fn the_true_place_is_the_likeliest_and_a_metre_off_is_far_less_likely() {
         let map = map((0.1, 0.0, 0.0));
-        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
+        let mut filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let w = window(200.0, |_, _| 0.0);
-        let at = log_l(&filter, &w, 200.0);
+        let at = log_l(&mut filter, &w, 200.0);
         for off_m in [-1.0, 1.0, 5.0, 40.0] {
             assert!(
-                at > log_l(&filter, &w, 200.0 + off_m) + 1.0,
+                at > log_l(&mut filter, &w, 200.0 + off_m) + 1.0,
                 "{off_m} m off"
             );
         }
@@ -3145,6 +3158,10 @@ mod tests {
         }
         // 190 m away, no particle scores: built when one does.
         assert_eq!(row(&filter, 10.0), before_far);
+        assert!(
+            before_far.is_empty(),
+            "a tile no particle reached is not even allocated"
+        );
     }
 
     #[test]
@@ -3243,14 +3260,14 @@ mod tests {
         // error would differ between places by far more than the other three sensors'
         // whole evidence; the Student-t counts its logarithm, and the three decide.
         let map = map((0.1, 0.0, 0.0));
-        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
+        let mut filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let w = window(
             200.0,
             |k, x| if k == 0 { 20.0 * (x / 3.7).sin() } else { 0.0 },
         );
-        let at = log_l(&filter, &w, 200.0);
+        let at = log_l(&mut filter, &w, 200.0);
         for off_m in [-3.0, 2.0, 7.0, 60.0] {
-            assert!(at > log_l(&filter, &w, 200.0 + off_m), "{off_m} m off");
+            assert!(at > log_l(&mut filter, &w, 200.0 + off_m), "{off_m} m off");
         }
     }
 
@@ -3260,9 +3277,9 @@ mod tests {
         // of 3 µT: without the variances' own cost (−½ ln|Σ|) any window would fit there
         // better than at its true place.
         let map = map((3.0, 300.0, 340.0));
-        let filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
+        let mut filter = Filter::new(TrackerConfig::default(), &map, 100, 1, 0.25);
         let noise = |k: usize, x: f64| 0.3 * ((7.3 * x + k as f64).sin() * 1e3).sin();
         let w = window(200.0, noise);
-        assert!(log_l(&filter, &w, 200.0) > log_l(&filter, &w, 335.0) + 1.0);
+        assert!(log_l(&mut filter, &w, 200.0) > log_l(&mut filter, &w, 335.0) + 1.0);
     }
 }
