@@ -1192,11 +1192,16 @@ pub fn simulate_region(
             plan.push((format!("survey-{n:02}"), "survey", route.clone()));
         }
     }
-    // Test routes start on a track of 1 km or more, chosen by length, 300 m from its ends.
+    // Test routes start on a track of 700 m or more, chosen by length, 300 m from its ends.
     let long: Vec<usize> = (0..region.tracks.len())
-        .filter(|&t| region.tracks[t].path.length_m() > 1000.0)
+        .filter(|&t| region.tracks[t].path.length_m() > 700.0)
         .collect();
     let long_m: f64 = long.iter().map(|&t| region.tracks[t].path.length_m()).sum();
+    if options.test_runs > 0 && long.is_empty() {
+        return Err(io::Error::other(
+            "no track of the network is 700 m long or more: nowhere to start a test run",
+        ));
+    }
     for k in 0..options.test_runs as usize {
         let mut pick = rng.random_range(0.0..long_m);
         let mut track = long[0];
@@ -1547,6 +1552,81 @@ mod tests {
                 "{}",
                 a.id
             );
+        }
+    }
+}
+
+#[cfg(test)]
+mod simulated {
+    use super::*;
+
+    #[test]
+    fn runs_over_a_network_from_a_file_follow_their_routes_and_survey_every_track() {
+        // Two tracks 4 m apart and a crossover, as a tracks.geojson of another tool.
+        let a = Path::resampled(&[[0.0, 0.0], [900.0, 0.0]], f64::INFINITY);
+        let b = a.parallel(SPACING_M);
+        let x = beside(&a, 300.0, CROSSOVER_M, &|u| {
+            SPACING_M * smoothstep(u / CROSSOVER_M)
+        });
+        let region = Region {
+            tracks: [("A", a), ("B", b), ("X", x)]
+                .into_iter()
+                .map(|(id, path)| Track {
+                    id: id.into(),
+                    path,
+                    tunnels: Vec::new(),
+                })
+                .collect(),
+            topology: Topology::default(),
+            dipoles: HashMap::new(),
+            earth_ut: [0.0; 3],
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("in.geojson");
+        std::fs::write(&file, region.geojson()).unwrap();
+        let options = RegionOptions {
+            tracks: Some(file),
+            test_runs: 2,
+            test_km: (0.5, 0.6),
+            speed_mps: (15.0, 20.0),
+            stop_s: None,
+            ..RegionOptions::default()
+        };
+        let out = dir.path().join("out");
+        let written =
+            simulate_region(&options, &SimOptions::default(), &out, &mut |_, _| {}).unwrap();
+        let info = &written.info;
+        assert_eq!(info.switch_count, 2, "the crossover's two ends");
+        // Every track surveyed over its whole length.
+        for (t, id) in info.tracks.iter().enumerate() {
+            let surveyed: f64 = (info.runs.iter().filter(|r| r.kind == "survey"))
+                .flat_map(|r| r.route.iter().zip(&r.legs))
+                .filter(|(track, _)| *track == id)
+                .map(|(_, leg)| (leg.to_m - leg.from_m).abs())
+                .sum();
+            assert!(
+                surveyed >= 0.95 * info.track_length_m[t],
+                "{id}: {surveyed} m"
+            );
+        }
+        // Each run's truth runs over its route's tracks in order and covers its length.
+        for (run, folder) in info.runs.iter().zip(&written.runs) {
+            let truth: Truth =
+                serde_json::from_str(&std::fs::read_to_string(folder.join("truth.json")).unwrap())
+                    .unwrap();
+            let net = truth.network.unwrap();
+            let mut seen: Vec<&String> = net.track_id.iter().collect();
+            seen.dedup();
+            let route: Vec<&String> = run.route.iter().collect();
+            assert_eq!(seen, route, "{}", run.name);
+            let travelled = net.travelled_m().last().copied().unwrap_or(0.0);
+            assert!(
+                (travelled - run.length_m).abs() < 0.02 * run.length_m + 2.0,
+                "{}: {travelled} of {}",
+                run.name,
+                run.length_m
+            );
+            assert!(std::fs::metadata(folder.join("capture.txt")).unwrap().len() > 1000);
         }
     }
 }
