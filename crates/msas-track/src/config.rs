@@ -127,6 +127,7 @@ impl TrackerConfig {
             ("field.spread_smoothing_m", self.field.spread_smoothing_m),
             ("field.gain_min_power_ut2", self.field.gain_min_power_ut2),
             ("search.after_stop_s", self.search.after_stop_s),
+            ("search.index_above_m", self.search.index_above_m),
             (
                 "search.stop_speed_slack_mps",
                 self.search.stop_speed_slack_mps,
@@ -440,6 +441,13 @@ pub struct SearchConfig {
     pub decoy_every: u32,
     /// The weight of the particles a global search injects into a running filter.
     pub injected: f64,
+    /// On a network with more track than this, m, the global search looks only where an
+    /// index of the map's signatures proposes (the turning points of the PNI sensors' mean
+    /// norm, five in a row, looked up for each speed; crate `index`): checking every metre
+    /// of a 314 km network took a minute per search. Below it every metre is checked, as
+    /// the index's few places could miss the train on a small network, where a search costs
+    /// little.
+    pub index_above_m: f64,
 }
 
 impl Default for SearchConfig {
@@ -454,6 +462,7 @@ impl Default for SearchConfig {
             decoys: 64,
             decoy_every: 3,
             injected: 0.01,
+            index_above_m: 50_000.0,
         }
     }
 }

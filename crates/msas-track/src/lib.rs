@@ -80,6 +80,7 @@ pub mod config;
 mod error;
 pub mod field;
 pub mod geo;
+mod index;
 pub mod map;
 pub mod network;
 pub mod sensors;

@@ -40,6 +40,7 @@ use crate::config::{TrackerConfig, BIN_NS};
 use crate::error::Result;
 use crate::field::FieldFilter;
 use crate::geo::LatLon;
+use crate::index::{SignatureIndex, SMOOTH_CELLS};
 use crate::map::Map;
 use crate::network::{Network, STANDARD_GRAVITY_MPS2};
 use crate::sensors::{Family, SensorId};
@@ -268,6 +269,9 @@ struct Filter<'a> {
     /// kilometres the table would be twice the map's size, for the few hundred metres the
     /// particles see.
     inv_var: Vec<Vec<Vec<f32>>>,
+    /// The index of the map's signatures the global search asks on a large network
+    /// (`search.index_above_m`).
+    index: Option<SignatureIndex>,
 }
 
 /// The share of gravity that the gradient ahead of particle `p`'s vehicle puts into the
@@ -451,7 +455,15 @@ impl<'a> Filter<'a> {
             base_var: Vec::new(),
             updates_since_build: 0,
             inv_var: Vec::new(),
+            index: None,
         };
+        let total_m: f64 = network.tracks.iter().map(|t| t.length_m()).sum();
+        if total_m > filter.cfg.search.index_above_m {
+            filter.index = Some(SignatureIndex::new(
+                &filter.signatures(),
+                map.file.spacing_m * SMOOTH_CELLS as f64,
+            ));
+        }
         filter.base_var = filter.base_variances();
         let n = filter.sensors.max(1);
         filter.tile_built = (filter.base_var.iter())
@@ -463,6 +475,36 @@ impl<'a> Filter<'a> {
         // Every tile is stale (generation 0): built where the particles first score.
         filter.build_inv_var();
         filter
+    }
+
+    /// Per track, the index's signature: the mean of the coarse sensors' map norms over
+    /// [`SMOOTH_CELLS`] cells at a time (NaN where fewer than half are mapped).
+    fn signatures(&self) -> Vec<Vec<f32>> {
+        let n = self.sensors.max(1);
+        let ks = self.coarse_sensors.clone();
+        (self.map.mean.iter())
+            .map(|mean| {
+                mean.chunks(n * SMOOTH_CELLS)
+                    .map(|cells| {
+                        let (mut sum, mut count, mut all) = (0.0f32, 0u32, 0u32);
+                        for row in cells.chunks_exact(n) {
+                            for v in &row[ks.clone()] {
+                                all += 1;
+                                if v.is_finite() {
+                                    sum += v;
+                                    count += 1;
+                                }
+                            }
+                        }
+                        if count * 2 > all {
+                            sum / count as f32
+                        } else {
+                            f32::NAN
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     /// [`Filter::base_var`] from the map's spread (smoothed over `field.spread_smoothing_m`,
@@ -1373,6 +1415,9 @@ impl<'a> Filter<'a> {
         count: usize,
         speeds_mps: (f64, f64),
     ) -> Vec<Particle> {
+        if let Some(index) = &self.index {
+            return self.search_indexed(index, bins, mirror, count, speeds_mps);
+        }
         let mut bands: Vec<(Window, Window, Vec<f64>)> = Vec::new();
         let highest = speeds_mps
             .1
@@ -1483,6 +1528,136 @@ impl<'a> Filter<'a> {
                 best
             })
             .filter(|c| c.0.is_finite())
+            .collect::<Vec<_>>();
+        refined.sort_by(|x, y| x.0.total_cmp(&y.0));
+        refined.truncate(count);
+        refined.into_iter().map(|c| c.1).collect()
+    }
+
+    /// [`Filter::search`] on a large network: at the places the index proposes (±10 m,
+    /// both orientations, ±15 % of the proposed speed) instead of every metre, then refined
+    /// as there.
+    fn search_indexed(
+        &self,
+        index: &SignatureIndex,
+        bins: &Bins,
+        mirror: &[Option<usize>],
+        count: usize,
+        speeds_mps: (f64, f64),
+    ) -> Vec<Particle> {
+        let ks = self.coarse_sensors.clone();
+        let times: Vec<f64> = bins.iter().map(|b| b.t_s).collect();
+        let u: Vec<f64> = bins.iter().map(|b| b.u_mps).collect();
+        let values: Vec<f32> = (bins.iter())
+            .map(|b| {
+                let finite: Vec<f32> = (b.norm.get(ks.clone()).unwrap_or(&[]).iter())
+                    .copied()
+                    .filter(|v| v.is_finite())
+                    .collect();
+                if finite.len() * 2 > ks.len() {
+                    finite.iter().sum::<f32>() / finite.len() as f32
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        let highest = speeds_mps
+            .1
+            .clamp(self.cfg.search.min_speed_mps, self.cfg.motion.max_speed_mps);
+        let mut speeds = Vec::new();
+        let mut v = speeds_mps.0.clamp(self.cfg.search.min_speed_mps, highest);
+        while v <= highest {
+            speeds.push(v);
+            v *= 1.05;
+        }
+        let proposals = index.propose(&times, &values, &u, &speeds, 2 * count.max(8), 4);
+        if std::env::var_os("MSAS_DEBUG_INDEX").is_some() {
+            eprintln!(
+                "t {:.1} swing {} proposals {}",
+                times.last().unwrap_or(&0.0),
+                index.swing_ut,
+                proposals.len()
+            );
+            let samples: Vec<(f64, f32)> =
+                times.iter().copied().zip(values.iter().copied()).collect();
+            for run in crate::index::zigzag(&samples, index.swing_ut) {
+                eprintln!(
+                    "  points {:?}",
+                    run.iter()
+                        .map(|p| (format!("{:.2}", p.0 - 1565041400.0), format!("{:.2}", p.1)))
+                        .collect::<Vec<_>>()
+                );
+            }
+            for p in proposals.iter().take(12) {
+                eprintln!(
+                    "  {} {:.1} m {} {:.1} m/s votes {}",
+                    self.network.tracks[p.track].id, p.along_m, p.motion, p.speed_mps, p.votes
+                );
+            }
+        }
+        let length_of = |v: f64| self.cfg.field.window_m.max(v * self.cfg.search.window_s);
+        let candidate = |track, along_m, dir, speed_mps| Particle {
+            track,
+            along_m,
+            dir,
+            speed_mps,
+            bias_mps2: 0.0,
+            grade_ref: 0.0,
+            log_w: 0.0,
+            hist: None,
+        };
+        let mut scored: Vec<(f64, Particle, f64)> = Vec::new();
+        for p in &proposals {
+            let length_m = self.network.tracks[p.track].length_m();
+            for k in -3..=3 {
+                let v = p.speed_mps * (1.0 + 0.05 * f64::from(k));
+                let Some(w) = window(bins, v, length_of(v), self.sensors, mirror) else {
+                    continue;
+                };
+                let thin = Window {
+                    forward: w.forward.iter().step_by(2).cloned().collect(),
+                    backward: w.backward.iter().step_by(2).cloned().collect(),
+                    tau_s: w.tau_s.iter().step_by(2).copied().collect(),
+                    a_m: w.a_m.iter().step_by(2).copied().collect(),
+                    moving_s2: w.moving_s2.iter().step_by(2).copied().collect(),
+                    spacing_m: 2.0 * w.spacing_m,
+                };
+                let mut x = (p.along_m - 10.0).max(0.0);
+                while x <= (p.along_m + 10.0).min(length_m) {
+                    // Moving `motion` along the track: facing along it and driving, or
+                    // facing against it and backing.
+                    for dir in [1.0, -1.0] {
+                        let signed = v * p.motion * dir;
+                        let q = candidate(p.track, x, dir, signed);
+                        if let Some(r) = self.residual_over(&q, &thin, signed, ks.clone()) {
+                            scored.push((r, q, v));
+                        }
+                    }
+                    x += self.cfg.search.step_m;
+                }
+            }
+        }
+        scored.sort_by(|x, y| x.0.total_cmp(&y.0));
+        scored.truncate(2 * count);
+        let mut refined = scored
+            .into_iter()
+            .filter_map(|(_, p, v)| {
+                let w = window(bins, v, length_of(v), self.sensors, mirror)?;
+                let mut best = (f64::INFINITY, p);
+                for k in -3..=3 {
+                    for dx in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+                        let mut q = p;
+                        q.speed_mps = p.speed_mps * (1.0 + 0.01 * f64::from(k));
+                        q.along_m = p.along_m + dx;
+                        if let Some(r) = self.residual(&q, &w, q.speed_mps) {
+                            if r < best.0 {
+                                best = (r, q);
+                            }
+                        }
+                    }
+                }
+                best.0.is_finite().then_some(best)
+            })
             .collect::<Vec<_>>();
         refined.sort_by(|x, y| x.0.total_cmp(&y.0));
         refined.truncate(count);
