@@ -67,7 +67,7 @@ pub(crate) struct Proposal {
 pub(crate) struct SignatureIndex {
     /// The least swing of a turning point, µT.
     pub swing_ut: f32,
-    entries: HashMap<u32, Vec<Entry>>,
+    entries: HashMap<u64, Vec<Entry>>,
     /// Descriptors indexed (before the neighbouring keys).
     pub descriptors: usize,
 }
@@ -164,13 +164,39 @@ fn scale(d_m: f64) -> f64 {
     d_m.ln() / STEP_RATIO.ln()
 }
 
-/// The key of four quantised distances and the first point's kind (a minimum first: 1).
-fn key(steps: [i32; POINTS - 1], min_first: bool) -> Option<u32> {
-    let mut k = u32::from(min_first);
-    for s in steps {
-        // Distances of 0.75 m to 800 m: steps −2 to 30.
-        let s = u32::try_from(s + 2).ok().filter(|&s| s < 32)?;
-        k = (k << 5) | s;
+/// The dimensions of a descriptor: four distances, then four swings.
+const DIMS: usize = 2 * (POINTS - 1);
+
+/// A swing on the descriptors' scale: half-octaves of the least swing.
+fn swing_scale(swing_ut: f64, least_ut: f64) -> f64 {
+    2.0 * (swing_ut / least_ut).log2()
+}
+
+/// A descriptor's fractional coordinates: the distances between its points (on
+/// [`STEP_RATIO`]) and the sizes of its swings (half-octaves of the least swing).
+fn coordinates(points: &[(f64, f32)], least_ut: f32) -> Option<[f64; DIMS]> {
+    let mut out = [0.0; DIMS];
+    for i in 0..POINTS - 1 {
+        let d = (points[i + 1].0 - points[i].0).abs();
+        if d < MIN_GAP_M {
+            return None;
+        }
+        out[i] = scale(d);
+        let a = f64::from((points[i + 1].1 - points[i].1).abs());
+        out[POINTS - 1 + i] = swing_scale(a, f64::from(least_ut));
+    }
+    Some(out)
+}
+
+/// The key of a descriptor's quantised coordinates and the first point's kind (a minimum
+/// first: 1): 5 bits per distance, 3 per swing.
+fn key(steps: &[i32; DIMS], min_first: bool) -> Option<u64> {
+    let mut k = u64::from(min_first);
+    for (i, &s) in steps.iter().enumerate() {
+        let (bits, lo) = if i < POINTS - 1 { (5, -2) } else { (3, 0) };
+        // Distances of 0.75 m to 800 m: steps −2 to 29; swings up to 16 times the least.
+        let s = u64::try_from(s - lo).ok().filter(|&s| s < (1 << bits) - 1)?;
+        k = (k << bits) | s;
     }
     Some(k)
 }
@@ -227,36 +253,19 @@ impl SignatureIndex {
     }
 
     fn add(&mut self, track: usize, motion: i8, points: &[(f64, f32)]) {
-        let mut steps = [(0i32, 0i32); POINTS - 1];
-        for i in 0..POINTS - 1 {
-            let d = (points[i + 1].0 - points[i].0).abs();
-            if d < MIN_GAP_M {
-                return;
-            }
-            let q = scale(d);
-            let base = q.floor();
-            let near = if q - base >= 0.5 { 1 } else { -1 };
-            steps[i] = (base as i32, base as i32 + near);
-        }
+        let Some(c) = coordinates(points, self.swing_ut) else {
+            return;
+        };
+        let steps: [i32; DIMS] = std::array::from_fn(|i| c[i].floor() as i32);
+        let Some(k) = key(&steps, points[1].1 > points[0].1) else {
+            return;
+        };
         self.descriptors += 1;
-        let min_first = points[1].1 > points[0].1;
-        let entry = Entry {
+        self.entries.entry(k).or_default().push(Entry {
             track: track as u32,
             along_m: points[POINTS - 1].0 as f32,
             motion,
-        };
-        for combo in 0..(1u32 << (POINTS - 1)) {
-            let pick: [i32; POINTS - 1] = std::array::from_fn(|i| {
-                if combo & (1 << i) == 0 {
-                    steps[i].0
-                } else {
-                    steps[i].1
-                }
-            });
-            if let Some(k) = key(pick, min_first) {
-                self.entries.entry(k).or_default().push(entry);
-            }
-        }
+        });
     }
 
     /// The places the measured signature proposes. `times_s` and `values` are the bins'
@@ -331,24 +340,37 @@ impl SignatureIndex {
             };
             let points = &points[points.len().saturating_sub(12)..];
             for (d, w) in points.windows(POINTS).enumerate() {
-                let mut steps = [0i32; POINTS - 1];
-                let mut fine = true;
-                for i in 0..POINTS - 1 {
-                    let gap = w[i + 1].0 - w[i].0;
-                    if gap < MIN_GAP_M {
-                        fine = false;
-                        break;
+                let Some(c) = coordinates(w, self.swing_ut) else {
+                    continue;
+                };
+                // Each coordinate's step and the nearer neighbouring one: a map descriptor
+                // within half a step of this one in every coordinate is under one of these
+                // keys.
+                let base: [i32; DIMS] = std::array::from_fn(|i| c[i].floor() as i32);
+                let near: [i32; DIMS] = std::array::from_fn(|i| {
+                    if c[i] - c[i].floor() >= 0.5 {
+                        base[i] + 1
+                    } else {
+                        base[i] - 1
                     }
-                    steps[i] = scale(gap).floor() as i32;
+                });
+                let mut hits: Vec<Entry> = Vec::new();
+                for combo in 0..(1u32 << DIMS) {
+                    let steps: [i32; DIMS] = std::array::from_fn(|i| {
+                        if combo & (1 << i) == 0 {
+                            base[i]
+                        } else {
+                            near[i]
+                        }
+                    });
+                    if let Some(found) =
+                        key(&steps, w[1].1 > w[0].1).and_then(|k| self.entries.get(&k))
+                    {
+                        hits.extend_from_slice(found);
+                    }
                 }
-                let Some(k) = key(steps, w[1].1 > w[0].1).filter(|_| fine) else {
-                    continue;
-                };
-                let Some(hits) = self.entries.get(&k) else {
-                    continue;
-                };
                 let since_m = -w[POINTS - 1].0;
-                for e in hits {
+                for e in &hits {
                     let along = f64::from(e.along_m) + f64::from(e.motion) * since_m;
                     // Speed bands of a factor 1.2: the hits of neighbouring speeds agree.
                     let cell = (

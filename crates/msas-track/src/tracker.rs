@@ -1570,7 +1570,11 @@ impl<'a> Filter<'a> {
             speeds.push(v);
             v *= 1.05;
         }
-        let proposals = index.propose(&times, &values, &u, &speeds, 2 * count.max(8), 4);
+        let proposals = index.propose(&times, &values, &u, &speeds, 2 * count.max(8), 2);
+        if let Some(dump) = std::env::var_os("MSAS_DUMP_INDEX") {
+            let text = serde_json::json!({"t": times, "v": values, "u": u}).to_string();
+            let _ = std::fs::write(format!("{}-{:.0}.json", dump.to_string_lossy(), times.last().unwrap_or(&0.0)), text);
+        }
         if std::env::var_os("MSAS_DEBUG_INDEX").is_some() {
             eprintln!(
                 "t {:.1} swing {} proposals {}",
