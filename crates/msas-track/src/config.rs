@@ -442,11 +442,11 @@ pub struct SearchConfig {
     /// The weight of the particles a global search injects into a running filter.
     pub injected: f64,
     /// On a network with more track than this, m, the global search looks only where an
-    /// index of the map's signatures proposes (the turning points of the PNI sensors' mean
-    /// norm, five in a row, looked up for each speed; crate `index`): checking every metre
-    /// of a 314 km network took a minute per search. Below it every metre is checked, as
-    /// the index's few places could miss the train on a small network, where a search costs
-    /// little.
+    /// index of the map's signatures proposes (62 m segments of the PNI sensors' mean norm,
+    /// hashed by their shape and looked up for each speed, the best-voted places checked on
+    /// the whole measured signature; module `index`): checking every metre of a 314 km
+    /// network took a minute per search. Below it every metre is checked: a search costs
+    /// little there, and the index needs 160 m of travel before it proposes anything.
     pub index_above_m: f64,
 }
 

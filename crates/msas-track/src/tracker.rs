@@ -40,7 +40,7 @@ use crate::config::{TrackerConfig, BIN_NS};
 use crate::error::Result;
 use crate::field::FieldFilter;
 use crate::geo::LatLon;
-use crate::index::{SignatureIndex, SMOOTH_CELLS};
+use crate::index::SignatureIndex;
 use crate::map::Map;
 use crate::network::{Network, STANDARD_GRAVITY_MPS2};
 use crate::sensors::{Family, SensorId};
@@ -49,6 +49,8 @@ use crate::sensors::{Family, SensorId};
 const MAX_BINS: usize = (crate::config::KEPT_NS / BIN_NS) as usize;
 /// Bins of a window at most (evenly thinned).
 const MAX_WINDOW_BINS: usize = 48;
+/// The shortest window in time, s: twelve bins (a window needs ten).
+const MIN_WINDOW_S: f64 = 0.6;
 /// Sensors a map may have at most.
 pub const MAX_SENSORS: usize = 64;
 /// Map cells per tile of the inverse variances' table, which is rebuilt tile by tile where
@@ -270,9 +272,14 @@ struct Filter<'a> {
     /// particles see.
     inv_var: Vec<Vec<Vec<f32>>>,
     /// The index of the map's signatures the global search asks on a large network
-    /// (`search.index_above_m`).
-    index: Option<SignatureIndex>,
+    /// (`search.index_above_m`), built at the first search: a run with GNSS never needs
+    /// it, and on the 314 km region it takes a second and 40 MB.
+    index: std::sync::OnceLock<SignatureIndex>,
 }
+
+/// The places of the index a search on a large network scores: the true place is among the
+/// first few where the field is known; a few dozen cost a few milliseconds.
+const PROPOSALS: usize = 24;
 
 /// The share of gravity that the gradient ahead of particle `p`'s vehicle puts into the
 /// IMU's forward force beyond what the bias already holds for it, m/s² (0 where the network
@@ -455,15 +462,8 @@ impl<'a> Filter<'a> {
             base_var: Vec::new(),
             updates_since_build: 0,
             inv_var: Vec::new(),
-            index: None,
+            index: std::sync::OnceLock::new(),
         };
-        let total_m: f64 = network.tracks.iter().map(|t| t.length_m()).sum();
-        if total_m > filter.cfg.search.index_above_m {
-            filter.index = Some(SignatureIndex::new(
-                &filter.signatures(),
-                map.file.spacing_m * SMOOTH_CELLS as f64,
-            ));
-        }
         filter.base_var = filter.base_variances();
         let n = filter.sensors.max(1);
         filter.tile_built = (filter.base_var.iter())
@@ -477,14 +477,23 @@ impl<'a> Filter<'a> {
         filter
     }
 
+    /// The index of the map's signatures, built on the first call, on a network of more than
+    /// `search.index_above_m` (None on a smaller one).
+    fn index(&self) -> Option<&SignatureIndex> {
+        let total_m: f64 = self.network.tracks.iter().map(|t| t.length_m()).sum();
+        (total_m > self.cfg.search.index_above_m)
+            .then(|| (self.index).get_or_init(|| SignatureIndex::new(&self.signatures())))
+    }
+
     /// Per track, the index's signature: the mean of the coarse sensors' map norms over
-    /// [`SMOOTH_CELLS`] cells at a time (NaN where fewer than half are mapped).
+    /// each metre's cells (NaN where fewer than half are mapped).
     fn signatures(&self) -> Vec<Vec<f32>> {
         let n = self.sensors.max(1);
         let ks = self.coarse_sensors.clone();
+        let per_metre = (1.0 / self.map.file.spacing_m).round().max(1.0) as usize;
         (self.map.mean.iter())
             .map(|mean| {
-                mean.chunks(n * SMOOTH_CELLS)
+                mean.chunks(n * per_metre)
                     .map(|cells| {
                         let (mut sum, mut count, mut all) = (0.0f32, 0u32, 0u32);
                         for row in cells.chunks_exact(n) {
@@ -1415,7 +1424,7 @@ impl<'a> Filter<'a> {
         count: usize,
         speeds_mps: (f64, f64),
     ) -> Vec<Particle> {
-        if let Some(index) = &self.index {
+        if let Some(index) = self.index() {
             return self.search_indexed(index, bins, mirror, count, speeds_mps);
         }
         let mut bands: Vec<(Window, Window, Vec<f64>)> = Vec::new();
@@ -1534,9 +1543,9 @@ impl<'a> Filter<'a> {
         refined.into_iter().map(|c| c.1).collect()
     }
 
-    /// [`Filter::search`] on a large network: at the places the index proposes (±10 m,
-    /// both orientations, ±15 % of the proposed speed) instead of every metre, then refined
-    /// as there.
+    /// [`Filter::search`] on a large network: at the [`PROPOSALS`] places the index
+    /// proposes (±10 m, both orientations, ±5 % of the proposed speed) instead of every
+    /// metre, then refined as there.
     fn search_indexed(
         &self,
         index: &SignatureIndex,
@@ -1568,37 +1577,9 @@ impl<'a> Filter<'a> {
         let mut v = speeds_mps.0.clamp(self.cfg.search.min_speed_mps, highest);
         while v <= highest {
             speeds.push(v);
-            v *= 1.05;
+            v *= 1.025;
         }
-        let proposals = index.propose(&times, &values, &u, &speeds, 2 * count.max(8), 2);
-        if let Some(dump) = std::env::var_os("MSAS_DUMP_INDEX") {
-            let text = serde_json::json!({"t": times, "v": values, "u": u}).to_string();
-            let _ = std::fs::write(format!("{}-{:.0}.json", dump.to_string_lossy(), times.last().unwrap_or(&0.0)), text);
-        }
-        if std::env::var_os("MSAS_DEBUG_INDEX").is_some() {
-            eprintln!(
-                "t {:.1} swing {} proposals {}",
-                times.last().unwrap_or(&0.0),
-                index.swing_ut,
-                proposals.len()
-            );
-            let samples: Vec<(f64, f32)> =
-                times.iter().copied().zip(values.iter().copied()).collect();
-            for run in crate::index::zigzag(&samples, index.swing_ut) {
-                eprintln!(
-                    "  points {:?}",
-                    run.iter()
-                        .map(|p| (format!("{:.2}", p.0 - 1565041400.0), format!("{:.2}", p.1)))
-                        .collect::<Vec<_>>()
-                );
-            }
-            for p in proposals.iter().take(12) {
-                eprintln!(
-                    "  {} {:.1} m {} {:.1} m/s votes {}",
-                    self.network.tracks[p.track].id, p.along_m, p.motion, p.speed_mps, p.votes
-                );
-            }
-        }
+        let proposals = index.propose(&times, &values, &u, &speeds, PROPOSALS, 3);
         let length_of = |v: f64| self.cfg.field.window_m.max(v * self.cfg.search.window_s);
         let candidate = |track, along_m, dir, speed_mps| Particle {
             track,
@@ -1613,8 +1594,8 @@ impl<'a> Filter<'a> {
         let mut scored: Vec<(f64, Particle, f64)> = Vec::new();
         for p in &proposals {
             let length_m = self.network.tracks[p.track].length_m();
-            for k in -3..=3 {
-                let v = p.speed_mps * (1.0 + 0.05 * f64::from(k));
+            for k in -2..=2 {
+                let v = p.speed_mps * (1.0 + 0.025 * f64::from(k));
                 let Some(w) = window(bins, v, length_of(v), self.sensors, mirror) else {
                     continue;
                 };
@@ -1642,7 +1623,9 @@ impl<'a> Filter<'a> {
             }
         }
         scored.sort_by(|x, y| x.0.total_cmp(&y.0));
-        scored.truncate(2 * count);
+        // Refined: four per proposal at most (their neighbours in place and speed are
+        // what the refinement looks at anyway).
+        scored.truncate((2 * count).min(4 * PROPOSALS));
         let mut refined = scored
             .into_iter()
             .filter_map(|(_, p, v)| {
@@ -1833,6 +1816,11 @@ pub struct TrackerCounts {
     /// GNSS fixes that came later than `gnss.fix_delay_s` after their time (and so were
     /// used later than that): none from a finished recording.
     pub late_fixes: usize,
+    /// The global searches' wall time, mean and longest, ms (None without a search).
+    pub search_ms: Option<(f64, f64)>,
+    /// The time the index of the map's signatures took to build before the first search,
+    /// ms (None: not built, on a small network or without a search).
+    pub index_ms: Option<f64>,
 }
 
 /// The tracker with no input or output of its own: it takes [`Input`]s in time order
@@ -1894,6 +1882,10 @@ pub struct Tracker<'m> {
     speeds: VecDeque<(f64, f64)>,
     /// Fixes that came after the bin they were due in had closed.
     late_fixes: usize,
+    /// The global searches' wall time, total and longest, s.
+    search_s: (f64, f64),
+    /// The time the index of the map's signatures took to build, s (None: not built).
+    index_s: Option<f64>,
     field_sum_ut: f64,
     field_bins: u64,
     /// The median sensor's field norm, averaged over the last 10 s, µT.
@@ -1976,6 +1968,8 @@ impl<'m> Tracker<'m> {
             fixes: VecDeque::new(),
             speeds: VecDeque::new(),
             late_fixes: 0,
+            search_s: (0.0, 0.0),
+            index_s: None,
             field_sum_ut: 0.0,
             field_bins: 0,
             field_level_ut: None,
@@ -2084,6 +2078,13 @@ impl<'m> Tracker<'m> {
             off_network_fixes: self.off_network_fixes,
             strong_field_s: self.strong_field_bins as f64 * BIN_NS as f64 / 1e9,
             late_fixes: self.late_fixes,
+            search_ms: (self.searches > 0).then(|| {
+                (
+                    1e3 * self.search_s.0 / self.searches as f64,
+                    1e3 * self.search_s.1,
+                )
+            }),
+            index_ms: self.index_s.map(|s| 1e3 * s),
         }
     }
 
@@ -2317,13 +2318,11 @@ impl<'m> Tracker<'m> {
 
         let moving = !self.standing && (self.filter.particles.is_empty() || v_now.abs() > 0.5);
         if usable && self.bins.len() >= 20 && moving && (due || self.filter.particles.is_empty()) {
-            if let Some(w) = window(
-                &self.bins,
-                v_now,
-                self.cfg.field.window_m,
-                self.n,
-                &self.mirror,
-            ) {
+            // At least MIN_WINDOW_S of bins: above 50 m/s a window of `field.window_m`
+            // holds fewer than the ten that make a window, and a filter whose particles
+            // ran that fast (a wrong start) would never be compared with the field again.
+            let length_m = self.cfg.field.window_m.max(v_now.abs() * MIN_WINDOW_S);
+            if let Some(w) = window(&self.bins, v_now, length_m, self.n, &self.mirror) {
                 if !self.filter.particles.is_empty() {
                     self.filter.magnetic_update(&w);
                     if self.place_sure {
@@ -2360,7 +2359,9 @@ impl<'m> Tracker<'m> {
                     && !recent_gnss
                     && ready
                     && t_s - self.last_search_s >= 2.0
-                    && w.tau_s.last().copied().unwrap_or(0.0) > 1.5
+                    && self.bins.back().map_or(0.0, |b| b.t_s)
+                        - self.bins.front().map_or(0.0, |b| b.t_s)
+                        > 1.5
                 {
                     // The speeds to try: those the IMU allows after a stop, and those the
                     // particles agree on when they do (a search while tracking looks for
@@ -2378,12 +2379,21 @@ impl<'m> Tracker<'m> {
                             hi = hi.min(1.3 * m + 1.0);
                         }
                     }
+                    if self.index_s.is_none() {
+                        let started = std::time::Instant::now();
+                        if self.filter.index().is_some() {
+                            self.index_s = Some(started.elapsed().as_secs_f64());
+                        }
+                    }
+                    let started = std::time::Instant::now();
                     let fresh = self.filter.search(
                         &self.bins,
                         &self.mirror,
                         self.n_particles / 4,
                         (lo, hi),
                     );
+                    let took_s = started.elapsed().as_secs_f64();
+                    self.search_s = (self.search_s.0 + took_s, self.search_s.1.max(took_s));
                     self.searches += 1;
                     self.last_search_s = t_s;
                     if self.filter.particles.is_empty() {
@@ -2875,9 +2885,34 @@ mod tests {
     /// One straight track of [`LENGTH_M`], mapped by three runs with a spread of 0.1 µT
     /// (0.5 µT between `spread_from_m` and `spread_to_m`).
     fn map(spread: (f64, f64, f64)) -> Map {
-        let track = TrackLine::new("A".into(), vec![[0.0, 0.0], [LENGTH_M, 0.0]]);
+        map_of(LENGTH_M, spread)
+    }
+
+    /// [`map`] of a track `length_m` long.
+    fn map_of(length_m: f64, spread: (f64, f64, f64)) -> Map {
+        map_with(length_m, spread, field)
+    }
+
+    /// Beside [`field`], objects of 1-3 µT a few metres deep that every sensor sees alike:
+    /// values at random every 5 m, joined smoothly.
+    fn rich_field(sensor: usize, x: f64) -> f64 {
+        let knot = |i: i64| {
+            let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5851_F42D_4C95_7F2D;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 4.0
+        };
+        let i = (x / 5.0).floor();
+        let f = x / 5.0 - i;
+        let w = 0.5 - 0.5 * (std::f64::consts::PI * f).cos();
+        field(sensor, x) + knot(i as i64) * (1.0 - w) + knot(i as i64 + 1) * w
+    }
+
+    /// [`map_of`] of the field `f`.
+    fn map_with(length_m: f64, spread: (f64, f64, f64), f: fn(usize, f64) -> f64) -> Map {
+        let track = TrackLine::new("A".into(), vec![[0.0, 0.0], [length_m, 0.0]]);
         let network = Network::from_tracks([48.0, 11.0], vec![track]);
-        let cells = (LENGTH_M / CELL_M) as usize + 1;
+        let cells = (length_m / CELL_M) as usize + 1;
         let (mut mean, mut spreads) = (Vec::new(), Vec::new());
         for c in 0..cells {
             let x = c as f64 * CELL_M;
@@ -2887,7 +2922,7 @@ mod tests {
                 0.1
             };
             for k in 0..SENSORS {
-                mean.push(field(k, x) as f32);
+                mean.push(f(k, x) as f32);
                 spreads.push(s as f32);
             }
         }
@@ -2898,7 +2933,7 @@ mod tests {
             lateral_m: vec![0.0; SENSORS],
             tracks: vec![MapTrack {
                 id: "A".into(),
-                length_m: LENGTH_M,
+                length_m,
                 cells,
                 file: "track-000.f32".into(),
                 runs: 3,
@@ -2920,20 +2955,38 @@ mod tests {
     /// IMU: every map sensor's norm at 40 Hz, and a GNSS fix and speed each second before
     /// `gnss_until_s`; with the train's place at each time.
     fn drive(from_m: f64, seconds: f64, gnss_until_s: f64) -> Vec<(u64, Input)> {
-        let network = map((0.1, 0.0, 0.0)).file.network;
+        drive_at(from_m, 10.0, seconds, gnss_until_s)
+    }
+
+    /// [`drive`] at `speed_mps`.
+    fn drive_at(from_m: f64, speed_mps: f64, seconds: f64, gnss_until_s: f64) -> Vec<(u64, Input)> {
+        drive_with(from_m, speed_mps, seconds, gnss_until_s, field)
+    }
+
+    /// [`drive_at`] through the field `f`.
+    fn drive_with(
+        from_m: f64,
+        speed_mps: f64,
+        seconds: f64,
+        gnss_until_s: f64,
+        f: fn(usize, f64) -> f64,
+    ) -> Vec<(u64, Input)> {
+        let network = map_of(from_m + speed_mps * seconds + 10.0, (0.1, 0.0, 0.0))
+            .file
+            .network;
         let start_ns = 1_700_000_000_000_000_000u64;
         let mut inputs = Vec::new();
         for i in 0..(seconds * 40.0) as u64 {
             let t_ns = start_ns + i * 25_000_000;
             let t_s = (t_ns - start_ns) as f64 / 1e9;
-            let x = from_m + 10.0 * t_s;
+            let x = from_m + speed_mps * t_s;
             if i % 40 == 0 && t_s < gnss_until_s {
                 let at = network.to_geodetic((0, x));
                 inputs.push((t_ns, Input::Fix { at }));
-                inputs.push((t_ns, Input::Speed { speed_mps: 10.0 }));
+                inputs.push((t_ns, Input::Speed { speed_mps }));
             }
             for k in 0..SENSORS {
-                let norm_ut = 48.0 + field(k, x);
+                let norm_ut = 48.0 + f(k, x);
                 inputs.push((t_ns, Input::Norm { sensor: k, norm_ut }));
             }
         }
@@ -3000,6 +3053,71 @@ mod tests {
         }
         // The same inputs and seed give the same rows.
         assert_eq!(run_tracker(&inputs, 1), rows);
+    }
+
+    #[test]
+    fn a_train_found_cold_at_70_mps_is_compared_with_the_field_and_held() {
+        // At 70 m/s a window of `field.window_m` (30 m) holds 0.43 s, fewer than the ten
+        // bins a window needs: the filter started by the search was never compared with the
+        // field again, nor searched again.
+        let length_m = 3_000.0;
+        let inputs = drive_at(100.0, 70.0, 38.0, 0.0);
+        let (rows, _) = run_on(
+            &map_of(length_m, (0.1, 0.0, 0.0)),
+            &inputs,
+            1,
+            TrackerConfig::default(),
+        );
+        let start_s = inputs[0].0 as f64 / 1e9;
+        let late: Vec<&Row> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > 20.0)
+            .collect();
+        assert!(late.len() > 100, "{} rows", late.len());
+        for r in &late {
+            let truth_m = 100.0 + 70.0 * (r.unix_time_s - start_s);
+            assert!(
+                (r.along_m - truth_m).abs() < 3.0,
+                "{:.1} s: {:.2} m, truth {truth_m:.2}, {:?}",
+                r.unix_time_s - start_s,
+                r.along_m,
+                r.status
+            );
+            assert_eq!(r.status, Status::Tracking);
+        }
+    }
+
+    #[test]
+    fn on_a_large_network_the_search_scores_only_the_places_the_index_proposes_and_finds_the_train()
+    {
+        // The index on the 6 km track as on a network above `search.index_above_m`.
+        let length_m = 6_000.0;
+        let mut config = TrackerConfig::default();
+        config.search.index_above_m = 1_000.0;
+        let inputs = drive_with(3_000.0, 20.0, 50.0, 0.0, rich_field);
+        let (rows, counts) = run_on(
+            &map_with(length_m, (0.1, 0.0, 0.0), rich_field),
+            &inputs,
+            1,
+            config,
+        );
+        let start_s = inputs[0].0 as f64 / 1e9;
+        // From 500 m of travel on, held within 2 m.
+        let late: Vec<&Row> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > 25.0)
+            .collect();
+        assert!(late.len() > 200, "{} rows", late.len());
+        for r in &late {
+            let truth_m = 3_000.0 + 20.0 * (r.unix_time_s - start_s);
+            assert!(
+                (r.along_m - truth_m).abs() < 2.0,
+                "{:.1} s: {:.2} m, truth {truth_m:.2}, {:?}",
+                r.unix_time_s - start_s,
+                r.along_m,
+                r.status
+            );
+            assert_eq!(r.status, Status::Tracking);
+        }
+        assert!(counts.searches >= 1);
     }
 
     #[test]

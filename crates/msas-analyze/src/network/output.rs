@@ -60,6 +60,13 @@ pub struct TrackSummary {
     pub span_s: f64,
     /// Global searches (cold start, recovery).
     pub searches: usize,
+    /// Their mean wall time on this machine, ms (null without a search).
+    pub search_ms_mean: Option<f64>,
+    /// The longest one's, ms.
+    pub search_ms_max: Option<f64>,
+    /// The index of the map's signatures' build time before the first search, ms (null:
+    /// not built).
+    pub index_ms: Option<f64>,
     /// Share of rows with a track named.
     pub named_share: f64,
     /// Against the withheld GNSS, when some was withheld.
@@ -311,6 +318,9 @@ pub fn write_outputs(
         rows: tracked.rows.len(),
         span_s: tracked.span_s,
         searches: tracked.searches,
+        search_ms_mean: tracked.search_ms.map(|s| s.0),
+        search_ms_max: tracked.search_ms.map(|s| s.1),
+        index_ms: tracked.index_ms,
         named_share: named as f64 / tracked.rows.len().max(1) as f64,
         against_gnss: against_gnss.clone(),
         first_lock_s: lock.map(|l| l.1),
@@ -651,6 +661,8 @@ mod tests {
             samples: 0,
             span_s: 0.0,
             searches: 0,
+            search_ms: None,
+            index_ms: None,
             used_fixes: 0,
             off_network_fixes: 0,
             strong_field_s,

@@ -102,6 +102,10 @@ pub struct Tracked {
     pub span_s: f64,
     /// Global searches run.
     pub searches: usize,
+    /// Their wall time, mean and longest, ms.
+    pub search_ms: Option<(f64, f64)>,
+    /// The index of the map's signatures' build time, ms.
+    pub index_ms: Option<f64>,
     /// GNSS fixes the filter used.
     pub used_fixes: usize,
     /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
@@ -359,6 +363,8 @@ fn track_unguarded(
             samples: counts.samples,
             span_s: span / 1e9,
             searches: counts.searches,
+            search_ms: counts.search_ms,
+            index_ms: counts.index_ms,
             used_fixes: counts.used_fixes,
             off_network_fixes: counts.off_network_fixes,
             strong_field_s: counts.strong_field_s,
