@@ -13,7 +13,7 @@ use crate::{cmd, root};
 
 /// Waits for a child and returns whether it succeeded and its peak resident memory, bytes.
 #[allow(unsafe_code)]
-fn wait_with_peak_rss(child: std::process::Child) -> Result<(bool, u64)> {
+pub(crate) fn wait_with_peak_rss(child: std::process::Child) -> Result<(bool, u64)> {
     let pid = child.id() as libc::pid_t;
     let mut status: libc::c_int = 0;
     // SAFETY: wait4 fills a plain status word and struct that we own, for a child of ours

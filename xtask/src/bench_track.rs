@@ -237,7 +237,11 @@ pub fn scenario(
 }
 
 /// Every row's error against the truth at its time: (error m, σ m, status locked).
-fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, f64, bool)> {
+pub(crate) fn row_errors(
+    network: &Network,
+    rows: &[Row],
+    truth: &[TruthRow],
+) -> Vec<(f64, f64, bool)> {
     pairs(rows, truth)
         .map(|(r, t)| (error_m(network, r, t), r.sigma_m, r.status.locked()))
         .collect()
@@ -245,15 +249,15 @@ fn row_errors(network: &Network, rows: &[Row], truth: &[TruthRow]) -> Vec<(f64, 
 
 /// Tallies of σ's honesty over rows.
 #[derive(Debug, Default, Clone, Copy)]
-struct Honesty {
+pub(crate) struct Honesty {
     rows: usize,
     within: [usize; 3],
-    confident: usize,
+    pub(crate) confident: usize,
     confident_wrong: usize,
 }
 
 impl Honesty {
-    fn add(&mut self, errors: &[(f64, f64, bool)]) {
+    pub(crate) fn add(&mut self, errors: &[(f64, f64, bool)]) {
         for &(e, sigma, locked) in errors {
             self.rows += 1;
             for (k, w) in self.within.iter_mut().enumerate() {
@@ -266,11 +270,11 @@ impl Honesty {
         }
     }
 
-    fn share(&self, k: usize) -> f64 {
+    pub(crate) fn share(&self, k: usize) -> f64 {
         100.0 * self.within[k] as f64 / self.rows.max(1) as f64
     }
 
-    fn wrong(&self) -> f64 {
+    pub(crate) fn wrong(&self) -> f64 {
         100.0 * self.confident_wrong as f64 / self.confident.max(1) as f64
     }
 }

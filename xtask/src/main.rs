@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_placement;
+mod bench_region;
 mod bench_track;
 mod cycles;
 mod docs;
@@ -49,6 +50,10 @@ cargo xtask <task>
                      the reversed leg, track after the switch, sigma's coverage, confident
                      errors, cold starts (from standstill too), another network's recording,
                      time per recorded hour
+  bench region [--km 300] [--test-runs 20] [--seed 1]
+                     the tracker at a real network's size: map time and memory, every test
+                     run with GNSS, cold starts without GNSS (from standstill, at speed, at a
+                     stop) held within 5 m after 500 m, the time per global search
   bench placement [--seeds 2,3,4] [--lengths-m 2500,10000]
                      the survey runs' placement through the tunnel against the truth: the
                      error in each tunnel's middle against the σ the map is given
@@ -94,6 +99,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "export", rest @ ..] => bench::export(rest),
         ["bench", "thesis"] => bench::thesis(),
         ["bench", "track", rest @ ..] => bench_track::track(rest),
+        ["bench", "region", rest @ ..] => bench_region::region_bench(rest),
         ["bench", "placement", rest @ ..] => bench_placement::placement(rest),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
