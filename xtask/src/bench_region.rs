@@ -17,7 +17,7 @@ use msas_sim::region::RegionInfo;
 use msas_sim::truth::Truth;
 
 use crate::bench::wait_with_peak_rss;
-use crate::bench_track::{row_errors, truth_rows, Honesty};
+use crate::bench_track::{build_stamp, os, row_errors, track_args, truth_rows, Honesty};
 use crate::root;
 use crate::score::{convergence_m, error_m, pairs, score_run, TruthRow};
 
@@ -69,25 +69,14 @@ fn run(program: &str, args: &[&std::ffi::OsStr]) -> Result<(f64, u64)> {
     Ok((started.elapsed().as_secs_f64(), rss))
 }
 
-fn os(s: &str) -> &std::ffi::OsStr {
-    std::ffi::OsStr::new(s)
-}
-
 /// The region simulated and every run recorded (once per build and arguments): its
 /// description and each run's recording.
 fn region(dir: &Path, args: &RegionArgs) -> Result<(RegionInfo, Vec<PathBuf>)> {
     let sim = dir.join("sim");
-    let mut stamp = format!(
+    let stamp = build_stamp(format!(
         "seed {} km {} tests {}\n",
         args.seed, args.km, args.test_runs
-    );
-    for program in ["msas-sim", "msas-record"] {
-        let binary = std::fs::metadata(crate::release_bin(program))?;
-        let built = (binary.modified()?)
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        stamp += &format!("{program} {built} {}\n", binary.len());
-    }
+    ))?;
     let stamp_path = dir.join("sim-stamp.txt");
     let current = std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp);
     if !current || !sim.join("region.json").exists() {
@@ -255,7 +244,7 @@ pub fn region_bench(args: &[&str]) -> Result<()> {
         )?)?;
         let truth = truth.network.context("not a network run")?;
         let out = dir.join(format!("track-{}", r.name));
-        let (s, rss) = run("msas-analyze", &track_args(mcap, &map_dir, &out, &[]))?;
+        let (s, rss) = run("msas-analyze", &track_args(mcap, &map_dir, &out))?;
         let rows = read_rows(&out, &network)?;
         let (truth_rows, switch) = truth_rows(&network, &truth)?;
         let score = score_run(&network, &rows, &truth_rows, switch);
@@ -337,7 +326,9 @@ pub fn region_bench(args: &[&str]) -> Result<()> {
                 os("--to-s"),
                 os(&to_s),
             ];
-            let (s, rss) = run("msas-analyze", &track_args(mcap, &map_dir, &out, &extra))?;
+            let mut targs = track_args(mcap, &map_dir, &out);
+            targs.extend(extra);
+            let (s, rss) = run("msas-analyze", &targs)?;
             let tracked = read_rows(&out, &network)?;
             cold.add(&row_errors(&network, &tracked, rows));
             let d = convergence_m(&network, &tracked, rows, 5.0);
@@ -432,24 +423,4 @@ fn run_span_s(folder: &Path) -> Result<f64> {
     let truth: Truth = serde_json::from_str(&std::fs::read_to_string(folder.join("truth.json"))?)?;
     let t = truth.network.context("not a network run")?.unix_time_s;
     Ok(t.last().copied().unwrap_or(0.0) - t.first().copied().unwrap_or(0.0))
-}
-
-fn track_args<'a>(
-    mcap: &'a Path,
-    map: &'a Path,
-    out: &'a Path,
-    extra: &[&'a std::ffi::OsStr],
-) -> Vec<&'a std::ffi::OsStr> {
-    let mut args = vec![
-        os("track"),
-        mcap.as_os_str(),
-        os("--map"),
-        map.as_os_str(),
-        os("-o"),
-        out.as_os_str(),
-        os("--quiet"),
-        os("--force"),
-    ];
-    args.extend_from_slice(extra);
-    args
 }

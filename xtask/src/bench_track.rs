@@ -51,7 +51,7 @@ pub fn truth_rows(network: &Network, truth: &NetworkTruth) -> Result<(Vec<TruthR
     Ok((rows, truth.switch_travelled_m()))
 }
 
-fn os(s: &str) -> &std::ffi::OsStr {
+pub(crate) fn os(s: &str) -> &std::ffi::OsStr {
     std::ffi::OsStr::new(s)
 }
 
@@ -185,15 +185,7 @@ pub fn scenario(
     let sim = dir.join("sim");
     // A world simulated or recorded by another build, or with other arguments, is not this
     // one: the stamp names the builds and the arguments, and a stale world is made again.
-    let mut stamp = format!("seed {seed} {network_args:?}\n");
-    for program in ["msas-sim", "msas-record"] {
-        let binary = std::fs::metadata(crate::release_bin(program))?;
-        let built = binary
-            .modified()?
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        stamp += &format!("{program} {built} {}\n", binary.len());
-    }
+    let stamp = build_stamp(format!("seed {seed} {network_args:?}\n"))?;
     let stamp_path = dir.join("sim-stamp.txt");
     let current = std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp);
     if !current || !sim.join("network.json").exists() {
@@ -234,6 +226,21 @@ pub fn scenario(
     }
     std::fs::write(&stamp_path, stamp)?;
     Ok((info, mcaps))
+}
+
+/// `head` followed by the builds of the simulator and the recorder (modified time and size):
+/// a world simulated or recorded by another build does not carry this stamp.
+pub(crate) fn build_stamp(head: String) -> Result<String> {
+    let mut stamp = head;
+    for program in ["msas-sim", "msas-record"] {
+        let binary = std::fs::metadata(crate::release_bin(program))?;
+        let built = binary
+            .modified()?
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        stamp += &format!("{program} {built} {}\n", binary.len());
+    }
+    Ok(stamp)
 }
 
 /// Every row's error against the truth at its time: (error m, σ m, status locked).
@@ -279,7 +286,11 @@ impl Honesty {
     }
 }
 
-fn track_args<'a>(mcap: &'a Path, map: &'a Path, out: &'a Path) -> Vec<&'a std::ffi::OsStr> {
+pub(crate) fn track_args<'a>(
+    mcap: &'a Path,
+    map: &'a Path,
+    out: &'a Path,
+) -> Vec<&'a std::ffi::OsStr> {
     vec![
         os("track"),
         mcap.as_os_str(),

@@ -3055,6 +3055,34 @@ mod tests {
         assert_eq!(run_tracker(&inputs, 1), rows);
     }
 
+    /// Asserts that more than `min_rows` rows come `after_s` after the first input, and that
+    /// each is `tracking` within `tolerance_m` of a train from `from_m` at `speed_mps`.
+    fn assert_tracking_after(
+        rows: &[Row],
+        inputs: &[(u64, Input)],
+        after_s: f64,
+        (from_m, speed_mps): (f64, f64),
+        tolerance_m: f64,
+        min_rows: usize,
+    ) {
+        let start_s = inputs[0].0 as f64 / 1e9;
+        let late: Vec<&Row> = (rows.iter())
+            .filter(|r| r.unix_time_s - start_s > after_s)
+            .collect();
+        assert!(late.len() > min_rows, "{} rows", late.len());
+        for r in &late {
+            let truth_m = from_m + speed_mps * (r.unix_time_s - start_s);
+            assert!(
+                (r.along_m - truth_m).abs() < tolerance_m,
+                "{:.1} s: {:.2} m, truth {truth_m:.2}, {:?}",
+                r.unix_time_s - start_s,
+                r.along_m,
+                r.status
+            );
+            assert_eq!(r.status, Status::Tracking);
+        }
+    }
+
     #[test]
     fn a_train_found_cold_at_70_mps_is_compared_with_the_field_and_held() {
         // At 70 m/s a window of `field.window_m` (30 m) holds 0.43 s, fewer than the ten
@@ -3068,22 +3096,7 @@ mod tests {
             1,
             TrackerConfig::default(),
         );
-        let start_s = inputs[0].0 as f64 / 1e9;
-        let late: Vec<&Row> = (rows.iter())
-            .filter(|r| r.unix_time_s - start_s > 20.0)
-            .collect();
-        assert!(late.len() > 100, "{} rows", late.len());
-        for r in &late {
-            let truth_m = 100.0 + 70.0 * (r.unix_time_s - start_s);
-            assert!(
-                (r.along_m - truth_m).abs() < 3.0,
-                "{:.1} s: {:.2} m, truth {truth_m:.2}, {:?}",
-                r.unix_time_s - start_s,
-                r.along_m,
-                r.status
-            );
-            assert_eq!(r.status, Status::Tracking);
-        }
+        assert_tracking_after(&rows, &inputs, 20.0, (100.0, 70.0), 3.0, 100);
     }
 
     #[test]
@@ -3100,23 +3113,8 @@ mod tests {
             1,
             config,
         );
-        let start_s = inputs[0].0 as f64 / 1e9;
         // From 500 m of travel on, held within 2 m.
-        let late: Vec<&Row> = (rows.iter())
-            .filter(|r| r.unix_time_s - start_s > 25.0)
-            .collect();
-        assert!(late.len() > 200, "{} rows", late.len());
-        for r in &late {
-            let truth_m = 3_000.0 + 20.0 * (r.unix_time_s - start_s);
-            assert!(
-                (r.along_m - truth_m).abs() < 2.0,
-                "{:.1} s: {:.2} m, truth {truth_m:.2}, {:?}",
-                r.unix_time_s - start_s,
-                r.along_m,
-                r.status
-            );
-            assert_eq!(r.status, Status::Tracking);
-        }
+        assert_tracking_after(&rows, &inputs, 25.0, (3_000.0, 20.0), 2.0, 200);
         assert!(counts.searches >= 1);
     }
 
