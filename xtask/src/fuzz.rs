@@ -1,6 +1,6 @@
 //! `cargo xtask fuzz`: the fuzz targets of the recorder (`crates/msas-record/fuzz`: the stream
 //! parser, the CAN decoder, any bytes read as a recording through `msas-mcap`) and of what
-//! the analyses read (`crates/msas-analyze/fuzz`: `map.json`, GeoJSON) for a bounded time
+//! the tracker reads (`crates/msas-track/fuzz`: `map.json`, GeoJSON) for a bounded time
 //! each, with `cargo fuzz` installed into `target/tools` on first use. CI runs all five; the
 //! fuzz crates take the libraries without their applications (no command line, serial port
 //! or Foxglove SDK to instrument).
@@ -25,8 +25,8 @@ pub const TARGETS: [(&str, &str); 5] = [
     ("msas-record", "stream"),
     ("msas-record", "can"),
     ("msas-record", "recording"),
-    ("msas-analyze", "map"),
-    ("msas-analyze", "geojson"),
+    ("msas-track", "map"),
+    ("msas-track", "geojson"),
 ];
 
 fn cargo_fuzz(tools: &Path) -> Result<std::path::PathBuf> {

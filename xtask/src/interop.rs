@@ -91,18 +91,12 @@ pub fn run() -> Result<()> {
     }
 
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+    // Every target, as `cargo test --workspace --all-targets` builds them: the binaries of a
+    // build of three packages alone have other features (no dev-dependency brings its own),
+    // and after the test suite rebuilt about 50 crates (8 minutes of a cold CI run) for them.
     cmd(
         &cargo,
-        &[
-            "build",
-            "--quiet",
-            "-p",
-            "msas-record",
-            "-p",
-            "msas-sim",
-            "-p",
-            "msas-analyze",
-        ],
+        &["build", "--quiet", "--workspace", "--all-targets"],
     )?;
     eprintln!("$ pytest interop");
     let status = Command::new(&python)

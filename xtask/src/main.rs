@@ -160,26 +160,63 @@ pub fn cmd(program: &str, args: &[&str]) -> Result<()> {
 
 fn ci() -> Result<()> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-    cmd(&cargo, &["fmt", "--all", "--check"])?;
-    cmd(
-        &cargo,
-        &[
-            "clippy",
-            "--workspace",
-            "--all-targets",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    )?;
-    library_without_cli(&cargo)?;
-    cycles::check()?;
-    codegen(true)?;
-    testdata(true)?;
-    cmd(&cargo, &["test", "--workspace", "--all-targets"])?;
-    cmd(&cargo, &["test", "--workspace", "--doc"])?;
-    interop::run()?;
-    fuzz::run(30)
+    let mut steps = Steps::default();
+    steps.run("fmt", || cmd(&cargo, &["fmt", "--all", "--check"]))?;
+    steps.run("clippy", || {
+        cmd(
+            &cargo,
+            &[
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ],
+        )
+    })?;
+    steps.run("libraries without their CLI", || {
+        library_without_cli(&cargo)
+    })?;
+    steps.run("dependency cycles", cycles::check)?;
+    steps.run("generated files", || codegen(true))?;
+    steps.run("test data", || testdata(true))?;
+    steps.run("tests", || {
+        cmd(&cargo, &["test", "--workspace", "--all-targets"])
+    })?;
+    steps.run("doc tests", || {
+        cmd(&cargo, &["test", "--workspace", "--doc"])
+    })?;
+    steps.run("interoperability", interop::run)?;
+    steps.run("fuzzing", || fuzz::run(30))?;
+    steps.print();
+    Ok(())
+}
+
+/// The wall time of each CI step, printed at the end (and when a step fails) so that a
+/// run that nears its time limit says where the time went.
+#[derive(Default)]
+struct Steps(Vec<(&'static str, f64)>);
+
+impl Steps {
+    fn run(&mut self, name: &'static str, step: impl FnOnce() -> Result<()>) -> Result<()> {
+        let started = std::time::Instant::now();
+        let result = step();
+        self.0.push((name, started.elapsed().as_secs_f64()));
+        if result.is_err() {
+            self.print();
+        }
+        result
+    }
+
+    fn print(&self) {
+        let total: f64 = self.0.iter().map(|s| s.1).sum();
+        eprintln!("\nCI steps (wall time):");
+        for (name, s) in &self.0 {
+            eprintln!("  {name:<28} {:>6.0} s", s);
+        }
+        eprintln!("  {:<28} {:>6.0} s", "total", total);
+    }
 }
 
 /// The application crates whose libraries build without their application feature, and

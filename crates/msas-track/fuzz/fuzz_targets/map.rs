@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use msas_analyze::network::map::MapFile;
+use msas_track::map::MapFile;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(mut file) = serde_json::from_slice::<MapFile>(data) {
