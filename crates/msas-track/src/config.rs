@@ -471,9 +471,13 @@ impl Default for SearchConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StatusConfig {
-    /// A match is plausible while its residual is below this share of the decoys' median: on
-    /// the simulated railway (seed 11) a true match scores 0.18-0.29 (p10-p99) and a recording
-    /// of another network (seed 977) 0.49 at its best.
+    /// A match is plausible while its residual over the PNI sensors is below this share of
+    /// the decoys' median: on the simulated railway (seed 11, two survey runs per route) a
+    /// true match scores 0.14-0.26 (p10-p90 over its test runs' rows), on a region surveyed
+    /// once (`msas-sim --seed 2 region --km 80`) 0.15-0.44, and a recording of another
+    /// network (seed 977) 0.40 at its best (p1 0.42-0.49). Over all sensors the true place
+    /// of the region scored up to 0.47 at its median, where the KMX62s' noise, not the field,
+    /// fills the residual.
     pub plausible: f64,
     /// A place held (by the field or GNSS) stays plausible below this share: a single-run map
     /// of a car's lane matches less well than a railway's, and a recording that never passed

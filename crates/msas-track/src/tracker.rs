@@ -232,8 +232,15 @@ struct Filter<'a> {
     /// (relaxing upward slowly): well above it, the filter may be lost.
     r_fast: Option<f64>,
     r_good: f64,
-    /// The same window's residual at random places of the network (the median of
-    /// `search.decoys`), smoothed like `r_fast`: what a place that is not the train's scores.
+    /// The best particle's residual over the PNI sensors alone ([`Filter::coarse_sensors`]),
+    /// smoothed like `r_fast`: what `status.plausible` compares with the decoys. The KMX62s'
+    /// noise (25 times the PNIs') fills the residual over all sensors wherever the map holds
+    /// a single run, so the true place of a map surveyed once scored 0.35-0.47 of the
+    /// decoys (median per run) against the railway's 0.25 from runs in both directions.
+    r_plausible: Option<f64>,
+    /// The same window's residual over the PNI sensors at random places of the network (the
+    /// median of `search.decoys`), smoothed like `r_fast`: what a place that is not the
+    /// train's scores.
     r_decoy: Option<f64>,
     /// Updates since the decoys were last scored.
     updates_since_decoy: u32,
@@ -442,6 +449,7 @@ impl<'a> Filter<'a> {
             rng: ChaCha8Rng::seed_from_u64(seed),
             continuations,
             r_fast: None,
+            r_plausible: None,
             r_good: f64::INFINITY,
             r_decoy: None,
             updates_since_decoy: 0,
@@ -1023,9 +1031,18 @@ impl<'a> Filter<'a> {
         let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
+        let best_particle = (residuals.iter().zip(&self.particles))
+            .filter_map(|(r, p)| r.map(|r| (r, p)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, p)| *p);
+        if let Some(p) = best_particle {
+            if let Some(r) = self.residual_over(&p, w, p.speed_mps, self.coarse_sensors.clone()) {
+                self.r_plausible = Some(self.r_plausible.map_or(r, |o| 0.7 * o + 0.3 * r));
+            }
+        }
         self.updates_since_decoy += 1;
         if self.r_decoy.is_none() || self.updates_since_decoy >= self.cfg.search.decoy_every {
-            if let Some(decoy) = self.decoy_residual(w, &residuals) {
+            if let Some(decoy) = self.decoy_residual(w, best_particle) {
                 // 0.7 per update, as `r_fast`: 0.7^DECOY_EVERY per scoring.
                 let keep = 0.7f64.powi(self.cfg.search.decoy_every as i32);
                 self.r_decoy = Some(
@@ -1047,15 +1064,10 @@ impl<'a> Filter<'a> {
         self.normalise();
     }
 
-    /// The median residual of the window at `search.decoys` random places, in the orientation
-    /// and at the speed of the best particle.
-    fn decoy_residual(&mut self, w: &Window, residuals: &[Option<f64>]) -> Option<f64> {
-        let best = residuals
-            .iter()
-            .zip(&self.particles)
-            .filter_map(|(r, p)| r.map(|r| (r, p)))
-            .min_by(|a, b| a.0.total_cmp(&b.0))?
-            .1;
+    /// The median residual of the window over the PNI sensors at `search.decoys` random
+    /// places, in the orientation and at the speed of the best particle.
+    fn decoy_residual(&mut self, w: &Window, best: Option<Particle>) -> Option<f64> {
+        let best = best?;
         let total_m: f64 = self.network.tracks.iter().map(|t| t.length_m()).sum();
         let mut decoys = Vec::with_capacity(self.cfg.search.decoys);
         for _ in 0..self.cfg.search.decoys * 2 {
@@ -1070,9 +1082,9 @@ impl<'a> Filter<'a> {
                 track,
                 along_m: x,
                 hist: None,
-                ..*best
+                ..best
             };
-            if let Some(r) = self.residual(&p, w, p.speed_mps) {
+            if let Some(r) = self.residual_over(&p, w, p.speed_mps, self.coarse_sensors.clone()) {
                 decoys.push(r);
             }
             if decoys.len() == self.cfg.search.decoys {
@@ -1087,8 +1099,8 @@ impl<'a> Filter<'a> {
     }
 
     /// Whether the field matches the best place much better than it matches places that
-    /// are not the train's: the smoothed best residual is below `status.plausible` times the
-    /// decoys' (a place already `held`: `status.plausible_held`). A recording that does not
+    /// are not the train's: the smoothed best residual over the PNI sensors is below
+    /// `status.plausible` times the decoys' (a place already `held`: `status.plausible_held`). A recording that does not
     /// belong to the map never passes it.
     fn plausible(&self, held: bool) -> bool {
         let share = if held {
@@ -1096,7 +1108,7 @@ impl<'a> Filter<'a> {
         } else {
             self.cfg.status.plausible
         };
-        match (self.r_fast, self.r_decoy) {
+        match (self.r_plausible, self.r_decoy) {
             (Some(r), Some(d)) => r < share * d,
             _ => false,
         }
@@ -2314,6 +2326,7 @@ impl<'m> Tracker<'m> {
             // Nothing the field said before still holds the place.
             self.strong_field_bins += 1;
             self.filter.r_fast = None;
+            self.filter.r_plausible = None;
         }
 
         let moving = !self.standing && (self.filter.particles.is_empty() || v_now.abs() > 0.5);
