@@ -3112,6 +3112,77 @@ mod tests {
         assert_tracking_after(&rows, &inputs, 20.0, (100.0, 70.0), 3.0, 100);
     }
 
+    /// A noise of about `sigma_ut` (1 σ), the same for the same sensor, index and salt: the
+    /// sum of four uniform hashes.
+    fn noise(sensor: usize, i: u64, salt: u64, sigma_ut: f64) -> f64 {
+        let mut sum = 0.0;
+        for j in 0..4u64 {
+            let mut z = (i.wrapping_mul(4) + j) ^ ((sensor as u64) << 40) ^ (salt << 56);
+            z = z.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            sum += (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        }
+        // Four uniforms of variance 1/12 each.
+        sum * sigma_ut * 3.0f64.sqrt()
+    }
+
+    #[test]
+    fn a_cold_start_on_a_map_surveyed_once_is_held_although_the_noisier_sensors_fill_the_residual()
+    {
+        // Four PNIs and four KMX62s over the same field; the KMXs' map (a single run) and
+        // their measurement each carry a noise of their own of 2 µT (which the map's spread
+        // says, so the likelihood weighs them rightly), the PNIs' none. Over all eight
+        // sensors the true place's residual was then about half the decoys', and the tracker
+        // never said `tracking`; on the PNIs alone it is unmistakable.
+        const KMX_NOISE_UT: f64 = 2.0;
+        let length_m = 1_500.0;
+        let sensors: Vec<String> = (1..=4)
+            .map(|e| format!("e{e:02}/pni"))
+            .chain((1..=4).map(|e| format!("e{e:02}/kmx")))
+            .collect();
+        let field_of = |k: usize, x: f64| rich_field(k % 4, x);
+        let mut map = map_with(length_m, (0.1, 0.0, 0.0), rich_field);
+        let cells = map.file.tracks[0].cells;
+        let (mut mean, mut spread) = (Vec::new(), Vec::new());
+        for c in 0..cells {
+            let x = c as f64 * CELL_M;
+            for k in 0..sensors.len() {
+                let n = if k >= 4 {
+                    noise(k, c as u64, 1, KMX_NOISE_UT)
+                } else {
+                    0.0
+                };
+                mean.push((field_of(k, x) + n) as f32);
+                spread.push(if k >= 4 { KMX_NOISE_UT as f32 } else { 0.1 });
+            }
+        }
+        map.file.sensors = sensors.clone();
+        map.file.lateral_m = vec![0.0; sensors.len()];
+        map.file.tracks[0].runs = 1;
+        map.mean = vec![mean];
+        map.spread = vec![spread];
+        let (from_m, speed_mps) = (300.0, 15.0);
+        let start_ns = 1_700_000_000_000_000_000u64;
+        let mut inputs = Vec::new();
+        for i in 0..(60.0 * 40.0) as u64 {
+            let t_ns = start_ns + i * 25_000_000;
+            let x = from_m + speed_mps * (t_ns - start_ns) as f64 / 1e9;
+            for k in 0..sensors.len() {
+                let n = if k >= 4 {
+                    noise(k, i, 2, KMX_NOISE_UT)
+                } else {
+                    0.0
+                };
+                let norm_ut = 48.0 + field_of(k, x) + n;
+                inputs.push((t_ns, Input::Norm { sensor: k, norm_ut }));
+            }
+        }
+        let (rows, _) = run_on(&map, &inputs, 1, TrackerConfig::default());
+        // From 450 m of travel on, held within 2 m.
+        assert_tracking_after(&rows, &inputs, 30.0, (from_m, speed_mps), 2.0, 200);
+    }
+
     #[test]
     fn on_a_large_network_the_search_scores_only_the_places_the_index_proposes_and_finds_the_train()
     {
