@@ -1020,29 +1020,23 @@ impl<'a> Filter<'a> {
             })
         };
         let residuals: Vec<Option<f64>> = scores.iter().map(|s| s.map(|s| s.0)).collect();
-        let best = residuals
-            .iter()
-            .flatten()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
-        if !best.is_finite() {
+        // The best-matching particle and its residual.
+        let Some((best, best_particle)) = (residuals.iter().zip(&self.particles))
+            .filter_map(|(r, p)| r.filter(|r| r.is_finite()).map(|r| (r, *p)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+        else {
             return;
-        }
+        };
         let fast = self.r_fast.map_or(best, |r| 0.7 * r + 0.3 * best);
         self.r_fast = Some(fast);
         self.r_good = (self.r_good * 1.002).min(fast);
-        let best_particle = (residuals.iter().zip(&self.particles))
-            .filter_map(|(r, p)| r.map(|r| (r, p)))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|(_, p)| *p);
-        if let Some(p) = best_particle {
-            if let Some(r) = self.residual_over(&p, w, p.speed_mps, self.coarse_sensors.clone()) {
-                self.r_plausible = Some(self.r_plausible.map_or(r, |o| 0.7 * o + 0.3 * r));
-            }
+        let p = &best_particle;
+        if let Some(r) = self.residual_over(p, w, p.speed_mps, self.coarse_sensors.clone()) {
+            self.r_plausible = Some(self.r_plausible.map_or(r, |o| 0.7 * o + 0.3 * r));
         }
         self.updates_since_decoy += 1;
         if self.r_decoy.is_none() || self.updates_since_decoy >= self.cfg.search.decoy_every {
-            if let Some(decoy) = self.decoy_residual(w, best_particle) {
+            if let Some(decoy) = self.decoy_residual(w, &best_particle) {
                 // 0.7 per update, as `r_fast`: 0.7^DECOY_EVERY per scoring.
                 let keep = 0.7f64.powi(self.cfg.search.decoy_every as i32);
                 self.r_decoy = Some(
@@ -1066,8 +1060,7 @@ impl<'a> Filter<'a> {
 
     /// The median residual of the window over the PNI sensors at `search.decoys` random
     /// places, in the orientation and at the speed of the best particle.
-    fn decoy_residual(&mut self, w: &Window, best: Option<Particle>) -> Option<f64> {
-        let best = best?;
+    fn decoy_residual(&mut self, w: &Window, best: &Particle) -> Option<f64> {
         let total_m: f64 = self.network.tracks.iter().map(|t| t.length_m()).sum();
         let mut decoys = Vec::with_capacity(self.cfg.search.decoys);
         for _ in 0..self.cfg.search.decoys * 2 {
@@ -1082,7 +1075,7 @@ impl<'a> Filter<'a> {
                 track,
                 along_m: x,
                 hist: None,
-                ..best
+                ..*best
             };
             if let Some(r) = self.residual_over(&p, w, p.speed_mps, self.coarse_sensors.clone()) {
                 decoys.push(r);
@@ -1100,8 +1093,8 @@ impl<'a> Filter<'a> {
 
     /// Whether the field matches the best place much better than it matches places that
     /// are not the train's: the smoothed best residual over the PNI sensors is below
-    /// `status.plausible` times the decoys' (a place already `held`: `status.plausible_held`). A recording that does not
-    /// belong to the map never passes it.
+    /// `status.plausible` times the decoys' (a place already `held`:
+    /// `status.plausible_held`). A recording that does not belong to the map never passes it.
     fn plausible(&self, held: bool) -> bool {
         let share = if held {
             self.cfg.status.plausible_held
@@ -2906,14 +2899,18 @@ mod tests {
         map_with(length_m, spread, field)
     }
 
+    /// A value in [-0.5, 0.5) mixed from `z` (splitmix64's finaliser).
+    fn unit_hash(mut z: u64) -> f64 {
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
     /// Beside [`field`], objects of 1-3 µT a few metres deep that every sensor sees alike:
     /// values at random every 5 m, joined smoothly.
     fn rich_field(sensor: usize, x: f64) -> f64 {
         let knot = |i: i64| {
-            let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5851_F42D_4C95_7F2D;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 4.0
+            unit_hash((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5851_F42D_4C95_7F2D) * 4.0
         };
         let i = (x / 5.0).floor();
         let f = x / 5.0 - i;
@@ -3117,11 +3114,8 @@ mod tests {
     fn noise(sensor: usize, i: u64, salt: u64, sigma_ut: f64) -> f64 {
         let mut sum = 0.0;
         for j in 0..4u64 {
-            let mut z = (i.wrapping_mul(4) + j) ^ ((sensor as u64) << 40) ^ (salt << 56);
-            z = z.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            sum += (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let z = (i.wrapping_mul(4) + j) ^ ((sensor as u64) << 40) ^ (salt << 56);
+            sum += unit_hash(z.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         }
         // Four uniforms of variance 1/12 each.
         sum * sigma_ut * 3.0f64.sqrt()
