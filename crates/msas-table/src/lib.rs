@@ -21,6 +21,10 @@
 //! assert_eq!(text, "log_time_ns,x_ut\n1565000000000000000,21.5\n");
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! A [`TableReader`] reads a Parquet table back a batch at a time, each column cast to the
+//! type its reader asks, whichever engine wrote it (DuckDB's `BIGINT` and `VARCHAR`,
+//! DataFusion's string views, Spark's `FLOAT`).
 
 #![deny(missing_docs)]
 
@@ -33,6 +37,7 @@ use arrow_array::builder::{
     BooleanBuilder, Float64Builder, Int64Builder, StringBuilder, UInt16Builder, UInt32Builder,
     UInt64Builder, UInt8Builder,
 };
+pub use arrow_array::{Array, Float64Array, Int64Array, StringArray};
 use arrow_array::{ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
@@ -72,6 +77,15 @@ pub enum Error {
         /// The table.
         table: String,
         /// What did not fit.
+        message: String,
+    },
+    /// A table file could not be read, or a column is missing or of a type that cannot be
+    /// read as the one asked.
+    #[error("{path}: {message}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
         message: String,
     },
     /// A recording or table name that cannot be a folder name.
@@ -134,6 +148,11 @@ pub enum Kind {
 }
 
 impl Kind {
+    /// Whether its values repeat enough for a Parquet dictionary.
+    fn dictionary(self) -> bool {
+        matches!(self, Kind::U8 | Kind::U16 | Kind::Bool | Kind::Str)
+    }
+
     fn data_type(self) -> DataType {
         match self {
             Kind::U8 => DataType::UInt8,
@@ -337,10 +356,21 @@ impl TableWriter {
         };
         let sink = match format {
             Format::Parquet => {
-                let properties = WriterProperties::builder()
+                let mut properties = WriterProperties::builder()
                     .set_compression(Compression::SNAPPY)
-                    .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
-                    .build();
+                    .set_max_row_group_row_count(Some(ROW_GROUP_ROWS));
+                // A dictionary pays for text and small codes; measured values and times
+                // hardly ever repeat, and building a dictionary of them until it overflows
+                // costs a third of the writing.
+                for column in columns {
+                    if !column.kind.dictionary() {
+                        properties = properties.set_column_dictionary_enabled(
+                            parquet::schema::types::ColumnPath::from(column.name.as_str()),
+                            false,
+                        );
+                    }
+                }
+                let properties = properties.build();
                 let writer = ArrowWriter::try_new(file, schema.clone(), Some(properties))
                     .map_err(|e| writer_error(&e))?;
                 Sink::Parquet(Box::new(writer))
@@ -450,6 +480,126 @@ impl TableWriter {
     }
 }
 
+/// Reads one Parquet file a batch at a time (see the crate doc).
+pub struct TableReader {
+    path: PathBuf,
+    reader: parquet::arrow::arrow_reader::ParquetRecordBatchReader,
+}
+
+impl std::fmt::Debug for TableReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TableReader")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+impl TableReader {
+    /// Opens a Parquet file; its footer is read and checked here.
+    pub fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).map_err(|source| Error::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let read_error = |e: &dyn std::fmt::Display| Error::Read {
+            path: path.to_owned(),
+            message: format!("not a readable Parquet file: {e}"),
+        };
+        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| read_error(&e))?
+            .with_batch_size(BATCH_ROWS)
+            .build()
+            .map_err(|e| read_error(&e))?;
+        Ok(TableReader {
+            path: path.to_owned(),
+            reader,
+        })
+    }
+}
+
+impl Iterator for TableReader {
+    type Item = Result<Batch>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let next = self.reader.next()?;
+        Some(
+            next.map(|batch| Batch {
+                path: self.path.clone(),
+                batch,
+            })
+            .map_err(|e| Error::Read {
+                path: self.path.clone(),
+                message: e.to_string(),
+            }),
+        )
+    }
+}
+
+/// One batch of rows of a [`TableReader`]; its columns by name, cast to the type asked.
+#[derive(Debug)]
+pub struct Batch {
+    path: PathBuf,
+    batch: RecordBatch,
+}
+
+impl Batch {
+    /// Rows in the batch.
+    pub fn rows(&self) -> usize {
+        self.batch.num_rows()
+    }
+
+    fn column(&self, name: &str, to: &DataType) -> Result<ArrayRef> {
+        let column = self.batch.column_by_name(name).ok_or_else(|| Error::Read {
+            path: self.path.clone(),
+            message: format!("no column {name}"),
+        })?;
+        let from = column.data_type();
+        let text =
+            |t: &DataType| matches!(t, DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View);
+        let fits = match (from, to) {
+            (DataType::Dictionary(_, values), _) => text(values) == text(to),
+            _ => text(from) == text(to) && (text(from) || from.is_numeric()),
+        };
+        let options = arrow_cast::CastOptions {
+            safe: false,
+            ..Default::default()
+        };
+        (if fits {
+            arrow_cast::cast_with_options(column, to, &options).map_err(|e| e.to_string())
+        } else {
+            Err("another kind of value".to_owned())
+        })
+        .map_err(|e| Error::Read {
+            path: self.path.clone(),
+            message: format!("column {name} ({from}) cannot be read as {to}: {e}"),
+        })
+    }
+
+    /// Column `name` as 64-bit floats (from any numeric type).
+    pub fn f64s(&self, name: &str) -> Result<Float64Array> {
+        let column = self.column(name, &DataType::Float64)?;
+        Ok(
+            arrow_array::cast::AsArray::as_primitive::<arrow_array::types::Float64Type>(&column)
+                .clone(),
+        )
+    }
+
+    /// Column `name` as 64-bit signed integers (from any integer type).
+    pub fn i64s(&self, name: &str) -> Result<Int64Array> {
+        let column = self.column(name, &DataType::Int64)?;
+        Ok(
+            arrow_array::cast::AsArray::as_primitive::<arrow_array::types::Int64Type>(&column)
+                .clone(),
+        )
+    }
+
+    /// Column `name` as text (from any string type).
+    pub fn strs(&self, name: &str) -> Result<StringArray> {
+        let column = self.column(name, &DataType::Utf8)?;
+        Ok(arrow_array::cast::AsArray::as_string::<i32>(&column).clone())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -538,6 +688,57 @@ mod tests {
             seen += batch.num_rows();
         }
         assert_eq!(seen, rows);
+    }
+
+    #[test]
+    fn a_table_reads_back_by_column_name_cast_to_the_type_asked() {
+        let rows = BATCH_ROWS + 3;
+        let (_dir, summary) = write(Format::Parquet, rows);
+        let mut seen = 0usize;
+        for batch in TableReader::open(&summary.path).expect("open") {
+            let batch = batch.expect("batch");
+            let time = batch.i64s("log_time_ns").expect("time");
+            // A U8 column read as floats, text as text, nulls kept.
+            let element = batch.f64s("element").expect("element");
+            let family = batch.strs("family").expect("family");
+            let course = batch.f64s("course_deg").expect("course");
+            for k in 0..batch.rows() {
+                let i = seen + k;
+                assert_eq!(
+                    time.value(k),
+                    1_565_000_000_000_000_000 + i as i64 * 5_000_000
+                );
+                assert_eq!(element.value(k), (i % 11 + 1) as f64);
+                assert_eq!(
+                    family.value(k),
+                    if i.is_multiple_of(2) {
+                        "pni"
+                    } else {
+                        "kmx, \"b\""
+                    }
+                );
+                assert_eq!(course.is_null(k), i.is_multiple_of(3));
+            }
+            seen += batch.rows();
+            let err = batch.f64s("family").expect_err("text is no number");
+            assert!(err.to_string().contains("column family"), "{err}");
+            let err = batch.f64s("speed").expect_err("no such column");
+            assert!(err.to_string().contains("no column speed"), "{err}");
+        }
+        assert_eq!(seen, rows);
+    }
+
+    #[test]
+    fn a_file_that_is_not_parquet_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("cells.parquet");
+        std::fs::write(&path, "track_id,cell\n").expect("write");
+        let err = TableReader::open(&path).expect_err("not parquet");
+        assert!(err.to_string().contains("cells.parquet"), "{err}");
+        assert!(
+            err.to_string().contains("not a readable Parquet file"),
+            "{err}"
+        );
     }
 
     #[test]
