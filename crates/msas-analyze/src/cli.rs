@@ -203,11 +203,21 @@ pub enum Command {
     /// runs once each is shifted onto their mean place, with their run-to-run spread and how
     /// far the map may lie from the true places (its placement σ: from how the runs
     /// disagree, or where no two compare, from how long the IMU alone placed them). Writes
-    /// MAPDIR/map.json and MAPDIR/track-NNN.f32.
+    /// MAPDIR/map.json and MAPDIR/track-NNN.f32. From recordings, from a dataset of
+    /// `place` (--placed), or from what sql/map.sql computed on one (--cells).
+    #[command(group(clap::ArgGroup::new("source").required(true).args(["recordings", "placed", "cells"])))]
     Map {
         /// The survey recordings.
-        #[arg(required = true, num_args = 1..)]
+        #[arg(num_args = 1..)]
         recordings: Vec<PathBuf>,
+        /// A dataset of `msas-analyze place` (DATASET/placed/recording=NAME/…): the same map
+        /// as from its recordings given in the order of their names.
+        #[arg(long, value_name = "DATASET", conflicts_with_all = ["recordings", "cells", "calibration"])]
+        placed: Option<PathBuf>,
+        /// The output of sql/map.sql (run by DuckDB, DataFusion, Spark SQL or Trino on a
+        /// dataset of `place`), as Parquet.
+        #[arg(long, value_name = "CELLS.parquet", conflicts_with_all = ["recordings", "placed", "calibration"])]
+        cells: Option<PathBuf>,
         /// The network: GeoJSON LineStrings with properties.id.
         #[arg(long, value_name = "tracks.geojson")]
         tracks: PathBuf,
@@ -219,6 +229,33 @@ pub enum Command {
         output: PathBuf,
         /// Replace the files of an output folder that holds anything (files this run does
         /// not write stay); without it such a folder is refused before any work.
+        #[arg(long)]
+        force: bool,
+        /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,
+        /// no lines of what was written); the summary on stdout stays.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Every survey recording's samples placed on the network (CONTRACT §11), as `map`
+    /// places them, for a map built elsewhere: DATASET/placed/recording=NAME/part-0.parquet
+    /// (track_id, along_m, direction, sensor, norm_ut, log_time_ns, track_cells,
+    /// bridge_sigma_m) and DATASET/runs/recording=NAME/part-0.parquet (the run's fixes and
+    /// sensors). `map --placed DATASET`, or sql/map.sql then `map --cells`, make the map.
+    Place {
+        /// The survey recordings, each a partition recording=NAME (its file name).
+        #[arg(required = true, num_args = 1..)]
+        recordings: Vec<PathBuf>,
+        /// The network: GeoJSON LineStrings with properties.id.
+        #[arg(long, value_name = "tracks.geojson")]
+        tracks: PathBuf,
+        /// Calibration to apply on load.
+        #[arg(long, value_name = "calibration.json")]
+        calibration: Option<PathBuf>,
+        /// The dataset folder.
+        #[arg(short, long, value_name = "DATASET")]
+        output: PathBuf,
+        /// Replace a recording already in the dataset (its partitions, as a whole); without
+        /// it such a recording is refused before any work. Other recordings are never touched.
         #[arg(long)]
         force: bool,
         /// Nothing on stderr but warnings, errors and a live view's address (no progress bar,

@@ -213,6 +213,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Map {
             recordings,
+            placed,
+            cells,
             tracks,
             calibration,
             output,
@@ -230,7 +232,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let progress = bar(quiet);
             progress.set_prefix("mapping");
             progress.set_length(options.recordings.len() as u64);
-            let summary = map::build_map(&options, &|n, _| progress.set_position(n as u64));
+            let position = |n: usize, of: usize| {
+                progress.set_length(of as u64);
+                progress.set_position(n as u64);
+            };
+            let summary = match (&placed, &cells) {
+                (Some(dataset), _) => map::build_map_placed(
+                    dataset,
+                    &options.tracks,
+                    &options.output,
+                    options.existing,
+                    &position,
+                ),
+                (_, Some(cells)) => {
+                    map::build_map_cells(cells, &options.tracks, &options.output, options.existing)
+                }
+                _ => map::build_map(&options, &position),
+            };
             progress.finish_and_clear();
             let summary = summary?;
             warn_all(&summary.warnings);
@@ -241,6 +259,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     summary.file.tracks.len(),
                     summary.file.runs.len(),
                     started.elapsed().as_secs_f64(),
+                    options.output.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Place {
+            recordings,
+            tracks,
+            calibration,
+            output,
+            force,
+            quiet,
+        } => {
+            let options = network::place::PlaceOptions {
+                recordings,
+                tracks,
+                calibration,
+                output,
+                existing: Existing::from_force(force),
+            };
+            let started = std::time::Instant::now();
+            let progress = bar(quiet);
+            progress.set_prefix("placing");
+            progress.set_length(options.recordings.len() as u64);
+            let report = network::place::run(&options, &|n, _| progress.set_position(n as u64));
+            progress.finish_and_clear();
+            let report = report?;
+            print!("{}", network::place::table(&report));
+            if !quiet {
+                let recorded_s: f64 = report.recordings.iter().map(|r| r.recorded_s).sum();
+                let elapsed_s = started.elapsed().as_secs_f64();
+                eprintln!(
+                    "placed {} recordings ({:.1} min recorded) in {elapsed_s:.1} s ({:.0}x real time) into {}",
+                    report.recordings.len(),
+                    recorded_s / 60.0,
+                    recorded_s / elapsed_s.max(1e-9),
                     options.output.display()
                 );
             }

@@ -64,9 +64,37 @@ fn bad_inputs(dir: &Path) -> Vec<(&'static str, PathBuf, &'static str)> {
     ]
 }
 
-fn commands(input: &Path, out: &Path) -> Vec<(&'static str, Vec<std::ffi::OsString>)> {
+fn commands(
+    input: &Path,
+    out: &Path,
+    tracks: &Path,
+) -> Vec<(&'static str, Vec<std::ffi::OsString>)> {
     let os = |s: &str| std::ffi::OsString::from(s);
     vec![
+        (
+            "map",
+            vec![
+                os("map"),
+                input.into(),
+                os("--tracks"),
+                tracks.into(),
+                os("-o"),
+                out.into(),
+                os("--quiet"),
+            ],
+        ),
+        (
+            "place",
+            vec![
+                os("place"),
+                input.into(),
+                os("--tracks"),
+                tracks.into(),
+                os("-o"),
+                out.into(),
+                os("--quiet"),
+            ],
+        ),
         (
             "calibrate",
             vec![
@@ -117,9 +145,16 @@ fn commands(input: &Path, out: &Path) -> Vec<(&'static str, Vec<std::ffi::OsStri
 #[test]
 fn every_command_refuses_every_bad_recording_in_one_line_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
+    // A network of one straight track, for the commands that place a recording on one.
+    let tracks = dir.path().join("tracks.geojson");
+    std::fs::write(
+        &tracks,
+        r#"{"type":"FeatureCollection","features":[{"type":"Feature","properties":{"id":"A"},"geometry":{"type":"LineString","coordinates":[[11.28,48.0867],[11.2847,48.0869]]}}]}"#,
+    )
+    .unwrap();
     for (what, input, expect) in bad_inputs(dir.path()) {
         let out = dir.path().join(format!("out-{}", what.replace(' ', "-")));
-        for (command, args) in commands(&input, &out) {
+        for (command, args) in commands(&input, &out, &tracks) {
             let result = Command::new(env!("CARGO_BIN_EXE_msas-analyze"))
                 .args(&args)
                 .output()

@@ -26,6 +26,7 @@ use crate::core::kinds::SensorId;
 use crate::core::output::OutputDir;
 use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
 use crate::error::{Error, Result};
+use msas_table::Array as _;
 pub use msas_track::map::{
     mirrors, Map, MapFile, MapRun, MapTrack, CELL_M, FORMAT, PLACEMENT_STEP_M,
 };
@@ -77,22 +78,91 @@ pub struct MapSummary {
     pub warnings: Vec<String>,
 }
 
-/// One run's cells on one track: sum and count per cell and sensor.
-struct RunCells {
-    sum: Vec<f64>,
-    count: Vec<u32>,
+/// What fixes a map's layout: the network, the sensors whose cells it holds (those of the
+/// first recording, in its order), where their elements sit across the array, and so which
+/// element a run against a track's direction maps each onto.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// The network.
+    pub network: Network,
+    /// The map's sensors, in the order of the cells' values.
+    pub sensors: Vec<SensorId>,
+    /// Each sensor's lateral position, m (right positive).
+    pub lateral_m: Vec<f64>,
+    mirror: Vec<Option<usize>>,
+    pni: Vec<bool>,
+    /// Cells per track.
+    cells: Vec<usize>,
 }
 
-/// The map's accumulators for one track.
-struct TrackSums {
-    /// Σ of the runs' cell means.
-    mean: Vec<f64>,
-    /// Σ and Σ² of the runs' fine structure.
-    detail: Vec<f64>,
-    detail2: Vec<f64>,
-    /// Runs per cell and sensor.
-    runs: Vec<u16>,
-    runs_over: usize,
+impl Layout {
+    /// The layout of a map of `network` with these sensors.
+    pub fn new(network: Network, sensors: Vec<SensorId>, lateral_m: Vec<f64>) -> Self {
+        let mirror = mirrors(&sensors, &lateral_m);
+        let pni = sensors
+            .iter()
+            .map(|s| s.family == crate::core::kinds::Family::Pni)
+            .collect();
+        let cells = network
+            .tracks
+            .iter()
+            .map(|t| (t.length_m() / CELL_M).floor() as usize + 1)
+            .collect();
+        Layout {
+            network,
+            sensors,
+            lateral_m,
+            mirror,
+            pni,
+            cells,
+        }
+    }
+
+    /// The map sensor a sample of `sensor` counts for, run in `direction` (+1 along the
+    /// track, −1 against it: the element across the array), None where the map has none.
+    pub fn map_sensor(&self, sensor: SensorId, direction: f64) -> Option<usize> {
+        let own = self.sensors.iter().position(|&s| s == sensor)?;
+        if direction > 0.0 {
+            Some(own)
+        } else {
+            self.mirror[own]
+        }
+    }
+}
+
+/// One sample placed on the network: what `place` writes per row and `map` sums per cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedSample {
+    /// Track index in the network.
+    pub track: usize,
+    /// Arc length, m.
+    pub along_m: f64,
+    /// +1 when the run went along the track's direction, −1 against it.
+    pub direction: f64,
+    /// The sensor that measured it.
+    pub sensor: SensorId,
+    /// The norm of its low-pass filtered field, µT.
+    pub norm_ut: f64,
+    /// Its time, dated by the filter's centre, ns.
+    pub log_time_ns: u64,
+    /// How far the IMU alone may have misplaced it where the run had no GNSS, m (None where
+    /// it was not bridged, [`super::placement::Timeline::imu_sigma_m`]).
+    pub imu_sigma_m: Option<f64>,
+}
+
+/// What one placed recording says of itself besides its samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedRun {
+    /// The recording, as given.
+    pub recording: String,
+    /// Its GNSS fixes.
+    pub fixes: usize,
+    /// Those matched onto a track.
+    pub matched_fixes: usize,
+    /// Its magnetometers, in the recording's order.
+    pub sensors: Vec<SensorId>,
+    /// Their lateral positions, m.
+    pub lateral_m: Vec<f64>,
 }
 
 /// The sensors' lateral positions from the recording's array configuration (the default
@@ -108,309 +178,437 @@ pub(crate) fn lateral_positions(
         .collect())
 }
 
-/// Builds the map; `progress(recordings done, of)`.
-pub fn build_map(
-    options: &MapOptions,
-    progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<MapSummary> {
-    msas_output::check(&options.output, options.existing)?;
-    let text =
-        std::fs::read_to_string(&options.tracks).map_err(|e| Error::io(&options.tracks, e))?;
-    let network = Network::from_geojson(&text, &options.tracks.display().to_string())?;
-    if options.recordings.is_empty() {
-        return Err(Error::Input("no survey recordings given".to_owned()));
+/// Places one survey recording on `network` (its GNSS fixes map-matched over the track
+/// graph, [`super::placement`]) and hands every sample's filtered norm, placed, to `emit` in
+/// time order. A recording none of whose fixes lies on the network is refused.
+pub fn place_recording(
+    network: &Network,
+    tracks_name: &str,
+    path: &std::path::Path,
+    calibration: Option<&CalibrationFile>,
+    emit: &mut dyn FnMut(&PlacedSample),
+) -> Result<PlacedRun> {
+    let mut recording = open_recording(path)?;
+    let here = require_magnetometers(&recording, path)?;
+    let lateral_m = lateral_positions(&mut recording, &here)?;
+    // The same low-pass as the tracker's, at every sample: the traction current out before
+    // the norm, each norm dated by its filter's centre.
+    let array = recording.array_config()?.unwrap_or_default();
+    let mut field = FieldFilter::new(here.len(), &array, 1)?;
+    let motion = Motion::read(&recording)?;
+    // A run none of whose fixes lies on the network is not a survey of it: refused, rather
+    // than placed on the nearest track it never drove.
+    let on_network = (motion.fixes.iter())
+        .filter(|(_, f)| network.nearest_track_m(network.to_plane(*f)) <= ON_NETWORK_M)
+        .count();
+    if on_network == 0 {
+        return Err(Error::Input(format!(
+            "{}: none of its {} GNSS fixes lies within {ON_NETWORK_M} m of a track of \
+             {tracks_name}: not a survey of this network",
+            path.display(),
+            motion.fixes.len(),
+        )));
     }
-    // The sensors and array of the first recording fix the map's layout.
-    let mut first = open_recording(&options.recordings[0])?;
-    let sensors = require_magnetometers(&first, &options.recordings[0])?;
-    let lateral = lateral_positions(&mut first, &sensors)?;
-    drop(first);
-    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
-    let mirror = mirrors(&sensors, &lateral);
-    let n_sensors = sensors.len();
-    let cells: Vec<usize> = network
-        .tracks
-        .iter()
-        .map(|t| (t.length_m() / CELL_M).floor() as usize + 1)
-        .collect();
-    let sums = Mutex::new(
-        cells
-            .iter()
-            .map(|&c| TrackSums {
-                mean: vec![0.0; c * n_sensors],
-                detail: vec![0.0; c * n_sensors],
-                detail2: vec![0.0; c * n_sensors],
-                runs: vec![0; c * n_sensors],
-                runs_over: 0,
-            })
-            .collect::<Vec<_>>(),
-    );
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let total = options.recordings.len();
-    let runs: Mutex<Vec<(usize, MapRun)>> = Mutex::new(Vec::new());
-    // Per track, each run's fine structure summed over the PNI sensors (f32, NaN where any
-    // is missing): what the placement σ aligns.
-    let profiles: Mutex<Vec<Vec<Vec<f32>>>> = Mutex::new(vec![Vec::new(); cells.len()]);
-    // Each run's filled profiles per track, every sensor's over the cells it covers, as
-    // little-endian f32 in a scratch file beside the map (removed when dropped); per track,
-    // in the order of `profiles`, the cells (from, to) and the offset of each run's.
-    let scratch_dir = match options.output.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
+    let timeline = Timeline::new(network, &motion, GNSS_SIGMA_M);
+    let pass = Pass {
+        sensors: &here,
+        window_ns: None,
+        calibration,
+        // The coverage is not asked for.
+        period_ns: 0,
     };
-    let scratch = tempfile::tempfile_in(&scratch_dir).map_err(|e| Error::io(&scratch_dir, e))?;
-    let spill = Mutex::new((scratch, 0u64));
-    let bridges: Mutex<Vec<Vec<Vec<f32>>>> = Mutex::new(vec![Vec::new(); cells.len()]);
-    let spilled: Mutex<Vec<Vec<(usize, usize, u64)>>> = Mutex::new(vec![Vec::new(); cells.len()]);
-    let pni: Vec<bool> = sensors
-        .iter()
-        .map(|s| s.family == crate::core::kinds::Family::Pni)
-        .collect();
-    let work = || -> Result<()> {
-        loop {
-            let k = next.fetch_add(1, Ordering::Relaxed);
-            let Some(path) = options.recordings.get(k) else {
-                return Ok(());
-            };
-            let mut recording = open_recording(path)?;
-            let here = require_magnetometers(&recording, path)?;
-            // The same low-pass as the tracker's, at every sample: the traction current out
-            // before the norm, each norm dated by its filter's centre.
-            let array = recording.array_config()?.unwrap_or_default();
-            let mut field = FieldFilter::new(here.len(), &array, 1)?;
-            let index: Vec<Option<usize>> = here
-                .iter()
-                .map(|s| sensors.iter().position(|t| t == s))
-                .collect();
-            let motion = Motion::read(&recording)?;
-            // A run none of whose fixes lies on the network is not a survey of it: refused,
-            // rather than placed on the nearest track it never drove.
-            let on_network = (motion.fixes.iter())
-                .filter(|(_, f)| network.nearest_track_m(network.to_plane(*f)) <= ON_NETWORK_M)
-                .count();
-            if on_network == 0 {
-                return Err(Error::Input(format!(
-                    "{}: none of its {} GNSS fixes lies within {ON_NETWORK_M} m of a track of {}: \
-                     not a survey of this network",
-                    path.display(),
-                    motion.fixes.len(),
-                    options.tracks.display()
-                )));
-            }
-            let timeline = Timeline::new(&network, &motion, GNSS_SIGMA_M);
-            let mut run: Vec<RunCells> = cells
-                .iter()
+    for_each_sample(&recording, &pass, &mut |_| {}, &mut |i, t, b| {
+        let Some((t, norm)) = field.push(i, t, b) else {
+            return;
+        };
+        let Some(at) = timeline.at(t) else {
+            return;
+        };
+        emit(&PlacedSample {
+            track: at.track,
+            along_m: at.along_m,
+            direction: at.dir,
+            sensor: here[i],
+            norm_ut: norm,
+            log_time_ns: t,
+            imu_sigma_m: timeline.imu_sigma_m(t),
+        });
+    })?;
+    Ok(PlacedRun {
+        recording: path.display().to_string(),
+        fixes: motion.fixes.len(),
+        matched_fixes: timeline.matched.len(),
+        sensors: here,
+        lateral_m,
+    })
+}
+
+/// One run's cells on one track: sum and count per cell and sensor.
+struct RunCells {
+    sum: Vec<f64>,
+    count: Vec<u32>,
+}
+
+/// One run's placed samples summed per track, cell and map sensor.
+struct RunCollector {
+    run: Vec<RunCells>,
+    /// Per track and placement step, the largest σ of the run's placement by the IMU.
+    bridged: Vec<Vec<f32>>,
+    placed: u64,
+}
+
+impl RunCollector {
+    fn new(layout: &Layout) -> Self {
+        let n_sensors = layout.sensors.len();
+        RunCollector {
+            run: (layout.cells.iter())
                 .map(|&c| RunCells {
                     sum: vec![0.0; c * n_sensors],
                     count: vec![0; c * n_sensors],
                 })
-                .collect();
-            let mut placed = 0u64;
-            // Per track and placement step, the largest σ of the run's placement by the IMU.
-            let mut bridged: Vec<Vec<f32>> = network
-                .tracks
-                .iter()
+                .collect(),
+            bridged: (layout.network.tracks.iter())
                 .map(|t| vec![f32::NAN; (t.length_m() / PLACEMENT_STEP_M).floor() as usize + 1])
-                .collect();
-            let pass = Pass {
-                sensors: &here,
-                window_ns: None,
-                calibration: calibration.as_ref(),
-                // The coverage is not asked for.
-                period_ns: 0,
-            };
-            for_each_sample(&recording, &pass, &mut |_| {}, &mut |i, t, b| {
-                let Some((t, norm)) = field.push(i, t, b) else {
-                    return;
-                };
-                let (Some(sensor), Some(at)) = (index[i], timeline.at(t)) else {
-                    return;
-                };
-                let sensor = if at.dir > 0.0 {
-                    Some(sensor)
-                } else {
-                    mirror[sensor]
-                };
-                let Some(sensor) = sensor else { return };
-                let cell = (at.along_m / CELL_M).round() as usize;
-                let track = &mut run[at.track];
-                if cell * n_sensors >= track.sum.len() {
-                    return;
-                }
-                let slot = cell * n_sensors + sensor;
-                track.sum[slot] += norm;
-                track.count[slot] += 1;
-                placed += 1;
-                if sensor == 0 {
-                    let step = (at.along_m / PLACEMENT_STEP_M).round().max(0.0) as usize;
-                    if let (Some(b), Some(g)) =
-                        (bridged[at.track].get_mut(step), timeline.imu_sigma_m(t))
-                    {
-                        *b = if b.is_nan() {
-                            g as f32
-                        } else {
-                            b.max(g as f32)
-                        };
-                    }
-                }
-            })?;
-            let mut covered = Vec::new();
-            {
-                let mut sums = sums
-                    .lock()
-                    .map_err(|_| Error::Data("a map thread failed".into()))?;
-                let mut profiles = profiles
-                    .lock()
-                    .map_err(|_| Error::Data("a map thread failed".into()))?;
-                let mut bridges = bridges
-                    .lock()
-                    .map_err(|_| Error::Data("a map thread failed".into()))?;
-                let mut spilled = spilled
-                    .lock()
-                    .map_err(|_| Error::Data("a map thread failed".into()))?;
-                let mut spill = spill
-                    .lock()
-                    .map_err(|_| Error::Data("a map thread failed".into()))?;
-                for (t, (cells_run, acc)) in run.iter().zip(sums.iter_mut()).enumerate() {
-                    let n_cells = cells[t];
-                    let mut any = 0usize;
-                    let mut align = vec![0f32; n_cells];
-                    // The cells the run passed (gaps are filled only between them).
-                    let passed = |c: &usize| {
-                        cells_run.count[c * n_sensors..(c + 1) * n_sensors]
-                            .iter()
-                            .any(|&k| k > 0)
-                    };
-                    let lo = (0..n_cells).find(passed).unwrap_or(0);
-                    let hi = (lo..n_cells).rev().find(passed).map_or(lo, |c| c + 1);
-                    let mut bytes = Vec::with_capacity((hi - lo) * n_sensors * 4);
-                    for (s, &is_pni) in pni.iter().enumerate() {
-                        let profile: Vec<f64> = (0..n_cells)
-                            .map(|c| {
-                                let slot = c * n_sensors + s;
-                                if cells_run.count[slot] > 0 {
-                                    cells_run.sum[slot] / f64::from(cells_run.count[slot])
-                                } else {
-                                    f64::NAN
-                                }
-                            })
-                            .collect();
-                        let profile = fill_gaps(&profile, (FILL_M / CELL_M) as usize);
-                        let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
-                        if is_pni {
-                            for (a, d) in align.iter_mut().zip(&detail) {
-                                *a += *d as f32;
-                            }
-                        }
-                        let with = (0..n_cells)
-                            .filter(|&c| profile[c].is_finite() && detail[c].is_finite())
-                            .count();
-                        any = any.max(with);
-                        for v in &profile[lo..hi] {
-                            bytes.extend_from_slice(&(*v as f32).to_le_bytes());
-                        }
-                    }
-                    if any > 0 {
-                        // The run's profiles wait on disk until every run is in: where it
-                        // goes in the map depends on the others (co-registration).
-                        let (file, end) = &mut *spill;
-                        file.write_all(&bytes)
-                            .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
-                        spilled[t].push((lo, hi, *end));
-                        *end += bytes.len() as u64;
-                        profiles[t].push(align);
-                        bridges[t].push(std::mem::take(&mut bridged[t]));
-                        acc.runs_over += 1;
-                        covered.push((network.tracks[t].id.clone(), any as f64 * CELL_M));
-                    }
-                }
-            }
-            let matched = timeline.matched.len();
-            runs.lock()
-                .map_err(|_| Error::Data("a map thread failed".into()))?
-                .push((
-                    k,
-                    MapRun {
-                        recording: path.display().to_string(),
-                        fixes: motion.fixes.len(),
-                        matched_fixes: matched,
-                        samples_placed: placed,
-                        tracks: covered,
-                    },
-                ));
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                .collect(),
+            placed: 0,
         }
-    };
-    let (a, b) = std::thread::scope(|scope| {
-        let other = scope.spawn(work);
-        let a = work();
-        let b = other
-            .join()
-            .unwrap_or_else(|_| Err(Error::Data("a map thread panicked".to_owned())));
-        (a, b)
-    });
-    a?;
-    b?;
-    let sums = sums
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let profiles = profiles
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let mut runs = runs
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let bridges = bridges
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let spilled = spilled
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let (mut scratch, _) = spill
-        .into_inner()
-        .map_err(|_| Error::Data("a map thread failed".into()))?;
-    let mut sums = sums;
-    // Per track, each run's shift against the others: what co-registers the runs and what
-    // the placement σ is measured from.
-    let run_shifts: Vec<Vec<Vec<Option<f64>>>> = profiles
-        .iter()
-        .zip(&network.tracks)
-        .map(|(p, track)| run_shifts_m(p, track.length_m()))
-        .collect();
-    for (t, acc) in sums.iter_mut().enumerate() {
-        let shifts = co_registration_m(&run_shifts[t]);
-        let n_cells = cells[t];
-        for (&(lo, hi, offset), shift_m) in spilled[t].iter().zip(&shifts) {
-            let mut bytes = vec![0u8; (hi - lo) * n_sensors * 4];
-            scratch
-                .seek(SeekFrom::Start(offset))
-                .and_then(|_| scratch.read_exact(&mut bytes))
-                .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
-            let values: Vec<f32> = bytes
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            for s in 0..n_sensors {
-                let mut profile = vec![f32::NAN; n_cells];
-                profile[lo..hi].copy_from_slice(&values[s * (hi - lo)..(s + 1) * (hi - lo)]);
-                let profile = shifted(&profile, shift_m);
-                let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
-                for c in 0..n_cells {
-                    if profile[c].is_finite() && detail[c].is_finite() {
-                        let slot = c * n_sensors + s;
-                        acc.mean[slot] += profile[c];
-                        acc.detail[slot] += detail[c];
-                        acc.detail2[slot] += detail[c] * detail[c];
-                        acc.runs[slot] += 1;
-                    }
-                }
+    }
+
+    fn add(&mut self, layout: &Layout, p: &PlacedSample) {
+        let Some(sensor) = layout.map_sensor(p.sensor, p.direction) else {
+            return;
+        };
+        let n_sensors = layout.sensors.len();
+        let cell = (p.along_m / CELL_M).round() as usize;
+        let Some(track) = self.run.get_mut(p.track) else {
+            return;
+        };
+        if cell * n_sensors >= track.sum.len() {
+            return;
+        }
+        let slot = cell * n_sensors + sensor;
+        track.sum[slot] += p.norm_ut;
+        track.count[slot] += 1;
+        self.placed += 1;
+        if sensor == 0 {
+            let step = (p.along_m / PLACEMENT_STEP_M).round().max(0.0) as usize;
+            if let (Some(b), Some(g)) = (self.bridged[p.track].get_mut(step), p.imu_sigma_m) {
+                *b = if b.is_nan() {
+                    g as f32
+                } else {
+                    b.max(g as f32)
+                };
             }
         }
     }
-    runs.sort_by_key(|(k, _)| *k);
-    let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
-    let mut out = OutputDir::create(&options.output, options.existing)?;
+}
+
+/// The map's accumulators for one track.
+struct TrackSums {
+    /// Σ of the runs' cell means.
+    mean: Vec<f64>,
+    /// Σ and Σ² of the runs' fine structure.
+    detail: Vec<f64>,
+    detail2: Vec<f64>,
+    /// Runs per cell and sensor.
+    runs: Vec<u16>,
+    runs_over: usize,
+}
+
+/// Where a run's profiles of one track wait in the scratch file: its cells (from, to) and
+/// their offset.
+type Spilled = (usize, usize, u64);
+
+/// What the runs leave until every run is in: per track, each run's fine structure summed
+/// over the PNI sensors (f32, NaN where any is missing: what the placement σ aligns) and its
+/// bridged σ; each run's filled profiles, every sensor's over the cells it covers, as
+/// little-endian f32 in a scratch file beside the map (removed when dropped), with per track
+/// the cells (from, to) and the offset of each run's.
+///
+/// Each entry carries its run's number: the runs are taken in that order whichever thread
+/// placed them first, so that a map is the same bit for bit from the same runs.
+struct Pending {
+    profiles: Vec<Vec<(usize, Vec<f32>)>>,
+    bridges: Vec<Vec<(usize, Vec<f32>)>>,
+    spilled: Vec<Vec<(usize, Spilled)>>,
+    scratch: std::fs::File,
+    end: u64,
+    runs_over: Vec<usize>,
+    runs: Vec<(usize, MapRun)>,
+}
+
+/// Builds a map from runs handed to it one at a time (by any number of threads).
+struct MapBuilder<'a> {
+    layout: &'a Layout,
+    pending: Mutex<Pending>,
+}
+
+impl<'a> MapBuilder<'a> {
+    fn new(layout: &'a Layout, output: &std::path::Path) -> Result<Self> {
+        let scratch_dir = match output.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let scratch =
+            tempfile::tempfile_in(&scratch_dir).map_err(|e| Error::io(&scratch_dir, e))?;
+        let tracks = layout.cells.len();
+        Ok(MapBuilder {
+            layout,
+            pending: Mutex::new(Pending {
+                profiles: vec![Vec::new(); tracks],
+                bridges: vec![Vec::new(); tracks],
+                spilled: vec![Vec::new(); tracks],
+                scratch,
+                end: 0,
+                runs_over: vec![0; tracks],
+                runs: Vec::new(),
+            }),
+        })
+    }
+
+    /// Adds run number `k` (its place in the map's list of runs).
+    fn add_run(&self, k: usize, collector: RunCollector, run: &PlacedRun) -> Result<()> {
+        let layout = self.layout;
+        let n_sensors = layout.sensors.len();
+        let RunCollector {
+            run: cells_of,
+            mut bridged,
+            placed,
+        } = collector;
+        let mut pending = self
+            .pending
+            .lock()
+            .map_err(|_| Error::Data("a map thread failed".into()))?;
+        let pending = &mut *pending;
+        let mut covered = Vec::new();
+        for (t, cells_run) in cells_of.iter().enumerate() {
+            let n_cells = layout.cells[t];
+            let mut any = 0usize;
+            let mut align = vec![0f32; n_cells];
+            // The cells the run passed (gaps are filled only between them).
+            let passed = |c: &usize| {
+                cells_run.count[c * n_sensors..(c + 1) * n_sensors]
+                    .iter()
+                    .any(|&k| k > 0)
+            };
+            let lo = (0..n_cells).find(passed).unwrap_or(0);
+            let hi = (lo..n_cells).rev().find(passed).map_or(lo, |c| c + 1);
+            let mut bytes = Vec::with_capacity((hi - lo) * n_sensors * 4);
+            for (s, &is_pni) in layout.pni.iter().enumerate() {
+                let profile: Vec<f64> = (0..n_cells)
+                    .map(|c| {
+                        let slot = c * n_sensors + s;
+                        if cells_run.count[slot] > 0 {
+                            cells_run.sum[slot] / f64::from(cells_run.count[slot])
+                        } else {
+                            f64::NAN
+                        }
+                    })
+                    .collect();
+                let profile = fill_gaps(&profile, (FILL_M / CELL_M) as usize);
+                let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
+                if is_pni {
+                    for (a, d) in align.iter_mut().zip(&detail) {
+                        *a += *d as f32;
+                    }
+                }
+                let with = (0..n_cells)
+                    .filter(|&c| profile[c].is_finite() && detail[c].is_finite())
+                    .count();
+                any = any.max(with);
+                for v in &profile[lo..hi] {
+                    bytes.extend_from_slice(&(*v as f32).to_le_bytes());
+                }
+            }
+            if any > 0 {
+                // The run's profiles wait on disk until every run is in: where it goes in
+                // the map depends on the others (co-registration).
+                pending
+                    .scratch
+                    .write_all(&bytes)
+                    .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
+                pending.spilled[t].push((k, (lo, hi, pending.end)));
+                pending.end += bytes.len() as u64;
+                pending.profiles[t].push((k, align));
+                pending.bridges[t].push((k, std::mem::take(&mut bridged[t])));
+                pending.runs_over[t] += 1;
+                covered.push((layout.network.tracks[t].id.clone(), any as f64 * CELL_M));
+            }
+        }
+        pending.runs.push((
+            k,
+            MapRun {
+                recording: run.recording.clone(),
+                fixes: run.fixes,
+                matched_fixes: run.matched_fixes,
+                samples_placed: placed,
+                tracks: covered,
+            },
+        ));
+        Ok(())
+    }
+
+    /// Co-registers the runs, averages them and writes `MAPDIR`.
+    fn finish(
+        self,
+        output: &std::path::Path,
+        existing: msas_output::Existing,
+        calibration: Option<String>,
+    ) -> Result<MapSummary> {
+        let layout = self.layout;
+        let n_sensors = layout.sensors.len();
+        let Pending {
+            profiles,
+            bridges,
+            spilled,
+            mut scratch,
+            runs_over,
+            mut runs,
+            ..
+        } = self
+            .pending
+            .into_inner()
+            .map_err(|_| Error::Data("a map thread failed".into()))?;
+        fn in_run_order<T>(per_track: Vec<Vec<(usize, T)>>) -> Vec<Vec<T>> {
+            (per_track.into_iter())
+                .map(|mut runs| {
+                    runs.sort_by_key(|(k, _)| *k);
+                    runs.into_iter().map(|(_, v)| v).collect()
+                })
+                .collect()
+        }
+        let (profiles, bridges, spilled) = (
+            in_run_order(profiles),
+            in_run_order(bridges),
+            in_run_order(spilled),
+        );
+        // Per track, each run's shift against the others: what co-registers the runs and
+        // what the placement σ is measured from.
+        let run_shifts: Vec<Vec<Vec<Option<f64>>>> = profiles
+            .iter()
+            .zip(&layout.network.tracks)
+            .map(|(p, track)| run_shifts_m(p, track.length_m()))
+            .collect();
+        let mut sums: Vec<TrackSums> = (layout.cells.iter().zip(&runs_over))
+            .map(|(&c, &runs_over)| TrackSums {
+                mean: vec![0.0; c * n_sensors],
+                detail: vec![0.0; c * n_sensors],
+                detail2: vec![0.0; c * n_sensors],
+                runs: vec![0; c * n_sensors],
+                runs_over,
+            })
+            .collect();
+        for (t, acc) in sums.iter_mut().enumerate() {
+            let shifts = co_registration_m(&run_shifts[t]);
+            let n_cells = layout.cells[t];
+            for (&(lo, hi, offset), shift_m) in spilled[t].iter().zip(&shifts) {
+                let mut bytes = vec![0u8; (hi - lo) * n_sensors * 4];
+                scratch
+                    .seek(SeekFrom::Start(offset))
+                    .and_then(|_| scratch.read_exact(&mut bytes))
+                    .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
+                let values: Vec<f32> = bytes
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                for s in 0..n_sensors {
+                    let mut profile = vec![f32::NAN; n_cells];
+                    profile[lo..hi].copy_from_slice(&values[s * (hi - lo)..(s + 1) * (hi - lo)]);
+                    let profile = shifted(&profile, shift_m);
+                    let detail = detail(&profile, (DETAIL_M / CELL_M) as usize);
+                    for c in 0..n_cells {
+                        if profile[c].is_finite() && detail[c].is_finite() {
+                            let slot = c * n_sensors + s;
+                            acc.mean[slot] += profile[c];
+                            acc.detail[slot] += detail[c];
+                            acc.detail2[slot] += detail[c] * detail[c];
+                            acc.runs[slot] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        runs.sort_by_key(|(k, _)| *k);
+        let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
+        let mut out = OutputDir::create(output, existing)?;
+        let mut tracks = Vec::new();
+        for (t, acc) in sums.iter().enumerate() {
+            let n_cells = layout.cells[t];
+            let mut cells = Vec::with_capacity(n_cells * n_sensors);
+            for slot in 0..n_cells * n_sensors {
+                let n = f64::from(acc.runs[slot]);
+                cells.push(if n > 0.0 {
+                    let m = acc.detail[slot] / n;
+                    let var = (acc.detail2[slot] / n - m * m).max(0.0) * n / (n - 1.0).max(1.0);
+                    (
+                        acc.mean[slot] / n,
+                        if n >= 2.0 { var.sqrt() } else { f64::NAN },
+                    )
+                } else {
+                    (f64::NAN, f64::NAN)
+                });
+            }
+            let placement = placement_sigma_m(
+                &run_shifts[t],
+                &bridges[t],
+                layout.network.tracks[t].length_m(),
+            );
+            tracks.push(write_track(
+                &mut out,
+                layout,
+                t,
+                &cells,
+                acc.runs_over,
+                placement,
+            )?);
+        }
+        finish_map(out, layout, tracks, runs, calibration)
+    }
+}
+
+/// Writes track `t`'s cells (per cell and sensor the mean and spread, µT, NaN where no run
+/// passed) as `track-NNN.f32`, and says what `map.json` holds of it.
+fn write_track(
+    out: &mut OutputDir,
+    layout: &Layout,
+    t: usize,
+    cells: &[(f64, f64)],
+    runs: usize,
+    placement_sigma_m: Vec<f64>,
+) -> Result<MapTrack> {
+    let n_sensors = layout.sensors.len();
+    let n_cells = layout.cells[t];
+    let mut bytes = Vec::with_capacity(n_cells * n_sensors * 8);
+    for (mean, spread) in cells {
+        bytes.extend_from_slice(&(*mean as f32).to_le_bytes());
+        bytes.extend_from_slice(&(*spread as f32).to_le_bytes());
+    }
+    let full = cells
+        .chunks(n_sensors.max(1))
+        .filter(|c| c.iter().all(|(m, _)| !m.is_nan()))
+        .count();
+    let file = format!("track-{t:03}.f32");
+    out.write_bytes(&file, &bytes)?;
+    Ok(MapTrack {
+        id: layout.network.tracks[t].id.clone(),
+        length_m: layout.network.tracks[t].length_m(),
+        cells: n_cells,
+        file,
+        runs,
+        covered: full as f64 / n_cells.max(1) as f64,
+        placement_sigma_m,
+    })
+}
+
+/// Writes `map.json` and closes `MAPDIR`, with the warnings of runs and tracks that the map
+/// lacks.
+fn finish_map(
+    mut out: OutputDir,
+    layout: &Layout,
+    tracks: Vec<MapTrack>,
+    runs: Vec<MapRun>,
+    calibration: Option<String>,
+) -> Result<MapSummary> {
     let mut warnings = Vec::new();
     for r in &runs {
         if r.matched_fixes == 0 {
@@ -422,73 +620,503 @@ pub fn build_map(
             ));
         }
     }
-    let mut tracks = Vec::new();
-    for (t, acc) in sums.iter().enumerate() {
-        let id = &network.tracks[t].id;
-        let n_cells = cells[t];
-        let mut bytes = Vec::with_capacity(n_cells * n_sensors * 8);
-        let mut full = 0usize;
-        for c in 0..n_cells {
-            let mut all = true;
-            for s in 0..n_sensors {
-                let slot = c * n_sensors + s;
-                let n = f64::from(acc.runs[slot]);
-                let (mean, spread) = if n > 0.0 {
-                    let m = acc.detail[slot] / n;
-                    let var = (acc.detail2[slot] / n - m * m).max(0.0) * n / (n - 1.0).max(1.0);
-                    (
-                        acc.mean[slot] / n,
-                        if n >= 2.0 { var.sqrt() } else { f64::NAN },
-                    )
-                } else {
-                    all = false;
-                    (f64::NAN, f64::NAN)
-                };
-                bytes.extend_from_slice(&(mean as f32).to_le_bytes());
-                bytes.extend_from_slice(&(spread as f32).to_le_bytes());
-            }
-            if all {
-                full += 1;
-            }
-        }
-        let file = format!("track-{t:03}.f32");
-        out.write_bytes(&file, &bytes)?;
-        if acc.runs_over == 0 {
+    for t in &tracks {
+        if t.runs == 0 {
             warnings.push(format!(
-                "track {id}: no run passed over it; it has no signature"
+                "track {}: no run passed over it; it has no signature",
+                t.id
             ));
         }
-        tracks.push(MapTrack {
-            id: id.clone(),
-            length_m: network.tracks[t].length_m(),
-            cells: n_cells,
-            file,
-            runs: acc.runs_over,
-            covered: full as f64 / n_cells.max(1) as f64,
-            placement_sigma_m: placement_sigma_m(
-                &run_shifts[t],
-                &bridges[t],
-                network.tracks[t].length_m(),
-            ),
-        });
     }
     let file = MapFile {
         format: FORMAT.to_owned(),
         spacing_m: CELL_M,
-        sensors: sensors.iter().map(|s| s.key()).collect(),
-        lateral_m: lateral,
+        sensors: layout.sensors.iter().map(|s| s.key()).collect(),
+        lateral_m: layout.lateral_m.clone(),
         tracks,
         runs,
-        calibration: options
-            .calibration
-            .as_ref()
-            .map(|p| p.display().to_string()),
-        network,
+        calibration,
+        network: layout.network.clone(),
     };
     let json = serde_json::to_string(&file).map_err(|e| Error::Data(e.to_string()))?;
     out.write("map.json", &(json + "\n"))?;
     out.finish()?;
     Ok(MapSummary { file, warnings })
+}
+
+/// Reads and checks `tracks.geojson`.
+pub fn read_network(tracks: &std::path::Path) -> Result<Network> {
+    let text = std::fs::read_to_string(tracks).map_err(|e| Error::io(tracks, e))?;
+    Ok(Network::from_geojson(&text, &tracks.display().to_string())?)
+}
+
+/// Runs `work` on two threads (every core of the machines the analyses are sized for), the
+/// first error kept.
+pub(crate) fn on_two_threads(work: &(dyn Fn() -> Result<()> + Sync)) -> Result<()> {
+    let (a, b) = std::thread::scope(|scope| {
+        let other = scope.spawn(work);
+        let a = work();
+        let b = other
+            .join()
+            .unwrap_or_else(|_| Err(Error::Data("a worker thread panicked".to_owned())));
+        (a, b)
+    });
+    a.and(b)
+}
+
+/// Builds the map; `progress(recordings done, of)`.
+pub fn build_map(
+    options: &MapOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<MapSummary> {
+    msas_output::check(&options.output, options.existing)?;
+    let network = read_network(&options.tracks)?;
+    if options.recordings.is_empty() {
+        return Err(Error::Input("no survey recordings given".to_owned()));
+    }
+    // The sensors and array of the first recording fix the map's layout.
+    let mut first = open_recording(&options.recordings[0])?;
+    let sensors = require_magnetometers(&first, &options.recordings[0])?;
+    let lateral = lateral_positions(&mut first, &sensors)?;
+    drop(first);
+    let calibration = CalibrationFile::load_checked(options.calibration.as_deref(), &sensors)?;
+    let layout = Layout::new(network, sensors, lateral);
+    let builder = MapBuilder::new(&layout, &options.output)?;
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let total = options.recordings.len();
+    let tracks_name = options.tracks.display().to_string();
+    on_two_threads(&|| loop {
+        let k = next.fetch_add(1, Ordering::Relaxed);
+        let Some(path) = options.recordings.get(k) else {
+            return Ok(());
+        };
+        let mut collector = RunCollector::new(&layout);
+        let run = place_recording(
+            &layout.network,
+            &tracks_name,
+            path,
+            calibration.as_ref(),
+            &mut |p| collector.add(&layout, p),
+        )?;
+        builder.add_run(k, collector, &run)?;
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+    })?;
+    builder.finish(
+        &options.output,
+        options.existing,
+        options
+            .calibration
+            .as_ref()
+            .map(|p| p.display().to_string()),
+    )
+}
+
+/// The partitions of table `table` in `dataset` (`DATASET/TABLE/recording=NAME`), by name.
+fn partitions(dataset: &std::path::Path, table: &str) -> Result<Vec<(String, PathBuf)>> {
+    let dir = dataset.join(table);
+    let entries = std::fs::read_dir(&dir).map_err(|e| {
+        Error::Input(format!(
+            "{}: {e}: not a dataset of msas-analyze place",
+            dir.display()
+        ))
+    })?;
+    let mut out = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(&dir, e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if let Some(recording) = name.strip_prefix("recording=") {
+            if entry.path().is_dir() {
+                out.push((recording.to_owned(), entry.path()));
+            }
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        return Err(Error::Input(format!(
+            "{} holds no recording=NAME partition: not a dataset of msas-analyze place",
+            dir.display()
+        )));
+    }
+    Ok(out)
+}
+
+/// A partition's Parquet part files, in their order (`part-0`, `part-1`, …).
+fn part_files(partition: &std::path::Path) -> Result<Vec<PathBuf>> {
+    let mut parts = Vec::new();
+    for entry in std::fs::read_dir(partition).map_err(|e| Error::io(partition, e))? {
+        let path = entry.map_err(|e| Error::io(partition, e))?.path();
+        let number = (path.file_name().and_then(|n| n.to_str()))
+            .and_then(|n| n.strip_prefix("part-"))
+            .and_then(|n| n.strip_suffix(".parquet"))
+            .and_then(|n| n.parse::<u64>().ok());
+        if let Some(n) = number {
+            parts.push((n, path));
+        }
+    }
+    parts.sort();
+    if parts.is_empty() {
+        return Err(Error::Input(format!(
+            "{}: no part-N.parquet in it",
+            partition.display()
+        )));
+    }
+    Ok(parts.into_iter().map(|(_, p)| p).collect())
+}
+
+fn table_error(e: msas_table::Error) -> Error {
+    Error::Input(e.to_string())
+}
+
+/// A sensor's name as the map's tables hold it.
+fn sensor_named(key: &str, file: &std::path::Path) -> Result<SensorId> {
+    SensorId::parse(key).ok_or_else(|| {
+        Error::Input(format!(
+            "{}: {key:?} is not a sensor name such as e01/pni",
+            file.display()
+        ))
+    })
+}
+
+/// One placed recording's run table: its facts and its sensors, with the calibration named.
+fn read_placed_run(partition: &std::path::Path) -> Result<(PlacedRun, Option<String>)> {
+    let mut run = PlacedRun {
+        recording: String::new(),
+        fixes: 0,
+        matched_fixes: 0,
+        sensors: Vec::new(),
+        lateral_m: Vec::new(),
+    };
+    let mut calibration = None;
+    let mut sensors = Vec::new();
+    for file in part_files(partition)? {
+        for batch in msas_table::TableReader::open(&file).map_err(table_error)? {
+            let batch = batch.map_err(table_error)?;
+            let path = batch.strs("path").map_err(table_error)?;
+            let fixes = batch.i64s("fixes").map_err(table_error)?;
+            let matched = batch.i64s("matched_fixes").map_err(table_error)?;
+            let cal = batch.strs("calibration").map_err(table_error)?;
+            let sensor = batch.strs("sensor").map_err(table_error)?;
+            let index = batch.i64s("sensor_index").map_err(table_error)?;
+            let lateral = batch.f64s("lateral_m").map_err(table_error)?;
+            for i in 0..batch.rows() {
+                run.recording = path.value(i).to_owned();
+                run.fixes = fixes.value(i).max(0) as usize;
+                run.matched_fixes = matched.value(i).max(0) as usize;
+                calibration = Some(cal.value(i).to_owned()).filter(|c| !c.is_empty());
+                let lateral = if lateral.is_null(i) {
+                    f64::NAN
+                } else {
+                    lateral.value(i)
+                };
+                sensors.push((
+                    index.value(i),
+                    sensor_named(sensor.value(i), &file)?,
+                    lateral,
+                ));
+            }
+        }
+    }
+    sensors.sort_by_key(|(i, _, _)| *i);
+    if sensors.is_empty() {
+        return Err(Error::Input(format!(
+            "{}: no sensor in its run table",
+            partition.display()
+        )));
+    }
+    run.sensors = sensors.iter().map(|(_, s, _)| *s).collect();
+    run.lateral_m = sensors.iter().map(|(_, _, l)| *l).collect();
+    Ok((run, calibration))
+}
+
+/// The map from a dataset of `place` (CONTRACT §11): the same map as [`build_map`] of the
+/// same recordings given in the order of their names; `progress(recordings done, of)`.
+pub fn build_map_placed(
+    dataset: &std::path::Path,
+    tracks: &std::path::Path,
+    output: &std::path::Path,
+    existing: msas_output::Existing,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<MapSummary> {
+    msas_output::check(output, existing)?;
+    let network = read_network(tracks)?;
+    let placed = partitions(dataset, super::place::PLACED)?;
+    let mut runs = Vec::new();
+    for (name, _) in &placed {
+        let partition = dataset
+            .join(super::place::RUNS)
+            .join(format!("recording={name}"));
+        runs.push(read_placed_run(&partition)?);
+    }
+    // The first recording fixes the map's layout, as in `map REC…`.
+    let (first, calibration) = (runs[0].0.clone(), runs[0].1.clone());
+    let layout = Layout::new(network, first.sensors, first.lateral_m);
+    let track_index: std::collections::HashMap<&str, usize> = (layout.network.tracks.iter())
+        .enumerate()
+        .map(|(i, t)| (t.id.as_str(), i))
+        .collect();
+    let builder = MapBuilder::new(&layout, output)?;
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    on_two_threads(&|| loop {
+        let k = next.fetch_add(1, Ordering::Relaxed);
+        let (Some((_, partition)), Some((run, _))) = (placed.get(k), runs.get(k)) else {
+            return Ok(());
+        };
+        let mut collector = RunCollector::new(&layout);
+        // The sensors' names, parsed once each.
+        let mut known: Vec<(String, SensorId)> = Vec::new();
+        for file in part_files(partition)? {
+            for batch in msas_table::TableReader::open(&file).map_err(table_error)? {
+                let batch = batch.map_err(table_error)?;
+                let track = batch.strs("track_id").map_err(table_error)?;
+                let along = batch.f64s("along_m").map_err(table_error)?;
+                let direction = batch.i64s("direction").map_err(table_error)?;
+                let sensor = batch.strs("sensor").map_err(table_error)?;
+                let norm = batch.f64s("norm_ut").map_err(table_error)?;
+                let time = batch.i64s("log_time_ns").map_err(table_error)?;
+                let bridge = batch.f64s("bridge_sigma_m").map_err(table_error)?;
+                for i in 0..batch.rows() {
+                    let id = track.value(i);
+                    let t = *track_index.get(id).ok_or_else(|| {
+                        Error::Input(format!(
+                            "{}: track {id:?} is not in {}: placed on another network",
+                            file.display(),
+                            tracks.display()
+                        ))
+                    })?;
+                    let key = sensor.value(i);
+                    let s = match known.iter().find(|(k, _)| k == key) {
+                        Some((_, s)) => *s,
+                        None => {
+                            let s = sensor_named(key, &file)?;
+                            known.push((key.to_owned(), s));
+                            s
+                        }
+                    };
+                    collector.add(
+                        &layout,
+                        &PlacedSample {
+                            track: t,
+                            along_m: along.value(i),
+                            direction: direction.value(i) as f64,
+                            sensor: s,
+                            norm_ut: norm.value(i),
+                            log_time_ns: time.value(i).max(0) as u64,
+                            imu_sigma_m: (!bridge.is_null(i)).then(|| bridge.value(i)),
+                        },
+                    );
+                }
+            }
+        }
+        builder.add_run(k, collector, run)?;
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, placed.len());
+    })?;
+    builder.finish(output, existing, calibration)
+}
+
+/// The map from the output of `sql/map.sql` run on a dataset of `place` (CONTRACT §11):
+/// rows of kind `sensor` (the map's sensors: `cell` their order, `value` their lateral
+/// position), `cell` (per track, cell and sensor the mean, spread and runs), `step` (per
+/// track and placement step its σ in `value`) and `run` (per run and track it covered,
+/// `value` the metres; the run's facts beside).
+pub fn build_map_cells(
+    cells: &std::path::Path,
+    tracks: &std::path::Path,
+    output: &std::path::Path,
+    existing: msas_output::Existing,
+) -> Result<MapSummary> {
+    msas_output::check(output, existing)?;
+    let network = read_network(tracks)?;
+    let track_index: std::collections::HashMap<String, usize> = (network.tracks.iter())
+        .enumerate()
+        .map(|(i, t)| (t.id.clone(), i))
+        .collect();
+    let track_of = |id: &str, file: &std::path::Path| {
+        track_index.get(id).copied().ok_or_else(|| {
+            Error::Input(format!(
+                "{}: track {id:?} is not in {}: a map of another network",
+                file.display(),
+                tracks.display()
+            ))
+        })
+    };
+    let mut sensors: Vec<(i64, SensorId, f64)> = Vec::new();
+    // Per track: (cell, sensor name, mean, spread, runs); placement steps; runs over it.
+    let mut values: Vec<Vec<(usize, String, f64, f64)>> = vec![Vec::new(); network.tracks.len()];
+    let mut steps: Vec<Vec<(usize, f64)>> = vec![Vec::new(); network.tracks.len()];
+    let mut runs_over = vec![0usize; network.tracks.len()];
+    // Per run (by its partition name): the run and the tracks it covered.
+    let mut runs: std::collections::BTreeMap<String, (MapRun, Vec<(usize, f64)>)> =
+        std::collections::BTreeMap::new();
+    let mut calibration: Option<(String, String)> = None;
+    for batch in msas_table::TableReader::open(cells).map_err(table_error)? {
+        let batch = batch.map_err(table_error)?;
+        let kind = batch.strs("kind").map_err(table_error)?;
+        let track = batch.strs("track_id").map_err(table_error)?;
+        let cell = batch.i64s("cell").map_err(table_error)?;
+        let sensor = batch.strs("sensor").map_err(table_error)?;
+        let mean = batch.f64s("mean_ut").map_err(table_error)?;
+        let spread = batch.f64s("spread_ut").map_err(table_error)?;
+        let value = batch.f64s("value").map_err(table_error)?;
+        let recording = batch.strs("recording").map_err(table_error)?;
+        let path = batch.strs("path").map_err(table_error)?;
+        let fixes = batch.i64s("fixes").map_err(table_error)?;
+        let matched = batch.i64s("matched_fixes").map_err(table_error)?;
+        let samples = batch.i64s("samples_placed").map_err(table_error)?;
+        let cal = batch.strs("calibration").map_err(table_error)?;
+        let opt = |a: &msas_table::Float64Array, i: usize| {
+            if a.is_null(i) {
+                f64::NAN
+            } else {
+                a.value(i)
+            }
+        };
+        let missing = |what: &str, i: usize| {
+            Error::Input(format!(
+                "{}: a row of kind {} without {what}",
+                cells.display(),
+                kind.value(i)
+            ))
+        };
+        for i in 0..batch.rows() {
+            let need = |a: &dyn msas_table::Array, what: &str| {
+                if a.is_null(i) {
+                    Err(missing(what, i))
+                } else {
+                    Ok(())
+                }
+            };
+            match kind.value(i) {
+                "sensor" => {
+                    need(&sensor, "sensor")?;
+                    need(&cell, "cell")?;
+                    let s = sensor_named(sensor.value(i), cells)?;
+                    sensors.push((cell.value(i), s, opt(&value, i)));
+                }
+                "cell" => {
+                    need(&track, "track_id")?;
+                    need(&cell, "cell")?;
+                    need(&sensor, "sensor")?;
+                    let t = track_of(track.value(i), cells)?;
+                    let c = usize::try_from(cell.value(i)).map_err(|_| missing("a cell ≥ 0", i))?;
+                    values[t].push((
+                        c,
+                        sensor.value(i).to_owned(),
+                        opt(&mean, i),
+                        opt(&spread, i),
+                    ));
+                }
+                "step" => {
+                    need(&track, "track_id")?;
+                    need(&cell, "cell")?;
+                    let t = track_of(track.value(i), cells)?;
+                    let k = usize::try_from(cell.value(i)).map_err(|_| missing("a step ≥ 0", i))?;
+                    steps[t].push((k, opt(&value, i)));
+                }
+                "run" => {
+                    need(&recording, "recording")?;
+                    let entry = runs
+                        .entry(recording.value(i).to_owned())
+                        .or_insert_with(|| {
+                            (
+                                MapRun {
+                                    recording: path.value(i).to_owned(),
+                                    fixes: fixes.value(i).max(0) as usize,
+                                    matched_fixes: matched.value(i).max(0) as usize,
+                                    samples_placed: samples.value(i).max(0) as u64,
+                                    tracks: Vec::new(),
+                                },
+                                Vec::new(),
+                            )
+                        });
+                    if calibration.is_none()
+                        || calibration
+                            .as_ref()
+                            .is_some_and(|(r, _)| r.as_str() > recording.value(i))
+                    {
+                        calibration =
+                            Some((recording.value(i).to_owned(), cal.value(i).to_owned()));
+                    }
+                    if !track.is_null(i) {
+                        let t = track_of(track.value(i), cells)?;
+                        entry.1.push((t, opt(&value, i)));
+                        runs_over[t] += 1;
+                    }
+                }
+                other => {
+                    return Err(Error::Input(format!(
+                        "{}: a row of kind {other:?}: not the output of sql/map.sql",
+                        cells.display()
+                    )))
+                }
+            }
+        }
+    }
+    sensors.sort_by_key(|(k, _, _)| *k);
+    if sensors.is_empty() {
+        return Err(Error::Input(format!(
+            "{}: no rows of kind sensor: not the output of sql/map.sql",
+            cells.display()
+        )));
+    }
+    let layout = Layout::new(
+        network,
+        sensors.iter().map(|(_, s, _)| *s).collect(),
+        sensors.iter().map(|(_, _, l)| *l).collect(),
+    );
+    let keys: Vec<String> = layout.sensors.iter().map(|s| s.key()).collect();
+    let n_sensors = keys.len();
+    let mut out = OutputDir::create(output, existing)?;
+    let mut tracks_out = Vec::new();
+    for t in 0..layout.network.tracks.len() {
+        let n_cells = layout.cells[t];
+        let mut grid = vec![(f64::NAN, f64::NAN); n_cells * n_sensors];
+        for (c, key, mean, spread) in &values[t] {
+            let s = keys.iter().position(|k| k == key).ok_or_else(|| {
+                Error::Input(format!(
+                    "{}: sensor {key} has cells but is not among the rows of kind sensor",
+                    cells.display()
+                ))
+            })?;
+            if *c >= n_cells {
+                return Err(Error::Input(format!(
+                    "{}: cell {c} of track {} beyond its {n_cells} cells",
+                    cells.display(),
+                    layout.network.tracks[t].id
+                )));
+            }
+            grid[c * n_sensors + s] = (*mean, *spread);
+        }
+        let n_steps = (layout.network.tracks[t].length_m() / PLACEMENT_STEP_M).floor() as usize + 1;
+        let mut placement = vec![0.0; n_steps];
+        for &(k, v) in &steps[t] {
+            if let Some(p) = placement.get_mut(k) {
+                *p = if v.is_finite() { v } else { 0.0 };
+            }
+        }
+        tracks_out.push(write_track(
+            &mut out,
+            &layout,
+            t,
+            &grid,
+            runs_over[t],
+            placement,
+        )?);
+    }
+    let runs: Vec<MapRun> = runs
+        .into_values()
+        .map(|(mut run, mut covered)| {
+            covered.sort_by_key(|(t, _)| *t);
+            run.tracks = covered
+                .into_iter()
+                .map(|(t, m)| (layout.network.tracks[t].id.clone(), m))
+                .collect();
+            run
+        })
+        .collect();
+    let calibration = calibration.map(|(_, c)| c).filter(|c| !c.is_empty());
+    finish_map(out, &layout, tracks_out, runs, calibration)
 }
 
 /// Each run's misplacement against the mean of the others, m, every [`PLACEMENT_STEP_M`]

@@ -9,6 +9,7 @@ pub mod live;
 pub mod map;
 pub mod osm;
 pub mod output;
+pub mod place;
 pub mod placement;
 pub mod track;
 
