@@ -16,12 +16,14 @@ fn up_to_date(stamp: &Path, pins: &str) -> bool {
 /// The Debian packages the tests use, installed with apt-get when a command is missing (CI
 /// and the development machines run as root): Chromium for the report tests, `ss`
 /// (iproute2) for the live view's listening socket, osmium (osmium-tool) to write the
-/// OpenStreetMap PBF files `network --osm` reads.
+/// OpenStreetMap PBF files `network --osm` reads, a Java runtime (openjdk-17-jre-headless)
+/// for Spark SQL running `sql/map.sql`.
 fn ensure_packages() -> Result<()> {
     let missing: Vec<&str> = [
         ("chromium", "chromium"),
         ("ss", "iproute2"),
         ("osmium", "osmium-tool"),
+        ("java", "openjdk-17-jre-headless"),
     ]
     .into_iter()
     .filter(|(command, _)| {
