@@ -636,7 +636,7 @@ fn shares(estimates: &str, rows: &[(&str, &str, &str, &str, f64, f64)]) -> Vec<f
 }
 
 /// The bytes of every file under `dir`.
-fn folder_bytes(dir: &Path) -> Result<u64> {
+pub(crate) fn folder_bytes(dir: &Path) -> Result<u64> {
     let mut total = 0;
     for entry in std::fs::read_dir(dir)? {
         let entry = entry?;

@@ -1,6 +1,7 @@
 //! Project tasks that are not `cargo build` or `cargo test`. Run `cargo xtask help`.
 
 mod bench;
+mod bench_place;
 mod bench_placement;
 mod bench_region;
 mod bench_track;
@@ -57,6 +58,10 @@ cargo xtask <task>
   bench placement [--seeds 2,3,4] [--lengths-m 2500,10000]
                      the survey runs' placement through the tunnel against the truth: the
                      error in each tunnel's middle against the σ the map is given
+  bench place [--hours 100] [--sql-hours 10]
+                     a fleet's map: recordings of a 10 km network placed as a dataset of
+                     that many recorded hours, then map --placed on it and sql/map.sql in
+                     DuckDB on its first --sql-hours: time, real-time factor, peak memory
   completions        shell completions (bash, zsh, fish) of the three binaries into
                      target/completions/
   man                man pages of the binaries and their subcommands into target/man/
@@ -101,6 +106,7 @@ fn run(args: &[String]) -> Result<()> {
         ["bench", "track", rest @ ..] => bench_track::track(rest),
         ["bench", "region", rest @ ..] => bench_region::region_bench(rest),
         ["bench", "placement", rest @ ..] => bench_placement::placement(rest),
+        ["bench", "place", rest @ ..] => bench_place::place(rest),
         ["completions"] => docs::run_completions(),
         ["man"] => docs::run_man(),
         ["demo"] => demo(),
