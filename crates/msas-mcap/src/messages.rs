@@ -313,3 +313,388 @@ impl Log {
         }
     }
 }
+
+/// The `x`, `y`, `z` of a `msas.MagneticField` message's JSON, read by a scanner of the
+/// plain shape the recorder writes (an object of numbers, nested objects and arrays of
+/// numbers, keys without escapes) without building the rest: a reader of millions of
+/// samples spends most of its time in a general parser otherwise. Gives `None` for anything
+/// else (a string value, an escape, a key twice, a missing axis, JSON that is not valid),
+/// for the caller to hand to `serde_json`, which then gives the same values or the error: a
+/// value given is bit for bit the one `serde_json` gives.
+pub fn magnetic_axes(json: &[u8]) -> Option<[f64; 3]> {
+    recorder_axes(json).or_else(|| scanned_axes(json))
+}
+
+/// The axes of a message exactly as this crate's [`MagneticField`] serialises (its fields in
+/// order, no space): literal keys compared, every number checked, nothing else looked for.
+/// The fields that are integers are read as such: a fraction there fails the literal after
+/// it, and the general scanner takes the message.
+fn recorder_axes(json: &[u8]) -> Option<[f64; 3]> {
+    let mut scan = Scan { s: json, i: 0 };
+    scan.literal(br#"{"timestamp":{"sec":"#)?;
+    scan.integer()?;
+    scan.literal(br#","nsec":"#)?;
+    scan.integer()?;
+    scan.literal(br#"},"element":"#)?;
+    scan.integer()?;
+    scan.literal(br#","counter":"#)?;
+    scan.integer()?;
+    scan.literal(br#","x":"#)?;
+    let x = scan.number()?;
+    scan.literal(br#","y":"#)?;
+    let y = scan.number()?;
+    scan.literal(br#","z":"#)?;
+    let z = scan.number()?;
+    scan.literal(br#","norm":"#)?;
+    scan.number()?;
+    scan.literal(br#","raw":["#)?;
+    scan.integer()?;
+    scan.literal(b",")?;
+    scan.integer()?;
+    scan.literal(b",")?;
+    scan.integer()?;
+    scan.literal(b"]}")?;
+    if scan.i != json.len() {
+        return None;
+    }
+    Some([json_f64(x)?, json_f64(y)?, json_f64(z)?])
+}
+
+/// The axes of a message of any plain shape (see [`magnetic_axes`]).
+fn scanned_axes(json: &[u8]) -> Option<[f64; 3]> {
+    let mut scan = Scan { s: json, i: 0 };
+    let mut axes = [None; 3];
+    scan.ws();
+    scan.eat(b'{')?;
+    scan.ws();
+    if scan.peek()? != b'}' {
+        loop {
+            let key = scan.key()?;
+            scan.ws();
+            scan.eat(b':')?;
+            scan.ws();
+            let axis = match key {
+                b"x" => Some(0),
+                b"y" => Some(1),
+                b"z" => Some(2),
+                _ => None,
+            };
+            match axis {
+                Some(a) => {
+                    let number = scan.number()?;
+                    if axes[a].is_some() {
+                        return None;
+                    }
+                    axes[a] = Some(json_f64(number)?);
+                }
+                None => scan.value(1)?,
+            }
+            scan.ws();
+            match scan.next()? {
+                b',' => scan.ws(),
+                b'}' => break,
+                _ => return None,
+            }
+        }
+    } else {
+        scan.i += 1;
+    }
+    scan.ws();
+    if scan.i != json.len() {
+        return None;
+    }
+    Some([axes[0]?, axes[1]?, axes[2]?])
+}
+
+/// A JSON number's value as `serde_json` (with `float_roundtrip`) gives it: correctly
+/// rounded (the tests check the two agree bit for bit). Lexical's parser takes the bytes as
+/// they are, with no UTF-8 check of text the scanner has seen to be digits.
+fn json_f64(number: &[u8]) -> Option<f64> {
+    lexical_core::parse(number).ok()
+}
+
+/// How many ASCII digits `bytes` starts with, eight bytes at a time (a number's end found
+/// without a branch per digit, whose misprediction would cost more than the scan).
+fn digit_run(bytes: &[u8]) -> usize {
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    let mut n = 0;
+    while let Some(word) = bytes.get(n..n + 8) {
+        let x = u64::from_le_bytes(word.try_into().unwrap_or([0; 8]));
+        // Per byte, its high bit: set in `below` when the byte (its high bit cleared) is
+        // under '0', in `above` when it is over '9', in `x` when it is not ASCII.
+        let below = !((x | HIGH) - 0x3030_3030_3030_3030);
+        let above = (x & !HIGH) + 0x4646_4646_4646_4646;
+        let other = (below | above | x) & HIGH;
+        if other != 0 {
+            return n + (other.trailing_zeros() / 8) as usize;
+        }
+        n += 8;
+    }
+    n + bytes[n..].iter().take_while(|c| c.is_ascii_digit()).count()
+}
+
+/// The deepest nesting [`magnetic_axes`] follows (a message's timestamp is one level down).
+const SCAN_DEPTH: usize = 8;
+
+/// A cursor over JSON bytes for [`magnetic_axes`].
+struct Scan<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl<'a> Scan<'a> {
+    fn peek(&self) -> Option<u8> {
+        self.s.get(self.i).copied()
+    }
+
+    fn next(&mut self) -> Option<u8> {
+        let c = self.peek()?;
+        self.i += 1;
+        Some(c)
+    }
+
+    fn eat(&mut self, c: u8) -> Option<()> {
+        (self.next()? == c).then_some(())
+    }
+
+    fn literal(&mut self, text: &[u8]) -> Option<()> {
+        let end = self.i + text.len();
+        (self.s.get(self.i..end)? == text).then(|| self.i = end)
+    }
+
+    fn ws(&mut self) {
+        while matches!(self.peek(), Some(b' ' | b'\t' | b'\n' | b'\r')) {
+            self.i += 1;
+        }
+    }
+
+    /// A key of printable ASCII without escapes, its bytes between the quotes.
+    fn key(&mut self) -> Option<&'a [u8]> {
+        self.eat(b'"')?;
+        let rest = self.s.get(self.i..)?;
+        let end = rest
+            .iter()
+            .position(|&c| c == b'"' || c == b'\\' || !(0x20..0x7f).contains(&c))?;
+        if rest[end] != b'"' {
+            return None;
+        }
+        self.i += end + 1;
+        rest.get(..end)
+    }
+
+    /// A JSON integer (a number with neither fraction nor exponent), its bytes.
+    fn integer(&mut self) -> Option<&'a [u8]> {
+        let rest = self.s.get(self.i..)?;
+        let sign = usize::from(rest.first() == Some(&b'-'));
+        let n = match rest.get(sign)? {
+            b'0' => sign + 1,
+            b'1'..=b'9' => sign + 1 + digit_run(rest.get(sign + 1..)?),
+            _ => return None,
+        };
+        self.i += n;
+        rest.get(..n)
+    }
+
+    /// A JSON number (RFC 8259's grammar), its bytes.
+    fn number(&mut self) -> Option<&'a [u8]> {
+        let rest = self.s.get(self.i..)?;
+        let digits = |from: usize| from + digit_run(rest.get(from..).unwrap_or_default());
+        let mut n = usize::from(rest.first() == Some(&b'-'));
+        match rest.get(n)? {
+            b'0' => n += 1,
+            b'1'..=b'9' => n = digits(n + 1),
+            _ => return None,
+        }
+        if rest.get(n) == Some(&b'.') {
+            let end = digits(n + 1);
+            if end == n + 1 {
+                return None;
+            }
+            n = end;
+        }
+        if matches!(rest.get(n), Some(b'e' | b'E')) {
+            n += 1;
+            if matches!(rest.get(n), Some(b'+' | b'-')) {
+                n += 1;
+            }
+            let end = digits(n);
+            if end == n {
+                return None;
+            }
+            n = end;
+        }
+        self.i += n;
+        rest.get(..n)
+    }
+
+    /// A value skipped: a number, or an object or array of such values.
+    fn value(&mut self, depth: usize) -> Option<()> {
+        if depth > SCAN_DEPTH {
+            return None;
+        }
+        match self.peek()? {
+            b'{' => {
+                self.i += 1;
+                self.ws();
+                if self.peek()? == b'}' {
+                    self.i += 1;
+                    return Some(());
+                }
+                loop {
+                    self.key()?;
+                    self.ws();
+                    self.eat(b':')?;
+                    self.ws();
+                    self.value(depth + 1)?;
+                    self.ws();
+                    match self.next()? {
+                        b',' => self.ws(),
+                        b'}' => return Some(()),
+                        _ => return None,
+                    }
+                }
+            }
+            b'[' => {
+                self.i += 1;
+                self.ws();
+                if self.peek()? == b']' {
+                    self.i += 1;
+                    return Some(());
+                }
+                loop {
+                    self.value(depth + 1)?;
+                    self.ws();
+                    match self.next()? {
+                        b',' => self.ws(),
+                        b']' => return Some(()),
+                        _ => return None,
+                    }
+                }
+            }
+            _ => self.number().map(|_| ()),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod axes_tests {
+    use super::*;
+
+    #[derive(Deserialize)]
+    struct Axes {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+
+    fn by_serde(json: &str) -> Option<[f64; 3]> {
+        serde_json::from_str::<Axes>(json)
+            .ok()
+            .map(|a| [a.x, a.y, a.z])
+    }
+
+    fn bits(v: Option<[f64; 3]>) -> Option<[u64; 3]> {
+        v.map(|a| a.map(f64::to_bits))
+    }
+
+    #[test]
+    fn a_digit_run_ends_at_the_first_byte_that_is_no_digit() {
+        for text in [
+            "",
+            "7",
+            "0123456789",
+            "12345678",
+            "123456789012345678901,",
+            "12a4",
+        ] {
+            for c in 0u8..=255 {
+                let mut bytes = text.as_bytes().to_vec();
+                bytes.push(c);
+                bytes.extend_from_slice(b"99999999");
+                let expected = bytes.iter().take_while(|c| c.is_ascii_digit()).count();
+                assert_eq!(digit_run(&bytes), expected, "{bytes:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_recorders_messages_give_serdes_values_bit_for_bit() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for k in 0..20_000u64 {
+            let r = next();
+            // Values of every magnitude, sign and representation (integers too).
+            let v = |r: u64| match r % 5 {
+                0 => (r as i64 as f64) * 1e-15,
+                1 => ((r >> 11) as f64) / 7.0 - 3e5,
+                2 => f64::from_bits(r >> 2) % 1e6,
+                3 => -((r % 1000) as f64),
+                _ => (r % 97) as f64 * 0.01 - 0.0,
+            };
+            let m = MagneticField::new(
+                Timestamp::from_ns(k * 5_000_000),
+                (k % 11 + 1) as u8,
+                (k % 65_536) as u16,
+                [v(r), v(next()), v(next())],
+                [r as i32, -(k as i32), 0],
+            );
+            let json = serde_json::to_string(&m).unwrap();
+            let fast = magnetic_axes(json.as_bytes());
+            assert!(recorder_axes(json.as_bytes()).is_some(), "{json}");
+            assert_eq!(bits(scanned_axes(json.as_bytes())), bits(fast), "{json}");
+            assert_eq!(bits(fast), bits(by_serde(&json)), "{json}");
+            assert_eq!(fast.unwrap(), [m.x, m.y, m.z]);
+        }
+    }
+
+    #[test]
+    fn other_shapes_are_left_to_serde_and_nothing_invalid_is_accepted() {
+        // Read by the scanner, as serde reads them.
+        for json in [
+            r#"{"x":1,"y":-0,"z":2.5e-3}"#,
+            r#" { "z" : 1E+2 , "q" : [ ] , "y" : 0.1 , "x" : {"a":[1,[2]]} } "#,
+            r#"{"a":{},"x":-0.0,"y":12345678901234567890123,"z":1}"#,
+            // The recorder's shape with a fraction where it writes integers.
+            r#"{"timestamp":{"sec":1,"nsec":0.5},"element":1,"counter":1e2,"x":1.0,"y":2.0,"z":3.0,"norm":4.0,"raw":[1,-2,3]}"#,
+        ] {
+            let fast = magnetic_axes(json.as_bytes());
+            assert_eq!(bits(fast), bits(by_serde(json)), "{json}");
+        }
+        // Not valid JSON, or not a field: refused, as serde refuses them.
+        for json in [
+            "",
+            "{",
+            r#"{"x":1,"y":2}"#,
+            r#"{"x":1,"y":2,"z":3,"x":4}"#,
+            r#"{"x":1,"y":2,"z":3}x"#,
+            r#"{"x":01,"y":2,"z":3}"#,
+            r#"{"x":1.,"y":2,"z":3}"#,
+            r#"{"x":1,"y":2,"z":3,}"#,
+            r#"{"x":"1","y":2,"z":3}"#,
+            r#"{"x":1,"y":2,"z":3,"raw":[1,2,]}"#,
+            r#"{"x":NaN,"y":2,"z":3}"#,
+            r#"{"timestamp":{"sec":01,"nsec":0},"element":1,"counter":1,"x":1.0,"y":2.0,"z":3.0,"norm":4.0,"raw":[1,2,3]}"#,
+            r#"{"timestamp":{"sec":1,"nsec":0},"element":1,"counter":1,"x":1.0,"y":2.0,"z":3.0,"norm":4.0,"raw":[1,2,-]}"#,
+        ] {
+            assert_eq!(magnetic_axes(json.as_bytes()), None, "{json}");
+            assert_eq!(by_serde(json), None, "{json}");
+        }
+        // Valid, but of a shape left to serde: None here, serde's value there.
+        for json in [
+            r#"{"x":1,"y":2,"z":3,"frame":"a"}"#,
+            r#"{"\u0078":1,"y":2,"z":3}"#,
+            r#"{"x":1,"y":2,"z":3,"ok":true,"n":null}"#,
+            // serde reads a struct from an array of its fields too.
+            r#"[1,2,3]"#,
+        ] {
+            assert_eq!(magnetic_axes(json.as_bytes()), None, "{json}");
+            assert!(by_serde(json).is_some(), "{json}");
+        }
+    }
+}

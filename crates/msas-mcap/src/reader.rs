@@ -374,6 +374,9 @@ fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>> {
 pub struct RawMessage<'a> {
     /// Topic it was read from.
     pub topic: &'a Arc<str>,
+    /// Its channel's id in the file: a cheaper key than the topic for a reader that looks
+    /// each message up (ids are the file's own, so not comparable across recordings).
+    pub channel_id: u16,
     /// Log time, ns.
     pub log_time_ns: u64,
     /// Publish time, ns.
@@ -473,6 +476,7 @@ impl RawMessages {
         let (channel, log_time_ns, publish_time_ns) = self.header;
         Ok(Some(RawMessage {
             topic: self.topics_by_channel.get(&channel).unwrap_or(&NO_TOPIC),
+            channel_id: channel,
             log_time_ns,
             publish_time_ns,
             data: &self.message,
