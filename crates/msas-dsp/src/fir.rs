@@ -6,8 +6,6 @@
 //! input sample at its centre: what a tracker needs, where a delay of 50 ms at 20 m/s is a
 //! metre.
 
-use std::collections::VecDeque;
-
 use crate::FilterError;
 
 /// The taps of a low-pass FIR filter of `numtaps` (odd) with its −6 dB edge at `cutoff_hz`,
@@ -68,9 +66,14 @@ pub fn lfilter_fir(taps: &[f64], x: &[f64]) -> Vec<f64> {
 /// [`delay`](Self::delay) samples before the newest.
 #[derive(Debug, Clone)]
 pub struct FirDecimator {
-    taps: Vec<f64>,
+    /// The taps, last first: the oldest input of the window meets the last tap.
+    reversed: Vec<f64>,
     factor: usize,
-    window: VecDeque<[f64; 3]>,
+    /// Per axis, the window twice over (each input written at `next` and `next + taps`), so
+    /// that the last `taps` inputs are always one contiguous slice.
+    ring: [Vec<f64>; 3],
+    next: usize,
+    filled: usize,
     since_output: usize,
 }
 
@@ -79,33 +82,43 @@ impl FirDecimator {
     /// inputs (at least 1).
     pub fn new(taps: Vec<f64>, factor: usize) -> Self {
         let len = taps.len();
+        let mut reversed = taps;
+        reversed.reverse();
         FirDecimator {
-            taps,
+            reversed,
             factor: factor.max(1),
-            window: VecDeque::with_capacity(len),
+            ring: std::array::from_fn(|_| vec![0.0; 2 * len]),
+            next: 0,
+            filled: 0,
             since_output: 0,
         }
     }
 
     /// How many samples behind the newest input an output lies.
     pub fn delay(&self) -> usize {
-        self.taps.len() / 2
+        self.reversed.len() / 2
     }
 
     /// Forgets the inputs so far (after a gap in the stream).
     pub fn reset(&mut self) {
-        self.window.clear();
+        self.filled = 0;
         self.since_output = 0;
     }
 
     /// Takes one input; gives the filtered value at [`delay`](Self::delay) samples back when
     /// the window is full and this is an output sample.
     pub fn push(&mut self, x: [f64; 3]) -> Option<[f64; 3]> {
-        if self.window.len() == self.taps.len() {
-            self.window.pop_front();
+        let len = self.reversed.len();
+        if len == 0 {
+            return None;
         }
-        self.window.push_back(x);
-        if self.window.len() < self.taps.len() {
+        for (ring, v) in self.ring.iter_mut().zip(x) {
+            ring[self.next] = v;
+            ring[self.next + len] = v;
+        }
+        self.next = (self.next + 1) % len;
+        self.filled = (self.filled + 1).min(len);
+        if self.filled < len {
             return None;
         }
         self.since_output += 1;
@@ -113,15 +126,27 @@ impl FirDecimator {
             return None;
         }
         self.since_output = 0;
-        let mut out = [0.0; 3];
-        // The oldest input meets the last tap: y[n] = Σ h[k] x[n − k].
-        for (h, v) in self.taps.iter().rev().zip(&self.window) {
-            for i in 0..3 {
-                out[i] += h * v[i];
-            }
-        }
-        Some(out)
+        // y[n] = Σ h[k] x[n − k], over the window oldest first.
+        let window = self.next..self.next + len;
+        Some(std::array::from_fn(|axis| {
+            dot(&self.reversed, &self.ring[axis][window.clone()])
+        }))
     }
+}
+
+/// Σ a[i] b[i] in four interleaved sums, which the processor adds side by side (one running
+/// sum waits for each addition before the next) and the compiler can put in vector lanes.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut sums = [0.0; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (a_rest, b_rest) = (a4.remainder(), b4.remainder());
+    for (x, y) in a4.zip(b4) {
+        for i in 0..4 {
+            sums[i] += x[i] * y[i];
+        }
+    }
+    let rest: f64 = a_rest.iter().zip(b_rest).map(|(x, y)| x * y).sum();
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + rest
 }
 
 #[cfg(test)]
@@ -152,6 +177,38 @@ mod tests {
         // 1.5 Hz passes at 0.99+, 16.7 Hz at 20 µT comes through below 0.05 µT.
         assert!(worst < 0.06, "worst {worst}");
         assert_eq!(outputs, (2000 - 100) / 5);
+    }
+
+    #[test]
+    fn the_stream_gives_the_direct_convolution_after_a_reset_too() {
+        // Taps of any length and shape, also those the four sums do not divide.
+        for numtaps in [1usize, 3, 5, 8, 101] {
+            let taps: Vec<f64> = (0..numtaps)
+                .map(|k| ((k * 7 + 3) % 11) as f64 - 4.5)
+                .collect();
+            let x: Vec<f64> = (0..400).map(|n| (n as f64 * 0.37).sin() * 50.0).collect();
+            let direct = lfilter_fir(&taps, &x);
+            let mut f = FirDecimator::new(taps.clone(), 1);
+            // A first stretch, forgotten at the reset.
+            for v in &x[..numtaps + 10] {
+                f.push([*v * 3.0, 1.0, 2.0]);
+            }
+            f.reset();
+            for (n, v) in x.iter().enumerate() {
+                let out = f.push([*v, -*v, 0.0]);
+                if n + 1 < numtaps {
+                    assert_eq!(out, None);
+                    continue;
+                }
+                let out = out.unwrap();
+                assert!(
+                    (out[0] - direct[n]).abs() < 1e-9 * (1.0 + direct[n].abs()),
+                    "{n}"
+                );
+                assert_eq!(out[1], -out[0]);
+                assert_eq!(out[2], 0.0);
+            }
+        }
     }
 
     #[test]
