@@ -2,8 +2,6 @@
 //! analysis makes: a time window, the calibration applied, and what each sensor delivered of
 //! it, so that a sensor that fell silent is a warning rather than a hole in a result.
 
-use std::collections::HashMap;
-
 use msas_mcap::Recording;
 
 use super::calfile::{CalibrationFile, SensorCalibration};
@@ -79,6 +77,75 @@ impl Coverage {
     }
 }
 
+/// The magnetometers' messages of a raw pass decoded: each message of a sensor's topic to
+/// that sensor's number and its calibrated field; messages of other topics are the caller's.
+/// Looks each message up by its channel (a table filled as channels first appear), not by
+/// its topic's name.
+#[derive(Debug)]
+pub struct SampleDecoder {
+    topics: Vec<String>,
+    cal: Vec<Option<SensorCalibration>>,
+    /// Per channel id: not seen yet (`None`), or the sensor it carries (`Some(None)`: none).
+    by_channel: Vec<Option<Option<usize>>>,
+}
+
+impl SampleDecoder {
+    /// A decoder for `sensors` (numbered in that order), with `calibration` applied.
+    pub fn new(sensors: &[SensorId], calibration: Option<&CalibrationFile>) -> Self {
+        SampleDecoder {
+            topics: sensors.iter().map(|s| s.topic()).collect(),
+            cal: (sensors.iter())
+                .map(|s| calibration.map(|c| c.sensor(*s)))
+                .collect(),
+            by_channel: Vec::new(),
+        }
+    }
+
+    /// The sensors' topics, in their order.
+    pub fn topics(&self) -> &[String] {
+        &self.topics
+    }
+
+    /// The sensor whose sample `m` is, `None` for a message of another topic.
+    pub fn sensor_of(&mut self, m: &msas_mcap::RawMessage<'_>) -> Option<usize> {
+        let id = usize::from(m.channel_id);
+        if id >= self.by_channel.len() {
+            self.by_channel.resize(id + 1, None);
+        }
+        *self.by_channel[id]
+            .get_or_insert_with(|| self.topics.iter().position(|t| **t == **m.topic))
+    }
+
+    /// Sensor `sensor`'s field in `m`, µT, calibrated.
+    pub fn field(
+        &self,
+        path: &std::path::Path,
+        sensor: usize,
+        m: &msas_mcap::RawMessage<'_>,
+    ) -> Result<[f64; 3]> {
+        // The recorder's messages read by the scanner of their shape; anything else (and
+        // every error) by serde.
+        let b = match msas_mcap::messages::magnetic_axes(m.data) {
+            Some(b) => b,
+            None => {
+                let f: FieldOnly = serde_json::from_slice(m.data).map_err(|e| {
+                    Error::Data(format!(
+                        "{}: message on {} at {} ns: {e}",
+                        path.display(),
+                        m.topic,
+                        m.log_time_ns
+                    ))
+                })?;
+                [f.x, f.y, f.z]
+            }
+        };
+        Ok(match self.cal.get(sensor) {
+            Some(Some(c)) => c.apply(b),
+            _ => b,
+        })
+    }
+}
+
 /// One pass over the samples of `pass.sensors` in time order: `visit(sensor index, log time
 /// ns, field µT)` with the calibration applied. `progress` gets the number of messages read
 /// so far. The chunks are decompressed once, whatever the number of sensors.
@@ -88,18 +155,8 @@ pub fn for_each_sample(
     progress: &mut dyn FnMut(u64),
     visit: &mut dyn FnMut(usize, u64, [f64; 3]),
 ) -> Result<Coverage> {
-    let topics: Vec<String> = pass.sensors.iter().map(|s| s.topic()).collect();
-    let index: HashMap<&str, usize> = topics
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (t.as_str(), i))
-        .collect();
-    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
-    let cal: Vec<Option<SensorCalibration>> = pass
-        .sensors
-        .iter()
-        .map(|s| pass.calibration.map(|c| c.sensor(*s)))
-        .collect();
+    let mut decoder = SampleDecoder::new(pass.sensors, pass.calibration);
+    let refs: Vec<&str> = decoder.topics().iter().map(String::as_str).collect();
     let (from, to) = match pass.window_ns {
         Some(w) => w,
         None => recording
@@ -108,16 +165,13 @@ pub fn for_each_sample(
     };
     let mut samples = vec![0u64; pass.sensors.len()];
     let mut read = 0u64;
-    for message in recording.messages_between::<FieldOnly>(&refs, from, to)? {
-        let m = message?;
-        let Some(&i) = index.get(&*m.topic) else {
+    let path = recording.path();
+    let mut messages = recording.raw_messages_between(&refs, from, to)?;
+    while let Some(m) = messages.next_raw()? {
+        let Some(i) = decoder.sensor_of(&m) else {
             return Err(Error::Data(format!("unexpected topic {}", m.topic)));
         };
-        let mut b = [m.message.x, m.message.y, m.message.z];
-        if let Some(c) = &cal[i] {
-            b = c.apply(b);
-        }
-        visit(i, m.log_time_ns, b);
+        visit(i, m.log_time_ns, decoder.field(path, i, &m)?);
         samples[i] += 1;
         read += 1;
         if read.is_multiple_of(65_536) {

@@ -24,7 +24,8 @@ use super::Network;
 use crate::core::calfile::CalibrationFile;
 use crate::core::kinds::SensorId;
 use crate::core::output::OutputDir;
-use crate::core::samples::{for_each_sample, open_recording, require_magnetometers, Pass};
+use crate::core::samples::{open_recording, require_magnetometers, SampleDecoder};
+use crate::core::spill::SpillQueue;
 use crate::error::{Error, Result};
 use msas_table::Array as _;
 pub use msas_track::map::{
@@ -186,6 +187,7 @@ pub fn place_recording(
     tracks_name: &str,
     path: &std::path::Path,
     calibration: Option<&CalibrationFile>,
+    scratch_dir: &std::path::Path,
     emit: &mut dyn FnMut(&PlacedSample),
 ) -> Result<PlacedRun> {
     let mut recording = open_recording(path)?;
@@ -195,7 +197,28 @@ pub fn place_recording(
     // the norm, each norm dated by its filter's centre.
     let array = recording.array_config()?.unwrap_or_default();
     let mut field = FieldFilter::new(here.len(), &array, 1)?;
-    let motion = Motion::read(&recording)?;
+    // One pass over the motion's topics and the magnetometers' (each chunk decompressed
+    // once): the filtered norms wait in a queue until the whole run's GNSS has placed it.
+    let mut decoder = SampleDecoder::new(&here, calibration);
+    let mut topics = decoder.topics().to_vec();
+    topics.extend(Motion::topics(&recording));
+    let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
+    let mut motion = Motion::default();
+    let mut norms = SpillQueue::new(scratch_dir);
+    let mut messages = recording.raw_messages(&refs)?;
+    while let Some(m) = messages.next_raw()? {
+        match decoder.sensor_of(&m) {
+            Some(i) => {
+                let b = decoder.field(path, i, &m)?;
+                if let Some((t, norm)) = field.push(i, m.log_time_ns, b) {
+                    // At most a few dozen sensors: their numbers fit.
+                    norms.push((t, i as u16, norm))?;
+                }
+            }
+            None => motion.take(path, &m)?,
+        }
+    }
+    drop(messages);
     // A run none of whose fixes lies on the network is not a survey of it: refused, rather
     // than placed on the nearest track it never drove.
     let on_network = (motion.fixes.iter())
@@ -210,17 +233,7 @@ pub fn place_recording(
         )));
     }
     let timeline = Timeline::new(network, &motion, GNSS_SIGMA_M);
-    let pass = Pass {
-        sensors: &here,
-        window_ns: None,
-        calibration,
-        // The coverage is not asked for.
-        period_ns: 0,
-    };
-    for_each_sample(&recording, &pass, &mut |_| {}, &mut |i, t, b| {
-        let Some((t, norm)) = field.push(i, t, b) else {
-            return;
-        };
+    norms.drain(&mut |(t, i, norm)| {
         let Some(at) = timeline.at(t) else {
             return;
         };
@@ -228,7 +241,7 @@ pub fn place_recording(
             track: at.track,
             along_m: at.along_m,
             direction: at.dir,
-            sensor: here[i],
+            sensor: here[usize::from(i)],
             norm_ut: norm,
             log_time_ns: t,
             imu_sigma_m: timeline.imu_sigma_m(t),
@@ -341,9 +354,15 @@ struct Pending {
 struct MapBuilder<'a> {
     layout: &'a Layout,
     pending: Mutex<Pending>,
+    /// Where scratch files go: beside the map.
+    scratch_dir: PathBuf,
 }
 
 impl<'a> MapBuilder<'a> {
+    fn scratch_dir(&self) -> &std::path::Path {
+        &self.scratch_dir
+    }
+
     fn new(layout: &'a Layout, output: &std::path::Path) -> Result<Self> {
         let scratch_dir = match output.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -354,6 +373,7 @@ impl<'a> MapBuilder<'a> {
         let tracks = layout.cells.len();
         Ok(MapBuilder {
             layout,
+            scratch_dir: scratch_dir.clone(),
             pending: Mutex::new(Pending {
                 profiles: vec![Vec::new(); tracks],
                 bridges: vec![Vec::new(); tracks],
@@ -697,6 +717,7 @@ pub fn build_map(
             &tracks_name,
             path,
             calibration.as_ref(),
+            builder.scratch_dir(),
             &mut |p| collector.add(&layout, p),
         )?;
         builder.add_run(k, collector, &run)?;

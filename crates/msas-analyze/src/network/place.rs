@@ -210,31 +210,39 @@ fn place_one(
     // The sensors' names, made once each.
     let mut keys: Vec<(crate::core::kinds::SensorId, String)> = Vec::new();
     let mut failed: Option<msas_table::Error> = None;
-    let run = place_recording(network, tracks_name, path, calibration, &mut |p| {
-        if failed.is_some() {
-            return;
-        }
-        let key = match keys.iter().position(|(s, _)| *s == p.sensor) {
-            Some(i) => i,
-            None => {
-                keys.push((p.sensor, p.sensor.key()));
-                keys.len() - 1
+    let scratch = staged.path().to_path_buf();
+    let run = place_recording(
+        network,
+        tracks_name,
+        path,
+        calibration,
+        &scratch,
+        &mut |p| {
+            if failed.is_some() {
+                return;
             }
-        };
-        let row = [
-            Value::Str(&network.tracks[p.track].id),
-            Value::F64(p.along_m),
-            Value::I64(if p.direction > 0.0 { 1 } else { -1 }),
-            Value::Str(&keys[key].1),
-            Value::F64(p.norm_ut),
-            Value::I64(p.log_time_ns as i64),
-            Value::I64(cells[p.track]),
-            Value::OptF64(p.imu_sigma_m),
-        ];
-        if let Err(e) = table.append(&row) {
-            failed = Some(e);
-        }
-    })?;
+            let key = match keys.iter().position(|(s, _)| *s == p.sensor) {
+                Some(i) => i,
+                None => {
+                    keys.push((p.sensor, p.sensor.key()));
+                    keys.len() - 1
+                }
+            };
+            let row = [
+                Value::Str(&network.tracks[p.track].id),
+                Value::F64(p.along_m),
+                Value::I64(if p.direction > 0.0 { 1 } else { -1 }),
+                Value::Str(&keys[key].1),
+                Value::F64(p.norm_ut),
+                Value::I64(p.log_time_ns as i64),
+                Value::I64(cells[p.track]),
+                Value::OptF64(p.imu_sigma_m),
+            ];
+            if let Err(e) = table.append(&row) {
+                failed = Some(e);
+            }
+        },
+    )?;
     if let Some(e) = failed {
         return Err(table_error(e));
     }

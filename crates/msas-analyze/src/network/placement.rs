@@ -6,8 +6,9 @@
 //! distance travelled (GNSS speed, or across a long gap such as a tunnel the IMU's speed, its
 //! drift a line fitted to the GNSS speeds either side), with how far each place may be off.
 
-use msas_mcap::messages::{GnssVelocity, Imu, LocationFix};
+use msas_mcap::messages::{GnssVelocity, LocationFix, Vector3};
 use msas_mcap::topics::{sensor_topic, SensorKind, GNSS_FIX, GNSS_VELOCITY};
+use msas_mcap::RawMessage;
 use msas_mcap::Recording;
 
 use super::{Network, Place, STANDARD_GRAVITY_MPS2};
@@ -53,37 +54,56 @@ pub struct Motion {
     pub accel: Vec<(u64, f64)>,
 }
 
+/// The part of a `msas.Imu` message the placement needs; the rest is skipped while parsing.
+#[derive(Debug, serde::Deserialize)]
+struct AccelOnly {
+    accel: Vector3,
+}
+
 impl Motion {
-    /// Reads `/gnss/fix`, `/gnss/velocity` and the IMU element's `imu` topic in one pass.
+    /// The topics a [`Motion`] is read from: `/gnss/fix`, `/gnss/velocity` and the first IMU
+    /// element's `imu`.
+    pub fn topics(recording: &Recording) -> Vec<String> {
+        let mut topics = vec![GNSS_FIX.to_owned(), GNSS_VELOCITY.to_owned()];
+        topics.extend(
+            (recording.elements(SensorKind::Imu).into_iter())
+                .take(1)
+                .map(|e| sensor_topic(e, SensorKind::Imu)),
+        );
+        topics
+    }
+
+    /// Reads those topics in one pass.
     pub fn read(recording: &Recording) -> Result<Self> {
-        let imu_topics: Vec<String> = recording
-            .elements(SensorKind::Imu)
-            .into_iter()
-            .take(1)
-            .map(|e| sensor_topic(e, SensorKind::Imu))
-            .collect();
-        let mut topics = vec![GNSS_FIX, GNSS_VELOCITY];
-        topics.extend(imu_topics.iter().map(String::as_str));
+        let topics = Motion::topics(recording);
+        let refs: Vec<&str> = topics.iter().map(String::as_str).collect();
         let mut out = Motion::default();
-        let mut messages = recording.raw_messages(&topics)?;
+        let mut messages = recording.raw_messages(&refs)?;
         let path = recording.path().to_path_buf();
         while let Some(m) = messages.next_raw()? {
-            match &**m.topic {
-                GNSS_FIX => {
-                    let f: LocationFix = decode(&path, &m)?;
-                    out.fixes.push((m.log_time_ns, LatLon::from(&f)));
-                }
-                GNSS_VELOCITY => {
-                    let v: GnssVelocity = decode(&path, &m)?;
-                    out.speeds.push((m.log_time_ns, v.speed_mps));
-                }
-                _ => {
-                    let imu: Imu = decode(&path, &m)?;
-                    out.accel.push((m.log_time_ns, imu.accel.x));
-                }
-            }
+            out.take(&path, &m)?;
         }
         Ok(out)
+    }
+
+    /// Takes one message of [`Motion::topics`] (a message of any other topic is taken for
+    /// the IMU's, so the caller sorts them first).
+    pub fn take(&mut self, path: &std::path::Path, m: &RawMessage<'_>) -> Result<()> {
+        match &**m.topic {
+            GNSS_FIX => {
+                let f: LocationFix = decode(path, m)?;
+                self.fixes.push((m.log_time_ns, LatLon::from(&f)));
+            }
+            GNSS_VELOCITY => {
+                let v: GnssVelocity = decode(path, m)?;
+                self.speeds.push((m.log_time_ns, v.speed_mps));
+            }
+            _ => {
+                let imu: AccelOnly = decode(path, m)?;
+                self.accel.push((m.log_time_ns, imu.accel.x));
+            }
+        }
+        Ok(())
     }
 
     /// GNSS speed at `t`, linearly interpolated (the nearest outside the fixes).

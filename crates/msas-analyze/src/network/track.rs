@@ -437,9 +437,17 @@ impl Reader {
                     let Some(&k) = self.slot.get(topic) else {
                         continue;
                     };
-                    let f: FieldOnly = decode(path, &m)?;
+                    // The recorder's messages by the scanner of their shape, the rest
+                    // (and every error) by serde.
+                    let b = match msas_mcap::messages::magnetic_axes(m.data) {
+                        Some(b) => b,
+                        None => {
+                            let f: FieldOnly = decode(path, &m)?;
+                            [f.x, f.y, f.z]
+                        }
+                    };
                     let Some((centre_ns, Input::Norm { norm_ut, .. })) =
-                        self.front.push(k, m.log_time_ns, [f.x, f.y, f.z])
+                        self.front.push(k, m.log_time_ns, b)
                     else {
                         continue;
                     };
