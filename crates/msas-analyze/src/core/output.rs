@@ -120,6 +120,27 @@ impl OutputDir {
         Ok(written)
     }
 }
+
+/// Each recording's [`recording_name`], in order; two recordings that would share a partition
+/// are an error naming both.
+pub fn partition_names(paths: &[PathBuf]) -> Result<Vec<String>> {
+    let mut seen: std::collections::HashMap<String, &Path> = std::collections::HashMap::new();
+    paths
+        .iter()
+        .map(|path| {
+            let name = recording_name(path)?;
+            if let Some(other) = seen.insert(name.clone(), path) {
+                return Err(Error::Input(format!(
+                    "{} and {} would both be recording={name}: rename one",
+                    other.display(),
+                    path.display()
+                )));
+            }
+            Ok(name)
+        })
+        .collect()
+}
+
 /// The name a recording goes by in a dataset (its partition) and in a report: its file name
 /// without `.mcap`, checked to be a plain name.
 pub fn recording_name(path: &Path) -> Result<String> {

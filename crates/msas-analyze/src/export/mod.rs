@@ -97,17 +97,9 @@ pub fn run(options: &ExportOptions, progress: &mut dyn FnMut(u64, u64)) -> Resul
     // Open every recording first: a bad one (or two with one name) stops the export before
     // anything is written.
     let mut plans = Vec::new();
-    let mut names: HashMap<String, PathBuf> = HashMap::new();
+    let names = crate::core::output::partition_names(&options.recordings)?;
     let mut warnings = Vec::new();
-    for path in &options.recordings {
-        let name = crate::core::output::recording_name(path)?;
-        if let Some(other) = names.insert(name.clone(), path.clone()) {
-            return Err(Error::Input(format!(
-                "{} and {} would both be recording={name}: rename one",
-                other.display(),
-                path.display()
-            )));
-        }
+    for (path, name) in options.recordings.iter().zip(names) {
         let recording = open_recording(path)?;
         let mut topics = Vec::new();
         for info in recording.topics() {

@@ -11,7 +11,6 @@
 //! two partitions are written beside the dataset and replace their namesakes as a whole once
 //! both are complete, as `export` does: an interrupted `place` leaves what was there.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -116,17 +115,9 @@ pub fn run(
     };
     // Every recording opened and its name and partitions checked before anything is
     // placed: a bad one (or two with one name) stops `place` before it writes.
-    let mut names: HashMap<String, PathBuf> = HashMap::new();
+    let names = crate::core::output::partition_names(&options.recordings)?;
     let mut plans = Vec::new();
-    for path in &options.recordings {
-        let name = crate::core::output::recording_name(path)?;
-        if let Some(other) = names.insert(name.clone(), path.clone()) {
-            return Err(Error::Input(format!(
-                "{} and {} would both be recording={name}: rename one",
-                other.display(),
-                path.display()
-            )));
-        }
+    for (path, name) in options.recordings.iter().zip(names) {
         let recording = open_recording(path)?;
         let sensors = require_magnetometers(&recording, path)?;
         if let (Some(c), Some(p)) = (&calibration, &options.calibration) {
