@@ -88,9 +88,9 @@ def listening_sockets(port: int) -> list:
     return [line.split()[3] for line in listening.splitlines() if line.split()[3].endswith(f":{port}")]
 
 
-def client(port: int, seconds: float, mode: str, topics: list) -> subprocess.Popen:
+def client(port: int, seconds: float, mode: str, topics: list, keep: list = ()) -> subprocess.Popen:
     return subprocess.Popen(
         ["node", str(NODE_DIR / "foxglove_live_client.mjs"), f"ws://127.0.0.1:{port}",
-         ",".join(topics), str(seconds), mode],
+         ",".join(topics), str(seconds), mode, *([",".join(keep)] if keep else [])],
         cwd=NODE_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )

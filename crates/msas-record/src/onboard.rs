@@ -140,6 +140,10 @@ pub struct OnBoard {
     topics: BTreeMap<String, usize>,
     imu_topic: Option<String>,
     started: Option<Instant>,
+    /// Recording live: an instant and the host's Unix time then, ns, which date an
+    /// estimate's publish time (the host time at which the recorder had the newest sample it
+    /// rests on).
+    clock: Option<(Instant, u64)>,
     first_ns: Option<u64>,
     report: OnBoardReport,
     latencies_ms: Vec<f32>,
@@ -214,6 +218,7 @@ impl OnBoard {
             topics,
             imu_topic,
             started: None,
+            clock: (!wait).then(|| (Instant::now(), unix_now_ns())),
             first_ns: None,
             report: OnBoardReport::default(),
             latencies_ms: Vec::new(),
@@ -259,20 +264,29 @@ impl OnBoard {
         }
     }
 
-    /// The estimates made so far, with their latency now.
-    fn take_rows(&mut self) -> Vec<Row> {
+    /// The estimates made so far, each with its publish time (live: the host time at which
+    /// the recorder had the newest sample it rests on; converting a file: its log time, as
+    /// every message's), and their latency now.
+    fn take_rows(&mut self) -> Vec<(Row, u64)> {
         let now = Instant::now();
         let mut rows = Vec::new();
         while let Ok((row, arrived)) = self.rows.try_recv() {
             let ms = now.saturating_duration_since(arrived).as_secs_f64() * 1e3;
             self.latencies_ms.push(ms as f32);
-            rows.push(row);
+            let publish_ns = match self.clock {
+                Some((instant, unix_ns)) => {
+                    let since = arrived.saturating_duration_since(instant).as_nanos();
+                    unix_ns.saturating_add(u64::try_from(since).unwrap_or(u64::MAX))
+                }
+                None => row_messages(&row).0,
+            };
+            rows.push((row, publish_ns));
         }
         rows
     }
 
     /// Stops the tracker once it has taken every sample offered, and gives its last rows.
-    fn stop(&mut self) -> Vec<Row> {
+    fn stop(&mut self) -> Vec<(Row, u64)> {
         self.sender = None;
         let busy = match self.thread.take().map(JoinHandle::join) {
             Some(Ok(Ok((busy, late_fixes)))) => {
@@ -390,6 +404,13 @@ fn run(
     Ok((busy, tracker.counts().late_fixes))
 }
 
+/// The host's Unix time, ns (0 before 1970).
+fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 #[derive(Deserialize)]
 struct ImuOnly {
     accel: Vector3,
@@ -457,7 +478,7 @@ impl<S: MessageSink> TrackingSink<S> {
         }
     }
 
-    fn write_rows(&mut self, rows: Vec<Row>) -> msas_mcap::Result<()> {
+    fn write_rows(&mut self, rows: Vec<(Row, u64)>) -> msas_mcap::Result<()> {
         let Some(onboard) = self.onboard.clone() else {
             return Ok(());
         };
@@ -477,10 +498,10 @@ impl<S: MessageSink> TrackingSink<S> {
             }
         };
         let mut onboard = onboard.borrow_mut();
-        for row in rows {
+        for (row, publish_ns) in rows {
             let (t_ns, location, track_estimate) = row_messages(&row);
-            self.inner.write(fix, t_ns, t_ns, &location)?;
-            self.inner.write(estimate, t_ns, t_ns, &track_estimate)?;
+            self.inner.write(fix, t_ns, publish_ns, &location)?;
+            self.inner.write(estimate, t_ns, publish_ns, &track_estimate)?;
             onboard.report.rows += 1;
             let first_ns = onboard.first_ns.unwrap_or(t_ns);
             onboard.report.span_s = t_ns.saturating_sub(first_ns) as f64 / 1e9;
