@@ -262,27 +262,20 @@ struct RunCells {
     count: Vec<u32>,
 }
 
-/// One run's placed samples summed per track, cell and map sensor.
+/// One run's placed samples summed per track, cell and map sensor: only for the tracks it
+/// passed (a run covers a few of a large network's tracks), so that what a run in flight
+/// holds is its own length's, not the network's.
 struct RunCollector {
-    run: Vec<RunCells>,
-    /// Per track and placement step, the largest σ of the run's placement by the IMU.
-    bridged: Vec<Vec<f32>>,
+    /// Per track the run passed, its cells, and per placement step the largest σ of the
+    /// run's placement by the IMU.
+    run: Vec<Option<(RunCells, Vec<f32>)>>,
     placed: u64,
 }
 
 impl RunCollector {
     fn new(layout: &Layout) -> Self {
-        let n_sensors = layout.sensors.len();
         RunCollector {
-            run: (layout.cells.iter())
-                .map(|&c| RunCells {
-                    sum: vec![0.0; c * n_sensors],
-                    count: vec![0; c * n_sensors],
-                })
-                .collect(),
-            bridged: (layout.network.tracks.iter())
-                .map(|t| vec![f32::NAN; (t.length_m() / PLACEMENT_STEP_M).floor() as usize + 1])
-                .collect(),
+            run: (0..layout.cells.len()).map(|_| None).collect(),
             placed: 0,
         }
     }
@@ -293,9 +286,20 @@ impl RunCollector {
         };
         let n_sensors = layout.sensors.len();
         let cell = (p.along_m / CELL_M).round() as usize;
-        let Some(track) = self.run.get_mut(p.track) else {
+        let Some(slot) = self.run.get_mut(p.track) else {
             return;
         };
+        let (track, bridged) = slot.get_or_insert_with(|| {
+            let cells = layout.cells[p.track];
+            let steps = (layout.network.tracks[p.track].length_m() / PLACEMENT_STEP_M).floor();
+            (
+                RunCells {
+                    sum: vec![0.0; cells * n_sensors],
+                    count: vec![0; cells * n_sensors],
+                },
+                vec![f32::NAN; steps as usize + 1],
+            )
+        });
         if cell * n_sensors >= track.sum.len() {
             return;
         }
@@ -305,7 +309,7 @@ impl RunCollector {
         self.placed += 1;
         if sensor == 0 {
             let step = (p.along_m / PLACEMENT_STEP_M).round().max(0.0) as usize;
-            if let (Some(b), Some(g)) = (self.bridged[p.track].get_mut(step), p.imu_sigma_m) {
+            if let (Some(b), Some(g)) = (bridged.get_mut(step), p.imu_sigma_m) {
                 *b = if b.is_nan() {
                     g as f32
                 } else {
@@ -324,30 +328,55 @@ struct TrackSums {
     detail: Vec<f64>,
     detail2: Vec<f64>,
     /// Runs per cell and sensor.
-    runs: Vec<u16>,
-    runs_over: usize,
+    runs: Vec<u32>,
 }
 
-/// Where a run's profiles of one track wait in the scratch file: its cells (from, to) and
-/// their offset.
-type Spilled = (usize, usize, u64);
+/// Where a run's data of one track wait in the scratch file (little-endian f32): the cells
+/// (from, to) its filled profiles cover and their offset (every sensor's over those cells),
+/// and the offsets of its fine structure summed over the PNI sensors (every cell of the
+/// track, NaN where any is missing: what the placement σ aligns) and of its bridged σ (every
+/// placement step).
+#[derive(Debug, Clone, Copy)]
+struct Spilled {
+    lo: usize,
+    hi: usize,
+    profiles: u64,
+    align: u64,
+    bridged: u64,
+}
 
-/// What the runs leave until every run is in: per track, each run's fine structure summed
-/// over the PNI sensors (f32, NaN where any is missing: what the placement σ aligns) and its
-/// bridged σ; each run's filled profiles, every sensor's over the cells it covers, as
-/// little-endian f32 in a scratch file beside the map (removed when dropped), with per track
-/// the cells (from, to) and the offset of each run's.
+/// What the runs leave until every run is in, in a scratch file beside the map (removed
+/// when dropped), so that memory does not grow with the hours mapped: per track, where each
+/// run's data wait ([`Spilled`]).
 ///
 /// Each entry carries its run's number: the runs are taken in that order whichever thread
 /// placed them first, so that a map is the same bit for bit from the same runs.
 struct Pending {
-    profiles: Vec<Vec<(usize, Vec<f32>)>>,
-    bridges: Vec<Vec<(usize, Vec<f32>)>>,
     spilled: Vec<Vec<(usize, Spilled)>>,
     scratch: std::fs::File,
     end: u64,
     runs_over: Vec<usize>,
     runs: Vec<(usize, MapRun)>,
+}
+
+/// Appends `values` to `bytes` as little-endian f32.
+fn put_f32s(bytes: &mut Vec<u8>, values: impl IntoIterator<Item = f32>) {
+    for v in values {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+/// `count` little-endian f32 at `offset` of the scratch file.
+fn read_f32s(scratch: &mut std::fs::File, offset: u64, count: usize) -> Result<Vec<f32>> {
+    let mut bytes = vec![0u8; count * 4];
+    scratch
+        .seek(SeekFrom::Start(offset))
+        .and_then(|_| scratch.read_exact(&mut bytes))
+        .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
+    Ok(bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
 }
 
 /// Builds a map from runs handed to it one at a time (by any number of threads).
@@ -375,8 +404,6 @@ impl<'a> MapBuilder<'a> {
             layout,
             scratch_dir: scratch_dir.clone(),
             pending: Mutex::new(Pending {
-                profiles: vec![Vec::new(); tracks],
-                bridges: vec![Vec::new(); tracks],
                 spilled: vec![Vec::new(); tracks],
                 scratch,
                 end: 0,
@@ -392,7 +419,6 @@ impl<'a> MapBuilder<'a> {
         let n_sensors = layout.sensors.len();
         let RunCollector {
             run: cells_of,
-            mut bridged,
             placed,
         } = collector;
         let mut pending = self
@@ -401,7 +427,10 @@ impl<'a> MapBuilder<'a> {
             .map_err(|_| Error::Data("a map thread failed".into()))?;
         let pending = &mut *pending;
         let mut covered = Vec::new();
-        for (t, cells_run) in cells_of.iter().enumerate() {
+        for (t, passed_track) in cells_of.iter().enumerate() {
+            let Some((cells_run, bridged)) = passed_track else {
+                continue;
+            };
             let n_cells = layout.cells[t];
             let mut any = 0usize;
             let mut align = vec![0f32; n_cells];
@@ -436,21 +465,31 @@ impl<'a> MapBuilder<'a> {
                     .filter(|&c| profile[c].is_finite() && detail[c].is_finite())
                     .count();
                 any = any.max(with);
-                for v in &profile[lo..hi] {
-                    bytes.extend_from_slice(&(*v as f32).to_le_bytes());
-                }
+                put_f32s(&mut bytes, profile[lo..hi].iter().map(|v| *v as f32));
             }
             if any > 0 {
-                // The run's profiles wait on disk until every run is in: where it goes in
-                // the map depends on the others (co-registration).
+                // The run's data wait on disk until every run is in: where it goes in the
+                // map depends on the others (co-registration).
+                let at = pending.end;
+                let align_at = at + bytes.len() as u64;
+                put_f32s(&mut bytes, align);
+                let bridged_at = at + bytes.len() as u64;
+                put_f32s(&mut bytes, bridged.iter().copied());
                 pending
                     .scratch
                     .write_all(&bytes)
                     .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
-                pending.spilled[t].push((k, (lo, hi, pending.end)));
+                pending.spilled[t].push((
+                    k,
+                    Spilled {
+                        lo,
+                        hi,
+                        profiles: at,
+                        align: align_at,
+                        bridged: bridged_at,
+                    },
+                ));
                 pending.end += bytes.len() as u64;
-                pending.profiles[t].push((k, align));
-                pending.bridges[t].push((k, std::mem::take(&mut bridged[t])));
                 pending.runs_over[t] += 1;
                 covered.push((layout.network.tracks[t].id.clone(), any as f64 * CELL_M));
             }
@@ -478,8 +517,6 @@ impl<'a> MapBuilder<'a> {
         let layout = self.layout;
         let n_sensors = layout.sensors.len();
         let Pending {
-            profiles,
-            bridges,
             spilled,
             mut scratch,
             runs_over,
@@ -489,48 +526,41 @@ impl<'a> MapBuilder<'a> {
             .pending
             .into_inner()
             .map_err(|_| Error::Data("a map thread failed".into()))?;
-        fn in_run_order<T>(per_track: Vec<Vec<(usize, T)>>) -> Vec<Vec<T>> {
-            (per_track.into_iter())
-                .map(|mut runs| {
-                    runs.sort_by_key(|(k, _)| *k);
-                    runs.into_iter().map(|(_, v)| v).collect()
-                })
-                .collect()
-        }
-        let (profiles, bridges, spilled) = (
-            in_run_order(profiles),
-            in_run_order(bridges),
-            in_run_order(spilled),
-        );
-        // Per track, each run's shift against the others: what co-registers the runs and
-        // what the placement σ is measured from.
-        let run_shifts: Vec<Vec<Vec<Option<f64>>>> = profiles
-            .iter()
-            .zip(&layout.network.tracks)
-            .map(|(p, track)| run_shifts_m(p, track.length_m()))
-            .collect();
-        let mut sums: Vec<TrackSums> = (layout.cells.iter().zip(&runs_over))
-            .map(|(&c, &runs_over)| TrackSums {
-                mean: vec![0.0; c * n_sensors],
-                detail: vec![0.0; c * n_sensors],
-                detail2: vec![0.0; c * n_sensors],
-                runs: vec![0; c * n_sensors],
-                runs_over,
+        let spilled: Vec<Vec<Spilled>> = (spilled.into_iter())
+            .map(|mut per_run| {
+                per_run.sort_by_key(|(k, _)| *k);
+                per_run.into_iter().map(|(_, v)| v).collect()
             })
             .collect();
-        for (t, acc) in sums.iter_mut().enumerate() {
-            let shifts = co_registration_m(&run_shifts[t]);
+        runs.sort_by_key(|(k, _)| *k);
+        let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
+        let mut out = OutputDir::create(output, existing)?;
+        let mut tracks = Vec::new();
+        // One track at a time: its runs read back, co-registered, averaged and written.
+        for (t, spilled) in spilled.iter().enumerate() {
             let n_cells = layout.cells[t];
-            for (&(lo, hi, offset), shift_m) in spilled[t].iter().zip(&shifts) {
-                let mut bytes = vec![0u8; (hi - lo) * n_sensors * 4];
-                scratch
-                    .seek(SeekFrom::Start(offset))
-                    .and_then(|_| scratch.read_exact(&mut bytes))
-                    .map_err(|e| Error::Data(format!("the map's scratch file: {e}")))?;
-                let values: Vec<f32> = bytes
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect();
+            let length_m = layout.network.tracks[t].length_m();
+            let steps = (length_m / PLACEMENT_STEP_M).floor() as usize + 1;
+            let mut profiles = Vec::with_capacity(spilled.len());
+            let mut bridges = Vec::with_capacity(spilled.len());
+            for sp in spilled {
+                profiles.push(read_f32s(&mut scratch, sp.align, n_cells)?);
+                bridges.push(read_f32s(&mut scratch, sp.bridged, steps)?);
+            }
+            // Each run's shift against the others: what co-registers the runs and what the
+            // placement σ is measured from.
+            let run_shifts = run_shifts_m(&profiles, length_m);
+            drop(profiles);
+            let shifts = co_registration_m(&run_shifts);
+            let mut acc = TrackSums {
+                mean: vec![0.0; n_cells * n_sensors],
+                detail: vec![0.0; n_cells * n_sensors],
+                detail2: vec![0.0; n_cells * n_sensors],
+                runs: vec![0; n_cells * n_sensors],
+            };
+            for (sp, shift_m) in spilled.iter().zip(&shifts) {
+                let (lo, hi) = (sp.lo, sp.hi);
+                let values = read_f32s(&mut scratch, sp.profiles, (hi - lo) * n_sensors)?;
                 for s in 0..n_sensors {
                     let mut profile = vec![f32::NAN; n_cells];
                     profile[lo..hi].copy_from_slice(&values[s * (hi - lo)..(s + 1) * (hi - lo)]);
@@ -547,13 +577,6 @@ impl<'a> MapBuilder<'a> {
                     }
                 }
             }
-        }
-        runs.sort_by_key(|(k, _)| *k);
-        let runs: Vec<MapRun> = runs.into_iter().map(|(_, r)| r).collect();
-        let mut out = OutputDir::create(output, existing)?;
-        let mut tracks = Vec::new();
-        for (t, acc) in sums.iter().enumerate() {
-            let n_cells = layout.cells[t];
             let mut cells = Vec::with_capacity(n_cells * n_sensors);
             for slot in 0..n_cells * n_sensors {
                 let n = f64::from(acc.runs[slot]);
@@ -568,17 +591,14 @@ impl<'a> MapBuilder<'a> {
                     (f64::NAN, f64::NAN)
                 });
             }
-            let placement = placement_sigma_m(
-                &run_shifts[t],
-                &bridges[t],
-                layout.network.tracks[t].length_m(),
-            );
+            drop(acc);
+            let placement = placement_sigma_m(&run_shifts, &bridges, length_m);
             tracks.push(write_track(
                 &mut out,
                 layout,
                 t,
                 &cells,
-                acc.runs_over,
+                runs_over[t],
                 placement,
             )?);
         }
