@@ -24,7 +24,8 @@
 //! segment finds its place in one of eight tables nine times in ten; a chance segment, with
 //! probability 2^-16 per table and entry.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// Samples per segment.
 const DIMS: usize = 32;
@@ -56,6 +57,55 @@ const VERIFIED: usize = 128;
 const MIN_OVERLAP_M: f64 = 100.0;
 /// Hits within this along the track vote for one place, m.
 const VOTE_CELL_M: f64 = 8.0;
+/// A key that more of the map's segments share than this is not looked up: it is a common
+/// shape (a slow swing of the field), which says nothing of the place, and its hits cost a
+/// search more than all the others (at a wrong slow speed the measured signature is
+/// stretched into such swings: on the 314 km region a search over 40 s of bins voted for
+/// 120 000 places, 44 000 with this bound, and took 40 ms to vote, 18 ms with it). An even
+/// spread of the region's 0.3 M segments over the 2^24 keys of a table puts 0.02 in each.
+const MAX_BUCKET: usize = 16;
+
+/// The hasher of the places a query votes for (FxHash's mixing: a rotate, an exclusive or
+/// and a multiply per word). A search hashes a place some hundred thousand times, and
+/// SipHash, the standard maps' default against adversarial keys, took half its time; the
+/// keys here are the map's own places.
+#[derive(Debug, Default, Clone, Copy)]
+struct PlaceHasher(u64);
+
+impl Hasher for PlaceHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_u64(&mut self, word: u64) {
+        self.0 = (self.0.rotate_left(5) ^ word).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_u32(&mut self, word: u32) {
+        self.write_u64(u64::from(word));
+    }
+
+    fn write_i64(&mut self, word: i64) {
+        self.write_u64(word as u64);
+    }
+
+    fn write_i32(&mut self, word: i32) {
+        self.write_u64(u64::from(word as u32));
+    }
+
+    fn write_i8(&mut self, word: i8) {
+        self.write_u64(u64::from(word as u8));
+    }
+}
+
+type PlaceMap<V> = HashMap<(u32, i64, i8, i32), V, BuildHasherDefault<PlaceHasher>>;
+type PlaceSet = HashSet<(u32, i64, i8, i32), BuildHasherDefault<PlaceHasher>>;
 
 /// One segment of the map: where a train is when it has just passed it.
 #[derive(Debug, Clone, Copy)]
@@ -85,13 +135,44 @@ pub(crate) struct Proposal {
 struct Table {
     keys: Vec<u32>,
     order: Vec<u32>,
+    /// Per value of a key's first [`PREFIX_BITS`] bits, where its keys begin in `keys`: a
+    /// lookup reads one or two cache lines instead of the twenty a binary search over the
+    /// whole table misses (on the 314 km region those misses were most of a search's time).
+    starts: Vec<u32>,
 }
 
+/// The bits of a key that [`Table::starts`] goes by.
+const PREFIX_BITS: usize = 16;
+
 impl Table {
+    fn new(keys: Vec<u32>, order: Vec<u32>) -> Self {
+        let shift = BITS - PREFIX_BITS;
+        let mut starts = Vec::with_capacity((1 << PREFIX_BITS) + 1);
+        let mut at = 0usize;
+        for prefix in 0..=(1u32 << PREFIX_BITS) {
+            while at < keys.len() && (keys[at] >> shift) < prefix {
+                at += 1;
+            }
+            starts.push(at as u32);
+        }
+        Table {
+            keys,
+            order,
+            starts,
+        }
+    }
+
     /// The entries under `key`.
     fn get(&self, key: u32) -> &[u32] {
-        let a = self.keys.partition_point(|k| *k < key);
-        let b = a + self.keys[a..].partition_point(|k| *k == key);
+        let prefix = (key >> (BITS - PREFIX_BITS)) as usize;
+        let (Some(&from), Some(&to)) = (self.starts.get(prefix), self.starts.get(prefix + 1))
+        else {
+            return &[];
+        };
+        let (from, to) = (from as usize, to as usize);
+        let keys = &self.keys[from..to];
+        let a = from + keys.partition_point(|k| *k < key);
+        let b = a + self.keys[a..to].partition_point(|k| *k == key);
         &self.order[a..b]
     }
 }
@@ -257,10 +338,10 @@ impl SignatureIndex {
                 .map(|(e, k)| (u64::from(k[t]) << 32) | e as u64)
                 .collect();
             packed.sort_unstable();
-            Table {
-                keys: packed.iter().map(|p| (p >> 32) as u32).collect(),
-                order: packed.iter().map(|p| *p as u32).collect(),
-            }
+            Table::new(
+                packed.iter().map(|p| (p >> 32) as u32).collect(),
+                packed.iter().map(|p| *p as u32).collect(),
+            )
         };
         index.tables = std::thread::scope(|scope| {
             let other = scope.spawn(|| (TABLES / 2..TABLES).map(table).collect::<Vec<_>>());
@@ -326,12 +407,14 @@ impl SignatureIndex {
         // Per place: the query segments that voted (a bit each), the hits, and the sum of
         // their places and speeds.
         type Place = (u32, i64, i8, i32);
-        let mut votes: HashMap<Place, (u64, usize, f64, f64)> = HashMap::new();
+        let mut votes: PlaceMap<(u64, usize, f64, f64)> = PlaceMap::default();
         let span_m = ((DIMS - 1) * STEP_M) as f64;
         let mut path = vec![0.0f64; n];
         let mut grid: Vec<f32> = Vec::new();
         // Per speed tried, the measured signature in metres behind now, smoothed.
         let mut grids: Vec<Vec<f32>> = vec![Vec::new(); speeds_mps.len()];
+        // The places one query segment voted for (one vote each).
+        let mut seen = PlaceSet::default();
         for (si, &v_now) in speeds_mps.iter().enumerate() {
             let band = (v_now.max(1e-3).ln() / BAND_RATIO.ln()).floor() as i32;
             // The path back from the newest bin, for this speed now; where the IMU says the
@@ -374,43 +457,47 @@ impl SignatureIndex {
             }
             grids[si] = smooth(&grid, SMOOTH_M);
             let smoothed = &grids[si];
-            let speed_votes = |since_m: usize, seg: usize, votes: &mut HashMap<_, _>| {
-                // The segment in the order of travel: its first sample furthest behind.
-                let samples = (0..DIMS).rev().map(|i| smoothed[since_m + i * STEP_M]);
-                let Some(z) = normalised(samples) else {
-                    return;
-                };
-                let keys = self.keys(&z);
-                let mut seen: Vec<Place> = Vec::new();
-                for (t, key) in keys.iter().enumerate() {
-                    for &e in self.tables[t].get(*key) {
-                        let e = self.entries[e as usize];
-                        let along = f64::from(e.along_m) + f64::from(e.motion) * since_m as f64;
-                        let place = (
-                            e.track,
-                            (along / VOTE_CELL_M).floor() as i64,
-                            e.motion,
-                            band,
-                        );
-                        if seen.contains(&place) {
+            let speed_votes =
+                |since_m: usize, seg: usize, votes: &mut PlaceMap<_>, seen: &mut PlaceSet| {
+                    // The segment in the order of travel: its first sample furthest behind.
+                    let samples = (0..DIMS).rev().map(|i| smoothed[since_m + i * STEP_M]);
+                    let Some(z) = normalised(samples) else {
+                        return;
+                    };
+                    let keys = self.keys(&z);
+                    seen.clear();
+                    for (t, key) in keys.iter().enumerate() {
+                        let bucket = self.tables[t].get(*key);
+                        if bucket.len() > MAX_BUCKET {
                             continue;
                         }
-                        seen.push(place);
-                        let slot: &mut (u64, usize, f64, f64) =
-                            votes.entry(place).or_insert((0, 0, 0.0, 0.0));
-                        slot.0 |= 1u64 << (seg % 64);
-                        slot.1 += 1;
-                        slot.2 += along;
-                        slot.3 += v_now;
+                        for &e in bucket {
+                            let e = self.entries[e as usize];
+                            let along = f64::from(e.along_m) + f64::from(e.motion) * since_m as f64;
+                            let place = (
+                                e.track,
+                                (along / VOTE_CELL_M).floor() as i64,
+                                e.motion,
+                                band,
+                            );
+                            if !seen.insert(place) {
+                                continue;
+                            }
+                            let slot: &mut (u64, usize, f64, f64) =
+                                votes.entry(place).or_insert((0, 0, 0.0, 0.0));
+                            slot.0 |= 1u64 << (seg % 64);
+                            slot.1 += 1;
+                            slot.2 += along;
+                            slot.3 += v_now;
+                        }
                     }
-                }
-            };
+                };
             let mut since_m = 0;
             let mut seg = 0;
             while since_m + (DIMS - 1) * STEP_M + SMOOTH_M / 2 < smoothed.len()
                 && since_m as f64 <= QUERY_M
             {
-                speed_votes(since_m, seg, &mut votes);
+                speed_votes(since_m, seg, &mut votes, &mut seen);
                 since_m += EVERY_M;
                 seg += 1;
             }
