@@ -110,6 +110,8 @@ impl TrackerConfig {
             ("search.step_m", self.search.step_m),
             ("search.min_speed_mps", self.search.min_speed_mps),
             ("status.locked_sigma_m", self.status.locked_sigma_m),
+            ("status.agree_m", self.status.agree_m),
+            ("status.agree_within_m", self.status.agree_within_m),
             ("status.cluster_m", self.status.cluster_m),
             ("particles.same_place_m", self.particles.same_place_m),
             ("standstill.accel_mps2", self.standstill.accel_mps2),
@@ -216,6 +218,12 @@ impl TrackerConfig {
         }
         if self.status.unsure_rows == 0 {
             return bad("status.unsure_rows", "is 0");
+        }
+        if self.status.agree_searches < 2 {
+            return bad(
+                "status.agree_searches",
+                "is below 2: one search's best match is a chance match as often as not",
+            );
         }
         Ok(())
     }
@@ -490,6 +498,20 @@ pub struct StatusConfig {
     /// A place found by the field alone is taken once it has been plausible over this much
     /// travel, m.
     pub plausible_run_m: f64,
+    /// A place found by the field alone is also taken, plausible by `status.plausible_held`,
+    /// once this many global searches in a row, over the whole network, found their best
+    /// match where the filter holds the train (within `status.agree_within_m`, moving the same
+    /// way within 10 % of its speed) ...
+    pub agree_searches: usize,
+    /// ... over at least this much travel, m, and one of the searches' windows: the first and
+    /// the last compared windows that share no bin, each with every place of the network. A
+    /// chance match is the best of a network for one window, not for the next at the place
+    /// the motion predicts; the true place stays best, though on a map surveyed once it
+    /// matches the decoys' median less well than `status.plausible` asks (on the 314 km
+    /// region, seed 1, at 10 m/s its ratio lay between 0.30 and 0.48 for minutes).
+    pub agree_m: f64,
+    /// See `status.agree_searches`, m.
+    pub agree_within_m: f64,
     /// A held place is let go after this many rows of doubt (1 s) ...
     pub unsure_rows: usize,
     /// ... once the train has also moved this far in doubt, m (a second at 15 m/s). Braking
@@ -511,6 +533,9 @@ impl Default for StatusConfig {
             locked: 0.95,
             locked_sigma_m: 5.0,
             plausible_run_m: 25.0,
+            agree_searches: 3,
+            agree_m: 60.0,
+            agree_within_m: 5.0,
             unsure_rows: 10,
             unsure_m: 15.0,
             named: 0.8,

@@ -1855,6 +1855,11 @@ pub struct Tracker<'m> {
     /// The distance travelled since the place was last sure, m.
     unsure_m: f64,
     plausible_run_m: f64,
+    /// Global searches in a row whose best match lay where the filter holds the train, and
+    /// the odometry at the first of them (`status.agree_searches`).
+    agreeing: Option<(f64, usize)>,
+    /// Those searches confirm the place the filter holds (`status.agree_m`).
+    agreed: bool,
     off_network_fixes: usize,
     used_fixes: usize,
     cur_sum: Vec<f64>,
@@ -1950,6 +1955,8 @@ impl<'m> Tracker<'m> {
             unsure_rows: usize::MAX / 2,
             unsure_m: f64::INFINITY,
             plausible_run_m: 0.0,
+            agreeing: None,
+            agreed: false,
             off_network_fixes: 0,
             used_fixes: 0,
             cur_sum: vec![0.0; n],
@@ -2045,6 +2052,25 @@ impl<'m> Tracker<'m> {
     /// How the particles moved from `t_s` to the start of the bin being closed, where
     /// they stand until its motion step: the terms [`bin_along_m`] places by, summed over
     /// the bins the particles have passed since (those before the newest).
+    /// Whether a global search's best candidate `c` lies where the filter's estimate `e`
+    /// holds the train: within `status.agree_within_m` in the plane, moving the same way
+    /// along its track within 10 % of the speed.
+    fn agrees(&self, e: &Estimate, c: &Particle) -> bool {
+        let (Some(held), Some(found)) = (
+            self.network.tracks.get(e.best),
+            self.network.tracks.get(c.track),
+        ) else {
+            return false;
+        };
+        let (a, b) = (held.point(e.along_m), found.point(c.along_m));
+        let apart_m = (a[0] - b[0]).hypot(a[1] - b[1]);
+        let (v_held, v_found) = (e.dir * e.speed_mps, c.dir * c.speed_mps);
+        apart_m <= self.cfg.status.agree_within_m
+            && v_held.abs() > 0.5
+            && v_held.signum() == v_found.signum()
+            && (v_found.abs() - v_held.abs()).abs() <= 0.1 * v_held.abs()
+    }
+
     fn lag_since(&self, t_s: f64) -> Lag {
         let now_s = self.bin_start as f64 / 1e9;
         let mut lag = Lag {
@@ -2391,6 +2417,8 @@ impl<'m> Tracker<'m> {
                             self.index_s = Some(started.elapsed().as_secs_f64());
                         }
                     }
+                    let held_before =
+                        (!self.filter.particles.is_empty()).then(|| self.filter.estimate());
                     let started = std::time::Instant::now();
                     let fresh = self.filter.search(
                         &self.bins,
@@ -2398,6 +2426,24 @@ impl<'m> Tracker<'m> {
                         self.n_particles / 4,
                         (lo, hi),
                     );
+                    // Whether the network's best match is where the filter holds the train,
+                    // search after search as it moves on.
+                    let agrees = match (&held_before, fresh.first()) {
+                        (Some(e), Some(c)) => self.agrees(e, c),
+                        _ => false,
+                    };
+                    self.agreeing = agrees.then(|| {
+                        let (from, n) = self.agreeing.unwrap_or((self.odometry, 0));
+                        (from, n + 1)
+                    });
+                    let window_m =
+                        (self.cfg.field.window_m).max(v_now.abs() * self.cfg.search.window_s);
+                    // Over a window's travel at least, the first search's window and the
+                    // last's share no bin.
+                    self.agreed = self.agreeing.is_some_and(|(from, n)| {
+                        n >= self.cfg.status.agree_searches
+                            && self.odometry - from >= self.cfg.status.agree_m.max(window_m)
+                    });
                     let took_s = started.elapsed().as_secs_f64();
                     self.search_s = (self.search_s.0 + took_s, self.search_s.1.max(took_s));
                     self.searches += 1;
@@ -2458,8 +2504,11 @@ impl<'m> Tracker<'m> {
                 } else {
                     0.0
                 };
-                let matched =
-                    plausible && (held || self.plausible_run_m >= self.cfg.status.plausible_run_m);
+                // Or once the global searches have found it the network's best match over
+                // windows that share no bin (`status.agree_searches`).
+                let matched = (plausible
+                    && (held || self.plausible_run_m >= self.cfg.status.plausible_run_m))
+                    || (self.agreed && self.filter.plausible(true));
                 // Where the field is not used, the fixes alone hold the place, but not
                 // the track where another line runs beside it within their error: a
                 // double track's lines lie 4 m apart, an ordinary receiver's fixes err
@@ -2494,6 +2543,11 @@ impl<'m> Tracker<'m> {
                     (false, _) if self.ever_locked => Status::Lost,
                     (false, _) => Status::Searching,
                 };
+                if self.was_sure && !sure {
+                    // A place let go is confirmed anew.
+                    self.agreeing = None;
+                    self.agreed = false;
+                }
                 self.ever_locked |= sure;
                 self.was_sure = sure;
                 self.place_sure = sure_now && sigma < self.cfg.field.gain_sigma_m;
@@ -3175,6 +3229,54 @@ mod tests {
         let (rows, _) = run_on(&map, &inputs, 1, TrackerConfig::default());
         // From 450 m of travel on, held within 2 m.
         assert_tracking_after(&rows, &inputs, 30.0, (from_m, speed_mps), 2.0, 200);
+    }
+
+    /// A cold start at 10 m/s on [`rich_field`] whose map and measurement each carry a noise
+    /// of `noise_ut` on every sensor (which the map's spread says): the rows, with and
+    /// without the searches' agreement (`status.agree_searches`).
+    fn noisy_cold_start(noise_ut: f64, agree: bool) -> (Vec<Row>, Vec<(u64, Input)>) {
+        let length_m = 1_500.0;
+        let mut map = map_with(length_m, (noise_ut, 0.0, length_m), rich_field);
+        let cells = map.file.tracks[0].cells;
+        for c in 0..cells {
+            for k in 0..SENSORS {
+                map.mean[0][c * SENSORS + k] += noise(k, c as u64, 1, noise_ut) as f32;
+            }
+        }
+        map.file.tracks[0].runs = 1;
+        let (from_m, speed_mps) = (200.0, 10.0);
+        let start_ns = 1_700_000_000_000_000_000u64;
+        let mut inputs = Vec::new();
+        for i in 0..(90.0 * 40.0) as u64 {
+            let t_ns = start_ns + i * 25_000_000;
+            let x = from_m + speed_mps * (t_ns - start_ns) as f64 / 1e9;
+            for k in 0..SENSORS {
+                let norm_ut = 48.0 + rich_field(k, x) + noise(k, i, 2, noise_ut);
+                inputs.push((t_ns, Input::Norm { sensor: k, norm_ut }));
+            }
+        }
+        let mut config = TrackerConfig::default();
+        if !agree {
+            config.status.agree_searches = usize::MAX;
+        }
+        (run_on(&map, &inputs, 1, config).0, inputs)
+    }
+
+    #[test]
+    fn a_place_the_searches_find_best_over_and_over_is_held_though_it_matches_only_fairly() {
+        // A map surveyed once whose every sensor carries a noise of 0.6 µT, and a train as
+        // noisy: the true place's residual is too near the decoys' for `status.plausible`
+        // ever to pass, and without the searches' agreement the train was never tracked.
+        let (rows, _) = noisy_cold_start(0.6, false);
+        assert!(rows.iter().all(|r| !r.status.locked()));
+        // Search after search finds its best match where the filter holds the train: held
+        // from 150 m of travel on (the searches need 60 m and two windows), within 2 m.
+        // (Over the first 85 s of the 90: in the drive's last second the place, matched only
+        // fairly, is let go.)
+        let (mut rows, inputs) = noisy_cold_start(0.6, true);
+        let start_s = inputs[0].0 as f64 / 1e9;
+        rows.retain(|r| r.unix_time_s - start_s < 85.0);
+        assert_tracking_after(&rows, &inputs, 15.0, (200.0, 10.0), 2.0, 650);
     }
 
     #[test]
