@@ -21,11 +21,18 @@ use crate::bench_track::{build_stamp, os, row_errors, track_args, truth_rows, Ho
 use crate::root;
 use crate::score::{convergence_m, error_m, pairs, score_run, TruthRow};
 
-/// What the benchmark is asked: `--km K` (300), `--test-runs N` (20), `--seed S` (1).
+/// What the benchmark is asked: `--km K` (300), `--test-runs N` (20), `--seed S` (1), and
+/// `--reuse`: the region and its recordings of an earlier build, if there are, kept though
+/// the simulator or the recorder was rebuilt since (both link the tracker's crate, which
+/// changes neither's output: a tracker's change need not simulate the region again).
 struct RegionArgs {
     km: f64,
     test_runs: u32,
     seed: u64,
+    reuse: bool,
+    /// `--map-hours H`: also a map of a fleet's H recorded hours, the survey runs each given
+    /// again under other names until they make H hours, and then nothing else.
+    map_hours: Option<f64>,
 }
 
 impl RegionArgs {
@@ -34,6 +41,8 @@ impl RegionArgs {
             km: 300.0,
             test_runs: 20,
             seed: 1,
+            reuse: false,
+            map_hours: None,
         };
         let mut it = args.iter();
         while let Some(&flag) = it.next() {
@@ -46,7 +55,11 @@ impl RegionArgs {
                 "--km" => out.km = value()?.parse().context("--km")?,
                 "--test-runs" => out.test_runs = value()?.parse().context("--test-runs")?,
                 "--seed" => out.seed = value()?.parse().context("--seed")?,
-                other => bail!("unknown option {other:?} (--km K, --test-runs N, --seed S)"),
+                "--reuse" => out.reuse = true,
+                "--map-hours" => out.map_hours = Some(value()?.parse().context("--map-hours")?),
+                other => bail!(
+                    "unknown option {other:?} (--km K, --test-runs N, --seed S, --reuse, --map-hours H)"
+                ),
             }
         }
         Ok(out)
@@ -78,7 +91,7 @@ fn region(dir: &Path, args: &RegionArgs) -> Result<(RegionInfo, Vec<PathBuf>)> {
         args.seed, args.km, args.test_runs
     ))?;
     let stamp_path = dir.join("sim-stamp.txt");
-    let current = std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp);
+    let current = std::fs::read_to_string(&stamp_path).is_ok_and(|s| s == stamp || args.reuse);
     if !current || !sim.join("region.json").exists() {
         if sim.exists() {
             std::fs::remove_dir_all(&sim)?;
@@ -183,7 +196,59 @@ fn cold_starts(rows: &[TruthRow]) -> Vec<ColdStart> {
     out
 }
 
-/// `cargo xtask bench region [--km K] [--test-runs N] [--seed S]`.
+/// A map of `hours` recorded hours: the survey runs (`survey_s` of them) linked again and
+/// again under other names into `DIR/fleet`, mapped with every core; its time and peak.
+fn fleet_map(
+    dir: &Path,
+    surveys: &[&PathBuf],
+    survey_s: f64,
+    tracks: &Path,
+    hours: f64,
+) -> Result<()> {
+    let copies = ((hours * 3600.0) / survey_s.max(1.0)).ceil().max(1.0) as usize;
+    let fleet = dir.join("fleet");
+    if fleet.exists() {
+        std::fs::remove_dir_all(&fleet)?;
+    }
+    std::fs::create_dir_all(&fleet)?;
+    let mut linked = Vec::new();
+    for copy in 1..=copies {
+        for survey in surveys {
+            let run = survey
+                .parent()
+                .and_then(|p| p.file_name())
+                .context("a survey run's folder")?
+                .to_string_lossy();
+            let link = fleet.join(format!("{run}-{copy:03}.mcap"));
+            std::os::unix::fs::symlink(survey, &link)?;
+            linked.push(link);
+        }
+    }
+    let map_dir = dir.join("map-fleet");
+    let mut margs: Vec<&std::ffi::OsStr> = vec![os("map")];
+    margs.extend(linked.iter().map(|p| p.as_os_str()));
+    margs.extend([
+        os("--tracks"),
+        tracks.as_os_str(),
+        os("-o"),
+        map_dir.as_os_str(),
+        os("--quiet"),
+        os("--force"),
+    ]);
+    eprintln!("mapping a fleet of {} recordings ...", linked.len());
+    let (map_s, map_rss) = run("msas-analyze", &margs)?;
+    let recorded_s = survey_s * copies as f64;
+    println!(
+        "map of a fleet: {} recordings, {:.1} h recorded, in {map_s:.0} s ({:.0}x real time), peak {:.2} GB",
+        linked.len(),
+        recorded_s / 3600.0,
+        recorded_s / map_s.max(1e-9),
+        map_rss as f64 / 1e9
+    );
+    Ok(())
+}
+
+/// `cargo xtask bench region [--km K] [--test-runs N] [--seed S] [--reuse] [--map-hours H]`.
 pub fn region_bench(args: &[&str]) -> Result<()> {
     let args = RegionArgs::parse(args)?;
     crate::build_release()?;
@@ -231,6 +296,9 @@ pub fn region_bench(args: &[&str]) -> Result<()> {
         survey_s / map_s.max(1e-9),
         map_rss as f64 / 1e9
     );
+    if let Some(hours) = args.map_hours {
+        return fleet_map(&dir, &surveys, survey_s, &tracks, hours);
+    }
     println!();
     println!("| test run | km | tunnel s | tunnel RMSE m | max m | track right after switch | x real time | peak MB |");
     println!("|---|---|---|---|---|---|---|---|");

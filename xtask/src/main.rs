@@ -51,10 +51,11 @@ cargo xtask <task>
                      the reversed leg, track after the switch, sigma's coverage, confident
                      errors, cold starts (from standstill too), another network's recording,
                      time per recorded hour
-  bench region [--km 300] [--test-runs 20] [--seed 1]
+  bench region [--km 300] [--test-runs 20] [--seed 1] [--reuse] [--map-hours H]
                      the tracker at a real network's size: map time and memory, every test
                      run with GNSS, cold starts without GNSS (from standstill, at speed, at a
-                     stop) held within 5 m after 500 m, the time per global search
+                     stop) held within 5 m after 500 m, the time per global search; with
+                     --map-hours, a map of that many recorded hours instead
   bench placement [--seeds 2,3,4] [--lengths-m 2500,10000]
                      the survey runs' placement through the tunnel against the truth: the
                      error in each tunnel's middle against the σ the map is given
