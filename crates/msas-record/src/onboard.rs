@@ -501,7 +501,8 @@ impl<S: MessageSink> TrackingSink<S> {
         for (row, publish_ns) in rows {
             let (t_ns, location, track_estimate) = row_messages(&row);
             self.inner.write(fix, t_ns, publish_ns, &location)?;
-            self.inner.write(estimate, t_ns, publish_ns, &track_estimate)?;
+            self.inner
+                .write(estimate, t_ns, publish_ns, &track_estimate)?;
             onboard.report.rows += 1;
             let first_ns = onboard.first_ns.unwrap_or(t_ns);
             onboard.report.span_s = t_ns.saturating_sub(first_ns) as f64 / 1e9;
