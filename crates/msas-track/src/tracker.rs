@@ -1826,6 +1826,11 @@ pub struct TrackerCounts {
     /// The time the index of the map's signatures took to build before the first search,
     /// ms (None: not built, on a small network or without a search).
     pub index_ms: Option<f64>,
+    /// The distance travelled from the first row to the first that held a place, m:
+    /// from that row's speed back by the IMU's velocity changes (without an IMU, its speed
+    /// over the time). The rows' own speeds before it are a search's guesses. None before
+    /// a lock.
+    pub first_lock_m: Option<f64>,
 }
 
 /// The tracker with no input or output of its own: it takes [`Input`]s in time order
@@ -1867,6 +1872,11 @@ pub struct Tracker<'m> {
     bin_start: u64,
     /// The integrated IMU specific force, m/s.
     u: f64,
+    /// Σ u·dt and the time over the rows before the first lock, s: what the distance to it
+    /// is told back from.
+    u_dt: (f64, f64),
+    /// See [`TrackerCounts::first_lock_m`].
+    first_lock_m: Option<f64>,
     /// The same, the gradient's share taken out.
     u_level: f64,
     moving_s: f64,
@@ -1965,6 +1975,8 @@ impl<'m> Tracker<'m> {
             u: 0.0,
             u_level: 0.0,
             moving_s: 0.0,
+            u_dt: (0.0, 0.0),
+            first_lock_m: None,
             accel_sum: (0.0, 0),
             accel_sq: 0.0,
             last_accel: 0.0,
@@ -2116,6 +2128,7 @@ impl<'m> Tracker<'m> {
                 )
             }),
             index_ms: self.index_s.map(|s| 1e3 * s),
+            first_lock_m: self.first_lock_m,
         }
     }
 
@@ -2543,6 +2556,17 @@ impl<'m> Tracker<'m> {
                     (false, _) if self.ever_locked => Status::Lost,
                     (false, _) => Status::Searching,
                 };
+                if !self.ever_locked {
+                    // The speed at each earlier row is this speed less the IMU's velocity
+                    // change since: v(t) = v − (u_now − u(t)), integrated over the rows.
+                    let (u_sum, span_s) = self.u_dt;
+                    if sure {
+                        self.first_lock_m = Some((speed * span_s - self.u * span_s + u_sum).abs());
+                    } else {
+                        let row_s = ROW_NS as f64 / 1e9;
+                        self.u_dt = (u_sum + self.u * row_s, span_s + row_s);
+                    }
+                }
                 if self.was_sure && !sure {
                     // A place let go is confirmed anew.
                     self.agreeing = None;
@@ -3260,6 +3284,27 @@ mod tests {
             config.status.agree_searches = usize::MAX;
         }
         (run_on(&map, &inputs, 1, config).0, inputs)
+    }
+
+    #[test]
+    fn the_distance_to_the_first_lock_is_the_trains_not_the_searches_guesses() {
+        // A cold start at 10 m/s without an IMU: before the lock the rows' speeds are the
+        // candidates' (up to 90 m/s); the distance told back from the speed at the lock is
+        // the train's.
+        let (rows, counts) = run_on(
+            &map_with(1_500.0, (0.1, 0.0, 0.0), rich_field),
+            &drive_with(100.0, 10.0, 40.0, 0.0, rich_field),
+            1,
+            TrackerConfig::default(),
+        );
+        let first = rows.iter().find(|r| r.status.locked()).unwrap();
+        // From the first row (the first search's), as `track.json`'s time to the lock.
+        let truth_m = 10.0 * (first.unix_time_s - rows[0].unix_time_s);
+        let told_m = counts.first_lock_m.unwrap();
+        assert!(
+            (told_m - truth_m).abs() < 0.05 * truth_m + 1.0,
+            "{told_m} m, truth {truth_m} m"
+        );
     }
 
     #[test]

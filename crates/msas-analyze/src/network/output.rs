@@ -324,7 +324,9 @@ pub fn write_outputs(
         named_share: named as f64 / tracked.rows.len().max(1) as f64,
         against_gnss: against_gnss.clone(),
         first_lock_s: lock.map(|l| l.1),
-        first_lock_m: lock.map(|l| l.2),
+        // The tracker's own account of the metres, which knows the speed before the lock
+        // from the IMU; the rows' speeds integrated where it has none.
+        first_lock_m: lock.map(|l| tracked.first_lock_m.unwrap_or(l.2)),
         against_gnss_after_lock: lock.and_then(|(i, _, _)| {
             let t = tracked.rows[i].unix_time_s;
             let after: Vec<_> = tracked
@@ -663,6 +665,7 @@ mod tests {
             searches: 0,
             search_ms: None,
             index_ms: None,
+            first_lock_m: None,
             used_fixes: 0,
             off_network_fixes: 0,
             strong_field_s,

@@ -106,6 +106,9 @@ pub struct Tracked {
     pub search_ms: Option<(f64, f64)>,
     /// The index of the map's signatures' build time, ms.
     pub index_ms: Option<f64>,
+    /// The distance travelled to the first lock, as the tracker tells it back from the speed
+    /// then (`msas_track::tracker::TrackerCounts::first_lock_m`).
+    pub first_lock_m: Option<f64>,
     /// GNSS fixes the filter used.
     pub used_fixes: usize,
     /// GNSS fixes not used because they lie farther than `gnss.off_network_m` from every
@@ -365,6 +368,7 @@ fn track_unguarded(
             searches: counts.searches,
             search_ms: counts.search_ms,
             index_ms: counts.index_ms,
+            first_lock_m: counts.first_lock_m,
             used_fixes: counts.used_fixes,
             off_network_fixes: counts.off_network_fixes,
             strong_field_s: counts.strong_field_s,
