@@ -196,6 +196,22 @@ fn cold_starts(rows: &[TruthRow]) -> Vec<ColdStart> {
     out
 }
 
+/// `msas-analyze map RECORDINGS --tracks TRACKS -o MAPDIR`: its wall time, s, and peak
+/// memory, bytes.
+fn map(recordings: &[&Path], tracks: &Path, map_dir: &Path) -> Result<(f64, u64)> {
+    let mut margs: Vec<&std::ffi::OsStr> = vec![os("map")];
+    margs.extend(recordings.iter().map(|p| p.as_os_str()));
+    margs.extend([
+        os("--tracks"),
+        tracks.as_os_str(),
+        os("-o"),
+        map_dir.as_os_str(),
+        os("--quiet"),
+        os("--force"),
+    ]);
+    run("msas-analyze", &margs)
+}
+
 /// A map of `hours` recorded hours: the survey runs (`survey_s` of them) linked again and
 /// again under other names into `DIR/fleet`, mapped with every core; its time and peak.
 fn fleet_map(
@@ -224,19 +240,9 @@ fn fleet_map(
             linked.push(link);
         }
     }
-    let map_dir = dir.join("map-fleet");
-    let mut margs: Vec<&std::ffi::OsStr> = vec![os("map")];
-    margs.extend(linked.iter().map(|p| p.as_os_str()));
-    margs.extend([
-        os("--tracks"),
-        tracks.as_os_str(),
-        os("-o"),
-        map_dir.as_os_str(),
-        os("--quiet"),
-        os("--force"),
-    ]);
     eprintln!("mapping a fleet of {} recordings ...", linked.len());
-    let (map_s, map_rss) = run("msas-analyze", &margs)?;
+    let linked: Vec<&Path> = linked.iter().map(PathBuf::as_path).collect();
+    let (map_s, map_rss) = map(&linked, tracks, &dir.join("map-fleet"))?;
     let recorded_s = survey_s * copies as f64;
     println!(
         "map of a fleet: {} recordings, {:.1} h recorded, in {map_s:.0} s ({:.0}x real time), peak {:.2} GB",
@@ -269,18 +275,9 @@ pub fn region_bench(args: &[&str]) -> Result<()> {
         .sum();
     let map_dir = dir.join("map");
     let tracks = sim.join("tracks.geojson");
-    let mut margs: Vec<&std::ffi::OsStr> = vec![os("map")];
-    margs.extend(surveys.iter().map(|p| p.as_os_str()));
-    margs.extend([
-        os("--tracks"),
-        tracks.as_os_str(),
-        os("-o"),
-        map_dir.as_os_str(),
-        os("--quiet"),
-        os("--force"),
-    ]);
     eprintln!("mapping {} survey runs ...", surveys.len());
-    let (map_s, map_rss) = run("msas-analyze", &margs)?;
+    let survey_paths: Vec<&Path> = surveys.iter().map(|p| p.as_path()).collect();
+    let (map_s, map_rss) = map(&survey_paths, &tracks, &map_dir)?;
     let network = Map::load(&map_dir)?.file.network;
     println!(
         "region of {:.1} km of track, {} switches (closest {:.0} m apart), seed {}",
